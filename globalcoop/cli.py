@@ -1,0 +1,65 @@
+"""The ``globalcoop`` command line.
+
+Every user error (bad file, bad field, unknown name) prints one line on
+stderr and exits with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as for every other user error
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .evaluator import CostEvaluator
+    from .scenario import get_scenario, load_scenario
+
+    scenarios = [load_scenario(p) for p in args.scenario] if args.scenario else [get_scenario(n) for n in ("case1", "case2")]
+    print(f"{'scenario':<10} {'guess':<18} {'C(U) = ln det P_m':>18} {'max violation':>14}")
+    for sc in scenarios:
+        ev = CostEvaluator(sc)
+        for g in sc.guess_names():
+            U = sc.initial_guess(g)
+            cost, viol = ev.evaluate(U[None])
+            print(f"{sc.name:<10} {g:<18} {cost[0]:>18.8f} {viol.max():>14.3g}")
+    return 0
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="globalcoop", description="Optimised motion strategies for cooperative localisation.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    d = sub.add_parser("demo", help="evaluate the paper cases' initial guesses and print their costs")
+    d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
+    d.set_defaults(func=_demo)
+
+    from . import runner
+
+    runner.add_commands(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``globalcoop`` console script."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, OSError) as exc:
+        print(f"globalcoop {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"globalcoop {args.command}: interrupted; recorded runs are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""The one place where the cost ``C(U) = ln det P_m`` is computed.
+
+:class:`CostEvaluator` evaluates whole batches ``X (N, 2nm)`` at once. Per
+segment it uses closed forms instead of stepping: the product of the ``F_k``
+is a shear and the process noise needs five moment sums per robot
+(:func:`globalcoop.model.segment_sums`), so the work grows with ``log K``,
+not with the number of steps ``K``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import (
+    euler_poses,
+    information_update,
+    ranging_information,
+    segment_noise,
+    segment_sums,
+    shear_propagate,
+)
+from .scenario import Scenario
+
+__all__ = ["CostEvaluator", "Rollout", "VIOLATION_COLUMNS"]
+
+#: Columns of :meth:`CostEvaluator.violations_batch`.
+VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
+
+#: Goal misses below this [m] are rounding, not violation.
+GOAL_TOL = 1e-9
+
+#: Complex-step size; any tiny number works since no subtraction is involved.
+_CS_STEP = 1e-30
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """The noise-free trajectory of one decision vector and its covariances.
+
+    Attributes
+    ----------
+    times : ndarray, shape (K_total + 1,)
+        Time of every step [s].
+    poses : ndarray, shape (K_total + 1, n, 3)
+        Poses ``(x, y, phi)`` at every step.
+    ranging_steps : ndarray, shape (m,)
+        Step index of each ranging (the end of each segment).
+    covariances : ndarray, shape (m, 3n, 3n)
+        ``P`` just after each ranging; the last one is ``P_m``.
+    cost : float
+        ``ln det P_m``.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    ranging_steps: np.ndarray
+    covariances: np.ndarray
+    cost: float
+
+
+class CostEvaluator:
+    """Batched cost, constraint violations and rollouts for one scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Notes
+    -----
+    Rows that are degenerate (non-finite entries, two robots on the same
+    point at a ranging, a covariance that is not positive definite) get cost
+    ``inf``; they never raise and never spoil the rest of the batch.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        sc = scenario
+        self._P0 = sc.P0
+        # segments grouped by step count: one doubling pass per distinct K
+        self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
+        self._K = np.array(sc.steps, dtype=float)
+
+    # ------------------------------------------------------------ public API
+    @property
+    def dim(self) -> int:
+        """Length of a decision vector, ``2 n m``."""
+        return self.scenario.dim
+
+    def cost(self, U: np.ndarray) -> float:
+        """``C(U) = ln det P_m`` for one decision vector of shape (2nm,)."""
+        U = np.asarray(U, dtype=float)
+        if U.shape != (self.dim,):
+            raise ValueError(f"U: expected shape ({self.dim},), got {U.shape}")
+        return float(self.cost_batch(U[None])[0])
+
+    def cost_batch(self, X: np.ndarray) -> np.ndarray:
+        """Costs of a batch, shape (N,) for ``X`` of shape (N, 2nm)."""
+        return self._forward(self._check(X))[0]
+
+    def violations_batch(self, X: np.ndarray) -> np.ndarray:
+        """Constraint violations, shape (N, 4), ``>= 0`` and 0 where satisfied.
+
+        Columns (:data:`VIOLATION_COLUMNS`), each a sum over robots,
+        segments or pairs of the positive part of the violation:
+
+        - ``speed``: ``|V_rj| - v_max`` [m/s];
+        - ``turning``: ``|w_rj| r_min - |V_rj|`` [m/s];
+        - ``separation``: ``rho_min - rho_rs`` at each ranging, unordered pairs [m];
+        - ``goal``: ``||p_r(T) - goal_r||`` [m].
+
+        Rows with non-finite entries get ``inf`` in every column.
+        """
+        return self.evaluate(X)[1]
+
+    def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cost and violations of a batch in one pass.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, 2nm)
+
+        Returns
+        -------
+        cost : ndarray, shape (N,)
+        violations : ndarray, shape (N, 4)
+        """
+        X = self._check(X)
+        cost, pos, _ = self._forward(X)
+        return cost, self._violations(X, pos)
+
+    def rollout(self, U: np.ndarray) -> Rollout:
+        """Noise-free poses at every step and ``P`` after every ranging, for one ``U``."""
+        U = self._check(np.asarray(U, dtype=float)[None])[0]
+        sc = self.scenario
+        V, w = sc.inputs(U)
+        poses = euler_poses(np.array(sc.starts), V, w, sc.steps, sc.dt)
+        cost, _, covs = self._forward(U[None], keep=True)
+        return Rollout(
+            times=sc.dt * np.arange(poses.shape[0]),
+            poses=poses,
+            ranging_steps=np.cumsum(sc.steps),
+            covariances=covs[:, 0],
+            cost=float(cost[0]),
+        )
+
+    def cost_gradient(self, U: np.ndarray) -> tuple[float, np.ndarray]:
+        """``C(U)`` and its exact gradient, shape (2nm,), by complex-step.
+
+        The evaluator is analytic in ``U`` (see :mod:`globalcoop.model`), so
+        ``Im C(U + i h e_k) / h`` is the derivative to machine precision for
+        any tiny ``h``: all ``2nm`` directions are one complex batch.
+        """
+        U = np.asarray(U, dtype=float)
+        if U.shape != (self.dim,):
+            raise ValueError(f"U: expected shape ({self.dim},), got {U.shape}")
+        Z = np.tile(U.astype(complex), (self.dim, 1))
+        Z[np.arange(self.dim), np.arange(self.dim)] += 1j * _CS_STEP
+        c, _, _ = self._forward(Z)
+        return float(self.cost(U)), np.imag(c) / _CS_STEP
+
+    def ranging_positions(self, X: np.ndarray) -> np.ndarray:
+        """Positions at each ranging, shape (N, m, n, 2); analytic in ``X`` (complex allowed)."""
+        X = np.asarray(X)
+        V, w = self.scenario.inputs(X)
+        return self._positions(V, w)[0]
+
+    # ------------------------------------------------------------- internals
+    def _check(self, X) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"X: expected shape (N, {self.dim}) for scenario '{self.scenario.name}', got {X.shape}")
+        return X
+
+    def _positions(self, V, w):
+        """Positions after each segment (N, m, n, 2), displacements (N, m, n) and noise (N, m, n, 3, 3)."""
+        sc = self.scenario
+        theta = sc.dt * w  # (N, m, n)
+        turn = np.cumsum(self._K[None, :, None] * theta, axis=1)
+        # heading at each segment's start
+        phi0 = np.asarray(sc.starts[:, 2]) + np.concatenate([np.zeros_like(turn[:, :1]), turn[:, :-1]], axis=1)
+        dt = np.result_type(V, float)
+        dx = np.empty(V.shape, dtype=dt)
+        dy = np.empty(V.shape, dtype=dt)
+        S = np.empty(V.shape + (3, 3), dtype=dt)
+        for K, seg in self._groups:
+            sums = segment_sums(theta[:, seg], K)
+            dx[:, seg], dy[:, seg], S[:, seg] = segment_noise(
+                sums, V[:, seg], phi0[:, seg], K, sc.dt, sc.sigma_v, sc.sigma_w
+            )
+        pos = np.stack([np.cumsum(dx, axis=1), np.cumsum(dy, axis=1)], axis=-1) + np.asarray(sc.starts[:, :2])
+        return pos, dx, dy, S
+
+    def _forward(self, X: np.ndarray, keep: bool = False):
+        """Cost (N,), ranging positions (N, m, n, 2) and, if ``keep``, all posterior covariances."""
+        sc = self.scenario
+        n = sc.n_robots
+        N = X.shape[0]
+        finite = np.all(np.isfinite(X), axis=1)
+        X = np.where(finite[:, None], X, 0.0)
+        V, w = sc.inputs(X)
+        pos, dx, dy, S = self._positions(V, w)
+        m = sc.n_segments
+        # square-root information of every ranging at once: (N, m, 2n, pairs)
+        L, rho2 = ranging_information(pos.reshape(N * m, n, 2), sc.sigma_range)
+        bad = ~finite | np.any(np.real(rho2).reshape(N, -1) <= 0, axis=1)
+        L = np.where(bad.repeat(m)[:, None, None], 0.0, L).reshape(N, m, 2 * n, -1)
+        S = np.moveaxis(S, 2, 0)  # (n, N, m, 3, 3) to match the block-diagonal index below
+        P = np.broadcast_to(self._P0, (N, 3 * n, 3 * n)).astype(X.dtype)
+        covs = []
+        idx = np.arange(n)
+        for j in range(m):
+            P5 = P.reshape(N, n, 3, n, 3)
+            # P <- A P A^T with A = prod_k F_k (a shear per robot)
+            shear_propagate(P5, dx[:, j], dy[:, j])
+            # P <- P + sum_k Phi G Q G^T Phi^T (block diagonal over robots)
+            P5[:, idx, :, idx, :] += S[:, :, j]
+            # P <- (P^-1 + H^T R^-1 H)^-1
+            P = information_update(P, L[:, j])
+            if keep:
+                covs.append(P.copy())
+        sign, logdet = np.linalg.slogdet(P)
+        # complex-step: ln det = ln|det| + i arg(det), and arg carries the derivative
+        cost = logdet + np.log(sign) if np.iscomplexobj(P) else logdet
+        bad |= ~np.isfinite(cost) | (np.real(sign) <= 0)
+        cost = np.where(bad, np.inf, cost)
+        return cost, pos, (np.stack(covs) if keep else None)
+
+    def _violations(self, X: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        sc = self.scenario
+        n = sc.n_robots
+        V, w = sc.inputs(X)
+        aV = np.abs(V)
+        out = np.empty((X.shape[0], 4))
+        out[:, 0] = np.maximum(aV - sc.v_max, 0.0).sum(axis=(1, 2))
+        out[:, 1] = np.maximum(np.abs(w) * sc.r_min - aV, 0.0).sum(axis=(1, 2))
+        r, s = np.triu_indices(n, k=1)
+        rho = np.linalg.norm(pos[:, :, r] - pos[:, :, s], axis=-1)
+        out[:, 2] = np.maximum(sc.rho_min - rho, 0.0).sum(axis=(1, 2))
+        miss = np.linalg.norm(pos[:, -1] - sc.goals, axis=-1)
+        # a goal reached up to rounding counts as reached, so feasible inputs give exactly 0
+        out[:, 3] = np.where(miss <= GOAL_TOL, 0.0, miss).sum(axis=1)
+        out[~np.all(np.isfinite(X), axis=1)] = np.inf
+        return out

@@ -1,0 +1,551 @@
+"""Scenarios: everything MODEL.md fixes about one cooperative-localisation problem.
+
+A :class:`Scenario` is immutable and validated on construction, so every
+object downstream (evaluator, problem, optimiser) can trust it. Scenarios
+come from :func:`get_scenario` (the paper's two cases), :func:`load_scenario`
+(a TOML file) or :func:`make_formation` (generated formations).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .model import arc_inputs
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "get_scenario",
+    "load_scenario",
+    "make_formation",
+    "scenario_names",
+]
+
+#: Steps per segment must be an integer to this tolerance (MODEL.md).
+_STEP_TOL = 1e-9
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be built; the message names the field and the source."""
+
+
+def _frozen(a: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    if shape is not None:
+        arr = arr.reshape(shape)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """One cooperative-localisation problem (MODEL.md), validated and immutable.
+
+    Parameters
+    ----------
+    dt : float
+        Euler step [s].
+    segment_durations : sequence of float, length m
+        Duration ``T_j`` of each segment [s]; ``T_j / dt`` must be an integer.
+    sigma_v, sigma_w, sigma_range : float
+        Odometry noise std of speed [m/s] and turn rate [rad/s]; range noise std [m].
+    p0_std : sequence of float, length 3
+        Initial pose std per robot: x [m], y [m], phi [rad].
+    v_max, r_min, rho_min : float
+        Speed limit [m/s], minimum turning radius [m], minimum separation at ranging [m].
+    starts : array_like, shape (n, 3)
+        Start poses ``(x, y, phi)``.
+    goals : array_like, shape (n, 2)
+        Goal positions ``(x, y)``; final headings are free.
+    name : str
+        Label used in records and reports.
+    source : str
+        Where the scenario came from (a file path or ``"builtin"``), quoted in errors.
+    """
+
+    dt: float
+    segment_durations: tuple[float, ...]
+    sigma_v: float
+    sigma_w: float
+    sigma_range: float
+    p0_std: np.ndarray
+    v_max: float
+    r_min: float
+    rho_min: float
+    starts: np.ndarray
+    goals: np.ndarray
+    name: str = "scenario"
+    source: str = "<memory>"
+    steps: tuple[int, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        src = self.source
+
+        def fail(fld: str, msg: str) -> ScenarioError:
+            return ScenarioError(f"{src}: field '{fld}': {msg}")
+
+        for fld in ("dt", "sigma_v", "sigma_w", "sigma_range", "v_max", "r_min", "rho_min"):
+            val = getattr(self, fld)
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+                raise fail(fld, f"expected a number, got {val!r}")
+            if not math.isfinite(val) or val <= 0:
+                raise fail(fld, f"must be a positive finite number, got {val!r}")
+            object.__setattr__(self, fld, float(val))
+
+        durations = self.segment_durations
+        try:
+            durations = tuple(float(t) for t in durations)
+        except (TypeError, ValueError):
+            raise fail("segment_duration", f"expected numbers, got {durations!r}") from None
+        if not durations:
+            raise fail("segments", "must be at least 1")
+        steps = []
+        for j, t in enumerate(durations):
+            if not math.isfinite(t) or t <= 0:
+                raise fail("segment_duration", f"segment {j + 1}: must be positive and finite, got {t!r}")
+            k = t / self.dt
+            if abs(k - round(k)) > _STEP_TOL:
+                raise fail("segment_duration", f"segment {j + 1}: {t} / dt = {k!r} is not an integer")
+            steps.append(int(round(k)))
+        object.__setattr__(self, "segment_durations", durations)
+        object.__setattr__(self, "steps", tuple(steps))
+
+        p0 = np.asarray(self.p0_std, dtype=float) if _is_numeric_seq(self.p0_std) else None
+        if p0 is None or p0.shape != (3,):
+            raise fail("p0_std", f"expected 3 numbers (x, y, phi), got {self.p0_std!r}")
+        if not np.all(np.isfinite(p0)) or np.any(p0 <= 0):
+            raise fail("p0_std", f"must be positive and finite, got {p0.tolist()}")
+        object.__setattr__(self, "p0_std", _frozen(p0))
+
+        starts = _as_matrix(self.starts, 3, "start", fail)
+        goals = _as_matrix(self.goals, 2, "goal", fail)
+        if len(starts) != len(goals):
+            raise fail("robots", f"{len(starts)} starts but {len(goals)} goals")
+        if len(starts) < 2:
+            raise fail("robots", f"need at least two robots to range, got {len(starts)}")
+        gap = np.linalg.norm(starts[:, None, :2] - starts[None, :, :2], axis=-1)
+        gap[np.diag_indices(len(starts))] = np.inf
+        r, s = np.unravel_index(np.argmin(gap), gap.shape)
+        if gap[r, s] < self.rho_min:
+            raise fail(
+                "robots",
+                f"robots {r + 1} and {s + 1} start {gap[r, s]:.6g} m apart, closer than rho_min = {self.rho_min}",
+            )
+        object.__setattr__(self, "starts", _frozen(starts))
+        object.__setattr__(self, "goals", _frozen(goals))
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_robots(self) -> int:
+        """Number of robots ``n``."""
+        return self.starts.shape[0]
+
+    @property
+    def n_segments(self) -> int:
+        """Number of segments ``m``."""
+        return len(self.steps)
+
+    @property
+    def dim(self) -> int:
+        """Length ``2 n m`` of a full decision vector."""
+        return 2 * self.n_robots * self.n_segments
+
+    @property
+    def horizon(self) -> float:
+        """Total duration [s]."""
+        return float(sum(self.segment_durations))
+
+    @property
+    def P0(self) -> np.ndarray:
+        """Initial covariance, shape (3n, 3n), block-diagonal over robots."""
+        return np.diag(np.tile(self.p0_std**2, self.n_robots))
+
+    @property
+    def speed_bound(self) -> float:
+        """Bound on ``|V|`` [m/s]."""
+        return self.v_max
+
+    @property
+    def turn_bound(self) -> float:
+        """Bound on ``|w|`` [rad/s]: turning faster is never feasible (``|w| r_min <= |V| <= v_max``)."""
+        return self.v_max / self.r_min
+
+    # ----------------------------------------------------------- conversions
+    def inputs(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split decision vectors into speeds and turn rates.
+
+        Parameters
+        ----------
+        U : ndarray, shape (..., 2nm)
+
+        Returns
+        -------
+        V, w : ndarray, shape (..., m, n)
+        """
+        U = np.asarray(U)
+        u = U.reshape(U.shape[:-1] + (self.n_segments, self.n_robots, 2))
+        return u[..., 0], u[..., 1]
+
+    def pack(self, V: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`inputs`: ``(..., m, n)`` speeds and rates to ``(..., 2nm)``."""
+        V, w = np.broadcast_arrays(np.asarray(V), np.asarray(w))
+        return np.stack([V, w], axis=-1).reshape(V.shape[:-2] + (self.dim,))
+
+    # -------------------------------------------------------- initial guesses
+    def guess_names(self) -> tuple[str, ...]:
+        """Names accepted by :meth:`initial_guess` for this scenario."""
+        names = ["straight", "arc", "drive-then-range"]
+        if _is_colinear(self):
+            names.append("triangle-detour")
+        return tuple(names)
+
+    def initial_guess(self, name: str = "straight") -> np.ndarray:
+        """A named initial guess as a full decision vector, shape (2nm,).
+
+        ``straight``: ``w = 0`` and the constant speed that covers the
+        distance to the goal over the horizon. ``arc``: one constant
+        ``(V, w)`` per robot over the whole horizon that lands on its goal.
+        ``drive-then-range``: straight at the speed that covers the distance
+        in the first ``m // 2`` segments, then standing still (the paper's
+        Fig. 4 left for case2). ``triangle-detour`` (robots starting on one
+        line): the middle robots leave the line into a triangle, advance in
+        it, and return to the line in the last segment (Fig. 4 middle).
+        """
+        makers = {
+            "straight": _guess_straight,
+            "arc": _guess_arc,
+            "drive-then-range": _guess_drive_then_range,
+            "triangle-detour": _guess_triangle_detour,
+        }
+        if name not in self.guess_names():
+            raise ValueError(
+                f"unknown initial guess {name!r} for scenario '{self.name}'; "
+                f"available: {', '.join(self.guess_names())}"
+            )
+        U = makers[name](self)
+        U.setflags(write=False)
+        return U
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A validated copy with some fields changed."""
+        kw = {f: getattr(self, f) for f in _INIT_FIELDS}
+        kw.update(changes)
+        return Scenario(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-Python form, in the TOML file's vocabulary."""
+        return {
+            "name": self.name,
+            "dt": self.dt,
+            "segments": self.n_segments,
+            "segment_duration": list(self.segment_durations),
+            "sigma_v": self.sigma_v,
+            "sigma_w": self.sigma_w,
+            "sigma_range": self.sigma_range,
+            "p0_std": self.p0_std.tolist(),
+            "v_max": self.v_max,
+            "r_min": self.r_min,
+            "rho_min": self.rho_min,
+            "robots": [
+                {"start": s.tolist(), "goal": g.tolist()} for s, g in zip(self.starts, self.goals, strict=True)
+            ],
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"Scenario(name={self.name!r}, n={self.n_robots}, m={self.n_segments}, "
+            f"steps={self.steps}, dt={self.dt})"
+        )
+
+
+_INIT_FIELDS = (
+    "dt", "segment_durations", "sigma_v", "sigma_w", "sigma_range", "p0_std",
+    "v_max", "r_min", "rho_min", "starts", "goals", "name", "source",
+)  # fmt: skip
+
+
+def _is_numeric_seq(a: Any) -> bool:
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError):
+        return False
+    return arr.dtype.kind in "iuf"
+
+
+def _as_matrix(a: Any, width: int, what: str, fail) -> np.ndarray:
+    rows = list(a) if not isinstance(a, np.ndarray) else list(a)
+    out = []
+    for i, row in enumerate(rows):
+        if not _is_numeric_seq(row) or np.asarray(row).shape != (width,):
+            raise fail("robots", f"robot {i + 1}: '{what}' must be {width} numbers, got {row!r}")
+        arr = np.asarray(row, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise fail("robots", f"robot {i + 1}: '{what}' must be finite, got {arr.tolist()}")
+        out.append(arr)
+    return np.array(out, dtype=float).reshape(len(out), width)
+
+
+# ------------------------------------------------------------------ guesses
+def _guess_straight(sc: Scenario) -> np.ndarray:
+    dist = np.linalg.norm(sc.goals - sc.starts[:, :2], axis=1)
+    V = np.broadcast_to(dist / sc.horizon, (sc.n_segments, sc.n_robots))
+    return sc.pack(V, np.zeros_like(V))
+
+
+def _guess_arc(sc: Scenario) -> np.ndarray:
+    V, w = arc_inputs(sc.starts, sc.goals, sum(sc.steps), sc.dt)
+    return sc.pack(np.broadcast_to(V, (sc.n_segments, sc.n_robots)), np.broadcast_to(w, (sc.n_segments, sc.n_robots)))
+
+
+def _guess_drive_then_range(sc: Scenario) -> np.ndarray:
+    drive = max(1, sc.n_segments // 2)
+    dist = np.linalg.norm(sc.goals - sc.starts[:, :2], axis=1)
+    V = np.zeros((sc.n_segments, sc.n_robots))
+    V[:drive] = dist / sum(sc.segment_durations[:drive])
+    return sc.pack(V, np.zeros_like(V))
+
+
+def _is_colinear(sc: Scenario) -> bool:
+    p = sc.starts[:, :2] - sc.starts[0, :2]
+    span = np.linalg.norm(p, axis=1).max()
+    return sc.n_robots >= 3 and np.linalg.matrix_rank(p, tol=1e-9 * max(span, 1.0)) <= 1
+
+
+def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
+    """Inner robots step off the line by ``offset`` and come back in the last segment.
+
+    Waypoints are the straight-line positions at each ranging, shifted
+    sideways for the inner robots; each segment's constant ``(V, w)`` is the
+    closed-form arc from the pose reached so far to the next waypoint.
+    """
+    order = np.argsort(sc.starts[:, 0] + 1e-9 * sc.starts[:, 1])
+    inner = order[1:-1]
+    direction = sc.starts[order[-1], :2] - sc.starts[order[0], :2]
+    normal = np.array([-direction[1], direction[0]]) / np.linalg.norm(direction)
+    spacing = np.linalg.norm(direction) / (sc.n_robots - 1)
+    offset = 0.5 * spacing
+    frac = np.cumsum(sc.segment_durations) / sc.horizon
+    pose = sc.starts.copy()
+    V = np.zeros((sc.n_segments, sc.n_robots))
+    w = np.zeros_like(V)
+    for j, (K, f) in enumerate(zip(sc.steps, frac, strict=True)):
+        target = sc.starts[:, :2] + f * (sc.goals - sc.starts[:, :2])
+        if j < sc.n_segments - 1:
+            side = normal if np.dot(normal, sc.goals[0] - sc.starts[0, :2]) <= 0 else -normal
+            target[inner] += offset * side
+        V[j], w[j] = arc_inputs(pose, target, K, sc.dt)
+        theta = sc.dt * w[j]
+        pose[:, :2] = target
+        pose[:, 2] = pose[:, 2] + K * theta
+    return sc.pack(V, w)
+
+
+# ---------------------------------------------------------------- builtins
+_DEG = math.pi / 180.0
+
+
+def _paper_case(name: str, starts_xy: list[tuple[float, float]]) -> Scenario:
+    starts = [(x, y, math.pi / 2) for x, y in starts_xy]
+    goals = [(x, y + 10.0) for x, y in starts_xy]
+    return Scenario(
+        dt=0.1,
+        segment_durations=(10.0,) * 4,
+        sigma_v=0.025,
+        sigma_w=0.035,
+        sigma_range=0.05,
+        p0_std=(0.1, 0.1, _DEG),
+        v_max=0.5,
+        r_min=0.5,
+        rho_min=0.5,
+        starts=starts,
+        goals=goals,
+        name=name,
+        source="builtin",
+    )
+
+
+_BUILTINS = {
+    "case1": lambda: _paper_case("case1", [(-1.0, 0.0), (1.0, 0.0), (0.0, math.sqrt(3.0))]),
+    "case2": lambda: _paper_case("case2", [(-2.0, 0.0), (0.0, 0.0), (2.0, 0.0)]),
+}
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Names accepted by :func:`get_scenario`."""
+    return tuple(_BUILTINS)
+
+
+def get_scenario(name: str) -> Scenario:
+    """A built-in scenario: ``"case1"`` (equilateral triangle) or ``"case2"`` (co-linear)."""
+    try:
+        return _BUILTINS[name]()
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; built-in: {', '.join(_BUILTINS)}") from None
+
+
+# -------------------------------------------------------------------- TOML
+_REQUIRED = (
+    "dt", "segments", "segment_duration", "sigma_v", "sigma_w", "sigma_range",
+    "p0_std", "v_max", "r_min", "rho_min", "robots",
+)  # fmt: skip
+_OPTIONAL = ("name",)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a TOML file (format in the README).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and the field, for unreadable or malformed TOML,
+        missing or unknown keys, and any value :class:`Scenario` rejects.
+    """
+    path = Path(path)
+    src = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(f"{src}: no such scenario file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{src}: cannot read scenario file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{src}: malformed TOML: {exc}") from None
+    return scenario_from_dict(data, source=src, default_name=path.stem)
+
+
+def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str = "scenario") -> Scenario:
+    """Build a scenario from the TOML file's vocabulary (see :func:`load_scenario`)."""
+
+    def fail(fld: str, msg: str) -> ScenarioError:
+        return ScenarioError(f"{source}: field '{fld}': {msg}")
+
+    missing = [k for k in _REQUIRED if k not in data]
+    if missing:
+        raise fail(missing[0], "missing" + (f" (also missing: {', '.join(missing[1:])})" if missing[1:] else ""))
+    unknown = sorted(set(data) - set(_REQUIRED) - set(_OPTIONAL))
+    if unknown:
+        raise fail(unknown[0], f"unknown key (known: {', '.join(_REQUIRED + _OPTIONAL)})")
+    m = data["segments"]
+    if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+        raise fail("segments", f"must be a positive integer, got {m!r}")
+    dur = data["segment_duration"]
+    if isinstance(dur, list):
+        if len(dur) != m:
+            raise fail("segment_duration", f"list of {len(dur)} durations for {m} segments")
+        durations = dur
+    else:
+        durations = [dur] * m
+    for t in durations:
+        if isinstance(t, bool) or not isinstance(t, (int, float)):
+            raise fail("segment_duration", f"expected numbers, got {t!r}")
+    robots = data["robots"]
+    if not isinstance(robots, list) or not all(isinstance(r, dict) for r in robots):
+        raise fail("robots", "expected an array of tables [[robots]] with 'start' and 'goal'")
+    for i, r in enumerate(robots):
+        for key in ("start", "goal"):
+            if key not in r:
+                raise fail("robots", f"robot {i + 1}: missing '{key}'")
+        extra = sorted(set(r) - {"start", "goal"})
+        if extra:
+            raise fail("robots", f"robot {i + 1}: unknown key '{extra[0]}' (known: start, goal)")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise fail("name", f"must be a non-empty string, got {name!r}")
+    return Scenario(
+        dt=data["dt"],
+        segment_durations=tuple(durations),
+        sigma_v=data["sigma_v"],
+        sigma_w=data["sigma_w"],
+        sigma_range=data["sigma_range"],
+        p0_std=data["p0_std"],
+        v_max=data["v_max"],
+        r_min=data["r_min"],
+        rho_min=data["rho_min"],
+        starts=[r["start"] for r in robots],
+        goals=[r["goal"] for r in robots],
+        name=name,
+        source=source,
+    )
+
+
+# --------------------------------------------------------------- formations
+def make_formation(
+    n: int,
+    m: int,
+    shape: str = "circle",
+    seed: int | np.random.Generator | None = None,
+    **overrides: Any,
+) -> Scenario:
+    """A generated formation of ``n`` robots over ``m`` segments, goals 10 m ahead (+y).
+
+    Parameters
+    ----------
+    n : int
+        Robots, 2..20.
+    m : int
+        Segments, 1..20.
+    shape : {"circle", "line", "grid", "random"}
+        Start layout; neighbours are 2 m apart (``random``: uniform in a
+        square, at least ``2 rho_min`` apart).
+    seed : int or Generator, optional
+        Only used by ``"random"``.
+    **overrides
+        Any :class:`Scenario` field (``dt``, ``sigma_v``, ``segment_durations``, ...).
+        ``segment_duration`` (a number) is accepted as in the TOML format.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= 20:
+        raise ValueError(f"make_formation: field 'n': need 2 <= n <= 20 robots, got {n!r}")
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 1 <= m <= 20:
+        raise ValueError(f"make_formation: field 'm': need 1 <= m <= 20 segments, got {m!r}")
+    spacing = 2.0
+    if shape == "circle":
+        radius = spacing / (2 * math.sin(math.pi / n))
+        ang = 2 * math.pi * np.arange(n) / n
+        xy = radius * np.column_stack([np.cos(ang), np.sin(ang)])
+    elif shape == "line":
+        xy = np.column_stack([spacing * (np.arange(n) - (n - 1) / 2), np.zeros(n)])
+    elif shape == "grid":
+        cols = math.ceil(math.sqrt(n))
+        idx = np.arange(n)
+        xy = spacing * np.column_stack([idx % cols, idx // cols]).astype(float)
+        xy -= xy.mean(axis=0)
+    elif shape == "random":
+        rng = np.random.default_rng(seed)
+        rho_min = float(overrides.get("rho_min", 0.5))
+        side = spacing * math.sqrt(n)
+        pts: list[np.ndarray] = []
+        while len(pts) < n:
+            p = rng.uniform(-side / 2, side / 2, size=2)
+            if all(np.linalg.norm(p - q) >= 2 * rho_min for q in pts):
+                pts.append(p)
+        xy = np.array(pts)
+    else:
+        raise ValueError(f"make_formation: field 'shape': unknown {shape!r}; choose circle, line, grid or random")
+    kw: dict[str, Any] = dict(
+        dt=0.1,
+        segment_durations=(10.0,) * m,
+        sigma_v=0.025,
+        sigma_w=0.035,
+        sigma_range=0.05,
+        p0_std=(0.1, 0.1, _DEG),
+        v_max=0.5,
+        r_min=0.5,
+        rho_min=0.5,
+        starts=np.column_stack([xy, np.full(n, math.pi / 2)]),
+        goals=xy + np.array([0.0, 10.0]),
+        name=f"{shape}-n{n}-m{m}",
+        source=f"make_formation({n}, {m}, {shape!r})",
+    )
+    if "segment_duration" in overrides:
+        kw["segment_durations"] = (float(overrides.pop("segment_duration")),) * m
+    unknown = sorted(set(overrides) - set(_INIT_FIELDS))
+    if unknown:
+        raise ValueError(f"make_formation: field '{unknown[0]}': not a scenario field")
+    kw.update(overrides)
+    return Scenario(**kw)
