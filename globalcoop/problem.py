@@ -262,19 +262,21 @@ class TrajectoryProblem(BatchProblem):
         return self.evaluator.violations_batch(self.to_full(self._check(X)))
 
     # -------------------------------------------------- for gradient methods
-    def smooth_constraints(self, x: np.ndarray) -> SmoothConstraints:
+    def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost, constraints and their exact Jacobians at ``x`` in one complex-step batch.
 
         Inequalities (``>= 0``), each smooth in ``U``: ``v_max^2 - V^2`` and
         ``V^2 - r_min^2 w^2`` per robot and segment, ``rho_rs^2 - rho_min^2``
         per unordered pair and ranging. Equalities: the final position minus
         the goal, per robot and coordinate (``penalty`` mode only; ``repair``
-        meets them by construction).
+        meets them by construction). Without ``jac`` the Jacobians are empty
+        and only one real row is evaluated.
         """
         x = np.asarray(x, dtype=float)
-        d = self.n_var
-        Z = np.tile(x.astype(complex), (d + 1, 1))
-        Z[np.arange(d), np.arange(d)] += 1j * _CS_STEP  # row d stays real: the values
+        d = self.n_var if jac else 0
+        Z = np.tile(x.astype(complex if jac else float), (d + 1, 1))
+        if jac:
+            Z[np.arange(d), np.arange(d)] += 1j * _CS_STEP  # row d stays real: the values
         U = self.to_full(Z)
         ev = self.evaluator
         cost, pos, _ = ev._forward(U)
@@ -293,7 +295,7 @@ class TrajectoryProblem(BatchProblem):
         if self.constraints == "penalty":
             eq = (pos[:, -1] - sc.goals).reshape(d + 1, -1)
         else:
-            eq = np.zeros((d + 1, 0), dtype=complex)
+            eq = np.zeros((d + 1, 0), dtype=Z.dtype)
         return SmoothConstraints(
             cost=float(np.real(cost[d])),
             grad=np.imag(cost[:d]) / _CS_STEP,

@@ -1,0 +1,85 @@
+"""Simulated annealing as a batch of parallel Metropolis chains.
+
+Why not ``scipy.optimize.dual_annealing``: it proposes one point per call,
+while the cost evaluator amortises its per-call overhead over a batch (one
+row alone costs as much as ~100 rows in a batch of 256, see
+``results/bench.md``). Running ``chains`` independent chains in lock-step
+spends the same number of evaluations as one long chain, in a small
+fraction of the wall time, and stays bit-reproducible from one Generator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core import Objective, register
+
+__all__ = ["SAOptions"]
+
+
+@dataclass(frozen=True)
+class SAOptions:
+    """Options of ``sa``.
+
+    chains : chains run in lock-step (one batch per step).
+    step0, step1 : Gaussian proposal std at the start and the end, as a
+        fraction of each coordinate's range (geometric in between).
+    t_ratio : final temperature over the initial one (geometric schedule).
+        The initial temperature accepts the median uphill move of the first
+        proposals with probability 1/2, measured among the finite ones.
+    """
+
+    chains: int = 16
+    step0: float = 0.02
+    step1: float = 0.002
+    t_ratio: float = 1e-3
+
+    def __post_init__(self):
+        if not isinstance(self.chains, int) or self.chains < 1:
+            raise ValueError(f"chains must be a positive integer, got {self.chains!r}")
+        if not (0 < self.step1 <= self.step0 <= 1):
+            raise ValueError("need 0 < step1 <= step0 <= 1")
+        if not 0 < self.t_ratio < 1:
+            raise ValueError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
+
+
+def _reflect(z: np.ndarray) -> np.ndarray:
+    # mirror into [0, 1] (a proposal symmetric in the box, unlike clipping)
+    z = np.mod(z, 2.0)
+    return np.where(z > 1.0, 2.0 - z, z)
+
+
+@register("sa", SAOptions, "simulated annealing: batched Metropolis chains, geometric cooling")
+def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
+    lo, span = obj.lower, obj.upper - obj.lower
+    d = len(lo)
+    steps = max(1, obj.remaining // opts.chains - 1)
+    z = np.tile((x0 - lo) / span, (opts.chains, 1))
+    f = np.repeat(obj((x0[None] - lo) / span * span + lo)[0], opts.chains)
+    # probe moves from the start to set the temperature scale
+    probe = _reflect(z + opts.step0 * rng.standard_normal(z.shape))
+    fp = obj(lo + probe * span)
+    up = (fp - f)[np.isfinite(fp) & (fp > f)]
+    t0 = float(np.median(up)) / np.log(2.0) if up.size else 1.0
+    better = np.isfinite(fp) & (fp < f)
+    z = np.where(better[:, None], probe, z)
+    f = np.where(better, fp, f)
+    nit = 0
+    for k in range(steps):
+        if obj.exhausted:
+            break
+        frac = k / max(1, steps - 1)
+        temp = t0 * opts.t_ratio**frac
+        step = opts.step0 * (opts.step1 / opts.step0) ** frac
+        prop = _reflect(z + step * rng.standard_normal(z.shape))
+        fp = obj(lo + prop * span)
+        u = rng.random(opts.chains)
+        with np.errstate(over="ignore", invalid="ignore"):
+            accept = (fp <= f) | (u < np.exp(-(fp - f) / temp))
+        accept &= np.isfinite(fp)
+        z = np.where(accept[:, None], prop, z)
+        f = np.where(accept, fp, f)
+        nit += 1
+    return nit, f"{nit} annealing steps of {opts.chains} chains"

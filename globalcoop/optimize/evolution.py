@@ -1,0 +1,198 @@
+"""Population methods on their libraries: CMA-ES (``cma``), a GA (``pymoo``), DE (``scipy``).
+
+All three search the unit cube mapped affinely onto the problem's bounds, so
+one step size fits every coordinate (speeds and turn rates have different
+ranges).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core import BudgetExhausted, Objective, register
+
+__all__ = ["CMAOptions", "GAOptions", "DEOptions"]
+
+
+def _finite(f: np.ndarray) -> np.ndarray:
+    """Libraries rank candidates; ``inf`` rows (degenerate, or past the budget) rank last."""
+    f = np.asarray(f, dtype=float)
+    bad = ~np.isfinite(f)
+    if bad.any():
+        top = np.max(f[~bad]) if (~bad).any() else 0.0
+        f = np.where(bad, top + 1e6 * (1 + abs(top)), f)
+    return f
+
+
+# ------------------------------------------------------------------- CMA-ES
+@dataclass(frozen=True)
+class CMAOptions:
+    """Options of ``cmaes``.
+
+    popsize : initial population (default cma's ``4 + 3 ln d``).
+    sigma0 : initial step, as a fraction of each coordinate's range.
+    restarts : ``"ipop"`` doubles the population at every restart from a
+        random point while budget remains; ``"none"`` runs once.
+    """
+
+    popsize: int | None = None
+    sigma0: float = 0.2
+    restarts: str = "ipop"
+
+    def __post_init__(self):
+        if self.popsize is not None and (not isinstance(self.popsize, int) or self.popsize < 2):
+            raise ValueError(f"popsize must be an integer >= 2, got {self.popsize!r}")
+        if not 0 < self.sigma0 <= 1:
+            raise ValueError(f"sigma0 must be in (0, 1], got {self.sigma0!r}")
+        if self.restarts not in ("ipop", "none"):
+            raise ValueError(f"restarts must be 'ipop' or 'none', got {self.restarts!r}")
+
+
+@register("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, cma's bound handling) with IPOP restarts")
+def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions):
+    import cma
+
+    lo, span = obj.lower, obj.upper - obj.lower
+    d = len(lo)
+    z0 = (x0 - lo) / span
+    popsize = opts.popsize or 4 + int(3 * np.log(d))
+    nit, restarts = 0, 0
+    while not obj.exhausted:
+        es = cma.CMAEvolutionStrategy(
+            z0,
+            opts.sigma0,
+            {
+                "bounds": [0.0, 1.0],
+                "popsize": popsize,
+                # our generator, not numpy's global state (seed=nan: cma seeds nothing)
+                "randn": lambda *shape: rng.standard_normal(shape),
+                "seed": np.nan,
+                "verbose": -9,
+                "verb_log": 0,
+                "verb_disp": 0,
+                "tolflatfitness": 10,
+                "maxfevals": obj.remaining,
+            },
+        )
+        while not es.stop() and not obj.exhausted:
+            Z = np.array(es.ask())
+            f = obj(lo + Z * span)
+            es.tell(list(Z), _finite(f).tolist())
+            nit += 1
+        if opts.restarts == "none":
+            break
+        restarts += 1
+        popsize *= 2
+        z0 = rng.uniform(0.0, 1.0, d)
+    return nit, f"{restarts} restart(s), final population {popsize // (2 if restarts else 1)}"
+
+
+# ---------------------------------------------------------------------- GA
+@dataclass(frozen=True)
+class GAOptions:
+    """Options of ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
+
+    pop_size, eta_crossover, eta_mutation : pymoo's parameters.
+    native_constraints : pass the violation to pymoo as a constraint
+        (feasibility-first selection) instead of using the penalised
+        objective; default: only when the problem is not in penalty mode.
+    """
+
+    pop_size: int = 64
+    eta_crossover: float = 15.0
+    eta_mutation: float = 20.0
+    native_constraints: bool | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.pop_size, int) or self.pop_size < 4:
+            raise ValueError(f"pop_size must be an integer >= 4, got {self.pop_size!r}")
+
+
+@register("ga", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation)")
+def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOptions):
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.core.problem import Problem
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+    from pymoo.optimize import minimize as pymoo_minimize
+
+    native = opts.native_constraints
+    if native is None:
+        native = getattr(obj.problem, "constraints", "penalty") != "penalty"
+    lo, span = obj.lower, obj.upper - obj.lower
+    d = len(lo)
+
+    class _Wrapped(Problem):
+        def __init__(self):
+            super().__init__(n_var=d, n_obj=1, n_ieq_constr=1 if native else 0, xl=0.0, xu=1.0)
+
+        def _evaluate(self, Z, out, *args, **kwargs):
+            if obj.exhausted:
+                raise BudgetExhausted
+            ev = obj.evaluate(lo + Z * span)
+            if native:
+                out["F"] = _finite(ev.cost)
+                out["G"] = np.where(np.isfinite(ev.violation), ev.violation - obj.tol, 1e12)
+            else:
+                out["F"] = _finite(ev.objective)
+
+    start = np.vstack([(x0 - lo) / span, rng.uniform(0.0, 1.0, (opts.pop_size - 1, d))])
+    algo = GA(
+        pop_size=opts.pop_size,
+        sampling=start,
+        crossover=SBX(eta=opts.eta_crossover, prob=0.9),
+        mutation=PM(eta=opts.eta_mutation),
+        eliminate_duplicates=True,
+    )
+    res = pymoo_minimize(
+        _Wrapped(), algo, ("n_eval", obj.remaining), seed=int(rng.integers(2**31 - 1)), verbose=False
+    )
+    return int(res.algorithm.n_gen or 0), "pymoo GA finished"
+
+
+# ---------------------------------------------------------------------- DE
+@dataclass(frozen=True)
+class DEOptions:
+    """Options of ``de`` (scipy's ``differential_evolution``, vectorised).
+
+    popsize : population = ``popsize * d`` (scipy's convention).
+    strategy, mutation, recombination : scipy's parameters.
+    """
+
+    popsize: int = 5
+    strategy: str = "best1bin"
+    mutation: tuple[float, float] = (0.5, 1.0)
+    recombination: float = 0.7
+
+
+@register("de", DEOptions, "differential evolution (scipy, vectorized=True, deferred updating)")
+def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOptions):
+    from scipy.optimize import differential_evolution
+
+    lo, span = obj.lower, obj.upper - obj.lower
+    d = len(lo)
+
+    def f(ZT):  # scipy passes (d, S) when vectorized
+        return _finite(obj(lo + ZT.T * span))
+
+    res = differential_evolution(
+        f,
+        [(0.0, 1.0)] * d,
+        strategy=opts.strategy,
+        popsize=opts.popsize,
+        mutation=tuple(opts.mutation),
+        recombination=opts.recombination,
+        maxiter=10**9,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        init="latinhypercube",
+        x0=(x0 - lo) / span,
+        rng=rng,
+        vectorized=True,
+        updating="deferred",
+        callback=lambda intermediate_result: obj.exhausted,
+    )
+    return int(res.nit), str(res.message)

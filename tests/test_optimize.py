@@ -1,0 +1,119 @@
+"""Contract tests, parametrised over every registered method."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import globalcoop as gc
+from globalcoop.optimize import GRADIENT_COST
+from globalcoop.problem import TrajectoryProblem
+
+METHODS = gc.methods()
+SHIFT = np.linspace(-1, 1, 10) * 0.7
+BOX = (np.full(10, -3.0), np.full(10, 3.0))
+
+
+def sphere(X):
+    return ((X - SHIFT) ** 2).sum(axis=1)
+
+
+def rosenbrock(X):
+    return (100 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1 - X[:, :-1]) ** 2).sum(axis=1)
+
+
+# what each method reaches at 10,000 evaluations from the centre (f = 2 and 9 there), with margin
+SPHERE_TOL = dict.fromkeys(METHODS, 1e-8) | {"sa": 1e-2, "ga": 1e-3}
+ROSEN_TOL = dict.fromkeys(METHODS, 1e-6) | {"de": 3.0, "ga": 8.95, "sa": 8.5}
+
+
+def test_registry_lists_the_required_methods():
+    assert {"cmaes", "ga", "de", "sa", "slsqp", "slsqp-fd", "slsqp-multistart"} <= set(METHODS)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_converges_on_shifted_sphere_and_rosenbrock(method):
+    r = gc.minimize(sphere, method, budget=10_000, seed=0, bounds=BOX)
+    assert r.fun < SPHERE_TOL[method] and r.nfev <= 10_000
+    assert r.fun == pytest.approx(sphere(r.x[None])[0], rel=1e-12, abs=1e-300)
+    r = gc.minimize(rosenbrock, method, budget=10_000, seed=0, bounds=BOX)
+    assert r.fun < ROSEN_TOL[method] and r.nfev <= 10_000
+    assert np.all(r.x >= BOX[0]) and np.all(r.x <= BOX[1])
+    assert r.history and all(b[0] <= 10_000 for b in r.history)
+    assert [h[1] for h in r.history] == sorted((h[1] for h in r.history), reverse=True)
+
+
+@pytest.mark.parametrize("budget", [1, 7, 333])
+@pytest.mark.parametrize("method", METHODS)
+def test_never_exceeds_the_budget(method, budget):
+    sc = gc.get_scenario("case1")
+    r = gc.minimize(sc, method, budget=budget, seed=1)
+    assert r.nfev <= budget
+    assert r.njev * GRADIENT_COST <= r.nfev
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_same_seed_same_result_with_one_or_two_workers(method):
+    sc = gc.get_scenario("case2")
+    state = np.random.get_state()[1].copy()
+    a = gc.minimize(sc, method, budget=1500, seed=3)
+    b = gc.minimize(sc, method, budget=1500, seed=3, n_jobs=2)
+    np.testing.assert_array_equal(np.random.get_state()[1], state)  # no global random state used
+    assert a.fun == b.fun and a.nfev == b.nfev and a.history == b.history
+    np.testing.assert_array_equal(a.x, b.x)
+    # slsqp and slsqp-fd are deterministic from the guess; on the sphere every multistart start finds the same point
+    if method not in ("slsqp", "slsqp-fd", "slsqp-multistart"):
+        x3 = gc.minimize(sphere, method, budget=600, seed=3, bounds=BOX).x
+        x4 = gc.minimize(sphere, method, budget=600, seed=4, bounds=BOX).x
+        assert not np.array_equal(x3, x4)
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+@pytest.mark.parametrize("name", ["case1", "case2"])
+@pytest.mark.parametrize("method", METHODS)
+def test_paper_cases_feasible_in_bounds_and_honest(method, name, mode):
+    sc = gc.get_scenario(name)
+    r = gc.minimize(sc, method, budget=1200, seed=2, constraints=mode)
+    ev = gc.CostEvaluator(sc)
+    assert r.x.shape == (sc.dim,) and r.constraints == mode
+    assert r.fun == pytest.approx(ev.cost(r.x), abs=1e-12)  # fun is the true, unpenalised cost
+    assert r.feasible and r.max_violation <= 1e-3
+    assert r.max_violation == pytest.approx(ev.violations_batch(r.x[None]).max(), abs=1e-15)
+    lo = -np.tile([sc.v_max, sc.turn_bound], sc.n_robots * sc.n_segments)
+    assert np.all(r.x >= lo - 1e-3) and np.all(r.x <= -lo + 1e-3)
+    assert r.fun <= ev.cost(sc.initial_guess("straight")) + 1e-12
+
+
+def test_a_failing_objective_is_a_result_not_a_crash():
+    def broken(X):
+        raise RuntimeError("boom")
+
+    for method in METHODS:
+        r = gc.minimize(broken, method, budget=100, seed=0, bounds=BOX)
+        assert not r.success and "boom" in r.message
+
+
+def test_bad_arguments_name_themselves():
+    sc = gc.get_scenario("case1")
+    with pytest.raises(ValueError, match="method"):
+        gc.minimize(sc, "nelder", budget=10, seed=0)
+    with pytest.raises(ValueError, match="popsz"):
+        gc.minimize(sc, "cmaes", budget=10, seed=0, options={"popsz": 3})
+    with pytest.raises(ValueError, match="sigma0"):
+        gc.minimize(sc, "cmaes", budget=10, seed=0, options={"sigma0": 5.0})
+    with pytest.raises(ValueError, match="budget"):
+        gc.minimize(sc, "ga", budget=0, seed=0)
+    with pytest.raises(ValueError, match="bounds"):
+        gc.minimize(sphere, "ga", budget=10, seed=0)
+    with pytest.raises(ValueError, match="x0"):
+        gc.minimize(sc, "ga", budget=10, seed=0, x0=np.zeros(3))
+    with pytest.raises(ValueError, match="constraints"):
+        gc.minimize(sc, "ga", budget=10, seed=0, constraints="soft")
+
+
+def test_problem_objects_and_x0_are_accepted():
+    pr = TrajectoryProblem(gc.get_scenario("case1"), "penalty")
+    x0 = pr.initial_guess("arc")
+    r = gc.minimize(pr, "cmaes", budget=500, seed=0, x0=x0)
+    assert r.nfev <= 500 and pr.nfev == r.nfev
+    assert r.constraints == "penalty"
