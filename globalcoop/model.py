@@ -109,8 +109,10 @@ def arc_inputs(poses: np.ndarray, targets: np.ndarray, K: int, dt: float) -> tup
     dx = targets[..., 0] - poses[..., 0]
     dy = targets[..., 1] - poses[..., 1]
     c, s = np.cos(poses[..., 2]), np.sin(poses[..., 2])
-    # alpha = arg(dz e^{-i phi}) in (-pi, pi]
-    alpha = atan2(dy * c - dx * s, dx * c + dy * s)
+    # alpha = arg(dz e^{-i phi}) in (-pi, pi]; no turn when there is nothing to cover
+    # (the angle of a rounding-sized dz is noise, and turning on the spot is infeasible)
+    there = np.real(dx) ** 2 + np.real(dy) ** 2 <= (1e-12 * (1.0 + np.abs(np.real(poses[..., 0])))) ** 2
+    alpha = np.where(there, 0.0, atan2(dy * c - dx * s, dx * c + dy * s))
     # theta = 2 alpha / (K - 1)
     theta = 2.0 * alpha / (K - 1) if K > 1 else 0.0 * alpha
     # V = |dz| / (dt |sin(K theta/2) / sin(theta/2)|); the ratio is positive for |K theta / 2| < pi

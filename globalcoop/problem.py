@@ -134,10 +134,12 @@ class FunctionProblem(BatchProblem):
 class SmoothConstraints:
     """Values and Jacobians of the smooth constraints at one point, for gradient methods.
 
-    ``ineq >= 0`` and ``eq == 0``; ``*_jac`` have shape (k, d).
+    ``ineq >= 0`` and ``eq == 0``; ``*_jac`` have shape (k, d). ``violation``
+    is the total violation of :meth:`CostEvaluator.violations_batch`, from the same pass.
     """
 
     cost: float
+    violation: float
     grad: np.ndarray
     ineq: np.ndarray
     ineq_jac: np.ndarray
@@ -296,8 +298,10 @@ class TrajectoryProblem(BatchProblem):
             eq = (pos[:, -1] - sc.goals).reshape(d + 1, -1)
         else:
             eq = np.zeros((d + 1, 0), dtype=Z.dtype)
+        Ur = np.real(U[d:])
         return SmoothConstraints(
             cost=float(np.real(cost[d])),
+            violation=float(ev._violations(Ur, np.real(pos[d:])).sum()),
             grad=np.imag(cost[:d]) / _CS_STEP,
             ineq=np.real(ineq[d]),
             ineq_jac=(np.imag(ineq[:d]) / _CS_STEP).T,

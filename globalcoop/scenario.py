@@ -425,12 +425,12 @@ def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str =
     def fail(fld: str, msg: str) -> ScenarioError:
         return ScenarioError(f"{source}: field '{fld}': {msg}")
 
+    unknown = sorted(set(data) - set(_REQUIRED) - set(_OPTIONAL))  # first: a misspelt key is also a missing one
+    if unknown:
+        raise fail(unknown[0], f"unknown key (known: {', '.join(_REQUIRED + _OPTIONAL)})")
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
         raise fail(missing[0], "missing" + (f" (also missing: {', '.join(missing[1:])})" if missing[1:] else ""))
-    unknown = sorted(set(data) - set(_REQUIRED) - set(_OPTIONAL))
-    if unknown:
-        raise fail(unknown[0], f"unknown key (known: {', '.join(_REQUIRED + _OPTIONAL)})")
     m = data["segments"]
     if isinstance(m, bool) or not isinstance(m, int) or m < 1:
         raise fail("segments", f"must be a positive integer, got {m!r}")

@@ -58,6 +58,8 @@ class Result:
     history : tuple of (int, float)
         ``(nfev, best feasible fun)`` each time the best changed, and at the end.
     method, seed, wall_time, constraints
+    error : str or None
+        The exception a method raised inside its library, if any (``success`` is then False).
     """
 
     x: np.ndarray
@@ -74,6 +76,7 @@ class Result:
     seed: int | None
     wall_time: float
     constraints: str | None = None
+    error: str | None = None
 
     def __repr__(self) -> str:
         return (
@@ -147,7 +150,7 @@ class Objective:
         self.nfev += charge
         self.njev += int(jac)
         self.problem.nfev += charge
-        viol = self.problem.violations(x[None]).sum(axis=1)
+        viol = np.array([sm.violation])
         cost = np.array([sm.cost])
         self._record(x[None], BatchEvaluation(cost + self.problem.penalty_weight * viol, viol, cost))
         return sm
@@ -358,4 +361,5 @@ def _result(obj, prob, method, seed, constraints, nit, message, ok, wall, x0) ->
         seed=seed,
         wall_time=float(wall),
         constraints=mode,
+        error=None if ok else message,
     )

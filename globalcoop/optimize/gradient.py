@@ -55,7 +55,7 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
         else:
             f = obj(np.array(x, dtype=float)[None])[0]
             empty = np.zeros(0)
-            sm = SmoothConstraints(float(f), empty, empty, np.zeros((0, len(x))), empty, np.zeros((0, len(x))))
+            sm = SmoothConstraints(float(f), 0.0, empty, empty, np.zeros((0, len(x))), empty, np.zeros((0, len(x))))
         cache[key] = (sm, jac)
         return sm
 

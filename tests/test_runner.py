@@ -1,0 +1,200 @@
+"""The experiment runner: grid, records, resume after a kill, refusal, bad input, backends."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from globalcoop import runner
+from globalcoop.cli import main
+from globalcoop.runner import load_experiment, read_runs, run_experiment
+
+SMALL = """
+[experiment]
+name = "small"
+scenarios = ["case1", "case2"]
+methods = ["cmaes", "de"]
+constraints = ["repair", "penalty"]
+seeds = 2
+budget = 300
+n_jobs = 1
+
+[experiment.guesses]
+case2 = ["straight", "drive-then-range"]
+"""
+
+KEYS = ("scenario", "guess", "method", "constraints", "seed")
+
+
+def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def keys(records):
+    return [tuple(r[k] for k in KEYS) for r in records]
+
+
+def comparable(records):
+    return {tuple(r[k] for k in KEYS): (r["fun"], r["x"], r["history"], r["nfev"], r["feasible"]) for r in records}
+
+
+def test_grid_size_and_record_fields(tmp_path):
+    exp = load_experiment(write(tmp_path, SMALL))
+    assert len(exp.grid()) == (1 + 2) * 2 * 2 * 2  # (case1 x straight + case2 x 2 guesses) x methods x modes x seeds
+    assert len(set(exp.seeds)) == 2
+    stats = run_experiment(exp, tmp_path / "out", quiet=True)
+    assert stats == {"total": 24, "done_before": 0, "ran": 24}
+    recs = read_runs(tmp_path / "out" / "runs.jsonl")
+    assert sorted(keys(recs)) == sorted(s.key for s in exp.grid())
+    r = recs[0]
+    for k in ("scenario", "method", "constraints", "seed", "fun", "feasible", "nfev", "njev", "wall_time", "x",
+              "history", "error", "options", "versions", "initial_cost"):  # fmt: skip
+        assert k in r
+    assert r["versions"]["numpy"] and r["nfev"] <= 300
+
+
+def test_resume_skips_recorded_runs_and_redoes_a_partial_line(tmp_path):
+    exp = load_experiment(write(tmp_path, SMALL))
+    out = tmp_path / "out"
+    run_experiment(exp, out, quiet=True)
+    runs = out / "runs.jsonl"
+    lines = runs.read_text().splitlines(keepends=True)
+    # as if killed mid-write: the last record is half a line
+    runs.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])
+    stats = run_experiment(exp, out, quiet=True)
+    assert stats["ran"] == 1 and stats["done_before"] == 23
+    recs = read_runs(runs)
+    assert len(recs) == 24 and len(set(keys(recs))) == 24
+    assert run_experiment(exp, out, quiet=True)["ran"] == 0
+
+
+def test_resume_after_sigkill_runs_everything_exactly_once(tmp_path):
+    exp_path = write(tmp_path, SMALL.replace("budget = 300", "budget = 1500"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "globalcoop.cli", "run", str(exp_path), "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = out / "runs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if runs.exists() and runs.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = len(read_runs(runs))
+    assert 3 <= before < 24
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    recs = read_runs(runs)
+    assert sorted(keys(recs)) == sorted(s.key for s in load_experiment(exp_path).grid())
+
+
+def test_changed_experiment_is_refused_unless_forced(tmp_path, capsys):
+    p = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    first = (out / "runs.jsonl").read_text()
+    p.write_text(SMALL.replace("budget = 300", "budget = 301"))
+    capsys.readouterr()
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "--force" in err and len(err.strip().splitlines()) == 1
+    assert (out / "runs.jsonl").read_text() == first
+    # the execution settings are not part of the experiment's identity
+    p.write_text(SMALL.replace("n_jobs = 1", "n_jobs = 2"))
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    p.write_text(SMALL.replace("budget = 300", "budget = 301"))
+    assert main(["run", str(p), "--out", str(out), "--quiet", "--force"]) == 0
+    kept = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.")]
+    assert len(kept) == 1 and kept[0].read_text() == first  # nothing recorded is lost
+    assert all(r["budget"] == 301 for r in read_runs(out / "runs.jsonl"))
+
+
+BAD = [
+    (SMALL.replace('"cmaes", "de"', '"cmaes", "nelder"'), "nelder"),
+    (SMALL.replace('"case1", "case2"', '"case1", "case9"'), "case9"),
+    (SMALL.replace("budget = 300", "budget = 0"), "budget"),
+    (SMALL.replace("budget = 300", "budget = -5"), "budget"),
+    (SMALL.replace("seeds = 2\n", ""), "seeds"),
+    (SMALL.replace('constraints = ["repair", "penalty"]', 'constraints = ["soft"]'), "constraints"),
+    (SMALL.replace("[experiment]", "[experiment\n"), "malformed TOML"),
+    (SMALL.replace('methods = ["cmaes", "de"]', "methods = []"), "methods"),
+    (SMALL + "\n[experiment.methods]\n", "methods"),
+    (SMALL.replace('"case1", "case2"', '"case1", "broken.toml"'), "broken.toml"),
+    (SMALL.replace("n_jobs = 1", 'n_jobs = 1\nbackend = "dask"\nscheduler = "tcp://127.0.0.1:9"'), "unreachable"),
+    (SMALL.replace('case2 = ["straight", "drive-then-range"]', 'case1 = ["triangle-detour"]'), "triangle-detour"),
+    (SMALL.replace("seeds = 2", "sedes = 2"), "sedes"),
+]
+
+
+@pytest.mark.parametrize(("text", "needle"), BAD, ids=[b[1] for b in BAD])
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, text, needle):
+    (tmp_path / "broken.toml").write_text("dt = 0.1\nsegments = 4\n")
+    p = write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert str(p) in err or needle == "unreachable"
+    assert not out.exists()
+
+
+def test_missing_experiment_file_and_console_script(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "globalcoop.cli", "run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "no such experiment file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_method_that_raises_is_recorded_and_the_batch_goes_on(tmp_path, monkeypatch):
+    real = runner.minimize
+
+    def flaky(prob, method, **kw):
+        if method == "de":
+            raise RuntimeError("library exploded")
+        return real(prob, method, **kw)
+
+    monkeypatch.setattr(runner, "minimize", flaky)
+    exp = load_experiment(write(tmp_path, SMALL))
+    run_experiment(exp, tmp_path / "out", quiet=True)
+    recs = read_runs(tmp_path / "out" / "runs.jsonl")
+    assert len(recs) == 24
+    de = [r for r in recs if r["method"] == "de"]
+    assert all(r["error"] == "RuntimeError: library exploded" and r["fun"] is None for r in de)
+    assert all(r["error"] is None and r["feasible"] for r in recs if r["method"] == "cmaes")
+
+
+def test_records_equal_across_n_jobs_and_dask(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    exp = load_experiment(write(tmp_path, SMALL))
+    run_experiment(exp, tmp_path / "one", quiet=True, n_jobs=1)
+    run_experiment(exp, tmp_path / "two", quiet=True, n_jobs=2)
+    one = comparable(read_runs(tmp_path / "one" / "runs.jsonl"))
+    assert one == comparable(read_runs(tmp_path / "two" / "runs.jsonl"))
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert main(["run", str(tmp_path / "exp.toml"), "--out", str(tmp_path / "dask"), "--quiet",
+                     "--scheduler", cluster.scheduler_address]) == 0  # fmt: skip
+    assert one == comparable(read_runs(tmp_path / "dask" / "runs.jsonl"))
+
+
+def test_experiments_run_script(tmp_path):
+    p = write(tmp_path, SMALL.replace("seeds = 2", "seeds = [7]").replace('"cmaes", "de"', '"de"'))
+    script = Path(__file__).parents[1] / "experiments" / "run.py"
+    r = subprocess.run([sys.executable, str(script), str(p), "--out", str(tmp_path / "o"), "--quiet"], capture_output=True)
+    assert r.returncode == 0
+    recs = read_runs(tmp_path / "o" / "runs.jsonl")
+    assert len(recs) == 6 and {r["seed"] for r in recs} == {7}
+    assert json.loads((tmp_path / "o" / "experiment.json").read_text())["name"] == "small"
