@@ -41,9 +41,10 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
     d.set_defaults(func=_demo)
 
-    from . import runner
+    from . import report, runner
 
     runner.add_commands(sub)
+    report.add_commands(sub)
     return p
 
 

@@ -1,0 +1,473 @@
+"""Tables and pictures of a run directory: every method against the gradient baseline.
+
+``globalcoop report DIR`` reads ``DIR/runs.jsonl`` and writes
+``summary.{csv,md,tex}``, ``convergence_<scenario>.png``, ``ecdf.png``,
+``trajectories_<scenario>.png`` and ``report.md`` into ``DIR``. The functions
+take the runs as a pandas DataFrame (:func:`load_runs`), so they serve any
+collection of records.
+
+Conventions: a failed or infeasible run has cost ``+inf`` (it ranks last
+and can make a median ``inf``); improvements are in orders of magnitude of
+``det P_m``, ``(C0 - C) / ln 10`` (MODEL.md).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .runner import RUNS_FILE, read_runs
+
+__all__ = [
+    "load_runs",
+    "summary_table",
+    "holm",
+    "compare_to_baseline",
+    "best_so_far",
+    "write_report",
+    "TARGET_GAP",
+]
+
+#: A run "succeeds" when it ends within this of the best cost any method found for its scenario.
+TARGET_GAP = 0.05
+GROUP = ["scenario", "guess", "method", "constraints"]
+LN10 = math.log(10.0)
+
+
+def load_runs(directory: str | Path) -> pd.DataFrame:
+    """The runs of ``directory/runs.jsonl`` as a DataFrame, with ``cost`` (``inf`` if failed or infeasible).
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or holds no complete record.
+    """
+    path = Path(directory) / RUNS_FILE
+    if not path.exists():
+        raise ValueError(f"{path}: no runs file (run an experiment into {directory} first)")
+    recs = read_runs(path)
+    if not recs:
+        raise ValueError(f"{path}: no complete runs recorded")
+    return runs_frame(recs)
+
+
+def runs_frame(records: list[dict]) -> pd.DataFrame:
+    """Records to a DataFrame with the derived ``cost`` column."""
+    df = pd.DataFrame.from_records(records)
+    if "guess" not in df:
+        df["guess"] = "straight"
+    fun = pd.to_numeric(df["fun"], errors="coerce").astype(float)
+    ok = df["feasible"].fillna(False).astype(bool) & df["error"].isna() & np.isfinite(fun)
+    df["cost"] = np.where(ok, fun, np.inf)
+    df["ok"] = ok
+    return df
+
+
+def holm(p: np.ndarray) -> np.ndarray:
+    """Holm's step-down adjustment of p-values (NaN entries are left out and kept NaN)."""
+    p = np.asarray(p, dtype=float)
+    out = np.full_like(p, np.nan)
+    idx = np.flatnonzero(~np.isnan(p))
+    if idx.size == 0:
+        return out
+    order = idx[np.argsort(p[idx], kind="stable")]
+    m = order.size
+    adj = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    out[order] = np.minimum(adj, 1.0)
+    return out
+
+
+def _rankable(a: np.ndarray, worst: float) -> np.ndarray:
+    # infeasible runs rank last: a value worse than every finite cost in the comparison
+    return np.where(np.isfinite(a), a, worst)
+
+
+def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame) -> tuple[float, float, str]:
+    """Median difference (method - baseline; negative is better) and a two-sided p-value.
+
+    Paired by seed (Wilcoxon signed-rank) when both have runs for the same
+    seeds, otherwise unpaired (Mann-Whitney U, difference of medians).
+    """
+    m = method.set_index("seed")["cost"]
+    b = base.set_index("seed")["cost"]
+    allv = np.concatenate([m.to_numpy(), b.to_numpy()])
+    finite = allv[np.isfinite(allv)]
+    worst = (finite.max() + 1.0 + abs(finite.max())) if finite.size else 0.0
+    common = m.index.intersection(b.index)
+    if len(common) >= 2 and len(common) == len(m) == len(b):
+        d = _rankable(m.loc[common].to_numpy(), worst) - _rankable(b.loc[common].to_numpy(), worst)
+        med = float(np.median(m.loc[common].to_numpy() - b.loc[common].to_numpy()))
+        if np.all(d == 0):
+            return med, 1.0, "wilcoxon"
+        return med, float(stats.wilcoxon(d, alternative="two-sided").pvalue), "wilcoxon"
+    if len(m) == 0 or len(b) == 0:
+        return math.nan, math.nan, "none"
+    with np.errstate(invalid="ignore"):  # inf - inf: both medians infeasible
+        med = float(np.median(m.to_numpy()) - np.median(b.to_numpy()))
+    x, y = _rankable(m.to_numpy(), worst), _rankable(b.to_numpy(), worst)
+    if np.all(x == x[0]) and np.all(y == x[0]):
+        return med, 1.0, "mannwhitney"
+    return med, float(stats.mannwhitneyu(x, y, alternative="two-sided").pvalue), "mannwhitney"
+
+
+def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET_GAP) -> pd.DataFrame:
+    """One row per scenario x guess x method x constraint mode.
+
+    Columns: ``runs, feasible_rate, best, median, iqr, improvement_om``
+    (of the median over the initial guess), ``median_nfev``,
+    ``median_wall_time``, ``success_rate`` (within ``gap`` of the best cost
+    any run found for the scenario), ``vs_baseline_median_diff``,
+    ``p_value`` (two-sided), ``test``, ``p_holm`` (Holm across the table),
+    ``best_in_scenario``.
+    """
+    best_cost = df.groupby("scenario")["cost"].min()
+    rows = []
+    for key, g in df.groupby(GROUP, sort=True):
+        scen, guess, method, mode = key
+        c = g["cost"].to_numpy()
+        q1, med, q3 = np.quantile(c, [0.25, 0.5, 0.75]) if np.isfinite(c).all() else _inf_quantiles(c)
+        c0 = float(pd.to_numeric(g["initial_cost"]).iloc[0])
+        row = {
+            "scenario": scen,
+            "guess": guess,
+            "method": method,
+            "constraints": mode,
+            "runs": len(g),
+            "feasible_rate": float(g["ok"].mean()),
+            "best": float(c.min()),
+            "median": float(med),
+            "iqr": float(q3 - q1) if np.isfinite(q3) else math.inf,
+            "initial_cost": c0,
+            "improvement_om": (c0 - med) / LN10 if np.isfinite(med) else -math.inf,
+            "median_nfev": float(np.median(g["nfev"])),
+            "median_wall_time": float(np.median(g["wall_time"])),
+            "success_rate": float(np.mean(c <= best_cost[scen] + gap)),
+        }
+        base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
+        if method != baseline and len(base):
+            row["vs_baseline_median_diff"], row["p_value"], row["test"] = compare_to_baseline(g, base)
+        else:
+            row["vs_baseline_median_diff"], row["p_value"], row["test"] = math.nan, math.nan, ""
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out["p_holm"] = holm(out["p_value"].to_numpy())
+    out["best_in_scenario"] = False
+    for scen, g in out.groupby("scenario"):
+        finite = g[np.isfinite(g["median"])]
+        if len(finite):
+            out.loc[finite["median"].idxmin(), "best_in_scenario"] = True
+    return out
+
+
+def _inf_quantiles(c: np.ndarray) -> tuple[float, float, float]:
+    s = np.sort(c)  # inf sorts last; quantiles by the same linear rule, inf where it reaches an inf
+    with np.errstate(invalid="ignore"):
+        qs = [np.quantile(s, q) for q in (0.25, 0.5, 0.75)]
+    return tuple(math.inf if math.isnan(v) else v for v in qs)
+
+
+# ------------------------------------------------------------------ curves
+def best_so_far(history: list, grid: np.ndarray) -> np.ndarray:
+    """The best feasible cost reached by each evaluation count of ``grid`` (NaN before the first)."""
+    out = np.full(len(grid), np.nan)
+    if not history:
+        return out
+    h = np.asarray(history, dtype=float)
+    idx = np.searchsorted(h[:, 0], grid, side="right") - 1
+    ok = idx >= 0
+    out[ok] = h[idx[ok], 1]
+    return out
+
+
+def _bands(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median and quartiles across runs at each grid point, NaN where no run is feasible yet."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: before the first feasible point
+        q = np.nanquantile(curves, [0.5, 0.25, 0.75], axis=0)
+    return q[0], q[1], q[2]
+
+
+def _label(method: str, mode: str) -> str:
+    return f"{method} ({mode})"
+
+
+def _styles(df: pd.DataFrame) -> dict:
+    import matplotlib.pyplot as plt
+
+    methods = sorted(df["method"].unique())
+    colours = plt.get_cmap("tab10")
+    return {m: colours(i % 10) for i, m in enumerate(methods)}
+
+
+def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
+    """Best feasible cost against evaluations and against wall time: median and quartile band."""
+    import matplotlib.pyplot as plt
+
+    sub = df[df.scenario == scenario]
+    guesses = sorted(sub["guess"].unique())
+    colour = _styles(df)
+    budget = max(int(sub["nfev"].max()), 2)
+    grid = np.unique(np.geomspace(1, budget, 200).astype(int))
+    fig, axes = plt.subplots(len(guesses), 2, figsize=(12, 4.2 * len(guesses)), squeeze=False)
+    for row, guess in zip(axes, guesses, strict=True):
+        for (method, mode), g in sub[sub.guess == guess].groupby(["method", "constraints"]):
+            curves = np.array([best_so_far(h, grid) for h in g["history"]])
+            med, lo, hi = _bands(curves)
+            ls = "-" if mode == "repair" else "--"
+            # wall time at an evaluation count: the run's wall time, spread evenly over its evaluations
+            t = grid * float(np.median(g["wall_time"] / g["nfev"].clip(lower=1)))
+            for ax, xs in ((row[0], grid), (row[1], t)):
+                ax.plot(xs, med, ls, color=colour[method], label=_label(method, mode))
+                ax.fill_between(xs, lo, hi, color=colour[method], alpha=0.12)
+        c0 = float(sub[sub.guess == guess]["initial_cost"].iloc[0])
+        for ax, xl in ((row[0], "cost evaluations"), (row[1], "wall time [s]")):
+            ax.axhline(c0, color="grey", lw=0.8, ls=":", label=f"initial guess ({guess})")
+            ax.set_xscale("log")
+            ax.set_xlabel(xl)
+            ax.set_ylabel("best feasible ln det P_m")
+            ax.set_title(f"{scenario}, from {guess}")
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_ecdf(df: pd.DataFrame, path: Path, n_targets: int = 31) -> Path:
+    """COCO-style runtime distribution: fraction of (run, target) pairs reached against evaluations.
+
+    Targets: ``n_targets`` costs evenly spaced from the initial guess's cost
+    to the best cost found, per scenario and guess.
+    """
+    import matplotlib.pyplot as plt
+
+    colour = _styles(df)
+    budget = max(int(df["nfev"].max()), 2)
+    grid = np.unique(np.geomspace(1, budget, 200).astype(int))
+    panels = sorted(df.groupby(["scenario", "guess"]).groups)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (scen, guess) in zip(axes[0], panels, strict=True):
+        sub = df[(df.scenario == scen) & (df.guess == guess)]
+        c0 = float(sub["initial_cost"].iloc[0])
+        best = float(df[df.scenario == scen]["cost"].min())
+        targets = np.linspace(c0, best, n_targets)[1:] if np.isfinite(best) and best < c0 else np.array([c0])
+        for (method, mode), g in sub.groupby(["method", "constraints"]):
+            curves = np.array([best_so_far(h, grid) for h in g["history"]])
+            with np.errstate(invalid="ignore"):
+                hit = (curves[:, None, :] <= targets[None, :, None]).mean(axis=(0, 1))
+            ax.plot(grid, hit, "-" if mode == "repair" else "--", color=colour[method], label=_label(method, mode))
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("cost evaluations")
+        ax.set_ylabel("fraction of (run, target) pairs")
+        ax.set_title(f"{scen}, from {guess}: {len(targets)} targets")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _ellipse(ax, mean, cov, colour):
+    from matplotlib.patches import Ellipse
+
+    vals, vecs = np.linalg.eigh(cov)
+    ang = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
+    ax.add_patch(Ellipse(mean, 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle=ang, fill=False, color=colour, lw=0.9))
+
+
+def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
+    """The paper's Fig. 3/4 view: the initial guess beside each method's best solution.
+
+    Each robot's path, its 1-sigma position ellipse (the x-y block of ``P``)
+    after every ranging, and its goal.
+    """
+    import matplotlib.pyplot as plt
+
+    from .evaluator import CostEvaluator
+
+    sc = scenario
+    sub = df[(df.scenario == sc.name) & np.isfinite(df["cost"])]
+    ev = CostEvaluator(sc)
+    panels = [(f"initial guess: {g}", sc.initial_guess(g)) for g in sorted(df[df.scenario == sc.name]["guess"].unique())]
+    for method, g in sub.groupby("method"):
+        r = g.loc[g["cost"].idxmin()]
+        panels.append((f"{method} ({r['constraints']}, from {r['guess']})", np.asarray(r["x"], dtype=float)))
+    cols = min(4, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 4.6 * rows), squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, (title, U) in zip(axes.ravel(), panels, strict=False):
+        ro = ev.rollout(U)
+        for r in range(sc.n_robots):
+            col = colours(r % 10)
+            ax.plot(ro.poses[:, r, 0], ro.poses[:, r, 1], color=col, lw=1.2)
+            for j, k in enumerate(ro.ranging_steps):
+                P = ro.covariances[j][3 * r : 3 * r + 2, 3 * r : 3 * r + 2]
+                _ellipse(ax, ro.poses[k, r, :2], P, col)
+                ax.plot(*ro.poses[k, r, :2], ".", color=col, ms=3)
+            ax.plot(*sc.goals[r], "x", color="k", ms=7)
+            ax.plot(*sc.starts[r, :2], "o", color=col, ms=4)
+        ax.set_title(f"{title}\nln det P_m = {ro.cost:.3f}", fontsize=8)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{sc.name}: paths, 1-sigma position ellipses after each ranging, goals (x)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------------ tables
+_SHOW = [
+    ("scenario", "scenario", str),
+    ("guess", "guess", str),
+    ("method", "method", str),
+    ("constraints", "mode", str),
+    ("runs", "runs", lambda v: f"{v:d}"),
+    ("feasible_rate", "feasible", lambda v: f"{v:.0%}"),
+    ("best", "best", lambda v: _num(v, 4)),
+    ("median", "median", lambda v: _num(v, 4)),
+    ("iqr", "IQR", lambda v: _num(v, 3)),
+    ("improvement_om", "gain [OoM]", lambda v: _num(v, 2)),
+    ("median_nfev", "evals", lambda v: f"{v:.0f}"),
+    ("median_wall_time", "time [s]", lambda v: f"{v:.1f}"),
+    ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
+    ("vs_baseline_median_diff", "vs slsqp", lambda v: _num(v, 3, signed=True)),
+    ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
+]
+
+
+def _num(v: float, digits: int, signed: bool = False) -> str:
+    if v != v:
+        return ""
+    if math.isinf(v):
+        return "infeasible" if v > 0 else "-inf"
+    return f"{v:+.{digits}f}" if signed else f"{v:.{digits}f}"
+
+
+def _cells(table: pd.DataFrame) -> list[list[str]]:
+    rows = []
+    for _, r in table.iterrows():
+        cells = [fmt(r[c]) for c, _, fmt in _SHOW]
+        if r["best_in_scenario"]:
+            cells[2] = f"**{cells[2]}** (best)"
+        rows.append(cells)
+    return rows
+
+
+def to_markdown(table: pd.DataFrame) -> str:
+    head = [h for _, h, _ in _SHOW]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---:" if i > 3 else "---" for i in range(len(head))) + "|"]
+    lines += ["| " + " | ".join(c) + " |" for c in _cells(table)]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(table: pd.DataFrame) -> str:
+    def esc(s: str) -> str:
+        return s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
+
+    head = [esc(h) for _, h, _ in _SHOW]
+    out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\hline", " & ".join(head) + r" \\", r"\hline"]
+    for c in _cells(table):
+        c = [esc(x.replace("**", "")) for x in c]
+        out.append(" & ".join(c) + r" \\")
+    out += [r"\hline", r"\end{tabular}"]
+    return "\n".join(out) + "\n"
+
+
+# ------------------------------------------------------------------ report
+def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
+    """Plain sentences: gains over the guess per method, and who beats the baseline."""
+    lines = []
+    for (scen, guess), g in table.groupby(["scenario", "guess"], sort=True):
+        g = g.sort_values("median")
+        c0 = g["initial_cost"].iloc[0]
+        gains = ", ".join(
+            f"{r.method}/{r.constraints} {_num(r.improvement_om, 2)}" for r in g.itertuples() if np.isfinite(r.median)
+        )
+        base = g[g.method == baseline]
+        beat = []
+        for r in g.itertuples():
+            if r.method.startswith("slsqp") or r.method == baseline:
+                continue
+            b = base[base.constraints == r.constraints]
+            if len(b) and np.isfinite(r.median) and r.median < b["median"].iloc[0]:
+                sig = "significant" if r.p_holm == r.p_holm and r.p_holm < 0.05 else f"p(Holm) = {r.p_holm:.2g}"
+                beat.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}, {sig})")
+        verdict = ("global methods with a lower median than slsqp: " + "; ".join(beat)) if beat else (
+            "no global method has a lower median than slsqp"
+        )
+        lines.append(
+            f"- **{scen}, from {guess}** (C0 = {c0:.4f}): median gain in orders of magnitude of det P_m: {gains}. "
+            f"{verdict}."
+        )
+    return lines
+
+
+def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
+    """Write every table and picture of ``directory``'s runs into it; returns the paths written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .scenario import get_scenario, scenario_names
+
+    directory = Path(directory)
+    df = load_runs(directory)
+    table = summary_table(df, baseline=baseline)
+    written = []
+    csv = directory / "summary.csv"
+    table.to_csv(csv, index=False, float_format="%.17g")
+    (directory / "summary.md").write_text(to_markdown(table))
+    (directory / "summary.tex").write_text(to_latex(table))
+    written += [csv, directory / "summary.md", directory / "summary.tex"]
+    pics = []
+    for scen in sorted(df["scenario"].unique()):
+        pics.append(plot_convergence(df, scen, directory / f"convergence_{scen}.png"))
+        if scen in scenario_names():
+            pics.append(plot_trajectories(df, get_scenario(scen), directory / f"trajectories_{scen}.png"))
+    pics.append(plot_ecdf(df, directory / "ecdf.png"))
+    written += pics
+    failed = df[~df["ok"]]
+    md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline), ""]
+    md += [
+        f"{len(df)} runs; {len(failed)} failed or infeasible"
+        + (f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})" if len(failed) else "")
+        + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
+        "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table; "
+        f"with 5 seeds the smallest attainable Wilcoxon p is 0.0625. 'within {TARGET_GAP}': share of runs ending "
+        f"within {TARGET_GAP} of the best cost any run found for the scenario.",
+        "",
+        "## Summary",
+        "",
+        to_markdown(table),
+        "## Pictures",
+        "",
+    ]
+    md += [f"![{p.stem}]({p.name})" for p in pics]
+    (directory / "report.md").write_text("\n".join(md) + "\n")
+    written.append(directory / "report.md")
+    return written
+
+
+def _cmd_report(args) -> int:
+    paths = write_report(args.directory, baseline=args.baseline)
+    print(f"wrote {len(paths)} files to {args.directory}: " + ", ".join(p.name for p in paths))
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("report", help="tables and pictures of a run directory")
+    p.add_argument("directory", help="directory holding runs.jsonl")
+    p.add_argument("--baseline", default="slsqp", help="method the others are compared with (default: slsqp)")
+    p.set_defaults(func=_cmd_report)

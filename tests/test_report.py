@@ -1,0 +1,117 @@
+"""The report: numbers recomputed by hand from a hand-made runs file, statistics with known answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.image as mpimg  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+import globalcoop as gc  # noqa: E402
+from globalcoop import report  # noqa: E402
+from globalcoop.cli import main  # noqa: E402
+
+C0 = -54.11953189052775  # case1 straight
+
+
+def rec(method, seed, fun, *, mode="repair", feasible=True, error=None, nfev=1000, wall=2.0, scenario="case1"):
+    sc = gc.get_scenario(scenario)
+    return {
+        "scenario": scenario, "guess": "straight", "method": method, "constraints": mode, "seed": seed,
+        "fun": fun, "feasible": feasible, "nfev": nfev, "njev": 0, "wall_time": wall,
+        "x": list(sc.initial_guess("straight")), "history": [[1, C0], [nfev, fun]] if fun is not None and feasible else [],
+        "error": error, "options": {}, "versions": {}, "initial_cost": C0,
+    }  # fmt: skip
+
+
+def hand_made():
+    recs = [rec("slsqp", s, -55.0) for s in (1, 2, 3, 4, 5)]
+    recs += [rec("cmaes", s, f) for s, f in zip((1, 2, 3, 4, 5), (-56.0, -55.5, -57.0, -55.2, -56.5), strict=True)]
+    recs += [rec("ga", 1, -54.5), rec("ga", 2, -58.0, feasible=False), rec("ga", 3, None, feasible=False, error="X: y")]
+    return recs
+
+
+def write_runs(tmp_path, recs):
+    (tmp_path / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    return tmp_path
+
+
+def test_holm_known_answers():
+    np.testing.assert_allclose(report.holm(np.array([0.01, 0.04, 0.03])), [0.03, 0.06, 0.06])
+    np.testing.assert_allclose(report.holm(np.array([0.2, np.nan, 0.9])), [0.4, np.nan, 0.9])
+    assert report.holm(np.array([0.5, 0.6]))[1] <= 1.0
+
+
+def test_tests_with_known_answers():
+    seeds = [1, 2, 3, 4, 5]
+    better = pd.DataFrame({"seed": seeds, "cost": [-2.0, -3.0, -4.0, -5.0, -6.0]})
+    base = pd.DataFrame({"seed": seeds, "cost": [-1.0] * 5})
+    diff, p, test = report.compare_to_baseline(better, base)
+    # all five paired differences negative: exact two-sided Wilcoxon p = 2 / 2^5
+    assert test == "wilcoxon" and p == pytest.approx(2 / 32) and diff == -3.0
+    # unpaired, complete separation of 3 vs 3: exact two-sided Mann-Whitney p = 2 / C(6, 3)
+    a = pd.DataFrame({"seed": [1, 2, 3], "cost": [-3.0, -4.0, -5.0]})
+    b = pd.DataFrame({"seed": [7, 8, 9], "cost": [1.0, 2.0, 3.0]})
+    diff, p, test = report.compare_to_baseline(a, b)
+    assert test == "mannwhitney" and p == pytest.approx(2 / 20) and diff == -6.0
+    same = report.compare_to_baseline(base, base)
+    assert same[1] == 1.0 and same[0] == 0.0
+
+
+def test_summary_recomputed_by_hand(tmp_path):
+    df = report.load_runs(write_runs(tmp_path, hand_made()))
+    t = report.summary_table(df).set_index("method")
+    cm = np.array([-56.0, -55.5, -57.0, -55.2, -56.5])
+    r = t.loc["cmaes"]
+    assert r.runs == 5 and r.feasible_rate == 1.0 and r.best == -57.0 and r["median"] == np.median(cm)
+    assert r.iqr == pytest.approx(np.quantile(cm, 0.75) - np.quantile(cm, 0.25))
+    assert r.improvement_om == pytest.approx((C0 - np.median(cm)) / math.log(10))
+    # best any feasible run found: -57.0 (the infeasible -58 does not count); within 0.05: one run
+    assert r.success_rate == pytest.approx(1 / 5)
+    assert r.vs_baseline_median_diff == pytest.approx(np.median(cm + 55.0))
+    assert r.p_value == pytest.approx(2 / 32) and r.test == "wilcoxon"
+    g = t.loc["ga"]
+    assert g.runs == 3 and g.feasible_rate == pytest.approx(1 / 3) and g.best == -54.5
+    assert math.isinf(g["median"]) and g.test == "mannwhitney"  # failed and infeasible runs rank last
+    assert t.loc["slsqp"].improvement_om == pytest.approx((C0 + 55.0) / math.log(10))
+    assert bool(r.best_in_scenario) and not bool(g.best_in_scenario)
+    np.testing.assert_allclose(t["p_holm"].dropna(), report.holm(t["p_value"].dropna().to_numpy()))
+
+
+def test_report_files_pictures_and_marks(tmp_path):
+    recs = hand_made() + [rec("slsqp", s, -54.0, mode="penalty") for s in (1, 2)]
+    write_runs(tmp_path, recs)
+    assert main(["report", str(tmp_path)]) == 0
+    csv = pd.read_csv(tmp_path / "summary.csv")
+    assert len(csv) == 4 and csv["median"].dtype == float
+    assert set(csv["method"]) == {"slsqp", "cmaes", "ga"}
+    md = (tmp_path / "summary.md").read_text()
+    assert "**cmaes** (best)" in md and "infeasible" in md
+    assert r"\begin{tabular}" in (tmp_path / "summary.tex").read_text()
+    rep = (tmp_path / "report.md").read_text()
+    assert rep.index("## Headline") < rep.index("## Summary") and "2 failed or infeasible (ga/repair)" in rep
+    for name in ("convergence_case1.png", "ecdf.png", "trajectories_case1.png"):
+        img = mpimg.imread(tmp_path / name)
+        assert img.shape[0] > 200 and img.shape[1] > 200 and img.std() > 0.01  # drawn, not blank
+        assert f"]({name})" in rep
+
+
+@pytest.mark.parametrize("content", [None, "", '{"scenario": "case1", "meth'])
+def test_missing_or_empty_runs_file_exit_2(tmp_path, capsys, content):
+    if content is not None:
+        (tmp_path / "runs.jsonl").write_text(content)
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "runs.jsonl" in err
+
+
+def test_best_so_far_is_a_step_function():
+    h = [[1, -50.0], [10, -52.0], [100, -53.0]]
+    np.testing.assert_array_equal(report.best_so_far(h, np.array([1, 5, 10, 99, 100, 1000])), [-50, -50, -52, -52, -53, -53])
+    assert np.isnan(report.best_so_far([[5, -1.0]], np.array([1, 4]))).all()
