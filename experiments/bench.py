@@ -19,8 +19,9 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the oracle lives with the tests
 
-import globalcoop as gc  # noqa: E402
 from oracle import oracle_cost  # noqa: E402
+
+import globalcoop as gc  # noqa: E402
 
 
 def best_time(fn, repeat: int) -> float:

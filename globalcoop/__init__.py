@@ -3,23 +3,26 @@
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Rollout
 from .optimize import Result, methods, minimize
 from .problem import FunctionProblem, TrajectoryProblem
+from .montecarlo import Validation, validate
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, make_formation, scenario_names
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "VIOLATION_COLUMNS",
     "CostEvaluator",
     "FunctionProblem",
     "Result",
-    "TrajectoryProblem",
-    "methods",
-    "minimize",
     "Rollout",
     "Scenario",
     "ScenarioError",
-    "VIOLATION_COLUMNS",
+    "TrajectoryProblem",
+    "Validation",
+    "validate",
     "get_scenario",
     "load_scenario",
     "make_formation",
+    "methods",
+    "minimize",
     "scenario_names",
 ]

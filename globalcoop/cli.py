@@ -22,7 +22,9 @@ def _demo(args: argparse.Namespace) -> int:
     from .evaluator import CostEvaluator
     from .scenario import get_scenario, load_scenario
 
-    scenarios = [load_scenario(p) for p in args.scenario] if args.scenario else [get_scenario(n) for n in ("case1", "case2")]
+    scenarios = (
+        [load_scenario(p) for p in args.scenario] if args.scenario else [get_scenario(n) for n in ("case1", "case2")]
+    )
     print(f"{'scenario':<10} {'guess':<18} {'C(U) = ln det P_m':>18} {'max violation':>14}")
     for sc in scenarios:
         ev = CostEvaluator(sc)
@@ -41,10 +43,11 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
     d.set_defaults(func=_demo)
 
-    from . import report, runner
+    from . import montecarlo, report, runner
 
     runner.add_commands(sub)
     report.add_commands(sub)
+    montecarlo.add_commands(sub)
     return p
 
 

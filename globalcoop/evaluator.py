@@ -23,7 +23,7 @@ from .model import (
 )
 from .scenario import Scenario
 
-__all__ = ["CostEvaluator", "Rollout", "VIOLATION_COLUMNS"]
+__all__ = ["VIOLATION_COLUMNS", "CostEvaluator", "Rollout"]
 
 #: Columns of :meth:`CostEvaluator.violations_batch`.
 VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
@@ -183,7 +183,7 @@ class CostEvaluator:
         dt = np.result_type(V, float)
         dx = np.empty(V.shape, dtype=dt)
         dy = np.empty(V.shape, dtype=dt)
-        S = np.empty(V.shape + (3, 3), dtype=dt)
+        S = np.empty((*V.shape, 3, 3), dtype=dt)
         for K, seg in self._groups:
             sums = segment_sums(theta[:, seg], K)
             dx[:, seg], dy[:, seg], S[:, seg] = segment_noise(

@@ -19,15 +19,15 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
-    "arc_inputs",
-    "heading_sums",
-    "euler_poses",
-    "segment_sums",
     "SegmentSums",
-    "segment_noise",
-    "shear_propagate",
-    "ranging_information",
+    "arc_inputs",
+    "euler_poses",
+    "heading_sums",
     "information_update",
+    "ranging_information",
+    "segment_noise",
+    "segment_sums",
+    "shear_propagate",
 ]
 
 
@@ -137,7 +137,7 @@ def euler_poses(starts: np.ndarray, V: np.ndarray, w: np.ndarray, steps: tuple[i
     ndarray, shape (sum(steps) + 1, n, 3)
         Poses at every step, the start included.
     """
-    out = np.empty((sum(steps) + 1,) + starts.shape)
+    out = np.empty((sum(steps) + 1, *starts.shape))
     out[0] = starts
     k = 0
     for j, K in enumerate(steps):
@@ -280,7 +280,7 @@ def segment_noise(
     DDr, DDi = _cmul(ccr, cci, *sums.dd)
     a = dt * dt * sigma_v * sigma_v
     q = dt * dt * sigma_w * sigma_w
-    S = np.empty(np.shape(V) + (3, 3), dtype=np.result_type(V, phi0, float))
+    S = np.empty((*np.shape(V), 3, 3), dtype=np.result_type(V, phi0, float))
     # sum cos^2 = K/2 + Re(h)/2, sum sin^2 = K/2 - Re(h)/2, sum cos sin = Im(h)/2
     # sum Im(D)^2 = (|D|^2 - Re D^2)/2, sum Re(D)^2 = (|D|^2 + Re D^2)/2, sum Re D Im D = Im(D^2)/2
     S[..., 0, 0] = a * (K + hr) / 2 + q * (DD2 - DDr) / 2
@@ -365,7 +365,7 @@ def information_update(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N, 3n, 3n), symmetrised.
     """
-    N, d, _ = P.shape
+    d = P.shape[1]
     n = d // 3
     pos = (np.arange(n)[:, None] * 3 + np.arange(2)[None, :]).ravel()
     Pp = P[:, pos, :]  # E P, (N, 2n, 3n)

@@ -13,8 +13,8 @@ feasibility_tol`` is feasible.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from .evaluator import CostEvaluator
 from .model import arc_inputs, heading_sums
 from .scenario import Scenario
 
-__all__ = ["BatchProblem", "FunctionProblem", "TrajectoryProblem", "BatchEvaluation", "SmoothConstraints"]
+__all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
 
@@ -220,7 +220,7 @@ class TrajectoryProblem(BatchProblem):
             return X
         sc = self.scenario
         n = sc.n_robots
-        Vf, wf = (a.reshape(X.shape[:-1] + (self._free, n)) for a in (X[..., 0::2], X[..., 1::2]))
+        Vf, wf = (a.reshape((*X.shape[:-1], self._free, n)) for a in (X[..., 0::2], X[..., 1::2]))
         theta = sc.dt * wf
         steps = np.array(sc.steps[:-1], dtype=float)
         c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
@@ -236,7 +236,7 @@ class TrajectoryProblem(BatchProblem):
             [sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi0 + turn[..., -1, :]], axis=-1
         )
         V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
-        last = np.stack([V, w], axis=-1).reshape(X.shape[:-1] + (2 * n,))
+        last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
         return np.concatenate([X, last], axis=-1)
 
     def from_full(self, U: np.ndarray) -> np.ndarray:

@@ -23,13 +23,13 @@ from scipy import stats
 from .runner import RUNS_FILE, read_runs
 
 __all__ = [
+    "TARGET_GAP",
+    "best_so_far",
+    "compare_to_baseline",
+    "holm",
     "load_runs",
     "summary_table",
-    "holm",
-    "compare_to_baseline",
-    "best_so_far",
     "write_report",
-    "TARGET_GAP",
 ]
 
 #: A run "succeeds" when it ends within this of the best cost any method found for its scenario.
@@ -156,7 +156,7 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
     out = pd.DataFrame(rows)
     out["p_holm"] = holm(out["p_value"].to_numpy())
     out["best_in_scenario"] = False
-    for scen, g in out.groupby("scenario"):
+    for _, g in out.groupby("scenario"):
         finite = g[np.isfinite(g["median"])]
         if len(finite):
             out.loc[finite["median"].idxmin(), "best_in_scenario"] = True
@@ -281,7 +281,9 @@ def _ellipse(ax, mean, cov, colour):
 
     vals, vecs = np.linalg.eigh(cov)
     ang = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
-    ax.add_patch(Ellipse(mean, 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle=ang, fill=False, color=colour, lw=0.9))
+    ax.add_patch(
+        Ellipse(mean, 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle=ang, fill=False, color=colour, lw=0.9)
+    )
 
 
 def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
@@ -297,7 +299,9 @@ def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
     sc = scenario
     sub = df[(df.scenario == sc.name) & np.isfinite(df["cost"])]
     ev = CostEvaluator(sc)
-    panels = [(f"initial guess: {g}", sc.initial_guess(g)) for g in sorted(df[df.scenario == sc.name]["guess"].unique())]
+    panels = [
+        (f"initial guess: {g}", sc.initial_guess(g)) for g in sorted(df[df.scenario == sc.name]["guess"].unique())
+    ]
     for method, g in sub.groupby("method"):
         r = g.loc[g["cost"].idxmin()]
         panels.append((f"{method} ({r['constraints']}, from {r['guess']})", np.asarray(r["x"], dtype=float)))
@@ -305,7 +309,7 @@ def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
     rows = math.ceil(len(panels) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 4.6 * rows), squeeze=False)
     colours = plt.get_cmap("tab10")
-    for ax in axes.ravel()[len(panels):]:
+    for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     for ax, (title, U) in zip(axes.ravel(), panels, strict=False):
         ro = ev.rollout(U)
@@ -405,8 +409,10 @@ def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
             if len(b) and np.isfinite(r.median) and r.median < b["median"].iloc[0]:
                 sig = "significant" if r.p_holm == r.p_holm and r.p_holm < 0.05 else f"p(Holm) = {r.p_holm:.2g}"
                 beat.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}, {sig})")
-        verdict = ("global methods with a lower median than slsqp: " + "; ".join(beat)) if beat else (
-            "no global method has a lower median than slsqp"
+        verdict = (
+            ("global methods with a lower median than slsqp: " + "; ".join(beat))
+            if beat
+            else ("no global method has a lower median than slsqp")
         )
         lines.append(
             f"- **{scen}, from {guess}** (C0 = {c0:.4f}): median gain in orders of magnitude of det P_m: {gains}. "
@@ -442,7 +448,11 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
     md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline), ""]
     md += [
         f"{len(df)} runs; {len(failed)} failed or infeasible"
-        + (f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})" if len(failed) else "")
+        + (
+            f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})"
+            if len(failed)
+            else ""
+        )
         + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
         "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table; "
         f"with 5 seeds the smallest attainable Wilcoxon p is 0.0625. 'within {TARGET_GAP}': share of runs ending "

@@ -32,11 +32,23 @@ from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, scenario_names
 
-__all__ = ["Experiment", "RunSpec", "load_experiment", "run_experiment", "read_runs", "RUNS_FILE"]
+__all__ = ["RUNS_FILE", "Experiment", "RunSpec", "load_experiment", "read_runs", "run_experiment"]
 
 RUNS_FILE = "runs.jsonl"
 MANIFEST = "experiment.json"
-_KEYS = {"name", "scenarios", "guesses", "methods", "constraints", "seeds", "seed", "budget", "n_jobs", "backend", "scheduler"}
+_KEYS = {
+    "name",
+    "scenarios",
+    "guesses",
+    "methods",
+    "constraints",
+    "seeds",
+    "seed",
+    "budget",
+    "n_jobs",
+    "backend",
+    "scheduler",
+}
 _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 
 
@@ -133,7 +145,9 @@ def load_experiment(path: str | Path) -> Experiment:
             except ScenarioError as exc:
                 raise ExperimentError(f"{src}: field 'scenarios': {exc}") from None
         else:
-            raise fail("scenarios", f"unknown scenario {s!r} (built-in: {', '.join(scenario_names())}, or a .toml path)")
+            raise fail(
+                "scenarios", f"unknown scenario {s!r} (built-in: {', '.join(scenario_names())}, or a .toml path)"
+            )
         if sc.name in scenarios:
             raise fail("scenarios", f"two scenarios named {sc.name!r}")
         scenarios[sc.name] = sc
@@ -150,7 +164,10 @@ def load_experiment(path: str | Path) -> Experiment:
         for g in gs:
             if g not in scenarios[s].guess_names():
                 if isinstance(raw_guesses, dict) or not any(g in sc.guess_names() for sc in scenarios.values()):
-                    raise fail("guesses", f"scenario {s!r} offers no initial guess {g!r} ({', '.join(scenarios[s].guess_names())})")
+                    raise fail(
+                        "guesses",
+                        f"scenario {s!r} offers no initial guess {g!r} ({', '.join(scenarios[s].guess_names())})",
+                    )
 
     known = registered_methods()
     meths = e["methods"]
@@ -471,4 +488,3 @@ def add_commands(sub) -> None:
     p.add_argument("--n-jobs", type=int, default=None, help="parallel runs (default: the file's n_jobs)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address; implies backend dask")
     p.set_defaults(func=_cmd_run)
-

@@ -112,7 +112,7 @@ class Scenario:
             k = t / self.dt
             if abs(k - round(k)) > _STEP_TOL:
                 raise fail("segment_duration", f"segment {j + 1}: {t} / dt = {k!r} is not an integer")
-            steps.append(int(round(k)))
+            steps.append(round(k))
         object.__setattr__(self, "segment_durations", durations)
         object.__setattr__(self, "steps", tuple(steps))
 
@@ -189,13 +189,13 @@ class Scenario:
         V, w : ndarray, shape (..., m, n)
         """
         U = np.asarray(U)
-        u = U.reshape(U.shape[:-1] + (self.n_segments, self.n_robots, 2))
+        u = U.reshape((*U.shape[:-1], self.n_segments, self.n_robots, 2))
         return u[..., 0], u[..., 1]
 
     def pack(self, V: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`inputs`: ``(..., m, n)`` speeds and rates to ``(..., 2nm)``."""
         V, w = np.broadcast_arrays(np.asarray(V), np.asarray(w))
-        return np.stack([V, w], axis=-1).reshape(V.shape[:-2] + (self.dim,))
+        return np.stack([V, w], axis=-1).reshape((*V.shape[:-2], self.dim))
 
     # -------------------------------------------------------- initial guesses
     def guess_names(self) -> tuple[str, ...]:
@@ -225,8 +225,7 @@ class Scenario:
         }
         if name not in self.guess_names():
             raise ValueError(
-                f"unknown initial guess {name!r} for scenario '{self.name}'; "
-                f"available: {', '.join(self.guess_names())}"
+                f"unknown initial guess {name!r} for scenario '{self.name}'; available: {', '.join(self.guess_names())}"
             )
         U = makers[name](self)
         U.setflags(write=False)
@@ -252,16 +251,11 @@ class Scenario:
             "v_max": self.v_max,
             "r_min": self.r_min,
             "rho_min": self.rho_min,
-            "robots": [
-                {"start": s.tolist(), "goal": g.tolist()} for s, g in zip(self.starts, self.goals, strict=True)
-            ],
+            "robots": [{"start": s.tolist(), "goal": g.tolist()} for s, g in zip(self.starts, self.goals, strict=True)],
         }
 
     def __repr__(self) -> str:
-        return (
-            f"Scenario(name={self.name!r}, n={self.n_robots}, m={self.n_segments}, "
-            f"steps={self.steps}, dt={self.dt})"
-        )
+        return f"Scenario(name={self.name!r}, n={self.n_robots}, m={self.n_segments}, steps={self.steps}, dt={self.dt})"
 
 
 _INIT_FIELDS = (
@@ -279,7 +273,7 @@ def _is_numeric_seq(a: Any) -> bool:
 
 
 def _as_matrix(a: Any, width: int, what: str, fail) -> np.ndarray:
-    rows = list(a) if not isinstance(a, np.ndarray) else list(a)
+    rows = list(a)
     out = []
     for i, row in enumerate(rows):
         if not _is_numeric_seq(row) or np.asarray(row).shape != (width,):

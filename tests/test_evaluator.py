@@ -48,7 +48,9 @@ def test_cost_batch_matches_oracle(sc):
 
 
 def test_oracle_and_fast_agree_at_scale_with_uneven_segments():
-    sc = gc.make_formation(10, 10, "circle").replace(segment_durations=(3.0, 7.5, 10.0, 1.0, 4.2, 10.0, 6.0, 2.5, 8.0, 5.0))
+    sc = gc.make_formation(10, 10, "circle").replace(
+        segment_durations=(3.0, 7.5, 10.0, 1.0, 4.2, 10.0, 6.0, 2.5, 8.0, 5.0)
+    )
     rng = np.random.default_rng(5)
     X = random_inputs(sc, rng, 2)
     fast = gc.CostEvaluator(sc).cost_batch(X)

@@ -55,10 +55,10 @@ def test_never_exceeds_the_budget(method, budget):
 @pytest.mark.parametrize("method", METHODS)
 def test_same_seed_same_result_with_one_or_two_workers(method):
     sc = gc.get_scenario("case2")
-    state = np.random.get_state()[1].copy()
+    state = np.random.get_state()[1].copy()  # noqa: NPY002 (checking it is untouched)
     a = gc.minimize(sc, method, budget=1500, seed=3)
     b = gc.minimize(sc, method, budget=1500, seed=3, n_jobs=2)
-    np.testing.assert_array_equal(np.random.get_state()[1], state)  # no global random state used
+    np.testing.assert_array_equal(np.random.get_state()[1], state)  # noqa: NPY002  # no global random state used
     assert a.fun == b.fun and a.nfev == b.nfev and a.history == b.history
     np.testing.assert_array_equal(a.x, b.x)
     # slsqp and slsqp-fd are deterministic from the guess; on the sphere every multistart start finds the same point

@@ -8,14 +8,14 @@ import math
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.image as mpimg  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.image as mpimg
+import numpy as np
+import pandas as pd
+import pytest
 
-import globalcoop as gc  # noqa: E402
-from globalcoop import report  # noqa: E402
-from globalcoop.cli import main  # noqa: E402
+import globalcoop as gc
+from globalcoop import report
+from globalcoop.cli import main
 
 C0 = -54.11953189052775  # case1 straight
 
@@ -25,7 +25,8 @@ def rec(method, seed, fun, *, mode="repair", feasible=True, error=None, nfev=100
     return {
         "scenario": scenario, "guess": "straight", "method": method, "constraints": mode, "seed": seed,
         "fun": fun, "feasible": feasible, "nfev": nfev, "njev": 0, "wall_time": wall,
-        "x": list(sc.initial_guess("straight")), "history": [[1, C0], [nfev, fun]] if fun is not None and feasible else [],
+        "x": list(sc.initial_guess("straight")),
+        "history": [[1, C0], [nfev, fun]] if fun is not None and feasible else [],
         "error": error, "options": {}, "versions": {}, "initial_cost": C0,
     }  # fmt: skip
 
@@ -113,5 +114,7 @@ def test_missing_or_empty_runs_file_exit_2(tmp_path, capsys, content):
 
 def test_best_so_far_is_a_step_function():
     h = [[1, -50.0], [10, -52.0], [100, -53.0]]
-    np.testing.assert_array_equal(report.best_so_far(h, np.array([1, 5, 10, 99, 100, 1000])), [-50, -50, -52, -52, -53, -53])
+    np.testing.assert_array_equal(
+        report.best_so_far(h, np.array([1, 5, 10, 99, 100, 1000])), [-50, -50, -52, -52, -53, -53]
+    )
     assert np.isnan(report.best_so_far([[5, -1.0]], np.array([1, 4]))).all()

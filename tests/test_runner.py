@@ -193,7 +193,9 @@ def test_records_equal_across_n_jobs_and_dask(tmp_path):
 def test_experiments_run_script(tmp_path):
     p = write(tmp_path, SMALL.replace("seeds = 2", "seeds = [7]").replace('"cmaes", "de"', '"de"'))
     script = Path(__file__).parents[1] / "experiments" / "run.py"
-    r = subprocess.run([sys.executable, str(script), str(p), "--out", str(tmp_path / "o"), "--quiet"], capture_output=True)
+    r = subprocess.run(
+        [sys.executable, str(script), str(p), "--out", str(tmp_path / "o"), "--quiet"], capture_output=True
+    )
     assert r.returncode == 0
     recs = read_runs(tmp_path / "o" / "runs.jsonl")
     assert len(recs) == 6 and {r["seed"] for r in recs} == {7}

@@ -90,7 +90,9 @@ def test_malformed_and_missing_files(tmp_path):
 
 
 def test_uniform_segment_duration_and_optional_name(tmp_path):
-    text = GOOD.replace("segment_duration = [5.0, 12.5, 7.3]", "segment_duration = 4.0").replace('name = "uneven"\n', "")
+    text = GOOD.replace("segment_duration = [5.0, 12.5, 7.3]", "segment_duration = 4.0").replace(
+        'name = "uneven"\n', ""
+    )
     sc = gc.load_scenario(write(tmp_path, text, "convoy.toml"))
     assert sc.steps == (40, 40, 40) and sc.name == "convoy"
 

@@ -2,4 +2,13 @@
 
 from .core import GRADIENT_COST, BudgetExhausted, Objective, Result, method_summary, methods, minimize, register
 
-__all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Result", "method_summary", "methods", "minimize", "register"]
+__all__ = [
+    "GRADIENT_COST",
+    "BudgetExhausted",
+    "Objective",
+    "Result",
+    "method_summary",
+    "methods",
+    "minimize",
+    "register",
+]

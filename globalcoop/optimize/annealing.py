@@ -54,7 +54,6 @@ def _reflect(z: np.ndarray) -> np.ndarray:
 @register("sa", SAOptions, "simulated annealing: batched Metropolis chains, geometric cooling")
 def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
     lo, span = obj.lower, obj.upper - obj.lower
-    d = len(lo)
     steps = max(1, obj.remaining // opts.chains - 1)
     z = np.tile((x0 - lo) / span, (opts.chains, 1))
     f = np.repeat(obj((x0[None] - lo) / span * span + lo)[0], opts.chains)

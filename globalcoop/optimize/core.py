@@ -20,7 +20,7 @@ import numpy as np
 from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, TrajectoryProblem
 from ..scenario import Scenario
 
-__all__ = ["Result", "Objective", "BudgetExhausted", "minimize", "methods", "register", "GRADIENT_COST"]
+__all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Result", "methods", "minimize", "register"]
 
 #: An exact gradient (with the constraint Jacobians) counts as this many cost
 #: evaluations: its wall time over one evaluation, measured by
@@ -160,7 +160,9 @@ class Objective:
             return self.problem._evaluate(X)
         chunks = np.array_split(X, self.parallel.n_jobs)
         parts = self.parallel(joblib.delayed(self.problem._evaluate)(c) for c in chunks)
-        return BatchEvaluation(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost")))
+        return BatchEvaluation(
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost"))
+        )
 
     def _record(self, X: np.ndarray, ev: BatchEvaluation) -> None:
         feasible = ev.violation <= self.tol
@@ -226,7 +228,9 @@ def parse_options(method: str, options: dict[str, Any] | None):
     unknown = sorted(set(options) - set(fields))
     if unknown:
         known = ", ".join(fields) or "none"
-        raise ValueError(f"options: unknown option(s) {', '.join(map(repr, unknown))} for method {method!r} (known: {known})")
+        raise ValueError(
+            f"options: unknown option(s) {', '.join(map(repr, unknown))} for method {method!r} (known: {known})"
+        )
     try:
         return spec.options(**options)
     except (TypeError, ValueError) as exc:
@@ -242,7 +246,9 @@ def _as_problem(problem, constraints: str, bounds) -> BatchProblem:
         if bounds is None:
             raise ValueError("bounds: a plain callable needs bounds=(lower, upper)")
         return FunctionProblem(problem, bounds)
-    raise ValueError(f"problem: expected a Scenario, a BatchProblem or a vectorised callable, got {type(problem).__name__}")
+    raise ValueError(
+        f"problem: expected a Scenario, a BatchProblem or a vectorised callable, got {type(problem).__name__}"
+    )
 
 
 def minimize(

@@ -13,7 +13,7 @@ import numpy as np
 
 from .core import BudgetExhausted, Objective, register
 
-__all__ = ["CMAOptions", "GAOptions", "DEOptions"]
+__all__ = ["CMAOptions", "DEOptions", "GAOptions"]
 
 
 def _finite(f: np.ndarray) -> np.ndarray:
@@ -32,13 +32,17 @@ class CMAOptions:
     """Options of ``cmaes``.
 
     popsize : initial population (default cma's ``4 + 3 ln d``).
-    sigma0 : initial step, as a fraction of each coordinate's range.
+    sigma0 : initial step, as a fraction of each coordinate's range. The
+        default is small because the feasible region around a trajectory
+        guess is narrow next to the bounds (the turning limit allows
+        ``|w| <= |V| / r_min``): on case2, repair, 20,000 evaluations, 5 seeds,
+        0.2 left 1 run of 5 at the guess (median -57.42), 0.05 none (-57.46).
     restarts : ``"ipop"`` doubles the population at every restart from a
         random point while budget remains; ``"none"`` runs once.
     """
 
     popsize: int | None = None
-    sigma0: float = 0.2
+    sigma0: float = 0.05
     restarts: str = "ipop"
 
     def __post_init__(self):
@@ -50,16 +54,20 @@ class CMAOptions:
             raise ValueError(f"restarts must be 'ipop' or 'none', got {self.restarts!r}")
 
 
-@register("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, cma's bound handling) with IPOP restarts")
-def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions):
+def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions) -> tuple[int, str]:
+    """CMA-ES with IPOP restarts until ``obj``'s budget is spent."""
     import cma
 
     lo, span = obj.lower, obj.upper - obj.lower
     d = len(lo)
     z0 = (x0 - lo) / span
     popsize = opts.popsize or 4 + int(3 * np.log(d))
-    nit, restarts = 0, 0
+    nit, runs = 0, 0
     while not obj.exhausted:
+        if runs:  # IPOP: a larger population from a random point
+            popsize *= 2
+            z0 = rng.uniform(0.0, 1.0, d)
+        runs += 1
         es = cma.CMAEvolutionStrategy(
             z0,
             opts.sigma0,
@@ -83,10 +91,12 @@ def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOp
             nit += 1
         if opts.restarts == "none":
             break
-        restarts += 1
-        popsize *= 2
-        z0 = rng.uniform(0.0, 1.0, d)
-    return nit, f"{restarts} restart(s), final population {popsize // (2 if restarts else 1)}"
+    return nit, f"{runs} CMA-ES run(s), last population {popsize}"
+
+
+@register("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, cma's bound handling) with IPOP restarts")
+def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions):
+    return run_cmaes(obj, x0, rng, opts)
 
 
 # ---------------------------------------------------------------------- GA
@@ -146,9 +156,7 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
         mutation=PM(eta=opts.eta_mutation),
         eliminate_duplicates=True,
     )
-    res = pymoo_minimize(
-        _Wrapped(), algo, ("n_eval", obj.remaining), seed=int(rng.integers(2**31 - 1)), verbose=False
-    )
+    res = pymoo_minimize(_Wrapped(), algo, ("n_eval", obj.remaining), seed=int(rng.integers(2**31 - 1)), verbose=False)
     return int(res.algorithm.n_gen or 0), "pymoo GA finished"
 
 

@@ -128,3 +128,38 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
         ok = ev.violation <= obj.tol
         x = X[np.argmin(np.where(ok, ev.cost, np.inf))] if ok.any() else X[np.argmin(ev.violation)]
     return nit, f"{starts} start(s)"
+
+
+@dataclass(frozen=True)
+class HybridOptions:
+    """Options of ``cmaes+slsqp``: CMA-ES options, and the budget share kept for the polish."""
+
+    sigma0: float = 0.05
+    popsize: int | None = None
+    polish_fraction: float = 0.2
+    maxiter: int = 200
+
+    def __post_init__(self):
+        if not 0 < self.polish_fraction < 1:
+            raise ValueError(f"polish_fraction must be in (0, 1), got {self.polish_fraction!r}")
+
+
+@register("cmaes+slsqp", HybridOptions, "CMA-ES, then SLSQP (exact gradients) polishing its best point")
+def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: HybridOptions):
+    from .evolution import CMAOptions, run_cmaes
+
+    total = obj.budget
+    obj.budget = obj.nfev + int((1 - opts.polish_fraction) * (total - obj.nfev))
+    try:
+        nit, msg = run_cmaes(obj, x0, rng, CMAOptions(popsize=opts.popsize, sigma0=opts.sigma0))
+    finally:
+        obj.budget = total
+    polished = 0
+    while not obj.exhausted and obj.best is not None:
+        start = obj.best[0]
+        it, _ = _slsqp(obj, start, SLSQPOptions(maxiter=opts.maxiter), exact=True)
+        nit += it
+        polished += 1
+        if np.array_equal(obj.best[0], start):
+            break  # the polish found nothing better: keep the rest of the budget unspent
+    return nit, f"{msg}; {polished} SLSQP polish(es)"
