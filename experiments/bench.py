@@ -1,9 +1,10 @@
-"""Evaluator benchmark: the fast batched path against the step-by-step oracle, in one run.
+"""Benchmarks, all measured side by side in one run; writes ``results/bench.md`` and ``results/scaling.png``.
 
-    python experiments/bench.py            # prints the table, writes results/bench.md
+    python experiments/bench.py [--quick]
 
-Both sides are timed here, now, on one core (BLAS threads pinned to 1), so
-the ratio is meaningful on a shared, noisy machine; the absolute numbers are not.
+The machine is shared and noisy: every figure that matters is a ratio of
+two timings taken here, now, each the best of several repeats, on one core
+(BLAS threads pinned to 1) unless it is about parallelism.
 """
 
 from __future__ import annotations
@@ -19,13 +20,17 @@ from threadpoolctl import threadpool_limits
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the oracle lives with the tests
 
+import joblib  # noqa: E402
 from oracle import oracle_cost  # noqa: E402
 
 import globalcoop as gc  # noqa: E402
+from globalcoop.optimize.core import Objective  # noqa: E402
+from globalcoop.problem import TrajectoryProblem  # noqa: E402
 
 
 def best_time(fn, repeat: int) -> float:
     """Best wall time of ``fn()`` over ``repeat`` calls (the least disturbed one)."""
+    fn()
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -34,48 +39,192 @@ def best_time(fn, repeat: int) -> float:
     return min(times)
 
 
-def evaluator_vs_oracle(sc: gc.Scenario, batch: int = 256, repeat: int = 15) -> dict:
-    rng = np.random.default_rng(0)
-    X = sc.initial_guess() + rng.normal(0, 0.05, (batch, sc.dim))
+def batch(sc: gc.Scenario, N: int, seed: int = 0) -> np.ndarray:
+    return sc.initial_guess() + np.random.default_rng(seed).normal(0, 0.02, (N, sc.dim))
+
+
+def evaluator_vs_oracle(sc: gc.Scenario, repeat: int) -> dict:
+    X = batch(sc, 256)
     ev = gc.CostEvaluator(sc)
-    ev.cost_batch(X)
-    t_fast = best_time(lambda: ev.cost_batch(X), repeat) / batch
+    t_fast = best_time(lambda: ev.cost_batch(X), repeat) / 256
     t_oracle = best_time(lambda: oracle_cost(sc, X[0]), max(3, repeat // 3))
     U = sc.initial_guess()
-    t_cost1 = best_time(lambda: ev.cost(U), repeat)
+    t_one = best_time(lambda: ev.cost(U), repeat)
     t_grad = best_time(lambda: ev.cost_gradient(U), repeat)
+    pr = TrajectoryProblem(sc, "penalty")
+    t_smooth = best_time(lambda: pr.smooth_constraints(U), repeat)
     return {
         "scenario": sc.name,
-        "n": sc.n_robots,
-        "m": sc.n_segments,
-        "oracle_evals_per_s": 1 / t_oracle,
-        "fast_evals_per_s": 1 / t_fast,
+        "oracle": 1 / t_oracle,
+        "fast": 1 / t_fast,
         "ratio": t_oracle / t_fast,
-        "single_eval_us": t_cost1 * 1e6,
-        "gradient_over_single_eval": t_grad / t_cost1,
+        "single_us": t_one * 1e6,
+        "grad_ratio": t_grad / t_one,
+        "smooth_ratio": t_smooth / t_one,
     }
+
+
+def throughput(sc: gc.Scenario, repeat: int, N: int = 256) -> float:
+    X = batch(sc, N)
+    ev = gc.CostEvaluator(sc)
+    return N / best_time(lambda: ev.cost_batch(X), repeat)
+
+
+def scaling(repeat: int, quick: bool) -> dict:
+    ns = [2, 3, 5, 8, 10, 15, 20] if not quick else [3, 10]
+    ms = [2, 5, 10, 15, 20] if not quick else [4, 10]
+    dts = [0.1, 0.05, 0.02, 0.01] if not quick else [0.1, 0.01]
+    out = {
+        "n": [(n, throughput(gc.make_formation(n, 10), repeat)) for n in ns],
+        "m": [(m, throughput(gc.make_formation(10, m), repeat)) for m in ms],
+        "K": [(round(10 / dt), throughput(gc.make_formation(10, 10, dt=dt), repeat)) for dt in dts],
+    }
+    return out
+
+
+class _Timed(TrajectoryProblem):
+    """Counts the time spent inside the evaluator, to separate the optimiser's own overhead."""
+
+    inside = 0.0
+
+    def _evaluate(self, X):
+        t = time.perf_counter()
+        try:
+            return super()._evaluate(X)
+        finally:
+            _Timed.inside += time.perf_counter() - t
+
+    def smooth_constraints(self, x, jac=True):
+        t = time.perf_counter()
+        try:
+            return super().smooth_constraints(x, jac)
+        finally:
+            _Timed.inside += time.perf_counter() - t
+
+
+def optimiser_overhead(budget: int) -> list[dict]:
+    rows = []
+    for sc in (gc.get_scenario("case1"), gc.make_formation(10, 4)):
+        for method in gc.methods():
+            gc.minimize(sc, method, budget=50, seed=0)  # warm-up: imports and first-call costs
+            prob = _Timed(sc, "repair")
+            _Timed.inside = 0.0
+            t = time.perf_counter()
+            r = gc.minimize(prob, method, budget=budget, seed=0)
+            wall = time.perf_counter() - t
+            rows.append(
+                {
+                    "n": sc.n_robots,
+                    "method": method,
+                    "nfev": r.nfev,
+                    "wall": wall,
+                    "eval_us": _Timed.inside / max(r.nfev, 1) * 1e6,
+                    "overhead_us": (wall - _Timed.inside) / max(r.nfev, 1) * 1e6,
+                    "share": (wall - _Timed.inside) / wall,
+                }
+            )
+    return rows
+
+
+def joblib_break_even(repeat: int) -> list[tuple[int, float, float]]:
+    """Evaluating one batch in process vs split over 2 loky workers, by batch size."""
+    sc = gc.get_scenario("case1")
+    prob = TrajectoryProblem(sc, "repair")
+    rows = []
+    with joblib.Parallel(n_jobs=2, backend="loky") as par:
+        for N in (16, 64, 256, 1024, 4096):
+            X = prob.initial_guess() + np.random.default_rng(0).normal(0, 0.02, (N, prob.n_var))
+            serial = Objective(prob, 10**9)
+            parallel = Objective(prob, 10**9, par)
+            t1 = best_time(lambda s=serial, X=X: s(X), repeat)
+            t2 = best_time(lambda p=parallel, X=X: p(X), repeat)
+            rows.append((N, t1 * 1e3, t2 * 1e3))
+    return rows
+
+
+def plot_scaling(sc: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, (key, label) in zip(axes, [("n", "robots n (m = 10)"), ("m", "segments m (n = 10)"),
+                                       ("K", "steps per segment K (n = m = 10)")], strict=True):  # fmt: skip
+        x, y = zip(*sc[key], strict=True)
+        ax.plot(x, 1e6 / np.array(y), "o-")
+        ax.set_xlabel(label)
+        ax.set_ylabel("time per evaluation [us], batch 256")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("CostEvaluator scaling (one core)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench.md")
+    ap.add_argument("--out", type=Path, default=ROOT / "results")
+    ap.add_argument("--quick", action="store_true", help="fewer sizes and repeats (for a smoke run)")
     args = ap.parse_args(argv)
-    lines = ["# Evaluator benchmark", "", "Measured by `python experiments/bench.py`, one core, batch 256.", ""]
+    repeat = 3 if args.quick else 9
+    t0 = time.perf_counter()
     with threadpool_limits(1):
-        rows = [evaluator_vs_oracle(gc.get_scenario(n)) for n in ("case1", "case2")]
-    lines += [
-        "| scenario | oracle evals/s | batched evals/s | ratio | single eval [us] | gradient / single eval |",
-        "|---|---:|---:|---:|---:|---:|",
+        oracle = [evaluator_vs_oracle(gc.get_scenario(n), repeat) for n in ("case1", "case2")]
+        big = throughput(gc.make_formation(10, 10), repeat)
+        sc = scaling(repeat, args.quick)
+        over = optimiser_overhead(2000 if args.quick else 6000)
+    be = joblib_break_even(repeat)
+
+    L = [
+        "# Benchmarks",
+        "",
+        f"`python experiments/bench.py` ({time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s). One core "
+        "(BLAS threads pinned to 1) unless stated; each timing the best of several repeats.",
+        "",
+        "## Batched evaluator against the step-by-step oracle (batch 256)",
+        "",
+        "| scenario | oracle evals/s | batched evals/s | ratio | one evaluation alone [us] "
+        "| exact gradient / one evaluation | gradient + constraint Jacobians / one evaluation |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['scenario']} | {r['oracle_evals_per_s']:.0f} | {r['fast_evals_per_s']:.0f} | "
-            f"**{r['ratio']:.0f}x** | {r['single_eval_us']:.0f} | {r['gradient_over_single_eval']:.2f} |"
+    for r in oracle:
+        L.append(
+            f"| {r['scenario']} | {r['oracle']:.0f} | {r['fast']:.0f} | **{r['ratio']:.0f}x** "
+            f"| {r['single_us']:.0f} | {r['grad_ratio']:.2f} | {r['smooth_ratio']:.2f} |"
         )
-    text = "\n".join(lines) + "\n"
+    L += ["", f"n = 10 robots, m = 10 segments, batch 256: **{big:.0f} evaluations/s**.", ""]
+    L += ["## Scaling (`results/scaling.png`)", "", "| size | evals/s |", "|---|---:|"]
+    L += [f"| n = {n}, m = 10 | {v:.0f} |" for n, v in sc["n"]]
+    L += [f"| n = 10, m = {m} | {v:.0f} |" for m, v in sc["m"]]
+    L += [f"| n = m = 10, K = {k} steps | {v:.0f} |" for k, v in sc["K"]]
+    k0, k1 = sc["K"][0], sc["K"][-1]
+    L += ["", f"{k1[0] // k0[0]}x the steps per segment costs {k0[1] / k1[1]:.2f}x the time.", ""]
+    L += [
+        "## Optimiser overhead: time outside the evaluator, per evaluation (repair mode)",
+        "",
+        "| n | method | evaluations | inside evaluator [us/eval] | outside [us/eval] | outside share |",
+        "|---:|---|---:|---:|---:|---:|",
+    ]
+    L += [
+        f"| {r['n']} | {r['method']} | {r['nfev']} | {r['eval_us']:.1f} | {r['overhead_us']:.1f} | {r['share']:.0%} |"
+        for r in over
+    ]
+    L += [
+        "",
+        "## joblib: one batch in process vs split over 2 loky workers (case1)",
+        "",
+        "| batch | in process [ms] | 2 workers [ms] | speed-up |",
+        "|---:|---:|---:|---:|",
+    ]
+    L += [f"| {N} | {a:.2f} | {b:.2f} | {a / b:.2f}x |" for N, a, b in be]
+    text = "\n".join(L) + "\n"
     print(text)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench.md").write_text(text)
+    plot_scaling(sc, args.out / "scaling.png")
     return 0
 
 

@@ -1,9 +1,9 @@
 """globalcoop: global optimisation of trajectories for cooperative localisation."""
 
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Rollout
+from .montecarlo import Validation, validate
 from .optimize import Result, methods, minimize
 from .problem import FunctionProblem, TrajectoryProblem
-from .montecarlo import Validation, validate
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, make_formation, scenario_names
 
 __version__ = "0.1.0"
@@ -18,11 +18,11 @@ __all__ = [
     "ScenarioError",
     "TrajectoryProblem",
     "Validation",
-    "validate",
     "get_scenario",
     "load_scenario",
     "make_formation",
     "methods",
     "minimize",
     "scenario_names",
+    "validate",
 ]

@@ -16,7 +16,9 @@ import numpy as np
 from .model import (
     euler_poses,
     information_update,
+    information_update_dense,
     ranging_information,
+    ranging_information_dense,
     segment_noise,
     segment_sums,
     shear_propagate,
@@ -81,6 +83,10 @@ class CostEvaluator:
         # segments grouped by step count: one doubling pass per distinct K
         self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
         self._K = np.array(sc.steps, dtype=float)
+        few = sc.n_robots * (sc.n_robots - 1) // 2 <= 2 * sc.n_robots
+        self._ranging = (
+            (ranging_information, information_update) if few else (ranging_information_dense, information_update_dense)
+        )
 
     # ------------------------------------------------------------ public API
     @property
@@ -202,10 +208,14 @@ class CostEvaluator:
         V, w = sc.inputs(X)
         pos, dx, dy, S = self._positions(V, w)
         m = sc.n_segments
-        # square-root information of every ranging at once: (N, m, 2n, pairs)
-        L, rho2 = ranging_information(pos.reshape(N * m, n, 2), sc.sigma_range)
+        # the information of every ranging at once: a factor L (N, m, 2n, pairs) for few
+        # robots, the matrix J (N, m, 2n, 2n) when the pairs outnumber the positions
+        info, update = self._ranging
+        R, rho2 = info(pos.reshape(N * m, n, 2), sc.sigma_range)
         bad = ~finite | np.any(np.real(rho2).reshape(N, -1) <= 0, axis=1)
-        L = np.where(bad.repeat(m)[:, None, None], 0.0, L).reshape(N, m, 2 * n, -1)
+        R = R.reshape(N, m, 2 * n, -1)
+        if bad.any():
+            R[bad] = 0.0  # coincident robots: no update, the row is marked inf below
         S = np.moveaxis(S, 2, 0)  # (n, N, m, 3, 3) to match the block-diagonal index below
         P = np.broadcast_to(self._P0, (N, 3 * n, 3 * n)).astype(X.dtype)
         covs = []
@@ -217,7 +227,7 @@ class CostEvaluator:
             # P <- P + sum_k Phi G Q G^T Phi^T (block diagonal over robots)
             P5[:, idx, :, idx, :] += S[:, :, j]
             # P <- (P^-1 + H^T R^-1 H)^-1
-            P = information_update(P, L[:, j])
+            P = update(P, R[:, j])
             if keep:
                 covs.append(P.copy())
         sign, logdet = np.linalg.slogdet(P)

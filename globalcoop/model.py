@@ -171,13 +171,52 @@ class SegmentSums(NamedTuple):
     h: tuple[np.ndarray, np.ndarray]
 
 
+class _Pair:
+    """A complex number as two arrays, for complex-step input (whose real and imaginary parts are complex)."""
+
+    __slots__ = ("im", "re")
+
+    def __init__(self, re, im):
+        self.re, self.im = re, im
+
+    def __add__(self, o):
+        if isinstance(o, _Pair):
+            return _Pair(self.re + o.re, self.im + o.im)
+        return _Pair(self.re + o, self.im)
+
+    __radd__ = __add__
+
+    def __sub__(self, o):
+        return self + (-1) * o
+
+    def __mul__(self, o):
+        if isinstance(o, _Pair):
+            return _Pair(*_cmul(self.re, self.im, o.re, o.im))
+        return _Pair(self.re * o, self.im * o)
+
+    __rmul__ = __mul__
+
+
+def _redot(a, b):
+    # Re(conj(a) b)
+    if isinstance(a, _Pair):
+        return a.re * b.re + a.im * b.im
+    return (np.conj(a) * b).real
+
+
+def _parts(z) -> tuple[np.ndarray, np.ndarray]:
+    return (z.re, z.im) if isinstance(z, _Pair) else (z.real, z.imag)
+
+
 def segment_sums(theta: np.ndarray, K: int) -> SegmentSums:
     """The moment sums of a ``K``-step segment in ``O(log K)`` array operations.
 
     Closed forms of these sums divide by ``1 - E`` and lose all precision as
     ``theta -> 0``; instead the sums of a block of ``L`` steps are combined
     by binary doubling, which only adds and multiplies bounded numbers and
-    is exact at ``theta = 0``.
+    is exact at ``theta = 0``. Real ``theta`` runs in numpy complex
+    arithmetic; complex-step ``theta`` in :class:`_Pair` arithmetic (the
+    same recurrence, the derivative carried in the parts' imaginary parts).
 
     Parameters
     ----------
@@ -186,36 +225,37 @@ def segment_sums(theta: np.ndarray, K: int) -> SegmentSums:
     K : int
         Steps in the segment, ``K >= 1``.
     """
-    one = np.ones_like(theta)
-    zero = np.zeros_like(theta)
-    er, ei = np.cos(theta), np.sin(theta)
+    if np.iscomplexobj(theta):
+        zero = _Pair(np.zeros_like(theta), np.zeros_like(theta))
+        E1 = _Pair(np.cos(theta), np.sin(theta))
+    else:
+        zero = np.zeros(np.shape(theta), dtype=complex)
+        E1 = np.exp(1j * theta)
+    one = zero + 1.0
     # block of length L: (L, E^L, g(L), s1 = sum_{k<L} g(k), s2 = sum |g(k)|^2, s3 = sum g(k)^2, h(L))
-    acc = (0, (one, zero), (zero, zero), (zero, zero), zero, (zero, zero), (zero, zero))
-    blk = (1, (er, ei), (one, zero), (zero, zero), zero, (zero, zero), (one, zero))
+    acc = (0, one, zero, zero, 0.0, zero, zero)
+    blk = (1, E1, one, zero, 0.0, zero, one)
 
     def combine(a, b):
         La, Ea, ga, s1a, s2a, s3a, ha = a
         Lb, Eb, gb, s1b, s2b, s3b, hb = b
-        # E^{La+Lb} = E^La E^Lb
-        E = _cmul(*Ea, *Eb)
-        # g(La + k) = g(La) + E^La g(k)
-        Eg = _cmul(*Ea, *gb)
-        g = (ga[0] + Eg[0], ga[1] + Eg[1])
-        # s1 = s1a + Lb g(La) + E^La s1b
-        Es1 = _cmul(*Ea, *s1b)
-        s1 = (s1a[0] + Lb * ga[0] + Es1[0], s1a[1] + Lb * ga[1] + Es1[1])
-        # s2 = s2a + Lb |g(La)|^2 + 2 Re(conj(g(La)) E^La s1b) + s2b      (|E^La| = 1)
-        s2 = s2a + Lb * (ga[0] * ga[0] + ga[1] * ga[1]) + 2 * (ga[0] * Es1[0] + ga[1] * Es1[1]) + s2b
-        # s3 = s3a + Lb g(La)^2 + 2 g(La) E^La s1b + E^{2La} s3b
-        ga2 = _cmul(*ga, *ga)
-        gEs1 = _cmul(*ga, *Es1)
-        Ea2 = _cmul(*Ea, *Ea)
-        E2s3 = _cmul(*Ea2, *s3b)
-        s3 = (s3a[0] + Lb * ga2[0] + 2 * gEs1[0] + E2s3[0], s3a[1] + Lb * ga2[1] + 2 * gEs1[1] + E2s3[1])
-        # h(La + Lb) = h(La) + E^{2La} h(Lb)
-        E2h = _cmul(*Ea2, *hb)
-        h = (ha[0] + E2h[0], ha[1] + E2h[1])
-        return La + Lb, E, g, s1, s2, s3, h
+        Es1 = Ea * s1b
+        Ea2 = Ea * Ea
+        return (
+            La + Lb,
+            # E^{La+Lb} = E^La E^Lb
+            Ea * Eb,
+            # g(La + k) = g(La) + E^La g(k)
+            ga + Ea * gb,
+            # s1 = s1a + Lb g(La) + E^La s1b
+            s1a + Lb * ga + Es1,
+            # s2 = s2a + Lb |g(La)|^2 + 2 Re(conj(g(La)) E^La s1b) + s2b      (|E^La| = 1)
+            s2a + Lb * _redot(ga, ga) + 2 * _redot(ga, Es1) + s2b,
+            # s3 = s3a + Lb g(La)^2 + 2 g(La) E^La s1b + E^{2La} s3b
+            s3a + Lb * (ga * ga) + 2 * (ga * Es1) + Ea2 * s3b,
+            # h(La + Lb) = h(La) + E^{2La} h(Lb)
+            ha + Ea2 * hb,
+        )
 
     k = K
     while True:
@@ -227,18 +267,17 @@ def segment_sums(theta: np.ndarray, K: int) -> SegmentSums:
         blk = combine(blk, blk)
     _, _, g, s1, s2, s3, h = acc
     # sums over k = 1..K: add g(K), drop g(0) = 0
-    t1 = (s1[0] + g[0], s1[1] + g[1])
-    t2 = s2 + g[0] * g[0] + g[1] * g[1]
-    g2 = _cmul(*g, *g)
-    t3 = (s3[0] + g2[0], s3[1] + g2[1])
+    t1 = s1 + g
+    t2 = s2 + _redot(g, g)
+    g2 = g * g
+    t3 = s3 + g2
     # sum_k D_k = K g(K) - sum_{k=1..K} g(k)
-    d1 = (K * g[0] - t1[0], K * g[1] - t1[1])
+    d1 = K * g - t1
     # sum_k |D_k|^2 = K |g(K)|^2 - 2 Re(conj(g(K)) t1) + t2
-    d2 = K * (g[0] * g[0] + g[1] * g[1]) - 2 * (g[0] * t1[0] + g[1] * t1[1]) + t2
+    d2 = K * _redot(g, g) - 2 * _redot(g, t1) + t2
     # sum_k D_k^2 = K g(K)^2 - 2 g(K) t1 + t3
-    gt1 = _cmul(*g, *t1)
-    dd = (K * g2[0] - 2 * gt1[0] + t3[0], K * g2[1] - 2 * gt1[1] + t3[1])
-    return SegmentSums(g=g, d1=d1, d2=d2, dd=dd, h=h)
+    dd = K * g2 - 2 * (g * t1) + t3
+    return SegmentSums(g=_parts(g), d1=_parts(d1), d2=np.asarray(d2), dd=_parts(dd), h=_parts(h))
 
 
 def segment_noise(
@@ -335,11 +374,7 @@ def ranging_information(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray
     """
     N, n, _ = pos.shape
     r, s = np.triu_indices(n, k=1)
-    diff = pos[:, s] - pos[:, r]  # p_s - p_r, (N, pairs, 2)
-    rho2 = diff[..., 0] ** 2 + diff[..., 1] ** 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # sqrt(2)/sigma * e_rs
-        e = diff * (np.sqrt(2.0) / sigma_range / np.sqrt(rho2))[..., None]
+    e, rho2 = _scaled_directions(pos, r, s, sigma_range)
     cols = np.arange(len(r))
     L = np.zeros((N, n, 2, len(r)), dtype=e.dtype)
     L[:, r, :, cols] = -e.transpose(1, 0, 2)
@@ -347,14 +382,43 @@ def ranging_information(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray
     return L.reshape(N, 2 * n, len(r)), rho2
 
 
+def ranging_information_dense(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray, np.ndarray]:
+    """``J = H^T R^{-1} H`` on the position block, built pair by pair (cheaper than ``L L^T`` for many robots).
+
+    ``J_rs = -(2 / sigma^2) e_rs e_rs^T`` for ``r != s`` and ``J_rr = -sum_{s != r} J_rs``.
+
+    Returns
+    -------
+    J : ndarray, shape (N, 2n, 2n)
+    rho2 : ndarray, shape (N, n(n-1)/2)
+    """
+    N, n, _ = pos.shape
+    r, s = np.triu_indices(n, k=1)
+    e, rho2 = _scaled_directions(pos, r, s, sigma_range)
+    outer = e[..., :, None] * e[..., None, :]  # (N, pairs, 2, 2)
+    J = np.zeros((N, n, n, 2, 2), dtype=e.dtype)
+    J[:, r, s] = -outer
+    J[:, s, r] = -outer
+    idx = np.arange(n)
+    J[:, idx, idx] = -J.sum(axis=2)
+    return J.transpose(0, 1, 3, 2, 4).reshape(N, 2 * n, 2 * n), rho2
+
+
+def _scaled_directions(pos, r, s, sigma_range):
+    diff = pos[:, s] - pos[:, r]  # p_s - p_r, (N, pairs, 2)
+    rho2 = diff[..., 0] ** 2 + diff[..., 1] ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # sqrt(2)/sigma * e_rs
+        e = diff * (np.sqrt(2.0) / sigma_range / np.sqrt(rho2))[..., None]
+    return e, rho2
+
+
 def information_update(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     """``P+ = (P^{-1} + E^T L L^T E)^{-1}`` with ``E`` selecting positions, without inverting ``P``.
 
-    With ``r`` columns in ``L`` and ``2n`` positions, whichever is smaller sets the system solved:
-
-    - ``r <= 2n``: ``P+ = P - P E^T L (I_r + L^T P_pp L)^{-1} L^T E P``, an SPD system with eigenvalues >= 1;
-    - ``r > 2n``: ``P+ = P - P E^T (I + J P_pp)^{-1} J E P`` with ``J = L L^T``
-      (the push-through identity; valid for the rank-deficient ``J`` of relative ranging).
+    ``P+ = P - B^T (I_r + L^T P_pp L)^{-1} B`` with ``B = L^T E P``: an SPD
+    system of size ``r`` (the columns of ``L``) with eigenvalues >= 1. The
+    choice when ``r <= 2n`` (up to 5 robots); see :func:`information_update_dense`.
 
     Parameters
     ----------
@@ -365,19 +429,33 @@ def information_update(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N, 3n, 3n), symmetrised.
     """
-    d = P.shape[1]
-    n = d // 3
-    pos = (np.arange(n)[:, None] * 3 + np.arange(2)[None, :]).ravel()
+    pos = _position_rows(P.shape[1] // 3)
     Pp = P[:, pos, :]  # E P, (N, 2n, 3n)
-    Lt = np.swapaxes(L, 1, 2)
-    if L.shape[2] <= 2 * n:
-        B = Lt @ Pp  # L^T E P, (N, r, 3n)
-        M = np.eye(L.shape[2]) + B[:, :, pos] @ L
-        # P+ = P - B^T M^{-1} B
-        Pn = P - np.swapaxes(B, 1, 2) @ (np.linalg.inv(M) @ B)
-    else:
-        J = L @ Lt
-        M = np.eye(2 * n) + J @ Pp[:, :, pos]
-        # P+ = P - (E P)^T M^{-1} J E P
-        Pn = P - np.swapaxes(Pp, 1, 2) @ (np.linalg.inv(M) @ (J @ Pp))
+    B = np.swapaxes(L, 1, 2) @ Pp  # L^T E P, (N, r, 3n)
+    M = np.eye(L.shape[2]) + B[:, :, pos] @ L
+    # P+ = P - B^T M^{-1} B
+    Pn = P - np.swapaxes(B, 1, 2) @ (np.linalg.inv(M) @ B)
     return 0.5 * (Pn + np.swapaxes(Pn, 1, 2))
+
+
+def information_update_dense(P: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``P+ = (P^{-1} + E^T J E)^{-1}`` by the push-through identity, a system of size ``2n``.
+
+    ``P+ = P - (E P)^T (I + J P_pp)^{-1} J E P``; valid for the
+    rank-deficient ``J`` of relative ranging (no ``J^{-1}`` needed). The
+    choice for more than 5 robots, where the ``n(n-1)/2`` pairs outnumber the ``2n`` positions.
+
+    Parameters
+    ----------
+    P : ndarray, shape (N, 3n, 3n)
+    J : ndarray, shape (N, 2n, 2n)
+    """
+    pos = _position_rows(P.shape[1] // 3)
+    Pp = P[:, pos, :]
+    M = np.eye(J.shape[1]) + J @ Pp[:, :, pos]
+    Pn = P - np.swapaxes(Pp, 1, 2) @ (np.linalg.inv(M) @ (J @ Pp))
+    return 0.5 * (Pn + np.swapaxes(Pn, 1, 2))
+
+
+def _position_rows(n: int) -> np.ndarray:
+    return (np.arange(n)[:, None] * 3 + np.arange(2)[None, :]).ravel()

@@ -22,7 +22,7 @@ from scipy import stats
 from .evaluator import CostEvaluator
 from .scenario import Scenario
 
-__all__ = ["Validation", "validate", "CHUNK"]
+__all__ = ["CHUNK", "Validation", "validate"]
 
 #: Trials per chunk (the unit of parallel work and of random streams).
 CHUNK = 250
@@ -111,17 +111,15 @@ def _ekf_chunk(sc: Scenario, U: np.ndarray, trials: int, ss: np.random.SeedSeque
             noise = rng.standard_normal((trials, n, 2)) * sq
             tx = truth.reshape(trials, n, 3)
             Vt, wt = Vc + noise[..., 0], wc + noise[..., 1]
-            tx_new = np.stack(
-                [tx[..., 0] + dt * Vt * np.cos(tx[..., 2]), tx[..., 1] + dt * Vt * np.sin(tx[..., 2]), tx[..., 2] + dt * wt],
-                axis=-1,
-            )
+            c_t, s_t = np.cos(tx[..., 2]), np.sin(tx[..., 2])
+            tx_new = np.stack([tx[..., 0] + dt * Vt * c_t, tx[..., 1] + dt * Vt * s_t, tx[..., 2] + dt * wt], axis=-1)
             truth = tx_new.reshape(trials, d)
             # EKF prediction with the commanded (odometry) inputs, Jacobians at the estimate
             phi = ex[..., 2]
             c, s = np.cos(phi), np.sin(phi)
-            est = np.stack(
-                [ex[..., 0] + dt * Vc * c, ex[..., 1] + dt * Vc * s, phi + dt * wc], axis=-1
-            ).reshape(trials, d)
+            est = np.stack([ex[..., 0] + dt * Vc * c, ex[..., 1] + dt * Vc * s, phi + dt * wc], axis=-1).reshape(
+                trials, d
+            )
             F = np.tile(np.eye(d), (trials, 1, 1))
             G = np.zeros((trials, d, 2 * n))
             for r in range(n):
