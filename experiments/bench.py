@@ -46,8 +46,12 @@ def batch(sc: gc.Scenario, N: int, seed: int = 0) -> np.ndarray:
 def evaluator_vs_oracle(sc: gc.Scenario, repeat: int) -> dict:
     X = batch(sc, 256)
     ev = gc.CostEvaluator(sc)
-    t_fast = best_time(lambda: ev.cost_batch(X), repeat) / 256
-    t_oracle = best_time(lambda: oracle_cost(sc, X[0]), max(3, repeat // 3))
+    # interleaved, so that a disturbance of the shared machine hits both sides alike
+    fast, slow = [], []
+    for i in range(repeat):
+        fast.append(best_time(lambda: ev.cost_batch(X), 1) / 256)
+        slow.append(best_time(lambda i=i: oracle_cost(sc, X[i]), 1))
+    t_fast, t_oracle = min(fast), min(slow)
     U = sc.initial_guess()
     t_one = best_time(lambda: ev.cost(U), repeat)
     t_grad = best_time(lambda: ev.cost_gradient(U), repeat)
@@ -64,22 +68,25 @@ def evaluator_vs_oracle(sc: gc.Scenario, repeat: int) -> dict:
     }
 
 
-def throughput(sc: gc.Scenario, repeat: int, N: int = 256) -> float:
-    X = batch(sc, N)
-    ev = gc.CostEvaluator(sc)
-    return N / best_time(lambda: ev.cost_batch(X), repeat)
+def throughputs(scenarios: list[gc.Scenario], repeat: int, N: int = 256) -> list[float]:
+    """Evaluations/s of each scenario, timed in turn so that a disturbance hits all sizes alike."""
+    evs = [(gc.CostEvaluator(sc), batch(sc, N)) for sc in scenarios]
+    best = [np.inf] * len(evs)
+    for _ in range(repeat):
+        for i, (ev, X) in enumerate(evs):
+            best[i] = min(best[i], best_time(lambda ev=ev, X=X: ev.cost_batch(X), 1))
+    return [N / t for t in best]
 
 
 def scaling(repeat: int, quick: bool) -> dict:
     ns = [2, 3, 5, 8, 10, 15, 20] if not quick else [3, 10]
     ms = [2, 5, 10, 15, 20] if not quick else [4, 10]
-    dts = [0.1, 0.05, 0.02, 0.01] if not quick else [0.1, 0.01]
-    out = {
-        "n": [(n, throughput(gc.make_formation(n, 10), repeat)) for n in ns],
-        "m": [(m, throughput(gc.make_formation(10, m), repeat)) for m in ms],
-        "K": [(round(10 / dt), throughput(gc.make_formation(10, 10, dt=dt), repeat)) for dt in dts],
+    ks = [100, 200, 500, 1000] if not quick else [100, 1000]
+    return {
+        "n": list(zip(ns, throughputs([gc.make_formation(n, 10) for n in ns], repeat), strict=True)),
+        "m": list(zip(ms, throughputs([gc.make_formation(10, m) for m in ms], repeat), strict=True)),
+        "K": list(zip(ks, throughputs([gc.make_formation(10, 10, dt=10 / k) for k in ks], repeat), strict=True)),
     }
-    return out
 
 
 class _Timed(TrajectoryProblem):
@@ -149,14 +156,19 @@ def plot_scaling(sc: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    for ax, (key, label) in zip(axes, [("n", "robots n (m = 10)"), ("m", "segments m (n = 10)"),
-                                       ("K", "steps per segment K (n = m = 10)")], strict=True):  # fmt: skip
+    panels = [("n", "robots n (m = 10)"), ("m", "segments m (n = 10)"), ("K", "steps per segment K (n = m = 10)")]
+    for ax, (key, label) in zip(axes, panels, strict=True):
         x, y = zip(*sc[key], strict=True)
         ax.plot(x, 1e6 / np.array(y), "o-")
         ax.set_xlabel(label)
         ax.set_ylabel("time per evaluation [us], batch 256")
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        if key != "K":
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(0, 1.3e6 / min(y))  # linear from 0: flat means the steps cost nothing
+        ax.set_xticks(x, [str(v) for v in x])
+        ax.minorticks_off()
         ax.grid(alpha=0.3, which="both")
     fig.suptitle("CostEvaluator scaling (one core)")
     fig.tight_layout()
@@ -173,7 +185,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     with threadpool_limits(1):
         oracle = [evaluator_vs_oracle(gc.get_scenario(n), repeat) for n in ("case1", "case2")]
-        big = throughput(gc.make_formation(10, 10), repeat)
+        big = throughputs([gc.make_formation(10, 10)], repeat)[0]
         sc = scaling(repeat, args.quick)
         over = optimiser_overhead(2000 if args.quick else 6000)
     be = joblib_break_even(repeat)

@@ -305,24 +305,30 @@ def validation_markdown(table) -> str:
 
     out = ["# Monte-Carlo validation", ""]
     for (scen, control), g in table.groupby(["scenario", "control"], sort=True):
-        guess = g[g.trajectory.str.startswith("guess: straight")]
-        guess = guess if len(guess) else g[g.trajectory.str.startswith("guess:")]
         opt = g[~g.trajectory.str.startswith("guess:")]
-        if not len(guess) or not len(opt):
+        if not len(opt):
             continue
-        g0 = guess.iloc[0]
         best = opt.loc[opt["predicted_logdet"].idxmin()]
-        pred = (g0.predicted_logdet - best.predicted_logdet) / math.log(10)
-        emp = (g0.empirical_logdet - best.empirical_logdet) / math.log(10)
-        emp_lo = (g0.empirical_lo - best.empirical_hi) / math.log(10)
-        emp_hi = (g0.empirical_hi - best.empirical_lo) / math.log(10)
         rho = spearmanr(g["predicted_logdet"], g["empirical_logdet"]).statistic if len(g) > 2 else float("nan")
-        out.append(
-            f"- **{scen}, {control}**: best planned trajectory ({best.trajectory}) vs {g0.trajectory}: predicted gain "
-            f"{pred:.2f} orders of magnitude of det P_m, empirical {emp:.2f} (bootstrap range {emp_lo:.2f} to "
-            f"{emp_hi:.2f}). Rank correlation of predicted and empirical ln det over {len(g)} trajectories: "
-            f"{rho:.2f}. EKF consistent (NEES in its 95% interval) for {int(g.consistent.sum())} of {len(g)}."
+        rho_opt = (
+            spearmanr(opt["predicted_logdet"], opt["empirical_logdet"]).statistic if len(opt) > 2 else float("nan")
         )
+        gains = []
+        for g0 in g[g.trajectory.str.startswith("guess:")].itertuples():
+            pred = (g0.predicted_logdet - best.predicted_logdet) / math.log(10)
+            emp = (g0.empirical_logdet - best.empirical_logdet) / math.log(10)
+            lo = (g0.empirical_lo - best.empirical_hi) / math.log(10)
+            hi = (g0.empirical_hi - best.empirical_lo) / math.log(10)
+            gains.append(f"over {g0.trajectory[7:]}: predicted {pred:.2f}, empirical {emp:.2f} [{lo:.2f}, {hi:.2f}]")
+        out.append(
+            f"- **{scen}, {control}**: best planned trajectory ({best.trajectory}), gain in orders of magnitude of "
+            f"det P_m {'; '.join(gains)}. Rank correlation of predicted and empirical ln det: {rho:.2f} over all "
+            f"{len(g)} trajectories, {rho_opt:.2f} among the {len(opt)} optimised ones. EKF consistent (NEES in "
+            f"its 95% interval) for {int(g.consistent.sum())} of {len(g)}."
+        )
+    out.append(
+        "\nEmpirical intervals: 95% bootstrap over trials; the gain's range combines the two trajectories' intervals."
+    )
     out += ["", "| scenario | trajectory | control | predicted | empirical [95%] | filter | NEES [95%] | rms pos [m] |"]
     out += ["|---|---|---|---:|---:|---:|---:|---:|"]
     for r in table.itertuples():

@@ -392,32 +392,49 @@ def to_latex(table: pd.DataFrame) -> str:
 
 # ------------------------------------------------------------------ report
 def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
-    """Plain sentences: gains over the guess per method, and who beats the baseline."""
+    """Per scenario and guess: the best method, the baseline, who beats it; then a table of gains.
+
+    Gains are the median (and best) improvement over the initial guess in
+    orders of magnitude of ``det P_m``; "beats" compares medians in the same
+    constraint mode, with the Holm-corrected p-value.
+    """
     lines = []
+    global_ = [m for m in table["method"].unique() if not m.startswith(baseline)]
     for (scen, guess), g in table.groupby(["scenario", "guess"], sort=True):
-        g = g.sort_values("median")
         c0 = g["initial_cost"].iloc[0]
-        gains = ", ".join(
-            f"{r.method}/{r.constraints} {_num(r.improvement_om, 2)}" for r in g.itertuples() if np.isfinite(r.median)
-        )
-        base = g[g.method == baseline]
-        beat = []
-        for r in g.itertuples():
-            if r.method.startswith("slsqp") or r.method == baseline:
-                continue
-            b = base[base.constraints == r.constraints]
-            if len(b) and np.isfinite(r.median) and r.median < b["median"].iloc[0]:
-                sig = "significant" if r.p_holm == r.p_holm and r.p_holm < 0.05 else f"p(Holm) = {r.p_holm:.2g}"
-                beat.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}, {sig})")
-        verdict = (
-            ("global methods with a lower median than slsqp: " + "; ".join(beat))
-            if beat
-            else ("no global method has a lower median than slsqp")
-        )
-        lines.append(
-            f"- **{scen}, from {guess}** (C0 = {c0:.4f}): median gain in orders of magnitude of det P_m: {gains}. "
-            f"{verdict}."
-        )
+        top = g.loc[g["median"].idxmin()]
+        base = g[g.method == baseline].set_index("constraints")
+        beats = []
+        for r in g[g.method.isin(global_)].sort_values("median").itertuples():
+            if r.constraints in base.index and r.median < base.loc[r.constraints, "median"]:
+                p = "" if r.p_holm != r.p_holm else f", p(Holm) = {r.p_holm:.2g}"
+                beats.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}{p})")
+        base_txt = ", ".join(f"{_num(v, 2)} ({mode})" for mode, v in base["improvement_om"].items())
+        lines += [
+            f"### {scen}, from `{guess}` (C0 = {c0:.4f})",
+            "",
+            f"Best median: **{top.method}/{top.constraints}**, {_num(top.improvement_om, 2)} orders of magnitude "
+            f"of det P_m (best run {_num((c0 - top.best) / LN10, 2)}). Gradient baseline `{baseline}`: {base_txt}. "
+            + (
+                "Global methods with a lower median than the baseline in the same mode: " + "; ".join(beats) + "."
+                if beats
+                else "No global method has a lower median than the baseline in the same mode."
+            ),
+            "",
+            "| method | gain, repair: median (best) | gain, penalty: median (best) |",
+            "|---|---:|---:|",
+        ]
+        for method, mg in g.groupby("method", sort=False):
+            cells = []
+            for mode in ("repair", "penalty"):
+                row = mg[mg.constraints == mode]
+                if len(row):
+                    r = row.iloc[0]
+                    cells.append(f"{_num(r.improvement_om, 2)} ({_num((c0 - r.best) / LN10, 2)})")
+                else:
+                    cells.append("")
+            lines.append(f"| {method} | {cells[0]} | {cells[1]} |")
+        lines.append("")
     return lines
 
 
@@ -445,7 +462,7 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
     pics.append(plot_ecdf(df, directory / "ecdf.png"))
     written += pics
     failed = df[~df["ok"]]
-    md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline), ""]
+    md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline)]
     md += [
         f"{len(df)} runs; {len(failed)} failed or infeasible"
         + (
@@ -455,7 +472,9 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
         )
         + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
         "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table; "
-        f"with 5 seeds the smallest attainable Wilcoxon p is 0.0625. 'within {TARGET_GAP}': share of runs ending "
+        f"with {int(table['runs'].max())} seeds per cell the smallest attainable Wilcoxon p is "
+        f"{2 / 2 ** int(table['runs'].max()):.4g}, before the correction over {int(table['p_value'].notna().sum())} "
+        f"comparisons. 'within {TARGET_GAP}': share of runs ending "
         f"within {TARGET_GAP} of the best cost any run found for the scenario.",
         "",
         "## Summary",

@@ -17,7 +17,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +29,7 @@ from .optimize import minimize
 from .optimize.core import methods as registered_methods
 from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES
-from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, scenario_names
+from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, read_toml, scenario_names
 
 __all__ = ["RUNS_FILE", "Experiment", "RunSpec", "load_experiment", "read_runs", "run_experiment"]
 
@@ -109,15 +108,7 @@ def load_experiment(path: str | Path) -> Experiment:
     def fail(field: str, msg: str) -> ExperimentError:
         return ExperimentError(f"{src}: field '{field}': {msg}")
 
-    try:
-        raw = path.read_bytes()
-        data = tomllib.loads(raw.decode("utf-8"))
-    except FileNotFoundError:
-        raise ExperimentError(f"{src}: no such experiment file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExperimentError(f"{src}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ExperimentError(f"{src}: malformed TOML: {exc}") from None
+    data = read_toml(path, "experiment", ExperimentError)
     if set(data) != {"experiment"} or not isinstance(data["experiment"], dict):
         raise ExperimentError(f"{src}: expected a single [experiment] table")
     e = data["experiment"]

@@ -344,19 +344,25 @@ def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
 _DEG = math.pi / 180.0
 
 
+#: The numbers MODEL.md fixes for the paper cases (and the defaults of generated formations).
+PAPER_NUMBERS: dict[str, Any] = {
+    "dt": 0.1,
+    "sigma_v": 0.025,
+    "sigma_w": 0.035,
+    "sigma_range": 0.05,
+    "p0_std": (0.1, 0.1, _DEG),
+    "v_max": 0.5,
+    "r_min": 0.5,
+    "rho_min": 0.5,
+}
+
+
 def _paper_case(name: str, starts_xy: list[tuple[float, float]]) -> Scenario:
     starts = [(x, y, math.pi / 2) for x, y in starts_xy]
     goals = [(x, y + 10.0) for x, y in starts_xy]
     return Scenario(
-        dt=0.1,
+        **PAPER_NUMBERS,
         segment_durations=(10.0,) * 4,
-        sigma_v=0.025,
-        sigma_w=0.035,
-        sigma_range=0.05,
-        p0_std=(0.1, 0.1, _DEG),
-        v_max=0.5,
-        r_min=0.5,
-        rho_min=0.5,
         starts=starts,
         goals=goals,
         name=name,
@@ -401,16 +407,20 @@ def load_scenario(path: str | Path) -> Scenario:
         missing or unknown keys, and any value :class:`Scenario` rejects.
     """
     path = Path(path)
-    src = str(path)
+    data = read_toml(path, "scenario", ScenarioError)
+    return scenario_from_dict(data, source=str(path), default_name=path.stem)
+
+
+def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
+    """Parse a TOML file; every failure becomes one ``error`` naming the file."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ScenarioError(f"{src}: no such scenario file") from None
+        raise error(f"{path}: no such {what} file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{src}: cannot read scenario file: {exc}") from None
+        raise error(f"{path}: cannot read {what} file: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{src}: malformed TOML: {exc}") from None
-    return scenario_from_dict(data, source=src, default_name=path.stem)
+        raise error(f"{path}: malformed TOML: {exc}") from None
 
 
 def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str = "scenario") -> Scenario:
@@ -511,7 +521,7 @@ def make_formation(
         xy -= xy.mean(axis=0)
     elif shape == "random":
         rng = np.random.default_rng(seed)
-        rho_min = float(overrides.get("rho_min", 0.5))
+        rho_min = float(overrides.get("rho_min", PAPER_NUMBERS["rho_min"]))
         side = spacing * math.sqrt(n)
         pts: list[np.ndarray] = []
         while len(pts) < n:
@@ -522,15 +532,8 @@ def make_formation(
     else:
         raise ValueError(f"make_formation: field 'shape': unknown {shape!r}; choose circle, line, grid or random")
     kw: dict[str, Any] = dict(
-        dt=0.1,
+        PAPER_NUMBERS,
         segment_durations=(10.0,) * m,
-        sigma_v=0.025,
-        sigma_w=0.035,
-        sigma_range=0.05,
-        p0_std=(0.1, 0.1, _DEG),
-        v_max=0.5,
-        r_min=0.5,
-        rho_min=0.5,
         starts=np.column_stack([xy, np.full(n, math.pi / 2)]),
         goals=xy + np.array([0.0, 10.0]),
         name=f"{shape}-n{n}-m{m}",
