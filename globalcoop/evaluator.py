@@ -16,9 +16,7 @@ import numpy as np
 from .model import (
     euler_poses,
     information_update,
-    information_update_dense,
     ranging_information,
-    ranging_information_dense,
     segment_noise,
     segment_sums,
     shear_propagate,
@@ -83,10 +81,6 @@ class CostEvaluator:
         # segments grouped by step count: one doubling pass per distinct K
         self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
         self._K = np.array(sc.steps, dtype=float)
-        few = sc.n_robots * (sc.n_robots - 1) // 2 <= 2 * sc.n_robots
-        self._ranging = (
-            (ranging_information, information_update) if few else (ranging_information_dense, information_update_dense)
-        )
 
     # ------------------------------------------------------------ public API
     @property
@@ -208,10 +202,8 @@ class CostEvaluator:
         V, w = sc.inputs(X)
         pos, dx, dy, S = self._positions(V, w)
         m = sc.n_segments
-        # the information of every ranging at once: a factor L (N, m, 2n, pairs) for few
-        # robots, the matrix J (N, m, 2n, 2n) when the pairs outnumber the positions
-        info, update = self._ranging
-        R, rho2 = info(pos.reshape(N * m, n, 2), sc.sigma_range)
+        # square-root information of every ranging at once: (N, m, 2n, pairs)
+        R, rho2 = ranging_information(pos.reshape(N * m, n, 2), sc.sigma_range)
         bad = ~finite | np.any(np.real(rho2).reshape(N, -1) <= 0, axis=1)
         R = R.reshape(N, m, 2 * n, -1)
         if bad.any():
@@ -227,7 +219,7 @@ class CostEvaluator:
             # P <- P + sum_k Phi G Q G^T Phi^T (block diagonal over robots)
             P5[:, idx, :, idx, :] += S[:, :, j]
             # P <- (P^-1 + H^T R^-1 H)^-1
-            P = update(P, R[:, j])
+            P = information_update(P, R[:, j])
             if keep:
                 covs.append(P.copy())
         sign, logdet = np.linalg.slogdet(P)

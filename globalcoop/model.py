@@ -374,7 +374,11 @@ def ranging_information(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray
     """
     N, n, _ = pos.shape
     r, s = np.triu_indices(n, k=1)
-    e, rho2 = _scaled_directions(pos, r, s, sigma_range)
+    diff = pos[:, s] - pos[:, r]  # p_s - p_r, (N, pairs, 2)
+    rho2 = diff[..., 0] ** 2 + diff[..., 1] ** 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # sqrt(2)/sigma * e_rs
+        e = diff * (np.sqrt(2.0) / sigma_range / np.sqrt(rho2))[..., None]
     cols = np.arange(len(r))
     L = np.zeros((N, n, 2, len(r)), dtype=e.dtype)
     L[:, r, :, cols] = -e.transpose(1, 0, 2)
@@ -382,43 +386,15 @@ def ranging_information(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray
     return L.reshape(N, 2 * n, len(r)), rho2
 
 
-def ranging_information_dense(pos: np.ndarray, sigma_range: float) -> tuple[np.ndarray, np.ndarray]:
-    """``J = H^T R^{-1} H`` on the position block, built pair by pair (cheaper than ``L L^T`` for many robots).
-
-    ``J_rs = -(2 / sigma^2) e_rs e_rs^T`` for ``r != s`` and ``J_rr = -sum_{s != r} J_rs``.
-
-    Returns
-    -------
-    J : ndarray, shape (N, 2n, 2n)
-    rho2 : ndarray, shape (N, n(n-1)/2)
-    """
-    N, n, _ = pos.shape
-    r, s = np.triu_indices(n, k=1)
-    e, rho2 = _scaled_directions(pos, r, s, sigma_range)
-    outer = e[..., :, None] * e[..., None, :]  # (N, pairs, 2, 2)
-    J = np.zeros((N, n, n, 2, 2), dtype=e.dtype)
-    J[:, r, s] = -outer
-    J[:, s, r] = -outer
-    idx = np.arange(n)
-    J[:, idx, idx] = -J.sum(axis=2)
-    return J.transpose(0, 1, 3, 2, 4).reshape(N, 2 * n, 2 * n), rho2
-
-
-def _scaled_directions(pos, r, s, sigma_range):
-    diff = pos[:, s] - pos[:, r]  # p_s - p_r, (N, pairs, 2)
-    rho2 = diff[..., 0] ** 2 + diff[..., 1] ** 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # sqrt(2)/sigma * e_rs
-        e = diff * (np.sqrt(2.0) / sigma_range / np.sqrt(rho2))[..., None]
-    return e, rho2
-
-
 def information_update(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     """``P+ = (P^{-1} + E^T L L^T E)^{-1}`` with ``E`` selecting positions, without inverting ``P``.
 
-    ``P+ = P - B^T (I_r + L^T P_pp L)^{-1} B`` with ``B = L^T E P``: an SPD
-    system of size ``r`` (the columns of ``L``) with eigenvalues >= 1. The
-    choice when ``r <= 2n`` (up to 5 robots); see :func:`information_update_dense`.
+    The smaller of ``r`` (the columns of ``L``, one per pair) and ``2n`` (the positions) sets the system solved:
+
+    - ``r <= 2n`` (up to 5 robots): ``P+ = P - B^T (I_r + L^T P_pp L)^{-1} B`` with
+      ``B = L^T E P``, an SPD system with eigenvalues >= 1;
+    - ``r > 2n``: the push-through identity ``P+ = P - (E P)^T (I + J P_pp)^{-1} J E P``
+      with ``J = L L^T``, valid for the rank-deficient ``J`` of relative ranging.
 
     Parameters
     ----------
@@ -431,29 +407,17 @@ def information_update(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     """
     pos = _position_rows(P.shape[1] // 3)
     Pp = P[:, pos, :]  # E P, (N, 2n, 3n)
-    B = np.swapaxes(L, 1, 2) @ Pp  # L^T E P, (N, r, 3n)
-    M = np.eye(L.shape[2]) + B[:, :, pos] @ L
-    # P+ = P - B^T M^{-1} B
-    Pn = P - np.swapaxes(B, 1, 2) @ (np.linalg.inv(M) @ B)
-    return 0.5 * (Pn + np.swapaxes(Pn, 1, 2))
-
-
-def information_update_dense(P: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """``P+ = (P^{-1} + E^T J E)^{-1}`` by the push-through identity, a system of size ``2n``.
-
-    ``P+ = P - (E P)^T (I + J P_pp)^{-1} J E P``; valid for the
-    rank-deficient ``J`` of relative ranging (no ``J^{-1}`` needed). The
-    choice for more than 5 robots, where the ``n(n-1)/2`` pairs outnumber the ``2n`` positions.
-
-    Parameters
-    ----------
-    P : ndarray, shape (N, 3n, 3n)
-    J : ndarray, shape (N, 2n, 2n)
-    """
-    pos = _position_rows(P.shape[1] // 3)
-    Pp = P[:, pos, :]
-    M = np.eye(J.shape[1]) + J @ Pp[:, :, pos]
-    Pn = P - np.swapaxes(Pp, 1, 2) @ (np.linalg.inv(M) @ (J @ Pp))
+    Lt = np.swapaxes(L, 1, 2)
+    if L.shape[2] <= len(pos):
+        B = Lt @ Pp  # L^T E P, (N, r, 3n)
+        M = np.eye(L.shape[2]) + B[:, :, pos] @ L
+        # P+ = P - B^T M^{-1} B
+        Pn = P - np.swapaxes(B, 1, 2) @ (np.linalg.inv(M) @ B)
+    else:
+        J = L @ Lt
+        M = np.eye(len(pos)) + J @ Pp[:, :, pos]
+        # P+ = P - (E P)^T M^{-1} J E P
+        Pn = P - np.swapaxes(Pp, 1, 2) @ (np.linalg.inv(M) @ (J @ Pp))
     return 0.5 * (Pn + np.swapaxes(Pn, 1, 2))
 
 

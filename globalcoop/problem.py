@@ -206,8 +206,7 @@ class TrajectoryProblem(BatchProblem):
         self.lower = -one
         self.upper.setflags(write=False)
         self.lower.setflags(write=False)
-        # the last segment's start pose is a function of the free segments only
-        self._free = free
+        self._free = free  # segments the decision vector holds
 
     # --------------------------------------------------------------- decode
     def to_full(self, X: np.ndarray) -> np.ndarray:

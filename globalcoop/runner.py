@@ -24,11 +24,13 @@ from typing import Any
 
 import joblib
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from .evaluator import CostEvaluator
 from .optimize import minimize
 from .optimize.core import methods as registered_methods
 from .optimize.core import parse_options
-from .problem import CONSTRAINT_MODES
+from .problem import CONSTRAINT_MODES, TrajectoryProblem
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, read_toml, scenario_names
 
 __all__ = ["RUNS_FILE", "Experiment", "RunSpec", "load_experiment", "read_runs", "run_experiment"]
@@ -255,10 +257,6 @@ def _jsonable(v: float) -> float | None:
 
 def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, options: dict) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised."""
-    from threadpoolctl import threadpool_limits
-
-    from .evaluator import CostEvaluator
-
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
@@ -274,8 +272,6 @@ def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, optio
     }
     try:
         with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads
-            from .problem import TrajectoryProblem
-
             prob = TrajectoryProblem(scenario, spec.constraints)
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options)
         rec = {
