@@ -180,10 +180,10 @@ class CostEvaluator:
         turn = np.cumsum(self._K[None, :, None] * theta, axis=1)
         # heading at each segment's start
         phi0 = np.asarray(sc.starts[:, 2]) + np.concatenate([np.zeros_like(turn[:, :1]), turn[:, :-1]], axis=1)
-        dt = np.result_type(V, float)
-        dx = np.empty(V.shape, dtype=dt)
-        dy = np.empty(V.shape, dtype=dt)
-        S = np.empty((*V.shape, 3, 3), dtype=dt)
+        dtype = np.result_type(V, float)  # complex under complex-step
+        dx = np.empty(V.shape, dtype=dtype)
+        dy = np.empty(V.shape, dtype=dtype)
+        S = np.empty((*V.shape, 3, 3), dtype=dtype)
         for K, seg in self._groups:
             sums = segment_sums(theta[:, seg], K)
             dx[:, seg], dy[:, seg], S[:, seg] = segment_noise(
