@@ -35,6 +35,14 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _methods(args: argparse.Namespace) -> int:
+    from .optimize import method_summary, methods
+
+    for name in methods():
+        print(f"{name:<18} {method_summary(name)}")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="globalcoop", description="Optimised motion strategies for cooperative localisation.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -42,6 +50,7 @@ def _build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="evaluate the paper cases' initial guesses and print their costs")
     d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
     d.set_defaults(func=_demo)
+    sub.add_parser("methods", help="list the registered optimisation methods").set_defaults(func=_methods)
 
     from . import montecarlo, report, runner
 

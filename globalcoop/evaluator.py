@@ -160,12 +160,6 @@ class CostEvaluator:
         c, _, _ = self._forward(Z)
         return float(self.cost(U)), np.imag(c) / _CS_STEP
 
-    def ranging_positions(self, X: np.ndarray) -> np.ndarray:
-        """Positions at each ranging, shape (N, m, n, 2); analytic in ``X`` (complex allowed)."""
-        X = np.asarray(X)
-        V, w = self.scenario.inputs(X)
-        return self._positions(V, w)[0]
-
     # ------------------------------------------------------------- internals
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)

@@ -386,7 +386,7 @@ def run_experiment(
         todo = [s for s in grid if s.key not in done]
         ran = 0
         best: dict[str, float] = {}
-        bar = _progress(len(grid), len(grid) - len(todo), quiet)
+        bar = _Progress(len(grid), len(grid) - len(todo), quiet)
         with open(runs, "a", encoding="utf-8") as fh:
             for rec in _execute(exp, todo, n_jobs, backend):
                 fh.write(json.dumps(rec) + "\n")
@@ -414,7 +414,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
     return joblib.Parallel(**kw)(calls)
 
 
-class _progress:
+class _Progress:
     """tqdm over runs with the best cost so far per scenario; plain log lines with ``quiet``."""
 
     def __init__(self, total: int, initial: int, quiet: bool) -> None:

@@ -27,8 +27,13 @@ SPHERE_TOL = dict.fromkeys(METHODS, 1e-8) | {"sa": 1e-2, "ga": 1e-3}
 ROSEN_TOL = dict.fromkeys(METHODS, 1e-6) | {"de": 3.0, "ga": 8.95, "sa": 8.5}
 
 
-def test_registry_lists_the_required_methods():
+def test_registry_lists_the_required_methods(capsys):
+    from globalcoop.cli import main
+
     assert {"cmaes", "ga", "de", "sa", "slsqp", "slsqp-fd", "slsqp-multistart"} <= set(METHODS)
+    assert main(["methods"]) == 0
+    listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert listed == list(METHODS)
 
 
 @pytest.mark.parametrize("method", METHODS)
