@@ -18,7 +18,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from globalcoop.runner import load_experiment, read_runs, run_experiment  # noqa: E402
+from globalcoop.runner import load_experiment, read_runs, record_key, run_experiment  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -39,10 +39,7 @@ def main(argv=None) -> int:
             t = time.perf_counter()
             run_experiment(exp, out, quiet=True, n_jobs=jobs)
             times[jobs] = time.perf_counter() - t
-            recs[jobs] = {
-                tuple(r[k] for k in ("scenario", "guess", "method", "constraints", "seed")): (r["fun"], r["x"])
-                for r in read_runs(out / "runs.jsonl")
-            }
+            recs[jobs] = {record_key(r): (r["fun"], r["x"]) for r in read_runs(out / "runs.jsonl")}
     runs = len(exp.grid())
     print(f"grid: {runs} runs (paper.toml with seeds={args.seeds}, budget={args.budget})")
     for jobs, t in times.items():

@@ -14,9 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import (
+    complex_step_rows,
+    complex_step_split,
     euler_poses,
     information_update,
     ranging_information,
+    segment_headings,
     segment_noise,
     segment_sums,
     shear_propagate,
@@ -30,9 +33,6 @@ VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
 
 #: Goal misses below this [m] are rounding, not violation.
 GOAL_TOL = 1e-9
-
-#: Complex-step size; any tiny number works since no subtraction is involved.
-_CS_STEP = 1e-30
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,6 @@ class CostEvaluator:
         self._P0 = sc.P0
         # segments grouped by step count: one doubling pass per distinct K
         self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
-        self._K = np.array(sc.steps, dtype=float)
 
     # ------------------------------------------------------------ public API
     @property
@@ -150,15 +149,13 @@ class CostEvaluator:
 
         The evaluator is analytic in ``U`` (see :mod:`globalcoop.model`), so
         ``Im C(U + i h e_k) / h`` is the derivative to machine precision for
-        any tiny ``h``: all ``2nm`` directions are one complex batch.
+        any tiny ``h``: all ``2nm`` directions and the value are one complex batch.
         """
         U = np.asarray(U, dtype=float)
         if U.shape != (self.dim,):
             raise ValueError(f"U: expected shape ({self.dim},), got {U.shape}")
-        Z = np.tile(U.astype(complex), (self.dim, 1))
-        Z[np.arange(self.dim), np.arange(self.dim)] += 1j * _CS_STEP
-        c, _, _ = self._forward(Z)
-        return float(self.cost(U)), np.imag(c) / _CS_STEP
+        value, grad = complex_step_split(self._forward(complex_step_rows(U))[0])
+        return float(value), grad
 
     # ------------------------------------------------------------- internals
     def _check(self, X) -> np.ndarray:
@@ -171,9 +168,7 @@ class CostEvaluator:
         """Positions after each segment (N, m, n, 2), displacements (N, m, n) and noise (N, m, n, 3, 3)."""
         sc = self.scenario
         theta = sc.dt * w  # (N, m, n)
-        turn = np.cumsum(self._K[None, :, None] * theta, axis=1)
-        # heading at each segment's start
-        phi0 = np.asarray(sc.starts[:, 2]) + np.concatenate([np.zeros_like(turn[:, :1]), turn[:, :-1]], axis=1)
+        phi0, _ = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps)
         dtype = np.result_type(V, float)  # complex under complex-step
         dx = np.empty(V.shape, dtype=dtype)
         dy = np.empty(V.shape, dtype=dtype)

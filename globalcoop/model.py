@@ -21,14 +21,49 @@ import numpy as np
 __all__ = [
     "SegmentSums",
     "arc_inputs",
+    "complex_step_rows",
+    "complex_step_split",
     "euler_poses",
     "heading_sums",
     "information_update",
     "ranging_information",
+    "segment_headings",
     "segment_noise",
     "segment_sums",
     "shear_propagate",
 ]
+
+
+#: Complex-step size: no subtraction is involved, so any tiny step is exact.
+CS_STEP = 1e-30
+
+
+def complex_step_rows(x: np.ndarray) -> np.ndarray:
+    """``d + 1`` rows: ``x + i h e_k`` for each coordinate ``k``, then ``x`` itself (the values).
+
+    Evaluate them in one batch with analytic code; :func:`complex_step_split` gives the derivatives.
+    """
+    x = np.asarray(x, dtype=float)
+    d = x.shape[0]
+    Z = np.tile(x.astype(complex), (d + 1, 1))
+    Z[np.arange(d), np.arange(d)] += 1j * CS_STEP
+    return Z
+
+
+def complex_step_split(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Values at ``x`` and the Jacobian ``(..., d)`` from a batch over :func:`complex_step_rows`."""
+    values = np.asarray(values)
+    return np.real(values[-1]), np.moveaxis(np.imag(values[:-1]) / CS_STEP, 0, -1)
+
+
+def segment_headings(phi_start: np.ndarray, theta: np.ndarray, steps) -> tuple[np.ndarray, np.ndarray]:
+    """Heading at each segment's start, shape (..., m, n), and after the last segment, (..., n).
+
+    ``phi_j = phi_start + sum_{i<j} K_i theta_i`` with ``theta`` (..., m, n) the heading change per step.
+    """
+    turn = np.cumsum(np.asarray(steps, dtype=float)[:, None] * theta, axis=-2)
+    start = phi_start + np.concatenate([np.zeros_like(turn[..., :1, :]), turn[..., :-1, :]], axis=-2)
+    return start, phi_start + turn[..., -1, :]
 
 
 def _cmul(ar, ai, br, bi):

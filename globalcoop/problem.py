@@ -19,15 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .evaluator import CostEvaluator
-from .model import arc_inputs, heading_sums
+from .model import arc_inputs, complex_step_rows, complex_step_split, heading_sums, segment_headings
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
-
-#: Complex-step size: no subtraction, so no trade-off with rounding.
-_CS_STEP = 1e-30
 
 
 @dataclass(frozen=True)
@@ -221,19 +218,14 @@ class TrajectoryProblem(BatchProblem):
         n = sc.n_robots
         Vf, wf = (a.reshape((*X.shape[:-1], self._free, n)) for a in (X[..., 0::2], X[..., 1::2]))
         theta = sc.dt * wf
-        steps = np.array(sc.steps[:-1], dtype=float)
         c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
-        phi0 = np.asarray(sc.starts[:, 2])
-        # heading at each free segment's start, then the pose where the last segment starts
-        turn = np.cumsum(steps[:, None] * theta, axis=-2)
-        heads = phi0 + np.concatenate([np.zeros_like(turn[..., :1, :]), turn[..., :-1, :]], axis=-2)
+        # heading at each free segment's start, and where the last segment starts
+        heads, phi_last = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps[:-1])
         ch, sh = np.cos(heads), np.sin(heads)
         # displacement of a segment = dt V sum_k (cos, sin)(phi0_j + k theta)
         dx = sc.dt * Vf * (ch * c - sh * s)
         dy = sc.dt * Vf * (sh * c + ch * s)
-        pose = np.stack(
-            [sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi0 + turn[..., -1, :]], axis=-1
-        )
+        pose = np.stack([sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi_last], axis=-1)
         V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
         last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
         return np.concatenate([X, last], axis=-1)
@@ -251,12 +243,14 @@ class TrajectoryProblem(BatchProblem):
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         U = self.to_full(X)
         cost, viol = self.evaluator.evaluate(U)
-        total = viol.sum(axis=1)
-        total = np.where(np.isnan(total), np.inf, total)
+        return self.penalised(cost, viol.sum(axis=1))
+
+    def penalised(self, cost: np.ndarray, violation: np.ndarray) -> BatchEvaluation:
+        """The evaluation the optimiser sees: objective ``cost + penalty_weight * violation``, NaN as inf."""
+        violation = np.where(np.isnan(violation), np.inf, violation)
         with np.errstate(invalid="ignore"):
-            objective = cost + self.penalty_weight * total
-        objective = np.where(np.isnan(objective), np.inf, objective)
-        return BatchEvaluation(objective, total, cost)
+            objective = cost + self.penalty_weight * violation
+        return BatchEvaluation(np.where(np.isnan(objective), np.inf, objective), violation, cost)
 
     def violations(self, X: np.ndarray) -> np.ndarray:
         """Per-kind violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
@@ -274,10 +268,7 @@ class TrajectoryProblem(BatchProblem):
         and only one real row is evaluated.
         """
         x = np.asarray(x, dtype=float)
-        d = self.n_var if jac else 0
-        Z = np.tile(x.astype(complex if jac else float), (d + 1, 1))
-        if jac:
-            Z[np.arange(d), np.arange(d)] += 1j * _CS_STEP  # row d stays real: the values
+        Z = complex_step_rows(x) if jac else x[None]
         U = self.to_full(Z)
         ev = self.evaluator
         cost, pos, _ = ev._forward(U)
@@ -285,25 +276,22 @@ class TrajectoryProblem(BatchProblem):
         V, w = sc.inputs(U)
         r, s = np.triu_indices(sc.n_robots, k=1)
         sep = (pos[:, :, r] - pos[:, :, s]) ** 2
+        rows = len(Z)
         ineq = np.concatenate(
             [
-                (sc.v_max**2 - V**2).reshape(d + 1, -1),
-                (V**2 - (sc.r_min * w) ** 2).reshape(d + 1, -1),
-                (sep.sum(axis=-1) - sc.rho_min**2).reshape(d + 1, -1),
+                (sc.v_max**2 - V**2).reshape(rows, -1),
+                (V**2 - (sc.r_min * w) ** 2).reshape(rows, -1),
+                (sep.sum(axis=-1) - sc.rho_min**2).reshape(rows, -1),
             ],
             axis=1,
         )
-        if self.constraints == "penalty":
-            eq = (pos[:, -1] - sc.goals).reshape(d + 1, -1)
-        else:
-            eq = np.zeros((d + 1, 0), dtype=Z.dtype)
-        Ur = np.real(U[d:])
-        return SmoothConstraints(
-            cost=float(np.real(cost[d])),
-            violation=float(ev._violations(Ur, np.real(pos[d:])).sum()),
-            grad=np.imag(cost[:d]) / _CS_STEP,
-            ineq=np.real(ineq[d]),
-            ineq_jac=(np.imag(ineq[:d]) / _CS_STEP).T,
-            eq=np.real(eq[d]),
-            eq_jac=(np.imag(eq[:d]) / _CS_STEP).T,
-        )
+        eq = (pos[:, -1] - sc.goals).reshape(rows, -1) if self.constraints == "penalty" else np.zeros((rows, 0))
+        violation = float(ev._violations(np.real(U[-1:]), np.real(pos[-1:])).sum())
+        if not jac:  # values only: empty Jacobians
+            g, h = ineq[0], eq[0]
+            none = np.zeros(0)
+            return SmoothConstraints(
+                float(cost[0]), violation, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
+            )
+        (c0, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (cost, ineq, eq))
+        return SmoothConstraints(float(c0), violation, grad, g, g_jac, h, h_jac)

@@ -129,7 +129,7 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
     for key, g in df.groupby(GROUP, sort=True):
         scen, guess, method, mode = key
         c = g["cost"].to_numpy()
-        q1, med, q3 = np.quantile(c, [0.25, 0.5, 0.75]) if np.isfinite(c).all() else _inf_quantiles(c)
+        q1, med, q3 = _quartiles(c)
         c0 = float(pd.to_numeric(g["initial_cost"]).iloc[0])
         row = {
             "scenario": scen,
@@ -163,11 +163,10 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
     return out
 
 
-def _inf_quantiles(c: np.ndarray) -> tuple[float, float, float]:
-    s = np.sort(c)  # inf sorts last; quantiles by the same linear rule, inf where it reaches an inf
+def _quartiles(c: np.ndarray) -> np.ndarray:
+    """Quartiles with failed runs as ``inf``; interpolating between two ``inf`` (``inf - inf``) is ``inf`` too."""
     with np.errstate(invalid="ignore"):
-        qs = [np.quantile(s, q) for q in (0.25, 0.5, 0.75)]
-    return tuple(math.inf if math.isnan(v) else v for v in qs)
+        return np.nan_to_num(np.quantile(c, [0.25, 0.5, 0.75]), nan=np.inf)
 
 
 # ------------------------------------------------------------------ curves

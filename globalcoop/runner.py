@@ -33,9 +33,20 @@ from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES, TrajectoryProblem
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, read_toml, scenario_names
 
-__all__ = ["RUNS_FILE", "Experiment", "RunSpec", "load_experiment", "read_runs", "run_experiment"]
+__all__ = [
+    "RUNS_FILE",
+    "RUN_KEY",
+    "Experiment",
+    "RunSpec",
+    "load_experiment",
+    "read_runs",
+    "record_key",
+    "run_experiment",
+]
 
 RUNS_FILE = "runs.jsonl"
+#: The fields that identify a run, in records and in :class:`RunSpec`.
+RUN_KEY = ("scenario", "guess", "method", "constraints", "seed")
 MANIFEST = "experiment.json"
 _KEYS = {
     "name",
@@ -69,7 +80,12 @@ class RunSpec:
 
     @property
     def key(self) -> tuple:
-        return (self.scenario, self.guess, self.method, self.constraints, self.seed)
+        return tuple(getattr(self, f) for f in RUN_KEY)
+
+
+def record_key(record: dict) -> tuple:
+    """The :data:`RUN_KEY` of a runs-file record."""
+    return tuple(record[f] for f in RUN_KEY)
 
 
 @dataclass(frozen=True)
@@ -381,7 +397,7 @@ def run_experiment(
         out.mkdir(parents=True, exist_ok=True)
         manifest.write_text(json.dumps({"fingerprint": exp.fingerprint, "source": exp.source, "name": exp.name}) + "\n")
         _drop_partial_tail(runs)
-        done = {tuple(r[k] for k in ("scenario", "guess", "method", "constraints", "seed")) for r in read_runs(runs)}
+        done = {record_key(r) for r in read_runs(runs)}
         grid = exp.grid()
         todo = [s for s in grid if s.key not in done]
         ran = 0

@@ -150,9 +150,7 @@ class Objective:
         self.nfev += charge
         self.njev += int(jac)
         self.problem.nfev += charge
-        viol = np.array([sm.violation])
-        cost = np.array([sm.cost])
-        self._record(x[None], BatchEvaluation(cost + self.problem.penalty_weight * viol, viol, cost))
+        self._record(x[None], self.problem.penalised(np.array([sm.cost]), np.array([sm.violation])))
         return sm
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
