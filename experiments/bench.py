@@ -53,10 +53,13 @@ def evaluator_vs_oracle(sc: gc.Scenario, repeat: int) -> dict:
         slow.append(best_time(lambda i=i: oracle_cost(sc, X[i]), 1))
     t_fast, t_oracle = min(fast), min(slow)
     U = sc.initial_guess()
-    t_one = best_time(lambda: ev.cost(U), repeat)
-    t_grad = best_time(lambda: ev.cost_gradient(U), repeat)
     pr = TrajectoryProblem(sc, "penalty")
-    t_smooth = best_time(lambda: pr.smooth_constraints(U), repeat)
+    one, grad, smooth = [], [], []
+    for _ in range(repeat):  # interleaved too: these three make the gradient's cost ratio
+        one.append(best_time(lambda: ev.cost(U), 1))
+        grad.append(best_time(lambda: ev.cost_gradient(U), 1))
+        smooth.append(best_time(lambda: pr.smooth_constraints(U), 1))
+    t_one, t_grad, t_smooth = min(one), min(grad), min(smooth)
     return {
         "scenario": sc.name,
         "oracle": 1 / t_oracle,

@@ -24,7 +24,7 @@ __all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Result", "methods",
 
 #: An exact gradient (with the constraint Jacobians) counts as this many cost
 #: evaluations: its wall time over one evaluation, measured by
-#: ``experiments/bench.py`` on the paper cases (3.5 to 3.8 in results/bench.md, rounded up).
+#: ``experiments/bench.py`` on the paper cases (3.6 and 3.7 in results/bench.md, rounded up).
 GRADIENT_COST = 4
 
 
