@@ -10,6 +10,7 @@ not with the number of steps ``K``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,13 +27,36 @@ from .model import (
 )
 from .scenario import Scenario
 
-__all__ = ["VIOLATION_COLUMNS", "CostEvaluator", "Rollout"]
+__all__ = ["VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Rollout"]
 
 #: Columns of :meth:`CostEvaluator.violations_batch`.
 VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
 
 #: Goal misses below this [m] are rounding, not violation.
 GOAL_TOL = 1e-9
+
+
+class Forward(NamedTuple):
+    """Everything one batched pass of :meth:`CostEvaluator.forward` computes.
+
+    Attributes
+    ----------
+    cost : ndarray, shape (N,)
+        ``C(U) = ln det P_m``; ``inf`` for degenerate rows.
+    positions : ndarray, shape (N, m, n, 2)
+        Robot positions at each ranging (the end of each segment).
+    violations : ndarray, shape (N, 4)
+        Per kind (:data:`VIOLATION_COLUMNS`), the sum of the positive parts of
+        every constraint of that kind (what a penalty weighs).
+    worst : ndarray, shape (N, 4)
+        Per kind, the largest single violation, in that kind's own unit
+        (what strict feasibility tests).
+    """
+
+    cost: np.ndarray
+    positions: np.ndarray
+    violations: np.ndarray
+    worst: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -113,6 +137,33 @@ class CostEvaluator:
         """
         return self.evaluate(X)[1]
 
+    def worst_violations_batch(self, X: np.ndarray) -> np.ndarray:
+        """The largest single violation per kind, shape (N, 4), each in its own unit.
+
+        The columns are those of :meth:`violations_batch`, with a maximum over
+        robots, segments or pairs in place of the sum; ``goal`` is the largest
+        robot's miss [m]. This is what strict feasibility tests
+        (:meth:`globalcoop.TrajectoryProblem.feasible_mask`).
+        """
+        return self.forward(X).worst
+
+    def forward(self, X: np.ndarray) -> Forward:
+        """Cost, ranging positions and both forms of the violations of a batch, in one pass.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, 2nm)
+
+        Returns
+        -------
+        Forward
+        """
+        X = self._check(X)
+        cost, pos, _ = self._forward(X)
+        # violations are real quantities: under complex step, of the real point
+        total, worst = self._violations(np.real(X), np.real(pos))
+        return Forward(cost, pos, total, worst)
+
     def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cost and violations of a batch in one pass.
 
@@ -125,9 +176,8 @@ class CostEvaluator:
         cost : ndarray, shape (N,)
         violations : ndarray, shape (N, 4)
         """
-        X = self._check(X)
-        cost, pos, _ = self._forward(X)
-        return cost, self._violations(X, pos)
+        f = self.forward(X)
+        return f.cost, f.violations
 
     def rollout(self, U: np.ndarray) -> Rollout:
         """Noise-free poses at every step and ``P`` after every ranging, for one ``U``."""
@@ -159,7 +209,9 @@ class CostEvaluator:
 
     # ------------------------------------------------------------- internals
     def _check(self, X) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
+        X = np.asarray(X)
+        # complex input passes through (complex-step derivatives); anything else becomes float
+        X = X if np.iscomplexobj(X) else X.astype(float, copy=False)
         if X.ndim != 2 or X.shape[1] != self.dim:
             raise ValueError(f"X: expected shape (N, {self.dim}) for scenario '{self.scenario.name}', got {X.shape}")
         return X
@@ -218,19 +270,26 @@ class CostEvaluator:
         cost = np.where(bad, np.inf, cost)
         return cost, pos, (np.stack(covs) if keep else None)
 
-    def _violations(self, X: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def _violations(self, X: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-kind sums (N, 4) and maxima (N, 4) of the positive parts of every constraint."""
         sc = self.scenario
         n = sc.n_robots
+        N = X.shape[0]
         V, w = sc.inputs(X)
         aV = np.abs(V)
-        out = np.empty((X.shape[0], 4))
-        out[:, 0] = np.maximum(aV - sc.v_max, 0.0).sum(axis=(1, 2))
-        out[:, 1] = np.maximum(np.abs(w) * sc.r_min - aV, 0.0).sum(axis=(1, 2))
         r, s = np.triu_indices(n, k=1)
         rho = np.linalg.norm(pos[:, :, r] - pos[:, :, s], axis=-1)
-        out[:, 2] = np.maximum(sc.rho_min - rho, 0.0).sum(axis=(1, 2))
         miss = np.linalg.norm(pos[:, -1] - sc.goals, axis=-1)
-        # a goal reached up to rounding counts as reached, so feasible inputs give exactly 0
-        out[:, 3] = np.where(miss <= GOAL_TOL, 0.0, miss).sum(axis=1)
-        out[~np.all(np.isfinite(X), axis=1)] = np.inf
-        return out
+        parts = (
+            np.maximum(aV - sc.v_max, 0.0).reshape(N, -1),
+            np.maximum(np.abs(w) * sc.r_min - aV, 0.0).reshape(N, -1),
+            np.maximum(sc.rho_min - rho, 0.0).reshape(N, -1),
+            # a goal reached up to rounding counts as reached, so feasible inputs give exactly 0
+            np.where(miss <= GOAL_TOL, 0.0, miss),
+        )
+        total = np.stack([p.sum(axis=1) for p in parts], axis=1)
+        worst = np.stack([p.max(axis=1, initial=0.0) for p in parts], axis=1)
+        bad = ~np.all(np.isfinite(X), axis=1)
+        total[bad] = np.inf
+        worst[bad] = np.inf
+        return total, worst

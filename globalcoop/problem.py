@@ -1,14 +1,20 @@
 """Problems an optimiser can take: dimension, bounds and one batch evaluation.
 
 The contract, as in pymoo: ``evaluate_batch(X (N, d)) -> (objective (N,),
-violation (N,))``, every row counted in ``nfev``. A violation ``<=
-feasibility_tol`` is feasible.
+violation (N,))``, every row counted in ``nfev``; the full
+:class:`BatchEvaluation` also carries the true cost and the per-constraint
+excess ``G (N, k)``, feasible where every ``G <= 0``.
 
 - :class:`FunctionProblem` wraps any vectorised callable with bounds;
 - :class:`TrajectoryProblem` is the robots' problem, with the constraints
   handled by ``"penalty"`` (objective = cost + weight x violation) or by
   ``"repair"`` (the last segment solved in closed form so every robot lands
   on its goal; what the repaired segment still violates is penalised).
+
+Feasibility is strict and per constraint kind (docs/model.md, "Feasible,
+strictly"): every inequality violated by at most ``ineq_tol`` (1e-8, rounding)
+in its own unit, every goal missed by at most ``eq_tol`` (1e-4 m, the CEC
+2006/2017 equality tolerance). It is never a sum across units.
 """
 
 from __future__ import annotations
@@ -18,13 +24,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .evaluator import CostEvaluator
+from .evaluator import VIOLATION_COLUMNS, CostEvaluator
 from .model import arc_inputs, complex_step_rows, complex_step_split, heading_sums, segment_headings
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
+#: Strict feasibility: largest violation of any inequality, in its own unit (rounding).
+INEQ_TOL = 1e-8
+#: Strict feasibility: largest goal miss [m] (CEC 2006/2017's equality tolerance).
+EQ_TOL = 1e-4
 
 
 @dataclass(frozen=True)
@@ -36,26 +46,61 @@ class BatchEvaluation:
     objective : ndarray, shape (N,)
         What the optimiser minimises (penalised for trajectory problems).
     violation : ndarray, shape (N,)
-        Total constraint violation, ``>= 0``.
+        Total constraint violation, ``>= 0`` (what a penalty weighs; mixed units).
     cost : ndarray, shape (N,)
         The true objective without penalty (``C(U)`` for trajectories).
+    excess : ndarray, shape (N, k)
+        Per constraint kind, the largest violation minus its tolerance
+        (pymoo's ``G``): a row is feasible when every entry is ``<= 0``.
+        ``k = 0`` for an unconstrained problem.
     """
 
     objective: np.ndarray
     violation: np.ndarray
     cost: np.ndarray
+    excess: np.ndarray
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Strictly feasible rows with a finite cost, shape (N,) bool."""
+        return np.all(self.excess <= 0.0, axis=1) & np.isfinite(self.cost)
+
+    def pad(self, rows: int) -> BatchEvaluation:
+        """The same evaluation followed by ``rows`` unevaluated rows (objective, cost, violation ``inf``)."""
+        if rows <= 0:
+            return self
+        inf = np.full(rows, np.inf)
+        return BatchEvaluation(
+            *(np.concatenate([a, inf]) for a in (self.objective, self.violation, self.cost)),
+            np.concatenate([self.excess, np.full((rows, self.excess.shape[1]), np.inf)]),
+        )
+
+    @staticmethod
+    def concatenate(parts: list[BatchEvaluation]) -> BatchEvaluation:
+        """Row-wise concatenation of several evaluations of the same problem."""
+        return BatchEvaluation(
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost", "excess"))
+        )
 
 
 class BatchProblem:
     """Base class: a bounded problem evaluated in batches, with exact evaluation counting.
 
-    Subclasses set ``lower``, ``upper`` (shape (d,)) and implement :meth:`_evaluate`.
+    Subclasses set ``lower``, ``upper`` (shape (d,)) and implement
+    :meth:`_evaluate`. The other methods are hooks that optimisers use and a
+    subclass may override: :meth:`initial_guess`, :meth:`random_starts`,
+    :meth:`to_full`, and, for gradient methods, :meth:`smooth_constraints`
+    (announced by ``has_smooth_constraints``).
     """
 
     lower: np.ndarray
     upper: np.ndarray
-    feasibility_tol: float = 0.0
     name: str = "problem"
+    #: Constraint kinds ``k``: the columns of :attr:`BatchEvaluation.excess`.
+    n_constraints: int = 0
+    #: Whether :meth:`smooth_constraints` is implemented (gradient methods and
+    #: the feasibility restoration need it).
+    has_smooth_constraints: bool = False
 
     def __init__(self) -> None:
         self.nfev = 0
@@ -71,7 +116,7 @@ class BatchProblem:
         return ev.objective, ev.violation
 
     def evaluate_full(self, X: np.ndarray) -> BatchEvaluation:
-        """Like :meth:`evaluate_batch`, also returning the unpenalised cost."""
+        """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`."""
         X = self._check(X)
         ev = self._evaluate(X)
         self.nfev += X.shape[0]
@@ -80,6 +125,26 @@ class BatchProblem:
     def to_full(self, X: np.ndarray) -> np.ndarray:
         """The full decision vectors that ``X`` stands for (identity unless repaired)."""
         return np.asarray(X)
+
+    def initial_guess(self) -> np.ndarray:
+        """The default start point, shape (d,): the centre of the bounds."""
+        return 0.5 * (self.lower + self.upper)
+
+    def random_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """``k`` random start points, shape (k, d): uniform in the bounds."""
+        return rng.uniform(self.lower, self.upper, (k, self.n_var))
+
+    def penalised_value(self, cost: np.ndarray, violation: np.ndarray) -> np.ndarray:
+        """The objective an optimiser sees for a true cost and a total violation (N,): here the cost."""
+        return np.asarray(cost, dtype=float)
+
+    def violation_report(self, x: np.ndarray) -> dict[str, float]:
+        """Per constraint kind, the largest violation at one point (not counted); empty without constraints."""
+        return {}
+
+    def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
+        """Cost, smooth constraints and (if ``jac``) their Jacobians at ``x``; see :class:`SmoothConstraints`."""
+        raise NotImplementedError(f"{type(self).__name__} has no smooth constraints")
 
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)
@@ -124,7 +189,7 @@ class FunctionProblem(BatchProblem):
         if y.shape != (X.shape[0],):
             raise ValueError(f"objective returned shape {y.shape} for a batch of {X.shape[0]}")
         y = np.where(np.isnan(y), np.inf, y)
-        return BatchEvaluation(y, np.zeros_like(y), y)
+        return BatchEvaluation(y, np.zeros_like(y), y, np.zeros((len(y), 0)))
 
 
 @dataclass(frozen=True)
@@ -132,11 +197,13 @@ class SmoothConstraints:
     """Values and Jacobians of the smooth constraints at one point, for gradient methods.
 
     ``ineq >= 0`` and ``eq == 0``; ``*_jac`` have shape (k, d). ``violation``
-    is the total violation of :meth:`CostEvaluator.violations_batch`, from the same pass.
+    is the total violation and ``feasible`` the strict test of the same
+    point, from the same pass.
     """
 
     cost: float
     violation: float
+    feasible: bool
     grad: np.ndarray
     ineq: np.ndarray
     ineq_jac: np.ndarray
@@ -154,21 +221,29 @@ class TrajectoryProblem(BatchProblem):
         ``penalty``: decision vector = all ``m`` segments (length ``2nm``),
         objective = ``C(U) + penalty_weight * violation``. ``repair``:
         decision vector = segments ``1..m-1`` (length ``2n(m-1)``); segment
-        ``m`` is solved in closed form (MODEL.md) so the goal holds exactly;
-        speed, turning and separation violations are penalised.
+        ``m`` is solved in closed form (docs/model.md) so the goal holds
+        exactly; speed, turning and separation violations are penalised.
     penalty_weight : float
         Weight of the total violation (metres and m/s alike). An exact
         (non-squared) penalty: above the constraints' Lagrange multipliers,
         its minimisers are feasible.
-    feasibility_tol : float
-        A candidate whose total violation is at most this is feasible.
+    ineq_tol : float
+        Strict feasibility: the largest violation any single speed, turning
+        or separation constraint may have, in its own unit (m/s or m).
+    eq_tol : float
+        Strict feasibility: the largest goal miss any robot may have [m].
 
     Notes
     -----
     Bounds are ``|V| <= v_max`` and ``|w| <= v_max / r_min`` (turning faster
     is never feasible). The violation is the row sum of
-    :meth:`CostEvaluator.violations_batch` on the full decision vector.
+    :meth:`CostEvaluator.violations_batch` on the full decision vector; the
+    feasibility test (:meth:`feasible_mask`) uses
+    :meth:`CostEvaluator.worst_violations_batch` instead.
     """
+
+    has_smooth_constraints = True
+    n_constraints = len(VIOLATION_COLUMNS)
 
     def __init__(
         self,
@@ -176,7 +251,8 @@ class TrajectoryProblem(BatchProblem):
         constraints: str = "repair",
         *,
         penalty_weight: float = 100.0,
-        feasibility_tol: float = 1e-3,
+        ineq_tol: float = INEQ_TOL,
+        eq_tol: float = EQ_TOL,
     ) -> None:
         super().__init__()
         if constraints not in CONSTRAINT_MODES:
@@ -186,14 +262,18 @@ class TrajectoryProblem(BatchProblem):
                 raise ValueError(f"constraints='repair' needs at least 2 segments, scenario '{scenario.name}' has 1")
             if scenario.steps[-1] < 2:
                 raise ValueError("constraints='repair' needs at least 2 steps in the last segment")
-        if not (np.isfinite(penalty_weight) and penalty_weight > 0):
-            raise ValueError(f"penalty_weight: must be positive, got {penalty_weight!r}")
-        if not (np.isfinite(feasibility_tol) and feasibility_tol >= 0):
-            raise ValueError(f"feasibility_tol: must be >= 0, got {feasibility_tol!r}")
+        for fld, val in (("penalty_weight", penalty_weight), ("ineq_tol", ineq_tol), ("eq_tol", eq_tol)):
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+                raise ValueError(f"{fld}: expected a number, got {val!r}")
+            if not np.isfinite(val) or val < 0 or (fld == "penalty_weight" and val == 0):
+                raise ValueError(
+                    f"{fld}: must be a finite number {'> 0' if fld == 'penalty_weight' else '>= 0'}, got {val!r}"
+                )
         self.scenario = scenario
         self.constraints = constraints
         self.penalty_weight = float(penalty_weight)
-        self.feasibility_tol = float(feasibility_tol)
+        self.ineq_tol = float(ineq_tol)
+        self.eq_tol = float(eq_tol)
         self.evaluator = CostEvaluator(scenario)
         self.name = scenario.name
         sc = scenario
@@ -204,6 +284,8 @@ class TrajectoryProblem(BatchProblem):
         self.upper.setflags(write=False)
         self.lower.setflags(write=False)
         self._free = free  # segments the decision vector holds
+        #: per-kind tolerances in :data:`VIOLATION_COLUMNS` order
+        self.tolerances = np.array([self.ineq_tol] * (len(VIOLATION_COLUMNS) - 1) + [self.eq_tol])
 
     # --------------------------------------------------------------- decode
     def to_full(self, X: np.ndarray) -> np.ndarray:
@@ -239,22 +321,63 @@ class TrajectoryProblem(BatchProblem):
         """A scenario guess (see :meth:`Scenario.initial_guess`) as a decision vector of this problem."""
         return self.from_full(self.scenario.initial_guess(name))
 
-    # ------------------------------------------------------------ evaluate
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        U = self.to_full(X)
-        cost, viol = self.evaluator.evaluate(U)
-        return self.penalised(cost, viol.sum(axis=1))
+    def random_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """``k`` random start points, feasible in speed and turning by construction where the model allows.
 
-    def penalised(self, cost: np.ndarray, violation: np.ndarray) -> BatchEvaluation:
-        """The evaluation the optimiser sees: objective ``cost + penalty_weight * violation``, NaN as inf."""
+        Speeds uniform in ``[0, v_max]``, turn rates within half the turning
+        limit of that speed; with at least two segments the last one is
+        solved onto the goals (repair), then the points are expressed in this
+        problem's own decision space.
+        """
+        sc = self.scenario
+        rep = self if self.constraints == "repair" or sc.n_segments < 2 else TrajectoryProblem(sc, "repair")
+        free = rep.n_var // 2
+        V = rng.uniform(0.0, sc.v_max, (k, free))
+        w = rng.uniform(-1.0, 1.0, (k, free)) * V / sc.r_min * 0.5
+        Z = np.stack([V, w], axis=-1).reshape(k, -1)
+        return self.from_full(rep.to_full(Z)) if rep is not self else Z
+
+    # ------------------------------------------------------------ evaluate
+    def feasible_mask(self, worst: np.ndarray) -> np.ndarray:
+        """Strict feasibility (N,) bool of per-kind worst violations ``worst`` (N, 4)."""
+        return np.all(worst <= self.tolerances, axis=-1)
+
+    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
+        f = self.evaluator.forward(self.to_full(X))
+        return self.penalised(f.cost, f.violations.sum(axis=1), f.worst)
+
+    def penalised(self, cost: np.ndarray, violation: np.ndarray, worst: np.ndarray) -> BatchEvaluation:
+        """The evaluation the optimiser sees: objective ``cost + penalty_weight * violation``, NaN as inf.
+
+        ``worst`` (N, 4) are the per-kind largest violations; the excess is
+        ``worst - tolerances``.
+        """
         violation = np.where(np.isnan(violation), np.inf, violation)
         with np.errstate(invalid="ignore"):
-            objective = cost + self.penalty_weight * violation
-        return BatchEvaluation(np.where(np.isnan(objective), np.inf, objective), violation, cost)
+            excess = np.where(np.isnan(worst), np.inf, worst) - self.tolerances
+        return BatchEvaluation(self.penalised_value(cost, violation), violation, cost, excess)
+
+    def penalised_value(self, cost: np.ndarray, violation: np.ndarray) -> np.ndarray:
+        """``cost + penalty_weight * violation``, shape (N,), NaN as ``inf``."""
+        violation = np.where(np.isnan(violation), np.inf, violation)
+        with np.errstate(invalid="ignore"):
+            objective = np.asarray(cost, dtype=float) + self.penalty_weight * violation
+        return np.where(np.isnan(objective), np.inf, objective)
+
+    def violation_report(self, x: np.ndarray) -> dict[str, float]:
+        """Per constraint kind (:data:`VIOLATION_COLUMNS`), the largest violation of the full vector ``x``."""
+        x = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return dict.fromkeys(VIOLATION_COLUMNS, np.inf)
+        return dict(zip(VIOLATION_COLUMNS, map(float, self.evaluator.worst_violations_batch(x[None])[0]), strict=True))
 
     def violations(self, X: np.ndarray) -> np.ndarray:
-        """Per-kind violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
+        """Per-kind total violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
         return self.evaluator.violations_batch(self.to_full(self._check(X)))
+
+    def worst_violations(self, X: np.ndarray) -> np.ndarray:
+        """Per-kind largest violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
+        return self.evaluator.worst_violations_batch(self.to_full(self._check(X)))
 
     # -------------------------------------------------- for gradient methods
     def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
@@ -270,8 +393,8 @@ class TrajectoryProblem(BatchProblem):
         x = np.asarray(x, dtype=float)
         Z = complex_step_rows(x) if jac else x[None]
         U = self.to_full(Z)
-        ev = self.evaluator
-        cost, pos, _ = ev._forward(U)
+        f = self.evaluator.forward(U)
+        pos = f.positions
         sc = self.scenario
         V, w = sc.inputs(U)
         r, s = np.triu_indices(sc.n_robots, k=1)
@@ -286,12 +409,14 @@ class TrajectoryProblem(BatchProblem):
             axis=1,
         )
         eq = (pos[:, -1] - sc.goals).reshape(rows, -1) if self.constraints == "penalty" else np.zeros((rows, 0))
-        violation = float(ev._violations(np.real(U[-1:]), np.real(pos[-1:])).sum())
+        # the real point is the last row of a complex-step batch
+        violation = float(f.violations[-1].sum())
+        feasible = bool(self.feasible_mask(f.worst[-1]) and np.isfinite(np.real(f.cost[-1])))
         if not jac:  # values only: empty Jacobians
             g, h = ineq[0], eq[0]
             none = np.zeros(0)
             return SmoothConstraints(
-                float(cost[0]), violation, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
+                float(f.cost[0]), violation, feasible, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
             )
-        (c0, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (cost, ineq, eq))
-        return SmoothConstraints(float(c0), violation, grad, g, g_jac, h, h_jac)
+        (c0, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (f.cost, ineq, eq))
+        return SmoothConstraints(float(c0), violation, feasible, grad, g, g_jac, h, h_jac)

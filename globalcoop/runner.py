@@ -30,7 +30,7 @@ from .evaluator import CostEvaluator
 from .optimize import minimize
 from .optimize.core import methods as registered_methods
 from .optimize.core import parse_options
-from .problem import CONSTRAINT_MODES, TrajectoryProblem
+from .problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, TrajectoryProblem
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, read_toml, scenario_names
 
 __all__ = [
@@ -60,6 +60,8 @@ _KEYS = {
     "n_jobs",
     "backend",
     "scheduler",
+    "ineq_tol",
+    "eq_tol",
 }
 _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 
@@ -104,6 +106,8 @@ class Experiment:
     scheduler: str | None
     source: str
     fingerprint: str
+    ineq_tol: float = INEQ_TOL
+    eq_tol: float = EQ_TOL
 
     def grid(self) -> list[RunSpec]:
         """Every run, in a stable order; guesses a scenario does not offer are skipped."""
@@ -226,6 +230,12 @@ def load_experiment(path: str | Path) -> Experiment:
     name = e.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise fail("name", f"must be a non-empty string, got {name!r}")
+    tols = {}
+    for key, default in (("ineq_tol", INEQ_TOL), ("eq_tol", EQ_TOL)):
+        v = e.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise fail(key, f"must be a finite number >= 0, got {v!r}")
+        tols[key] = float(v)
 
     # what the runs depend on (not how they are executed): a changed one refuses to resume
     identity = {
@@ -237,6 +247,8 @@ def load_experiment(path: str | Path) -> Experiment:
         "seeds": seeds,
         "budget": budget,
     }
+    if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
+        identity |= tols
     fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
     return Experiment(
         name=name,
@@ -251,6 +263,7 @@ def load_experiment(path: str | Path) -> Experiment:
         scheduler=scheduler,
         source=src,
         fingerprint=fingerprint,
+        **tols,
     )
 
 
@@ -271,8 +284,21 @@ def _jsonable(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, options: dict) -> dict:
-    """One run as a flat record; a method that raises is recorded with its ``error``, never raised."""
+def run_one(
+    exp_name: str,
+    scenario: Scenario,
+    spec: RunSpec,
+    budget: int,
+    options: dict,
+    tolerances: dict[str, float] | None = None,
+) -> dict:
+    """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
+
+    ``feasible`` in the record is the strict test with ``tolerances``
+    (``ineq_tol``, ``eq_tol``; the defaults of :class:`TrajectoryProblem`), and
+    ``violations`` holds the largest violation of each constraint kind.
+    """
+    tolerances = dict(tolerances or {})
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
@@ -288,7 +314,7 @@ def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, optio
     }
     try:
         with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads
-            prob = TrajectoryProblem(scenario, spec.constraints)
+            prob = TrajectoryProblem(scenario, spec.constraints, **tolerances)
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options)
         rec = {
             "fun": _jsonable(r.fun),
@@ -299,6 +325,7 @@ def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, optio
             "njev": r.njev,
             "nit": r.nit,
             "max_violation": _jsonable(r.max_violation),
+            "violations": {k: _jsonable(v) for k, v in r.violations.items()},
             "wall_time": r.wall_time,
             "x": [float(v) for v in r.x],
             "history": [[n, f] for n, f in r.history],
@@ -307,7 +334,7 @@ def run_one(exp_name: str, scenario: Scenario, spec: RunSpec, budget: int, optio
     except Exception as exc:  # recorded, and the batch carries on
         rec = {
             "fun": None, "feasible": False, "success": False, "message": "", "nfev": 0, "njev": 0, "nit": 0,
-            "max_violation": None, "wall_time": 0.0, "x": None, "history": [],
+            "max_violation": None, "violations": {}, "wall_time": 0.0, "x": None, "history": [],
             "error": f"{type(exc).__name__}: {exc}",
         }  # fmt: skip
     return base | rec
@@ -417,8 +444,10 @@ def run_experiment(
 
 
 def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) -> Iterator[dict]:
+    tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
     calls = (
-        joblib.delayed(run_one)(exp.name, exp.scenarios[s.scenario], s, exp.budget, exp.methods[s.method]) for s in todo
+        joblib.delayed(run_one)(exp.name, exp.scenarios[s.scenario], s, exp.budget, exp.methods[s.method], tols)
+        for s in todo
     )
     if not todo:
         return iter(())

@@ -67,3 +67,32 @@ def oracle_run(sc, U):
 
 def oracle_cost(sc, U):
     return oracle_run(sc, U)[0]
+
+
+def oracle_worst_violations(sc, U):
+    """Per kind (speed, turning, separation, goal), the largest single violation, step by step.
+
+    Speed ``|V| - v_max`` and turning ``|w| r_min - |V|`` [m/s] per robot and
+    segment; separation ``rho_min - rho`` [m] per pair at each ranging; goal:
+    each robot's final distance to its goal [m]. Clipped below at zero.
+    """
+    n, m = sc.n_robots, sc.n_segments
+    V, w = unpack(U, n, m)
+    _, poses, _ = oracle_run(sc, U)
+    worst = [0.0, 0.0, 0.0, 0.0]
+    for j in range(m):
+        for r in range(n):
+            worst[0] = max(worst[0], abs(V[j, r]) - sc.v_max)
+            worst[1] = max(worst[1], abs(w[j, r]) * sc.r_min - abs(V[j, r]))
+            for s in range(r + 1, n):
+                rho = np.hypot(*(poses[j, s, :2] - poses[j, r, :2]))
+                worst[2] = max(worst[2], sc.rho_min - rho)
+    for r in range(n):
+        worst[3] = max(worst[3], np.hypot(*(poses[-1, r, :2] - sc.goals[r])))
+    return np.array(worst)
+
+
+def oracle_strictly_feasible(sc, U, ineq_tol=1e-8, eq_tol=1e-4):
+    """The strict test of the model: every inequality to ``ineq_tol``, every goal to ``eq_tol``, per constraint."""
+    v = oracle_worst_violations(sc, U)
+    return bool(np.all(v[:3] <= ineq_tol) and v[3] <= eq_tol)

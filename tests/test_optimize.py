@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle import oracle_strictly_feasible, oracle_worst_violations
 
 import globalcoop as gc
 from globalcoop.optimize import GRADIENT_COST
@@ -82,10 +83,14 @@ def test_paper_cases_feasible_in_bounds_and_honest(method, name, mode):
     ev = gc.CostEvaluator(sc)
     assert r.x.shape == (sc.dim,) and r.constraints == mode
     assert r.fun == pytest.approx(ev.cost(r.x), abs=1e-12)  # fun is the true, unpenalised cost
-    assert r.feasible and r.max_violation <= 1e-3
-    assert r.max_violation == pytest.approx(ev.violations_batch(r.x[None]).max(), abs=1e-15)
+    # strictly feasible by the step-by-step oracle: inequalities to 1e-8, goals to 1e-4 m, per constraint
+    assert r.feasible and oracle_strictly_feasible(sc, r.x)
+    worst = oracle_worst_violations(sc, r.x)
+    assert r.max_violation == pytest.approx(worst.max(), abs=1e-9)
+    assert list(r.violations) == list(gc.VIOLATION_COLUMNS)
+    np.testing.assert_allclose(list(r.violations.values()), worst, atol=1e-9)
     lo = -np.tile([sc.v_max, sc.turn_bound], sc.n_robots * sc.n_segments)
-    assert np.all(r.x >= lo - 1e-3) and np.all(r.x <= -lo + 1e-3)
+    assert np.all(r.x >= lo - 1e-8) and np.all(r.x <= -lo + 1e-8)
     assert r.fun <= ev.cost(sc.initial_guess("straight")) + 1e-12
 
 
@@ -122,3 +127,65 @@ def test_problem_objects_and_x0_are_accepted():
     r = gc.minimize(pr, "cmaes", budget=500, seed=0, x0=x0)
     assert r.nfev <= 500 and pr.nfev == r.nfev
     assert r.constraints == "penalty"
+
+
+@pytest.mark.parametrize("method", ["cmaes", "de", "sa", "ga"])
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+def test_restoration_makes_a_soft_penalty_run_strictly_feasible(method, mode):
+    # a weak penalty lets the search end outside the feasible set; the shared restoration must bring it back
+    sc = gc.get_scenario("case1")
+    soft = TrajectoryProblem(sc, mode, penalty_weight=1.0)
+    fixed = gc.minimize(soft, method, budget=6000, seed=4)
+    assert fixed.nfev <= 6000 and fixed.feasible and oracle_strictly_feasible(sc, fixed.x)
+    assert fixed.fun <= gc.CostEvaluator(sc).cost(sc.initial_guess("straight"))
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+def test_restoration_projects_a_slightly_infeasible_better_point(mode):
+    from globalcoop.optimize import Objective
+    from globalcoop.optimize.gradient import restore_feasibility
+
+    sc = gc.get_scenario("case1")
+    pr = TrajectoryProblem(sc, mode, penalty_weight=1.0)
+    good = gc.minimize(sc, "slsqp", budget=3000, seed=0, constraints="penalty")
+    x = np.array(pr.from_full(good.x))
+    assert x[0] == pytest.approx(sc.v_max)  # robot 1 drives at full speed in segment 1 there
+    if mode == "repair":  # push the optimum just outside: robot 1 drives 1e-6 m/s too fast in segment 1
+        x[0] += 1e-6
+    else:  # robot 1 drives 2e-5 m/s faster in the last segment: it misses its goal by 2e-4 m
+        x[-2 * sc.n_robots] += 2e-5
+    obj = Objective(pr, 1000)
+    obj.evaluate(pr.initial_guess()[None])
+    ev = obj.evaluate(x[None])
+    assert not ev.feasible[0] and ev.cost[0] < good.fun + 1e-3
+    note = restore_feasibility(obj)
+    xb, cost, _, feasible = obj.best
+    assert "restored" in note and feasible and obj.nfev <= 1000
+    assert oracle_strictly_feasible(sc, pr.to_full(xb[None])[0])
+    assert abs(cost - ev.cost[0]) < 1e-3  # a projection: the cost barely moves
+
+
+def test_strict_tolerances_are_settable_and_checked():
+    sc = gc.get_scenario("case1")
+    U = np.array(sc.initial_guess("straight")).reshape(sc.n_segments, sc.n_robots, 2)
+    U[3, 0, 0] += 5e-5  # robot 1 overshoots its goal by 5e-4 m
+    pr = TrajectoryProblem(sc, "penalty")
+    assert not pr.evaluate_full(U.reshape(1, -1)).feasible[0]
+    loose = TrajectoryProblem(sc, "penalty", eq_tol=1e-3)
+    assert loose.evaluate_full(U.reshape(1, -1)).feasible[0]
+    assert oracle_strictly_feasible(sc, U.reshape(-1), eq_tol=1e-3)
+    assert not oracle_strictly_feasible(sc, U.reshape(-1))
+    rep = TrajectoryProblem(sc, "repair")
+    x = np.array(rep.initial_guess())
+    x[2], x[8] = sc.v_max + 2e-8, 0.0  # robot 2: 2e-8 m/s too fast in segment 1, then waits in segment 2
+    assert not rep.evaluate_full(x[None]).feasible[0]
+    assert oracle_worst_violations(sc, rep.to_full(x[None])[0])[0] == pytest.approx(2e-8, rel=1e-6)
+    assert TrajectoryProblem(sc, "repair", ineq_tol=1e-7).evaluate_full(x[None]).feasible[0]
+
+    for bad in (-1.0, float("nan"), "x"):
+        with pytest.raises(ValueError, match="ineq_tol"):
+            TrajectoryProblem(sc, ineq_tol=bad)
+    with pytest.raises(ValueError, match="eq_tol"):
+        gc.minimize(sphere, "cmaes", budget=10, seed=0, bounds=BOX, eq_tol=1e-3)
+    r = gc.minimize(sc, "slsqp", budget=300, seed=0, eq_tol=1e-3, ineq_tol=1e-6)
+    assert r.feasible

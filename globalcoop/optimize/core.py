@@ -7,6 +7,7 @@ enforced and the evaluations are counted in one place, whatever the method.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -50,16 +51,21 @@ class Result:
     nit : int
         Iterations (generations, SQP iterations) of the method.
     success : bool
-        A feasible point was found and the method ended without error.
-    message : str
+        A strictly feasible point was found and the method ended without error.
     feasible : bool
+        ``x`` is strictly feasible: every inequality violated by at most
+        ``ineq_tol``, every goal missed by at most ``eq_tol`` (per constraint).
+    message : str
     max_violation : float
-        Largest per-kind violation at ``x``.
+        Largest single constraint violation at ``x`` (any kind, in its own unit).
     history : tuple of (int, float)
         ``(nfev, best feasible fun)`` each time the best changed, and at the end.
     method, seed, wall_time, constraints
     error : str or None
         The exception a method raised inside its library, if any (``success`` is then False).
+    violations : dict of str to float
+        Per constraint kind (speed, turning, separation, goal), the largest
+        violation at ``x``; empty for unconstrained problems.
     """
 
     x: np.ndarray
@@ -77,6 +83,7 @@ class Result:
     wall_time: float
     constraints: str | None = None
     error: str | None = None
+    violations: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def __repr__(self) -> str:
         return (
@@ -96,6 +103,13 @@ class Objective:
         objective is ``inf``) and the next call raises :class:`BudgetExhausted`.
     parallel : joblib.Parallel or None
         Splits each batch into ``n_jobs`` chunks when given.
+
+    Notes
+    -----
+    It keeps two points: :attr:`best`, the best strictly feasible point (the
+    least violating one while none is feasible), which is what a run
+    returns; and :attr:`best_objective`, the lowest penalised objective seen,
+    from which the shared feasibility restoration starts.
     """
 
     def __init__(self, problem: BatchProblem, budget: int, parallel: joblib.Parallel | None = None) -> None:
@@ -106,8 +120,8 @@ class Objective:
         self.njev = 0
         self.lower = problem.lower
         self.upper = problem.upper
-        self.tol = problem.feasibility_tol
-        self._best: tuple | None = None  # (key, x, cost, violation)
+        self._best: tuple | None = None  # (key, x, cost, violation, feasible)
+        self._best_objective: tuple[float, np.ndarray, float] | None = None  # (objective, x, cost)
         self.history: list[tuple[int, float]] = []
 
     @property
@@ -118,12 +132,22 @@ class Objective:
     def exhausted(self) -> bool:
         return self.remaining <= 0
 
+    @contextlib.contextmanager
+    def limit(self, budget: int):
+        """Within the block, the run may spend at most ``budget`` evaluations in all (never more than before)."""
+        saved = self.budget
+        self.budget = min(saved, int(budget))
+        try:
+            yield self
+        finally:
+            self.budget = saved
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Objective (N,) of a batch (penalised for trajectories)."""
         return self.evaluate(X).objective
 
     def evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        """Objective, violation and true cost of a batch, within the budget."""
+        """Objective, violation, true cost and constraint excess of a batch, within the budget."""
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]
@@ -133,16 +157,15 @@ class Objective:
         ev = self._evaluate(X[:take])
         self.nfev += take
         self.problem.nfev += take
-        self._record(X[:take], ev)
-        if take < len(X):
-            pad = np.full(len(X) - take, np.inf)
-            ev = BatchEvaluation(*(np.concatenate([a, pad]) for a in (ev.objective, ev.violation, ev.cost)))
-        return ev
+        self._record(X[:take], ev.objective, ev.cost, ev.violation, ev.feasible)
+        return ev.pad(len(X) - take)
 
     def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost and smooth constraints at ``x`` (with exact Jacobians if ``jac``), charged to the budget."""
-        if not isinstance(self.problem, TrajectoryProblem):
-            raise TypeError("exact gradients need a TrajectoryProblem")
+        if not self.problem.has_smooth_constraints:
+            raise TypeError(
+                f"exact gradients need a problem with smooth constraints, not {type(self.problem).__name__}"
+            )
         charge = GRADIENT_COST if jac else 1
         if self.remaining < charge:
             raise BudgetExhausted
@@ -150,36 +173,42 @@ class Objective:
         self.nfev += charge
         self.njev += int(jac)
         self.problem.nfev += charge
-        self._record(x[None], self.problem.penalised(np.array([sm.cost]), np.array([sm.violation])))
+        cost = np.array([sm.cost])
+        objective = self.problem.penalised_value(cost, np.array([sm.violation]))
+        self._record(x[None], objective, cost, np.array([sm.violation]), np.array([sm.feasible]))
         return sm
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         if self.parallel is None or len(X) < 2 * self.parallel.n_jobs:
             return self.problem._evaluate(X)
         chunks = np.array_split(X, self.parallel.n_jobs)
-        parts = self.parallel(joblib.delayed(self.problem._evaluate)(c) for c in chunks)
-        return BatchEvaluation(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost"))
-        )
+        return BatchEvaluation.concatenate(self.parallel(joblib.delayed(self.problem._evaluate)(c) for c in chunks))
 
-    def _record(self, X: np.ndarray, ev: BatchEvaluation) -> None:
-        feasible = ev.violation <= self.tol
+    def _record(self, X, objective, cost, violation, feasible) -> None:
+        # the lowest penalised objective, whatever its feasibility (the restoration's start)
+        j = int(np.argmin(objective))
+        if np.isfinite(objective[j]) and (self._best_objective is None or objective[j] < self._best_objective[0]):
+            self._best_objective = (float(objective[j]), X[j].copy(), float(cost[j]))
         # feasible first, then the lower true cost; infeasible by the lower violation
-        key = np.where(feasible, 0.0, 1.0), np.where(feasible, ev.cost, ev.violation)
-        order = np.lexsort((key[1], key[0]))
-        i = order[0]
+        key = np.where(feasible, 0.0, 1.0), np.where(feasible, cost, violation)
+        i = int(np.lexsort((key[1], key[0]))[0])
         cand = (float(key[0][i]), float(key[1][i]))
         if not np.isfinite(cand[1]) and self._best is not None:
             return
         if self._best is None or cand < self._best[0]:
-            self._best = (cand, X[i].copy(), float(ev.cost[i]), float(ev.violation[i]))
+            self._best = (cand, X[i].copy(), float(cost[i]), float(violation[i]), bool(feasible[i]))
             if feasible[i]:
-                self.history.append((self.nfev, float(ev.cost[i])))
+                self.history.append((self.nfev, float(cost[i])))
 
     @property
-    def best(self) -> tuple[np.ndarray, float, float] | None:
-        """``(x, cost, violation)`` of the best point so far."""
+    def best(self) -> tuple[np.ndarray, float, float, bool] | None:
+        """``(x, cost, violation, feasible)`` of the best point so far (strict feasibility first)."""
         return None if self._best is None else self._best[1:]
+
+    @property
+    def best_objective(self) -> tuple[float, np.ndarray, float] | None:
+        """``(objective, x, cost)`` of the lowest penalised objective so far."""
+        return self._best_objective
 
 
 # ------------------------------------------------------------------ registry
@@ -235,9 +264,14 @@ def parse_options(method: str, options: dict[str, Any] | None):
         raise ValueError(f"options for method {method!r}: {exc}") from None
 
 
-def _as_problem(problem, constraints: str, bounds) -> BatchProblem:
+def _as_problem(problem, constraints: str, bounds, tolerances: dict[str, float]) -> BatchProblem:
     if isinstance(problem, Scenario):
-        return TrajectoryProblem(problem, constraints)
+        return TrajectoryProblem(problem, constraints, **tolerances)
+    if tolerances:
+        raise ValueError(
+            f"{', '.join(tolerances)}: set the tolerances on the problem object, not in minimize, for a "
+            f"{type(problem).__name__}"
+        )
     if isinstance(problem, BatchProblem):
         return problem
     if callable(problem):
@@ -247,6 +281,16 @@ def _as_problem(problem, constraints: str, bounds) -> BatchProblem:
     raise ValueError(
         f"problem: expected a Scenario, a BatchProblem or a vectorised callable, got {type(problem).__name__}"
     )
+
+
+def restoration_reserve(budget: int) -> int:
+    """Evaluations kept back from a method for the shared feasibility restoration: 2% of the budget, at most 400.
+
+    One restoration iteration costs one value and one Jacobian
+    (``1 + GRADIENT_COST`` evaluations); from a nearly feasible point it
+    needs one to three.
+    """
+    return min(int(budget) // 50, 400)
 
 
 def minimize(
@@ -260,6 +304,9 @@ def minimize(
     x0: np.ndarray | None = None,
     bounds=None,
     options: dict[str, Any] | None = None,
+    ineq_tol: float | None = None,
+    eq_tol: float | None = None,
+    restore: bool = True,
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
@@ -280,13 +327,23 @@ def minimize(
     n_jobs : int
         Workers evaluating each batch (joblib); 1 evaluates in process.
     x0 : ndarray, optional
-        Start point in the problem's decision space; default: the scenario's
-        ``straight`` guess, or the centre of the bounds. It is the first
-        point evaluated, whatever the method.
+        Start point in the problem's decision space; default: the problem's
+        :meth:`~BatchProblem.initial_guess` (a scenario's ``straight`` guess,
+        or the centre of the bounds). It is the first point evaluated,
+        whatever the method.
     bounds : (lower, upper), optional
         For a plain callable.
     options : mapping, optional
         Method options (see each method's options class); unknown names raise.
+    ineq_tol, eq_tol : float, optional
+        Strict-feasibility tolerances for a scenario (defaults 1e-8 and
+        1e-4 m, see :class:`TrajectoryProblem`).
+    restore : bool
+        Run the shared feasibility restoration after the method (for
+        problems with smooth constraints): :func:`restoration_reserve`
+        evaluations are kept back from the method for it, and it projects
+        the lowest-objective point onto the strictly feasible set when that
+        point is infeasible and better than the best feasible one.
 
     Returns
     -------
@@ -300,9 +357,10 @@ def minimize(
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
         raise ValueError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
     opts = parse_options(method, options)
-    prob = _as_problem(problem, constraints, bounds)
+    tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
+    prob = _as_problem(problem, constraints, bounds, tolerances)
     if x0 is None:
-        x0 = prob.initial_guess() if isinstance(prob, TrajectoryProblem) else 0.5 * (prob.lower + prob.upper)
+        x0 = prob.initial_guess()
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (prob.n_var,):
         raise ValueError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
@@ -314,6 +372,7 @@ def minimize(
     t0 = time.perf_counter()
     parallel = joblib.Parallel(n_jobs=n_jobs, backend="loky") if n_jobs > 1 else None
     obj = Objective(prob, int(budget), parallel)
+    restore = restore and prob.has_smooth_constraints
     nit, message, ok = 0, "", True
     try:
         if parallel is not None:
@@ -321,34 +380,36 @@ def minimize(
         try:
             # every method starts by evaluating its start point: no result is worse than the guess
             obj.evaluate(x0[None])
-            nit, message = _REGISTRY[method].solve(obj, x0, rng, opts)
+            with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
+                nit, message = _REGISTRY[method].solve(obj, x0, rng, opts)
         except BudgetExhausted:
             message = "evaluation budget exhausted"
         except Exception as exc:  # a library failing inside a method is a recorded result
             ok = False
             message = f"{type(exc).__name__}: {exc}"
+        if restore and ok:
+            from .gradient import restore_feasibility
+
+            note = restore_feasibility(obj)
+            if note:
+                message = f"{message or 'done'}; {note}"
     finally:
         if parallel is not None:
             parallel.__exit__(None, None, None)
-    return _result(obj, prob, method, seed_out, constraints, nit, message, ok, time.perf_counter() - t0, x0)
+    return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0)
 
 
-def _result(obj, prob, method, seed, constraints, nit, message, ok, wall, x0) -> Result:
+def _result(obj, prob, method, seed, nit, message, ok, wall, x0) -> Result:
     if obj.best is None:  # nothing was evaluated: report the start point unevaluated
-        xb, cost, viol = x0, math.inf, math.inf
+        xb, cost, viol, feasible = x0, math.inf, math.inf, False
     else:
-        xb, cost, viol = obj.best
-    if isinstance(prob, TrajectoryProblem):
-        x = prob.to_full(xb[None])[0]
-        maxv = float(prob.evaluator.violations_batch(x[None]).max()) if np.all(np.isfinite(x)) else math.inf
-        mode = prob.constraints
-    else:
-        x, maxv, mode = xb, float(viol), None
-    feasible = bool(viol <= prob.feasibility_tol)
+        xb, cost, viol, feasible = obj.best
+    x = np.array(prob.to_full(xb[None])[0], dtype=float)
+    report = prob.violation_report(x)
+    maxv = max(report.values()) if report else float(viol)
     hist = list(obj.history)
     if feasible and (not hist or hist[-1][0] != obj.nfev):
         hist.append((obj.nfev, cost))
-    x = np.array(x, dtype=float)
     x.setflags(write=False)
     return Result(
         x=x,
@@ -358,12 +419,13 @@ def _result(obj, prob, method, seed, constraints, nit, message, ok, wall, x0) ->
         success=bool(ok and feasible),
         message=message or "done",
         njev=int(obj.njev),
-        feasible=feasible,
-        max_violation=maxv,
+        feasible=bool(feasible),
+        max_violation=float(maxv),
         history=tuple((int(n), float(f)) for n, f in hist),
         method=method,
         seed=seed,
         wall_time=float(wall),
-        constraints=mode,
+        constraints=getattr(prob, "constraints", None),
         error=None if ok else message,
+        violations=report,
     )

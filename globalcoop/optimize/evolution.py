@@ -131,12 +131,14 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
     native = opts.native_constraints
     if native is None:
         native = getattr(obj.problem, "constraints", "penalty") != "penalty"
+    native = native and obj.problem.n_constraints > 0
     lo, span = obj.lower, obj.upper - obj.lower
     d = len(lo)
 
     class _Wrapped(Problem):
         def __init__(self):
-            super().__init__(n_var=d, n_obj=1, n_ieq_constr=1 if native else 0, xl=0.0, xu=1.0)
+            k = obj.problem.n_constraints if native else 0
+            super().__init__(n_var=d, n_obj=1, n_ieq_constr=k, xl=0.0, xu=1.0)
 
         def _evaluate(self, Z, out, *args, **kwargs):
             if obj.exhausted:
@@ -144,7 +146,8 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
             ev = obj.evaluate(lo + Z * span)
             if native:
                 out["F"] = _finite(ev.cost)
-                out["G"] = np.where(np.isfinite(ev.violation), ev.violation - obj.tol, 1e12)
+                # per kind, the worst violation over its strict tolerance: pymoo's G <= 0 is feasible
+                out["G"] = np.where(np.isfinite(ev.excess), ev.excess, 1e12)
             else:
                 out["F"] = _finite(ev.objective)
 

@@ -15,8 +15,8 @@ import numpy as np
 from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
-from ..problem import SmoothConstraints, TrajectoryProblem
-from .core import Objective, register
+from ..problem import SmoothConstraints
+from .core import BudgetExhausted, Objective, register
 
 __all__ = ["SLSQPOptions"]
 
@@ -40,49 +40,123 @@ class SLSQPOptions:
             raise ValueError(f"maxiter must be a positive integer, got {self.maxiter!r}")
 
 
-def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> tuple[int, str]:
-    smooth = isinstance(obj.problem, TrajectoryProblem)
-    exact = exact and smooth
-    cache: dict[bytes, tuple[SmoothConstraints, bool]] = {}
+class _SmoothView:
+    """Cached values and Jacobians at the points SLSQP asks for, each charged once to the budget.
 
-    def at(x: np.ndarray, jac: bool) -> SmoothConstraints:
-        key = np.asarray(x, dtype=float).tobytes()
-        hit = cache.get(key)
+    SLSQP asks for the objective, the constraints and their Jacobians at the
+    same point in separate calls; one complex-step batch answers them all.
+    For a problem without smooth constraints only objective values are known.
+    """
+
+    def __init__(self, obj: Objective) -> None:
+        self.obj = obj
+        self.smooth = obj.problem.has_smooth_constraints
+        self._cache: dict[bytes, tuple[SmoothConstraints, bool]] = {}
+
+    def at(self, x: np.ndarray, jac: bool) -> SmoothConstraints:
+        x = np.array(x, dtype=float)
+        key = x.tobytes()
+        hit = self._cache.get(key)
         if hit is not None and (hit[1] or not jac):
             return hit[0]
-        if smooth:
-            sm = obj.smooth(np.array(x, dtype=float), jac=jac)
+        if self.smooth:
+            sm = self.obj.smooth(x, jac=jac)
         else:
-            f = obj(np.array(x, dtype=float)[None])[0]
+            f = self.obj(x[None])[0]
             empty = np.zeros(0)
-            sm = SmoothConstraints(float(f), 0.0, empty, empty, np.zeros((0, len(x))), empty, np.zeros((0, len(x))))
-        cache[key] = (sm, jac)
+            d = len(x)
+            sm = SmoothConstraints(float(f), 0.0, True, empty, empty, np.zeros((0, d)), empty, np.zeros((0, d)))
+        self._cache[key] = (sm, jac)
         return sm
 
+    def constraints(self, x0: np.ndarray, exact: bool, margin: float = 0.0) -> list[dict]:
+        """scipy's constraint dicts: ``ineq >= margin`` and ``eq == 0``, with exact Jacobians if ``exact``."""
+        if not self.smooth:
+            return []
+        n_eq = self.at(x0, exact).eq.size
+        cons = [{"type": "ineq", "fun": lambda x: self.at(x, False).ineq - margin}]
+        if n_eq:
+            cons.append({"type": "eq", "fun": lambda x: self.at(x, False).eq})
+        if exact:
+            cons[0]["jac"] = lambda x: self.at(x, True).ineq_jac
+            if n_eq:
+                cons[1]["jac"] = lambda x: self.at(x, True).eq_jac
+        return cons
+
+
+def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> tuple[int, str]:
+    view = _SmoothView(obj)
+    exact = exact and view.smooth
+
     def fun(x):
-        c = at(x, False).cost
+        c = view.at(x, False).cost
         return c if np.isfinite(c) else _BIG
 
-    cons = []
-    if smooth:
-        n_eq = at(x0, exact).eq.size
-        cons.append({"type": "ineq", "fun": lambda x: at(x, False).ineq})
-        if n_eq:
-            cons.append({"type": "eq", "fun": lambda x: at(x, False).eq})
-        if exact:
-            cons[0]["jac"] = lambda x: at(x, True).ineq_jac
-            if n_eq:
-                cons[1]["jac"] = lambda x: at(x, True).eq_jac
     res = scipy_minimize(
         fun,
         x0,
         method="SLSQP",
-        jac=(lambda x: at(x, True).grad) if exact else "2-point",
+        jac=(lambda x: view.at(x, True).grad) if exact else "2-point",
         bounds=Bounds(obj.lower, obj.upper),
-        constraints=cons,
+        constraints=view.constraints(x0, exact),
         options={"maxiter": opts.maxiter, "ftol": opts.ftol},
     )
     return int(res.nit), str(res.message)
+
+
+#: Margins on the smooth inequalities that the restoration tries in turn (their units: m^2/s^2 and m^2).
+RESTORATION_MARGINS = (0.0, 1e-10, 1e-8)
+
+
+def restore_feasibility(obj: Objective, maxiter: int = 30) -> str:
+    """Project the lowest-objective point onto the strictly feasible set, within the remaining budget.
+
+    The shared last step of every method (see :func:`~globalcoop.minimize`).
+    It acts only when the point with the lowest penalised objective is not
+    strictly feasible and either no feasible point is known or that point's
+    cost is lower than the best feasible one's. SLSQP then minimises the
+    scaled distance ``||(x - x_c) / (upper - lower)||^2 / 2`` to it, subject
+    to the smooth constraints with exact Jacobians, first as they are and
+    then tightened by each of :data:`RESTORATION_MARGINS` until the result
+    passes the strict test. Every point it evaluates goes through the
+    budgeted objective, so a restored point that is better than the best
+    feasible one becomes the result.
+
+    Returns
+    -------
+    str
+        A note for the result's message ("" when nothing was done).
+    """
+    cand, best = obj.best_objective, obj.best
+    if cand is None or not obj.problem.has_smooth_constraints:
+        return ""
+    _, xc, cost_c = cand
+    if best is not None and best[3] and (best[1] <= cost_c or np.array_equal(best[0], xc)):
+        return ""  # the best feasible point is at least as good: nothing to restore
+    view = _SmoothView(obj)
+    scale = obj.upper - obj.lower
+    before = best[1] if best is not None and best[3] else np.inf
+    tries = 0
+    try:
+        for margin in RESTORATION_MARGINS:
+            tries += 1
+            res = scipy_minimize(
+                lambda x: 0.5 * float(np.sum(((x - xc) / scale) ** 2)),
+                xc,
+                method="SLSQP",
+                jac=lambda x: (x - xc) / scale**2,
+                bounds=Bounds(obj.lower, obj.upper),
+                constraints=view.constraints(xc, True, margin),
+                options={"maxiter": maxiter, "ftol": 1e-16},
+            )
+            if view.at(res.x, False).feasible:
+                break
+    except BudgetExhausted:
+        pass
+    after = obj.best
+    if after is not None and after[3] and after[1] < before:
+        return f"restored to a strictly feasible point ({tries} tr{'y' if tries == 1 else 'ies'})"
+    return f"restoration found no better strictly feasible point ({tries} tr{'y' if tries == 1 else 'ies'})"
 
 
 @register("slsqp", SLSQPOptions, "SLSQP (scipy) from the initial guess, exact gradients, constraints as constraints")
@@ -95,25 +169,6 @@ def _slsqp_fd(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SL
     return _slsqp(obj, x0, opts, exact=False)
 
 
-def _random_starts(obj: Objective, rng: np.random.Generator, k: int) -> np.ndarray:
-    """``k`` random start points; for trajectories feasible by construction where the model allows.
-
-    Speeds uniform in ``[0, v_max]``, turn rates within the turning limit of
-    that speed; the last segment solved onto the goals (repair), then
-    expressed in the problem's own decision space.
-    """
-    prob = obj.problem
-    if not isinstance(prob, TrajectoryProblem):
-        return rng.uniform(obj.lower, obj.upper, (k, len(obj.lower)))
-    sc = prob.scenario
-    rep = TrajectoryProblem(sc, "repair") if sc.n_segments > 1 else prob
-    free = rep.n_var // 2
-    V = rng.uniform(0.0, sc.v_max, (k, free))
-    w = rng.uniform(-1.0, 1.0, (k, free)) * V / sc.r_min * 0.5
-    Z = np.stack([V, w], axis=-1).reshape(k, -1)
-    return prob.from_full(rep.to_full(Z))
-
-
 @register("slsqp-multistart", SLSQPOptions, "SLSQP restarted from random feasible guesses while budget remains")
 def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SLSQPOptions):
     nit, starts, x = 0, 0, x0
@@ -123,9 +178,9 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
         starts += 1
         if obj.remaining < 64:
             break
-        X = _random_starts(obj, rng, 32)
+        X = obj.problem.random_starts(rng, 32)
         ev = obj.evaluate(X)
-        ok = ev.violation <= obj.tol
+        ok = ev.feasible
         x = X[np.argmin(np.where(ok, ev.cost, np.inf))] if ok.any() else X[np.argmin(ev.violation)]
     return nit, f"{starts} start(s)"
 
@@ -148,12 +203,8 @@ class HybridOptions:
 def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: HybridOptions):
     from .evolution import CMAOptions, run_cmaes
 
-    total = obj.budget
-    obj.budget = obj.nfev + int((1 - opts.polish_fraction) * (total - obj.nfev))
-    try:
+    with obj.limit(obj.nfev + int((1 - opts.polish_fraction) * obj.remaining)):
         nit, msg = run_cmaes(obj, x0, rng, CMAOptions(popsize=opts.popsize, sigma0=opts.sigma0))
-    finally:
-        obj.budget = total
     polished = 0
     while not obj.exhausted and obj.best is not None:
         start = obj.best[0]
