@@ -5,6 +5,8 @@ from .montecarlo import Validation, validate
 from .optimize import Result, methods, minimize
 from .problem import FunctionProblem, TrajectoryProblem
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, make_formation, scenario_names
+from .targets import best_known
+from .testbed import families, instances
 
 __version__ = "0.1.0"
 
@@ -18,7 +20,10 @@ __all__ = [
     "ScenarioError",
     "TrajectoryProblem",
     "Validation",
+    "best_known",
+    "families",
     "get_scenario",
+    "instances",
     "load_scenario",
     "make_formation",
     "methods",

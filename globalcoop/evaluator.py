@@ -238,6 +238,10 @@ class CostEvaluator:
         sc = self.scenario
         n = sc.n_robots
         N = X.shape[0]
+        if N == 0:  # an empty batch: empty answers, not a reshape error deep inside
+            m = sc.n_segments
+            covs = np.zeros((m, 0, 3 * n, 3 * n)) if keep else None
+            return np.zeros(0, dtype=X.dtype), np.zeros((0, m, n, 2), dtype=X.dtype), covs
         finite = np.all(np.isfinite(X), axis=1)
         X = np.where(finite[:, None], X, 0.0)
         V, w = sc.inputs(X)
@@ -281,9 +285,9 @@ class CostEvaluator:
         rho = np.linalg.norm(pos[:, :, r] - pos[:, :, s], axis=-1)
         miss = np.linalg.norm(pos[:, -1] - sc.goals, axis=-1)
         parts = (
-            np.maximum(aV - sc.v_max, 0.0).reshape(N, -1),
-            np.maximum(np.abs(w) * sc.r_min - aV, 0.0).reshape(N, -1),
-            np.maximum(sc.rho_min - rho, 0.0).reshape(N, -1),
+            np.maximum(aV - sc.v_max, 0.0).reshape(N, aV[0].size if N else 0),
+            np.maximum(np.abs(w) * sc.r_min - aV, 0.0).reshape(N, aV[0].size if N else 0),
+            np.maximum(sc.rho_min - rho, 0.0).reshape(N, rho[0].size if N else 0),
             # a goal reached up to rounding counts as reached, so feasible inputs give exactly 0
             np.where(miss <= GOAL_TOL, 0.0, miss),
         )

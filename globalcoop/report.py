@@ -23,16 +23,20 @@ from scipy import stats
 from .runner import RUNS_FILE, read_runs
 
 __all__ = [
+    "DELTAS",
     "TARGET_GAP",
     "best_so_far",
     "compare_to_baseline",
+    "evaluations_to_target",
+    "fixed_target_table",
     "holm",
     "load_runs",
+    "reference_costs",
     "summary_table",
     "write_report",
 ]
 
-#: A run "succeeds" when it ends within this of the best cost any method found for its scenario.
+#: A run "succeeds" when it ends within this of its scenario's best-known cost (:func:`reference_costs`).
 TARGET_GAP = 0.05
 GROUP = ["scenario", "guess", "method", "constraints"]
 LN10 = math.log(10.0)
@@ -81,6 +85,74 @@ def holm(p: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Fixed targets, in nats above each scenario's reference cost (COCO's precision targets).
+DELTAS = (1.0, 0.3, 0.1, 0.03, 0.01)
+
+
+def reference_costs(df: pd.DataFrame) -> pd.DataFrame:
+    """Per scenario: the shipped best-known cost, the best run here, and the reference the targets use.
+
+    Columns ``best_known`` (NaN when none is shipped), ``best_run``,
+    ``reference`` (the best-known cost, or the best run where none is
+    shipped), ``record`` (a run here beats the shipped best-known).
+    """
+    from .targets import best_known
+
+    rows = []
+    for scen, g in df.groupby("scenario", sort=True):
+        best_run = float(g["cost"].min())
+        try:
+            bk = best_known(scen)[0]
+        except ValueError:
+            bk = math.nan
+        rows.append(
+            {
+                "scenario": scen,
+                "best_known": bk,
+                "best_run": best_run,
+                "reference": bk if bk == bk else best_run,
+                "record": bool(bk == bk and best_run < bk - 1e-9),
+            }
+        )
+    return pd.DataFrame(rows).set_index("scenario")
+
+
+def evaluations_to_target(history: list, target: float) -> float:
+    """Evaluations a run needed to reach a feasible cost ``<= target`` (``inf`` if it never did)."""
+    for n, f in history:
+        if f <= target:
+            return float(n)
+    return math.inf
+
+
+def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFrame:
+    """COCO's fixed-target view: per group and target ``reference + delta``, successes and aRT.
+
+    aRT (average running time) is the evaluations spent by all runs, each up
+    to its success or, if unsuccessful, in full, divided by the number of
+    successful runs (``inf`` when none succeeds). Grouping by ``["method",
+    "constraints"]`` aggregates over scenarios and guesses.
+    """
+    ref = reference_costs(df)["reference"]
+    rows = []
+    for key, g in df.groupby(list(by), sort=True):
+        row = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
+        row["runs"] = len(g)
+        for d in deltas:
+            hits = np.array(
+                [
+                    evaluations_to_target(h, ref[s] + d) if ok else math.inf
+                    for h, s, ok in zip(g["history"], g["scenario"], g["ok"], strict=True)
+                ]
+            )
+            ok = np.isfinite(hits)
+            spent = np.where(ok, hits, g["nfev"].to_numpy(dtype=float)).sum()
+            row[f"succ_{d:g}"] = int(ok.sum())
+            row[f"aRT_{d:g}"] = spent / ok.sum() if ok.any() else math.inf
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def _rankable(a: np.ndarray, worst: float) -> np.ndarray:
     # infeasible runs rank last: a value worse than every finite cost in the comparison
     return np.where(np.isfinite(a), a, worst)
@@ -119,12 +191,13 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
 
     Columns: ``runs, feasible_rate, best, median, iqr, improvement_om``
     (of the median over the initial guess), ``median_nfev``,
-    ``median_wall_time``, ``success_rate`` (within ``gap`` of the best cost
-    any run found for the scenario), ``vs_baseline_median_diff``,
+    ``median_wall_time``, ``gap_to_reference`` (median minus the scenario's
+    best-known cost, :func:`reference_costs`), ``success_rate`` (within
+    ``gap`` of it), ``vs_baseline_median_diff``,
     ``p_value`` (two-sided), ``test``, ``p_holm`` (Holm across the table),
     ``best_in_scenario``.
     """
-    best_cost = df.groupby("scenario")["cost"].min()
+    ref = reference_costs(df)["reference"]
     rows = []
     for key, g in df.groupby(GROUP, sort=True):
         scen, guess, method, mode = key
@@ -145,7 +218,8 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
             "improvement_om": (c0 - med) / LN10 if np.isfinite(med) else -math.inf,
             "median_nfev": float(np.median(g["nfev"])),
             "median_wall_time": float(np.median(g["wall_time"])),
-            "success_rate": float(np.mean(c <= best_cost[scen] + gap)),
+            "gap_to_reference": float(med - ref[scen]) if np.isfinite(med) else math.inf,
+            "success_rate": float(np.mean(c <= ref[scen] + gap)),
         }
         base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
         if method != baseline and len(base):
@@ -239,34 +313,41 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
     return path
 
 
-def plot_ecdf(df: pd.DataFrame, path: Path, n_targets: int = 31) -> Path:
-    """COCO-style runtime distribution: fraction of (run, target) pairs reached against evaluations.
+def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
+    """COCO-style runtime ECDF: the fraction of (run, target) pairs reached against evaluations.
 
-    Targets: ``n_targets`` costs evenly spaced from the initial guess's cost
-    to the best cost found, per scenario and guess.
+    Targets are each scenario's reference cost (its best-known,
+    :func:`reference_costs`) plus every ``delta`` in ``deltas`` nats. One panel
+    aggregates every scenario and guess; with at most four (scenario, guess)
+    pairs each also gets its own panel.
     """
     import matplotlib.pyplot as plt
 
     colour = _styles(df)
+    ref = reference_costs(df)["reference"]
     budget = max(int(df["nfev"].max()), 2)
     grid = np.unique(np.geomspace(1, budget, 200).astype(int))
-    panels = sorted(df.groupby(["scenario", "guess"]).groups)
+    pairs = sorted(df.groupby(["scenario", "guess"]).groups)
+    panels = [("all scenarios", df)] + (
+        [(f"{s}, from {g}", df[(df.scenario == s) & (df.guess == g)]) for s, g in pairs] if len(pairs) <= 4 else []
+    )
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
-    for ax, (scen, guess) in zip(axes[0], panels, strict=True):
-        sub = df[(df.scenario == scen) & (df.guess == guess)]
-        c0 = float(sub["initial_cost"].iloc[0])
-        best = float(df[df.scenario == scen]["cost"].min())
-        targets = np.linspace(c0, best, n_targets)[1:] if np.isfinite(best) and best < c0 else np.array([c0])
+    for ax, (title, sub) in zip(axes[0], panels, strict=True):
         for (method, mode), g in sub.groupby(["method", "constraints"]):
-            curves = np.array([best_so_far(h, grid) for h in g["history"]])
-            with np.errstate(invalid="ignore"):
-                hit = (curves[:, None, :] <= targets[None, :, None]).mean(axis=(0, 1))
-            ax.plot(grid, hit, "-" if mode == "repair" else "--", color=colour[method], label=_label(method, mode))
+            runtimes = np.array(
+                [
+                    evaluations_to_target(h, ref[s] + d) if ok else math.inf
+                    for h, s, ok in zip(g["history"], g["scenario"], g["ok"], strict=True)
+                    for d in deltas
+                ]
+            )
+            frac = (runtimes[:, None] <= grid[None, :]).mean(axis=0)
+            ax.plot(grid, frac, "-" if mode == "repair" else "--", color=colour[method], label=_label(method, mode))
         ax.set_xscale("log")
         ax.set_ylim(0, 1)
         ax.set_xlabel("cost evaluations")
         ax.set_ylabel("fraction of (run, target) pairs")
-        ax.set_title(f"{scen}, from {guess}: {len(targets)} targets")
+        ax.set_title(f"{title}: targets best-known + {', '.join(f'{d:g}' for d in deltas)}", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
@@ -345,6 +426,7 @@ _SHOW = [
     ("improvement_om", "gain [OoM]", lambda v: _num(v, 2)),
     ("median_nfev", "evals", lambda v: f"{v:.0f}"),
     ("median_wall_time", "time [s]", lambda v: f"{v:.1f}"),
+    ("gap_to_reference", "median - best-known", lambda v: _num(v, 3, signed=True)),
     ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
     ("vs_baseline_median_diff", "vs slsqp", lambda v: _num(v, 3, signed=True)),
     ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
@@ -442,7 +524,7 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .scenario import get_scenario, scenario_names
+    from .scenario import get_scenario
 
     directory = Path(directory)
     df = load_runs(directory)
@@ -453,11 +535,22 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
     (directory / "summary.md").write_text(to_markdown(table))
     (directory / "summary.tex").write_text(to_latex(table))
     written += [csv, directory / "summary.md", directory / "summary.tex"]
+    refs = reference_costs(df)
+    per_group = fixed_target_table(df)
+    overall = fixed_target_table(df, by=["method", "constraints"])
+    targets_csv = directory / "targets.csv"
+    pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(
+        targets_csv, index=False, float_format="%.17g"
+    )
+    written.append(targets_csv)
     pics = []
     for scen in sorted(df["scenario"].unique()):
         pics.append(plot_convergence(df, scen, directory / f"convergence_{scen}.png"))
-        if scen in scenario_names():
-            pics.append(plot_trajectories(df, get_scenario(scen), directory / f"trajectories_{scen}.png"))
+        try:
+            sc = get_scenario(scen)
+        except ValueError:  # a scenario file's runs: no definition to draw from here
+            continue
+        pics.append(plot_trajectories(df, sc, directory / f"trajectories_{scen}.png"))
     pics.append(plot_ecdf(df, directory / "ecdf.png"))
     written += pics
     failed = df[~df["ok"]]
@@ -473,12 +566,25 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
         "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table; "
         f"with {int(table['runs'].max())} seeds per cell the smallest attainable Wilcoxon p is "
         f"{2 / 2 ** int(table['runs'].max()):.4g}, before the correction over {int(table['p_value'].notna().sum())} "
-        f"comparisons. 'within {TARGET_GAP}': share of runs ending "
-        f"within {TARGET_GAP} of the best cost any run found for the scenario.",
+        f"comparisons. 'within {TARGET_GAP}': share of runs ending within {TARGET_GAP} of the scenario's "
+        "best-known cost (the shipped value of `gc.best_known`, or the best run here where none is shipped).",
+        "",
+        "## Best-known costs",
+        "",
+        *_records_lines(refs),
         "",
         "## Summary",
         "",
         to_markdown(table),
+        "## Fixed targets",
+        "",
+        "Expected running time (aRT, COCO's definition: evaluations of all runs, each up to its success or in "
+        "full, over the number of successes) to reach best-known + delta nats, with successes/runs. "
+        "Over all scenarios and guesses:",
+        "",
+        _targets_markdown(overall, ["method", "constraints"]),
+        "Per scenario and guess: `targets.csv`.",
+        "",
         "## Pictures",
         "",
     ]
@@ -486,6 +592,35 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
     (directory / "report.md").write_text("\n".join(md) + "\n")
     written.append(directory / "report.md")
     return written
+
+
+def _records_lines(refs: pd.DataFrame) -> list[str]:
+    lines = ["| scenario | best-known | best run here | |", "|---|---:|---:|---|"]
+    for scen, r in refs.iterrows():
+        if r.best_known != r.best_known:
+            note = "no best-known value shipped: targets relative to the best run here"
+        elif r.record:
+            note = f"**new record**: {r.best_run - r.best_known:+.4f} below the best-known"
+        else:
+            note = f"best run {r.best_run - r.best_known:+.4f} above the best-known"
+        lines.append(f"| {scen} | {_num(r.best_known, 4)} | {_num(r.best_run, 4)} | {note} |")
+    return lines
+
+
+def _targets_markdown(t: pd.DataFrame, keys: list[str]) -> str:
+    deltas = [c[len("aRT_") :] for c in t.columns if c.startswith("aRT_")]
+    head = [*keys, *(f"aRT, +{d}" for d in deltas)]
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join("---" if i < len(keys) else "---:" for i in range(len(head))) + "|",
+    ]
+    for _, r in t.iterrows():
+        cells = [str(r[k]) for k in keys]
+        for d in deltas:
+            a = r[f"aRT_{d}"]
+            cells.append(f"{'-' if math.isinf(a) else f'{a:.0f}'} ({r[f'succ_{d}']}/{r['runs']})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _cmd_report(args) -> int:

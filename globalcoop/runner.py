@@ -15,7 +15,9 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -26,12 +28,14 @@ import joblib
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ._io import atomic_write
 from .evaluator import CostEvaluator
 from .optimize import minimize
 from .optimize.core import methods as registered_methods
 from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, TrajectoryProblem
-from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, read_toml, scenario_names
+from .scenario import Scenario, get_scenario, load_scenario, read_toml, scenario_names
+from .testbed import families, instance, parse_instance_name
 
 __all__ = [
     "RUNS_FILE",
@@ -150,20 +154,14 @@ def load_experiment(path: str | Path) -> Experiment:
 
     scenarios: dict[str, Scenario] = {}
     for s in str_list("scenarios", e["scenarios"]):
-        if s in scenario_names():
-            sc = get_scenario(s)
-        elif s.endswith(".toml"):
-            try:
-                sc = load_scenario((path.parent / s).resolve())
-            except ScenarioError as exc:
-                raise ExperimentError(f"{src}: field 'scenarios': {exc}") from None
-        else:
-            raise fail(
-                "scenarios", f"unknown scenario {s!r} (built-in: {', '.join(scenario_names())}, or a .toml path)"
-            )
-        if sc.name in scenarios:
-            raise fail("scenarios", f"two scenarios named {sc.name!r}")
-        scenarios[sc.name] = sc
+        try:
+            found = _resolve_scenarios(s, path.parent)
+        except ValueError as exc:
+            raise fail("scenarios", str(exc)) from None
+        for sc in found:
+            if sc.name in scenarios:
+                raise fail("scenarios", f"two scenarios named {sc.name!r}")
+            scenarios[sc.name] = sc
 
     raw_guesses = e.get("guesses", ["straight"])
     if isinstance(raw_guesses, dict):  # per scenario: [experiment.guesses] case2 = ["straight", ...]
@@ -267,6 +265,21 @@ def load_experiment(path: str | Path) -> Experiment:
     )
 
 
+def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
+    """The scenarios one ``scenarios`` entry names: a built-in, a family instance or range, or a TOML file."""
+    if entry in scenario_names():
+        return [get_scenario(entry)]
+    parsed = parse_instance_name(entry)
+    if parsed is not None:
+        return [instance(f, i, split=sp, seed=sd) for f, sp, i, sd in parsed]
+    if entry.endswith(".toml"):
+        return [load_scenario((folder / entry).resolve())]
+    raise ValueError(
+        f"unknown scenario {entry!r} (built-in: {', '.join(scenario_names())}; a family instance such as "
+        f"'crossing-test-0' or range 'crossing-test-0..4', families: {', '.join(families())}; or a .toml path)"
+    )
+
+
 # --------------------------------------------------------------------- runs
 def _versions() -> dict[str, str]:
     import importlib.metadata as md
@@ -291,6 +304,7 @@ def run_one(
     budget: int,
     options: dict,
     tolerances: dict[str, float] | None = None,
+    fingerprint: str | None = None,
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
@@ -302,6 +316,7 @@ def run_one(
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
+        "fingerprint": fingerprint,
         "scenario": spec.scenario,
         "guess": spec.guess,
         "method": spec.method,
@@ -340,23 +355,104 @@ def run_one(
     return base | rec
 
 
-def read_runs(path: str | Path) -> list[dict]:
-    """Complete records of a runs file; a partial last line (a killed run) is ignored."""
+@dataclass(frozen=True)
+class RunsScan:
+    """What a runs file holds: its complete records and the lines that are not records.
+
+    Attributes
+    ----------
+    records : list of dict
+        Every complete line that is a record, in file order.
+    rejected : list of (int, str, str)
+        ``(line number, line, reason)`` of complete lines that are not
+        records (corrupt JSON, or JSON that is not a run record).
+    partial_tail : bool
+        The file ends in a line without its newline (a run killed mid-write).
+    """
+
+    records: list[dict]
+    rejected: list[tuple[int, str, str]]
+    partial_tail: bool
+
+
+def _not_a_record(obj) -> str | None:
+    """Why ``obj`` is not a run record, or None if it is one."""
+    if not isinstance(obj, dict):
+        return f"a JSON {type(obj).__name__}, not a record"
+    missing = [k for k in (*RUN_KEY, "fun", "feasible", "nfev", "history") if k not in obj]
+    if missing:
+        return f"no field {missing[0]!r}"
+    for k in ("scenario", "guess", "method", "constraints"):
+        if not isinstance(obj[k], str):
+            return f"field {k!r} is not a string"
+    if isinstance(obj["seed"], bool) or not isinstance(obj["seed"], int):
+        return "field 'seed' is not an integer"
+    if obj["fun"] is not None and (isinstance(obj["fun"], bool) or not isinstance(obj["fun"], (int, float))):
+        return "field 'fun' is not a number"
+    if not isinstance(obj["feasible"], bool) or not isinstance(obj["history"], list):
+        return "field 'feasible' or 'history' has the wrong type"
+    return None
+
+
+def scan_runs(path: str | Path) -> RunsScan:
+    """Read a runs file without ever failing on its content (see :class:`RunsScan`)."""
     path = Path(path)
     if not path.exists():
-        return []
-    out = []
-    for line in path.read_text(encoding="utf-8").splitlines(keepends=True):
-        if not line.endswith("\n"):
-            break  # partial last line
+        return RunsScan([], [], False)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the runs file: {exc}") from None
+    lines = text.splitlines(keepends=True)
+    partial = bool(lines) and not lines[-1].endswith("\n")
+    if partial:
+        lines = lines[:-1]
+    records, rejected = [], []
+    for no, line in enumerate(lines, start=1):
         try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
+            obj = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
+            rejected.append((no, line, "not valid JSON"))
             continue
+        why = _not_a_record(obj)
+        if why is None:
+            records.append(obj)
+        else:
+            rejected.append((no, line, why))
+    return RunsScan(records, rejected, partial)
+
+
+def read_runs(path: str | Path, *, warn: bool = True) -> list[dict]:
+    """Complete records of a runs file, each run key once.
+
+    A partial last line (a killed run) is ignored. A line that is not a
+    record, and a repeated run key (only the first counts), is skipped with a
+    warning naming the file and the line.
+    """
+    import warnings
+
+    scan = scan_runs(path)
+    if warn:
+        for no, _, why in scan.rejected:
+            warnings.warn(f"{path}:{no}: skipped, not a run record ({why})", stacklevel=2)
+    out, seen = [], {}
+    for i, r in enumerate(scan.records):
+        k = record_key(r)
+        if k in seen:
+            if warn:
+                warnings.warn(
+                    f"{path}: run {dict(zip(RUN_KEY, k, strict=True))} is recorded more than once; "
+                    f"counting it once (record {seen[k] + 1})",
+                    stacklevel=2,
+                )
+            continue
+        seen[k] = i
+        out.append(r)
     return out
 
 
 def _drop_partial_tail(path: Path) -> None:
+    """Cut a line left without its newline by a killed run; the next run redoes that run."""
     if not path.exists():
         return
     data = path.read_bytes()
@@ -364,6 +460,98 @@ def _drop_partial_tail(path: Path) -> None:
     if end != len(data):
         with open(path, "r+b") as fh:
             fh.truncate(end)
+
+
+def _archive_name(runs: Path) -> Path:
+    """A name beside ``runs`` that no file has: ``runs.jsonl.<time>``, then ``-2``, ``-3`` ... if taken."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(1, 10_000):
+        cand = runs.with_name(f"{runs.name}.{stamp}" + (f"-{k}" if k > 1 else ""))
+        if not cand.exists():
+            return cand
+    raise ValueError(f"{runs.parent}: cannot find a free archive name for {runs.name}")
+
+
+def _set_aside(src: Path) -> Path:
+    """Move ``src`` to a fresh archive name; never replaces an existing file (a hard link fails if it exists)."""
+    while True:
+        dst = _archive_name(src)
+        try:
+            os.link(src, dst)
+        except FileExistsError:
+            continue  # taken between the check and the link: try the next name
+        src.unlink()
+        return dst
+
+
+class _DirectoryLock:
+    """An exclusive, non-blocking ``flock`` on ``DIR/.lock`` while a runner writes into ``DIR``.
+
+    The kernel releases it when the process ends, however it ends, so a
+    killed runner never leaves a stale lock.
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.path = directory / ".lock"
+        self._fh = None
+
+    def __enter__(self):
+        import fcntl
+
+        fh = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            fh.close()
+            raise ValueError(
+                f"{self.path.parent}: another globalcoop run is writing into this directory ({holder}); "
+                "wait for it to finish, or use another --out"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()}\n")
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def __exit__(self, *exc):
+        self._fh.close()
+
+
+def _read_manifest(manifest: Path) -> dict | None:
+    if not manifest.exists():
+        return None
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(
+            f"{manifest}: unreadable experiment manifest ({exc}); delete it to let the runs in "
+            f"{manifest.parent / RUNS_FILE} be checked against the experiment again, or use --force"
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("fingerprint"), str):
+        raise ValueError(f"{manifest}: not an experiment manifest (no 'fingerprint'); delete it or use --force")
+    return data
+
+
+def _foreign(exp: Experiment, records: list[dict]) -> list[dict]:
+    """Records that belong to another experiment than ``exp``."""
+    grid = {s.key for s in exp.grid()}
+    out = []
+    for r in records:
+        fp = r.get("fingerprint")
+        if fp is not None:
+            same = fp == exp.fingerprint
+        else:  # records written before fingerprints: compare what they say of their experiment
+            same = (
+                r.get("experiment") == exp.name
+                and r.get("budget") == exp.budget
+                and r.get("options") == exp.methods.get(r["method"])
+            )
+        if not same or record_key(r) not in grid:
+            out.append(r)
+    return out
 
 
 @contextlib.contextmanager
@@ -395,42 +583,58 @@ def run_experiment(
 ) -> dict[str, int]:
     """Run (or resume) every run of ``exp`` not yet recorded in ``out/runs.jsonl``.
 
+    Everything is checked before anything is written or moved: the
+    arguments, the scheduler (reached), the manifest and every record. A
+    directory holding another experiment's runs (by its manifest or by the
+    records themselves) is refused, or with ``force`` its runs file is set
+    aside under a name no file has. While running, a lock on the directory
+    keeps a second runner out. Lines of the runs file that are not records
+    are moved to ``runs.jsonl.rejected`` before the run resumes.
+
     Returns
     -------
     dict with ``total``, ``done_before`` and ``ran``.
     """
+    if str(out).strip() == "":
+        raise ValueError("--out: must name a directory, got an empty string")
     out = Path(out)
     backend = backend or exp.backend
     scheduler = scheduler or exp.scheduler
     n_jobs = n_jobs or exp.n_jobs
     if backend == "dask" and not scheduler:
         raise ValueError(f"{exp.source}: field 'scheduler': backend 'dask' needs a scheduler address (or --scheduler)")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} exists and is not a directory")
     manifest = out / MANIFEST
     runs = out / RUNS_FILE
-    if manifest.exists():
-        old = json.loads(manifest.read_text())
-        if old.get("fingerprint") != exp.fingerprint:
-            if not force:
-                raise ValueError(
-                    f"{out}: holds runs of a different experiment ({old.get('source')}); "
-                    "use another --out, or --force to set the old runs aside and start anew"
-                )
-            if runs.exists():
-                runs.rename(runs.with_name(f"{RUNS_FILE}.{time.strftime('%Y%m%d-%H%M%S')}"))
-    # validated: now (and only now) write
+    created = not out.exists()
     with contextlib.ExitStack() as stack:
-        if backend == "dask":
+        if backend == "dask":  # reached before anything is written or moved
             stack.enter_context(_dask_backend(scheduler))
         out.mkdir(parents=True, exist_ok=True)
-        manifest.write_text(json.dumps({"fingerprint": exp.fingerprint, "source": exp.source, "name": exp.name}) + "\n")
+        try:
+            stack.enter_context(_DirectoryLock(out))
+            plan = _plan(exp, out, manifest, runs, force)
+        except ValueError:
+            if created:
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        # checked: now (and only now) write
+        if plan["set_aside"]:
+            _set_aside(runs)
+        elif plan["rejected"]:
+            _keep_rejected_aside(runs, plan["rejected"])
+        atomic_write(
+            manifest, json.dumps({"fingerprint": exp.fingerprint, "source": exp.source, "name": exp.name}) + "\n"
+        )
         _drop_partial_tail(runs)
-        done = {record_key(r) for r in read_runs(runs)}
+        done = {record_key(r) for r in read_runs(runs, warn=False)}
         grid = exp.grid()
         todo = [s for s in grid if s.key not in done]
         ran = 0
         best: dict[str, float] = {}
         bar = _Progress(len(grid), len(grid) - len(todo), quiet)
-        with open(runs, "a", encoding="utf-8") as fh:
+        with open(runs, "a", encoding="utf-8") as fh, _terminate_cleanly(backend, n_jobs):
             for rec in _execute(exp, todo, n_jobs, backend):
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
@@ -443,10 +647,76 @@ def run_experiment(
     return {"total": len(grid), "done_before": len(grid) - len(todo), "ran": ran}
 
 
+def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -> dict:
+    """Check the directory against the experiment; what must be moved before the run (nothing is moved here)."""
+    old = None
+    try:
+        old = _read_manifest(manifest)
+    except ValueError:
+        if not force:
+            raise
+    scan = scan_runs(runs)
+    foreign = _foreign(exp, scan.records)
+    other = (old is not None and old.get("fingerprint") != exp.fingerprint) or bool(foreign)
+    if other and not force:
+        what = (
+            f"holds runs of a different experiment ({old.get('source')})"
+            if old is not None and old.get("fingerprint") != exp.fingerprint
+            else f"holds {len(foreign)} run record(s) that do not belong to this experiment "
+            f"(e.g. {foreign[0].get('experiment')!r}, budget {foreign[0].get('budget')})"
+        )
+        raise ValueError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
+    return {"set_aside": bool(force and (other or (old is None and scan.records)) and runs.exists()),
+            "rejected": scan.rejected}  # fmt: skip
+
+
+def _keep_rejected_aside(runs: Path, rejected: list[tuple[int, str, str]]) -> None:
+    """Append the non-record lines to ``runs.jsonl.rejected`` and rewrite the runs file without them."""
+    import warnings
+
+    aside = runs.with_name(runs.name + ".rejected")
+    with open(aside, "a", encoding="utf-8") as fh:
+        for no, line, why in rejected:
+            fh.write(line if line.endswith("\n") else line + "\n")
+            warnings.warn(f"{runs}:{no}: not a run record ({why}); kept aside in {aside.name}", stacklevel=3)
+        fh.flush()
+        os.fsync(fh.fileno())
+    drop = {no for no, _, _ in rejected}
+    lines = runs.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
+    atomic_write(runs, "".join(line for no, line in enumerate(lines, start=1) if no not in drop))
+
+
+@contextlib.contextmanager
+def _terminate_cleanly(backend: str, n_jobs: int):
+    """SIGTERM ends the run like Ctrl-C, and loky's workers are shut down however the run ends.
+
+    loky keeps idle workers for reuse for 300 s; a finished or interrupted
+    runner has no use for them, so they are killed rather than left holding
+    the caller's terminal.
+    """
+    import signal
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _raise) if threading.current_thread() is threading.main_thread() else None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        if backend == "loky" and n_jobs > 1:
+            from joblib.externals.loky import get_reusable_executor
+
+            get_reusable_executor().shutdown(wait=False, kill_workers=True)
+
+
 def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) -> Iterator[dict]:
     tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
     calls = (
-        joblib.delayed(run_one)(exp.name, exp.scenarios[s.scenario], s, exp.budget, exp.methods[s.method], tols)
+        joblib.delayed(run_one)(
+            exp.name, exp.scenarios[s.scenario], s, exp.budget, exp.methods[s.method], tols, exp.fingerprint
+        )
         for s in todo
     )
     if not todo:

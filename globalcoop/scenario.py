@@ -27,8 +27,12 @@ __all__ = [
     "scenario_names",
 ]
 
-#: Steps per segment must be an integer to this tolerance (MODEL.md).
+#: Steps per segment must be an integer to this tolerance (docs/model.md).
 _STEP_TOL = 1e-9
+#: Limits that keep a scenario computable: memory and time grow with them, and past them nothing is finite.
+MAX_SEGMENTS = 1000
+MAX_STEPS = 10**6  # per segment
+MAX_ROBOTS = 200
 
 
 class ScenarioError(ValueError):
@@ -105,11 +109,18 @@ class Scenario:
             raise fail("segment_duration", f"expected numbers, got {durations!r}") from None
         if not durations:
             raise fail("segments", "must be at least 1")
+        if len(durations) > MAX_SEGMENTS:
+            raise fail("segments", f"at most {MAX_SEGMENTS} segments, got {len(durations)}")
         steps = []
         for j, t in enumerate(durations):
             if not math.isfinite(t) or t <= 0:
                 raise fail("segment_duration", f"segment {j + 1}: must be positive and finite, got {t!r}")
             k = t / self.dt
+            if not math.isfinite(k) or k > MAX_STEPS:
+                raise fail(
+                    "segment_duration",
+                    f"segment {j + 1}: {t:g} s / dt = {k:.3g} steps; at most {MAX_STEPS:g} steps a segment",
+                )
             if abs(k - round(k)) > _STEP_TOL:
                 raise fail("segment_duration", f"segment {j + 1}: {t} / dt = {k!r} is not an integer")
             steps.append(round(k))
@@ -129,6 +140,8 @@ class Scenario:
             raise fail("robots", f"{len(starts)} starts but {len(goals)} goals")
         if len(starts) < 2:
             raise fail("robots", f"need at least two robots to range, got {len(starts)}")
+        if len(starts) > MAX_ROBOTS:
+            raise fail("robots", f"at most {MAX_ROBOTS} robots, got {len(starts)}")
         gap = np.linalg.norm(starts[:, None, :2] - starts[None, :, :2], axis=-1)
         gap[np.diag_indices(len(starts))] = np.inf
         r, s = np.unravel_index(np.argmin(gap), gap.shape)
@@ -139,6 +152,29 @@ class Scenario:
             )
         object.__setattr__(self, "starts", _frozen(starts))
         object.__setattr__(self, "goals", _frozen(goals))
+        reach = self.v_max * self.horizon
+        dist = np.linalg.norm(goals - starts[:, :2], axis=1)
+        far = int(np.argmax(dist))
+        if dist[far] > reach:
+            raise fail(
+                "robots",
+                f"robot {far + 1}: its goal is {dist[far]:.6g} m away, but at most v_max x horizon = {reach:.6g} m "
+                "can be driven",
+            )
+        self._check_computable(fail)
+
+    def _check_computable(self, fail) -> None:
+        """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
+        from .evaluator import CostEvaluator
+
+        with np.errstate(all="ignore"):
+            c = CostEvaluator(self).cost_batch(_guess_straight(self)[None])[0]
+        if not np.isfinite(c):
+            raise fail(
+                "sigma_v, sigma_w, sigma_range, p0_std",
+                "these noise levels give no finite ln det P_m even for the straight guess "
+                "(too large or too small to represent)",
+            )
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -382,11 +418,24 @@ def scenario_names() -> tuple[str, ...]:
 
 
 def get_scenario(name: str) -> Scenario:
-    """A built-in scenario: ``"case1"`` (equilateral triangle) or ``"case2"`` (co-linear)."""
-    try:
+    """A built-in scenario by name.
+
+    ``"case1"`` (equilateral triangle), ``"case2"`` (co-linear), or a family
+    instance ``"<family>-<split>-<i>"`` such as ``"crossing-test-3"``
+    (:mod:`globalcoop.testbed`).
+    """
+    if name in _BUILTINS:
         return _BUILTINS[name]()
-    except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; built-in: {', '.join(_BUILTINS)}") from None
+    from .testbed import instance, parse_instance_name
+
+    parsed = parse_instance_name(name) if isinstance(name, str) else None
+    if parsed is not None and len(parsed) == 1:
+        family, split, index, seed = parsed[0]
+        return instance(family, index, split=split, seed=seed)
+    raise ValueError(
+        f"unknown scenario {name!r}; built-in: {', '.join(_BUILTINS)}, or a family instance such as "
+        "'crossing-test-0' (see globalcoop.families())"
+    )
 
 
 # -------------------------------------------------------------------- TOML
@@ -421,6 +470,8 @@ def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
         raise error(f"{path}: cannot read {what} file: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{path}: malformed TOML: nested too deeply to read") from None
 
 
 def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str = "scenario") -> Scenario:
@@ -438,6 +489,8 @@ def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str =
     m = data["segments"]
     if isinstance(m, bool) or not isinstance(m, int) or m < 1:
         raise fail("segments", f"must be a positive integer, got {m!r}")
+    if m > MAX_SEGMENTS:
+        raise fail("segments", f"at most {MAX_SEGMENTS} segments, got {m}")
     dur = data["segment_duration"]
     if isinstance(dur, list):
         if len(dur) != m:
@@ -524,10 +577,17 @@ def make_formation(
         rho_min = float(overrides.get("rho_min", PAPER_NUMBERS["rho_min"]))
         side = spacing * math.sqrt(n)
         pts: list[np.ndarray] = []
-        while len(pts) < n:
+        for _ in range(1000 * n):  # bounded: a square too small for the spacing is an error, not a hang
             p = rng.uniform(-side / 2, side / 2, size=2)
             if all(np.linalg.norm(p - q) >= 2 * rho_min for q in pts):
                 pts.append(p)
+                if len(pts) == n:
+                    break
+        if len(pts) < n:
+            raise ScenarioError(
+                f"make_formation: field 'rho_min': cannot place {n} robots {2 * rho_min:g} m apart in the "
+                f"{side:.3g} m square of a random formation (rho_min = {rho_min:g} is too large)"
+            )
         xy = np.array(pts)
     else:
         raise ValueError(f"make_formation: field 'shape': unknown {shape!r}; choose circle, line, grid or random")

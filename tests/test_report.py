@@ -118,3 +118,33 @@ def test_best_so_far_is_a_step_function():
         report.best_so_far(h, np.array([1, 5, 10, 99, 100, 1000])), [-50, -50, -52, -52, -53, -53]
     )
     assert np.isnan(report.best_so_far([[5, -1.0]], np.array([1, 4]))).all()
+
+
+def test_fixed_target_aRT_and_records_by_hand(monkeypatch):
+    # one scenario without a shipped best-known value: the reference is the best run, -58.0
+    def r(seed, hist, nfev, method="m"):
+        return {"scenario": "toy", "guess": "straight", "method": method, "constraints": "repair", "seed": seed,
+                "fun": hist[-1][1], "feasible": True, "nfev": nfev, "njev": 0, "wall_time": 1.0, "x": [0.0],
+                "history": hist, "error": None, "options": {}, "versions": {}, "initial_cost": -50.0}  # fmt: skip
+
+    recs = [
+        r(1, [[1, -50.0], [100, -57.5], [400, -58.0]], 1000),
+        r(2, [[1, -50.0], [300, -57.2]], 800),
+        r(3, [[1, -50.0]], 500),
+    ]
+    df = report.runs_frame(recs)
+    refs = report.reference_costs(df)
+    assert refs.loc["toy", "reference"] == -58.0 and not refs.loc["toy", "record"]
+    t = report.fixed_target_table(df, deltas=(1.0, 0.3, 0.01))
+    row = t.iloc[0]
+    # +1 (<= -57.0): runs 1 and 2 succeed at 100 and 300 evaluations, run 3 spends its 500 in vain
+    assert row["succ_1"] == 2 and row["aRT_1"] == pytest.approx((100 + 300 + 500) / 2)
+    # +0.3 (<= -57.7): only run 1, at 400; runs 2 and 3 spend 800 and 500
+    assert row["succ_0.3"] == 1 and row["aRT_0.3"] == pytest.approx(400 + 800 + 500)
+    assert row["succ_0.01"] == 1
+    assert report.evaluations_to_target([[1, -50.0]], -51.0) == math.inf
+    # a shipped best-known above the best run is a record, and the reference stays the shipped value
+    monkeypatch.setattr("globalcoop.targets._table", lambda: {"toy": {"cost": -57.9, "U": [0.0]}})
+    refs = report.reference_costs(df)
+    assert refs.loc["toy", "reference"] == -57.9 and refs.loc["toy", "record"]
+    assert "new record" in "\n".join(report._records_lines(refs))

@@ -90,11 +90,11 @@ def test_malformed_and_missing_files(tmp_path):
 
 
 def test_uniform_segment_duration_and_optional_name(tmp_path):
-    text = GOOD.replace("segment_duration = [5.0, 12.5, 7.3]", "segment_duration = 4.0").replace(
+    text = GOOD.replace("segment_duration = [5.0, 12.5, 7.3]", "segment_duration = 6.0").replace(
         'name = "uneven"\n', ""
     )
     sc = gc.load_scenario(write(tmp_path, text, "convoy.toml"))
-    assert sc.steps == (40, 40, 40) and sc.name == "convoy"
+    assert sc.steps == (60, 60, 60) and sc.name == "convoy"
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
@@ -220,7 +220,7 @@ def test_violations_are_zero_exactly_when_feasible():
 
 
 def test_repair_needs_two_segments_and_known_mode():
-    sc = gc.make_formation(3, 1)
+    sc = gc.make_formation(3, 1, segment_duration=25.0)
     with pytest.raises(ValueError, match="repair"):
         TrajectoryProblem(sc, "repair")
     with pytest.raises(ValueError, match="constraints"):

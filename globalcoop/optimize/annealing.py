@@ -29,6 +29,9 @@ class SAOptions:
     t_ratio : final temperature over the initial one (geometric schedule).
         The initial temperature accepts the median uphill move of the first
         proposals with probability 1/2, measured among the finite ones.
+
+    None of the defaults is tuned: they are common textbook choices (a
+    thousandfold cooling, steps from 2% to 0.2% of the range).
     """
 
     chains: int = 16

@@ -123,6 +123,7 @@ class Objective:
         self._best: tuple | None = None  # (key, x, cost, violation, feasible)
         self._best_objective: tuple[float, np.ndarray, float] | None = None  # (objective, x, cost)
         self.history: list[tuple[int, float]] = []
+        self._trackers: list[_Tracker] = []
 
     @property
     def remaining(self) -> int:
@@ -142,6 +143,20 @@ class Objective:
         finally:
             self.budget = saved
 
+    @contextlib.contextmanager
+    def tracking(self):
+        """Within the block, ``tracker.best`` is ``(x, cost)`` of the best strictly feasible point evaluated in it.
+
+        ``None`` while the block has evaluated no feasible point. Local steps
+        of multistart methods use it to find what their step reached.
+        """
+        tracker = _Tracker()
+        self._trackers.append(tracker)
+        try:
+            yield tracker
+        finally:
+            self._trackers.remove(tracker)
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Objective (N,) of a batch (penalised for trajectories)."""
         return self.evaluate(X).objective
@@ -151,6 +166,8 @@ class Objective:
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]
+        if len(X) == 0:  # nothing to evaluate, nothing to count
+            return self.problem._evaluate(X)
         if self.exhausted:
             raise BudgetExhausted
         take = min(len(X), self.remaining)
@@ -189,6 +206,10 @@ class Objective:
         j = int(np.argmin(objective))
         if np.isfinite(objective[j]) and (self._best_objective is None or objective[j] < self._best_objective[0]):
             self._best_objective = (float(objective[j]), X[j].copy(), float(cost[j]))
+        if self._trackers and np.any(feasible):
+            k = int(np.argmin(np.where(feasible, cost, np.inf)))
+            for t in self._trackers:
+                t.offer(X[k], float(cost[k]))
         # feasible first, then the lower true cost; infeasible by the lower violation
         key = np.where(feasible, 0.0, 1.0), np.where(feasible, cost, violation)
         i = int(np.lexsort((key[1], key[0]))[0])
@@ -209,6 +230,17 @@ class Objective:
     def best_objective(self) -> tuple[float, np.ndarray, float] | None:
         """``(objective, x, cost)`` of the lowest penalised objective so far."""
         return self._best_objective
+
+
+class _Tracker:
+    """The best strictly feasible point offered to it (see :meth:`Objective.tracking`)."""
+
+    def __init__(self) -> None:
+        self.best: tuple[np.ndarray, float] | None = None
+
+    def offer(self, x: np.ndarray, cost: float) -> None:
+        if np.isfinite(cost) and (self.best is None or cost < self.best[1]):
+            self.best = (x.copy(), cost)
 
 
 # ------------------------------------------------------------------ registry
@@ -281,6 +313,14 @@ def _as_problem(problem, constraints: str, bounds, tolerances: dict[str, float])
     raise ValueError(
         f"problem: expected a Scenario, a BatchProblem or a vectorised callable, got {type(problem).__name__}"
     )
+
+
+def _seed_sequence(seed) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ValueError(f"seed: expected a non-negative integer, a SeedSequence or None, got {seed!r}")
+    return np.random.SeedSequence(seed)
 
 
 def restoration_reserve(budget: int) -> int:
@@ -361,11 +401,16 @@ def minimize(
     prob = _as_problem(problem, constraints, bounds, tolerances)
     if x0 is None:
         x0 = prob.initial_guess()
-    x0 = np.asarray(x0, dtype=float)
+    try:
+        x0 = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0: expected an array of {prob.n_var} numbers") from None
     if x0.shape != (prob.n_var,):
         raise ValueError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("x0: must be finite in every coordinate")
     x0 = np.clip(x0, prob.lower, prob.upper)
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    ss = _seed_sequence(seed)
     rng = np.random.default_rng(ss)
     seed_out = seed if isinstance(seed, (int, np.integer)) else None
 

@@ -31,18 +31,22 @@ def _finite(f: np.ndarray) -> np.ndarray:
 class CMAOptions:
     """Options of ``cmaes``.
 
-    popsize : initial population (default cma's ``4 + 3 ln d``).
+    popsize : initial population (default: cma's own, ``4 + 3 ln d``).
     sigma0 : initial step, as a fraction of each coordinate's range. The
-        default is small because the feasible region around a trajectory
-        guess is narrow next to the bounds (the turning limit allows
-        ``|w| <= |V| / r_min``): on case2, repair, 20,000 evaluations, 5 seeds,
-        0.2 left 1 run of 5 at the guess (median -57.42), 0.05 none (-57.46).
+        default, 0.055, was tuned on training instances only
+        (``experiments/tune.py``: 14 TPE trials on ``<family>-train-0`` of
+        every family, 2 seeds, 5,000 evaluations, repair): the mean gain over
+        the straight guess was 5.18 nats at 0.055 against 5.09 at the former
+        0.05, flat from 0.01 to 0.09, and 2.9 at 0.16. Small, because the
+        feasible region around a trajectory is narrow next to the bounds
+        (the turning limit allows ``|w| <= |V| / r_min``).
     restarts : ``"ipop"`` doubles the population at every restart from a
-        random point while budget remains; ``"none"`` runs once.
+        random point while budget remains (the IPOP rule of Auger & Hansen
+        2005); ``"none"`` runs once.
     """
 
     popsize: int | None = None
-    sigma0: float = 0.05
+    sigma0: float = 0.055
     restarts: str = "ipop"
 
     def __post_init__(self):
@@ -104,7 +108,8 @@ def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOp
 class GAOptions:
     """Options of ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
 
-    pop_size, eta_crossover, eta_mutation : pymoo's parameters.
+    pop_size, eta_crossover, eta_mutation : pymoo's parameters; the defaults
+        are pymoo's SBX/PM defaults (15, 20) and a population of 64, not tuned.
     native_constraints : pass the violation to pymoo as a constraint
         (feasibility-first selection) instead of using the penalised
         objective; default: only when the problem is not in penalty mode.
@@ -168,8 +173,10 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
 class DEOptions:
     """Options of ``de`` (scipy's ``differential_evolution``, vectorised).
 
-    popsize : population = ``popsize * d`` (scipy's convention).
-    strategy, mutation, recombination : scipy's parameters.
+    popsize : population = ``popsize * d`` (scipy's convention); 5 rather
+        than scipy's 15 so that a 20,000-evaluation budget allows about 50
+        generations on the paper cases (chosen by that arithmetic, not tuned).
+    strategy, mutation, recombination : scipy's parameters, at scipy's defaults.
     """
 
     popsize: int = 5

@@ -30,6 +30,10 @@ class SLSQPOptions:
 
     maxiter : SQP iterations per start.
     ftol : scipy's stopping tolerance on the objective.
+
+    Neither is tuned: ``maxiter`` is scipy's 100 doubled so that a start
+    rarely stops on it, and ``ftol`` is tight so that a start ends at its
+    local minimum.
     """
 
     maxiter: int = 200
@@ -187,9 +191,14 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
 
 @dataclass(frozen=True)
 class HybridOptions:
-    """Options of ``cmaes+slsqp``: CMA-ES options, and the budget share kept for the polish."""
+    """Options of ``cmaes+slsqp``: CMA-ES options, and the budget share kept for the polish.
 
-    sigma0: float = 0.05
+    sigma0 : as :class:`~globalcoop.optimize.evolution.CMAOptions` (the
+        same default, tuned on training instances).
+    polish_fraction : share of the budget left to SLSQP (not tuned).
+    """
+
+    sigma0: float = 0.055
     popsize: int | None = None
     polish_fraction: float = 0.2
     maxiter: int = 200
@@ -214,3 +223,75 @@ def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Hybr
         if np.array_equal(obj.best[0], start):
             break  # the polish found nothing better: keep the rest of the budget unspent
     return nit, f"{msg}; {polished} SLSQP polish(es)"
+
+
+@dataclass(frozen=True)
+class BasinHoppingOptions:
+    """Options of ``mbh`` (monotonic basin hopping with SLSQP local steps).
+
+    step : std of the Gaussian hop, as a fraction of each coordinate's range
+        (the unit-cube scaling of the population methods). The default, 0.02,
+        was chosen on training instances only (``experiments/tune.py --method
+        mbh``, a grid over 0.01, 0.02, 0.05 and 0.1 on three ``-train-1``
+        instances at 20,000 evaluations).
+    patience, maxiter : not tuned.
+    patience : failed hops in a row before the walk restarts from the best
+        of 32 random feasible starts (the best point found is kept).
+    maxiter : SQP iterations per local step.
+    """
+
+    step: float = 0.02
+    patience: int = 8
+    maxiter: int = 200
+
+    def __post_init__(self):
+        if isinstance(self.step, bool) or not isinstance(self.step, (int, float)) or not 0 < self.step <= 1:
+            raise ValueError(f"step must be in (0, 1], got {self.step!r}")
+        for f in ("patience", "maxiter"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{f} must be a positive integer, got {v!r}")
+
+
+def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np.ndarray:
+    X = obj.problem.random_starts(rng, k)
+    ev = obj.evaluate(X)
+    return X[np.argmin(np.where(ev.feasible, ev.cost, np.inf))] if ev.feasible.any() else X[np.argmin(ev.violation)]
+
+
+@register(
+    "mbh",
+    BasinHoppingOptions,
+    "monotonic basin hopping: SLSQP (exact gradients) from Gaussian hops off the current local minimum",
+)
+def _mbh(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: BasinHoppingOptions):
+    lo, span = obj.lower, obj.upper - obj.lower
+    sopts = SLSQPOptions(maxiter=opts.maxiter)
+
+    def local(x: np.ndarray) -> tuple[tuple[np.ndarray, float], int]:
+        # the local minimum: the best strictly feasible point this local step evaluated
+        with obj.tracking() as t:
+            it, _ = _slsqp(obj, x, sopts, exact=True)
+        return (t.best if t.best is not None else (x, np.inf)), it
+
+    nit, hops, restarts, fails = 0, 0, 0, 0
+    (cur, fcur), it = local(x0)
+    nit += it
+    while obj.remaining >= 64:
+        if fails >= opts.patience or not np.isfinite(fcur):
+            restarts += 1
+            (cur, fcur), it = local(_best_of_random(obj, rng))
+            nit += it
+            fails = 0
+            continue
+        z = (cur - lo) / span + opts.step * rng.standard_normal(len(lo))
+        z = np.mod(z, 2.0)
+        z = np.where(z > 1.0, 2.0 - z, z)  # reflect into the box
+        (x, f), it = local(lo + z * span)
+        nit += it
+        hops += 1
+        if f < fcur - 1e-12:
+            cur, fcur, fails = x, f, 0
+        else:
+            fails += 1
+    return nit, f"{hops} hop(s), {restarts} restart(s)"
