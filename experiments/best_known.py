@@ -2,8 +2,9 @@
 
 The procedure, for each scenario named:
 
-1. large-budget runs (default 60,000 evaluations) of ``slsqp-multistart``
-   and ``cmaes+slsqp`` in repair mode, for the seeds given;
+1. large-budget runs (default 60,000 evaluations) of the methods given
+   (default ``slsqp-multistart``, ``cmaes+slsqp`` and ``mbh``) in repair
+   mode, for the seeds given;
 2. every strictly feasible record of the run directories given with
    ``--runs`` (committed experiments), so that a run that beats a record
    updates it;
@@ -14,6 +15,7 @@ The procedure, for each scenario named:
 Usage::
 
     python experiments/best_known.py case1 case2 crossing-test-0..1 --budget 60000 --seeds 0 1 --n-jobs 2
+    python experiments/best_known.py case2 --methods mbh slsqp-multistart --seeds 1 2 3
     python experiments/best_known.py --runs results/paper results/families   # fold in experiments only
 """
 
@@ -34,7 +36,7 @@ from globalcoop.targets import BEST_KNOWN_FILE, best_known_table, check_record
 from globalcoop.testbed import instance_name, parse_instance_name
 
 DATA = Path(gc.__file__).parent / "data" / BEST_KNOWN_FILE
-METHODS = ("slsqp-multistart", "cmaes+slsqp")
+METHODS = ("slsqp-multistart", "cmaes+slsqp", "mbh")
 
 
 def _names(entries: list[str]) -> list[str]:
@@ -61,13 +63,14 @@ def main(argv=None) -> int:
     ap.add_argument("--budget", type=int, default=60_000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--n-jobs", type=int, default=2)
+    ap.add_argument("--methods", nargs="+", default=list(METHODS))
     ap.add_argument("--runs", nargs="*", default=[], help="run directories whose feasible records are folded in")
     args = ap.parse_args(argv)
 
     table = best_known_table()
     candidates: list[dict] = []
     names = _names(args.scenarios)
-    tasks = [(n, m, s) for n in names for m in METHODS for s in args.seeds]
+    tasks = [(n, m, s) for n in names for m in args.methods for s in args.seeds]
     t0 = time.perf_counter()
     if tasks:
         par = joblib.Parallel(n_jobs=args.n_jobs, return_as="generator_unordered")

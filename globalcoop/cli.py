@@ -13,6 +13,26 @@ from collections.abc import Sequence
 __all__ = ["main"]
 
 
+def count(text: str) -> int:
+    """argparse type: a positive integer."""
+    return _integer(text, 1, "a positive integer")
+
+
+def natural(text: str) -> int:
+    """argparse type: a non-negative integer."""
+    return _integer(text, 0, "a non-negative integer")
+
+
+def _integer(text: str, low: int, what: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if v < low or v >= 2**63:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+    return v
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, as for every other user error
         self.exit(2, f"{self.prog}: error: {message}\n")

@@ -182,7 +182,7 @@ def validate(
     U : ndarray, shape (2nm,)
         Full decision vector.
     trials : int
-        Monte-Carlo trials, at least 2.
+        Monte-Carlo trials, at least ``3n + 1`` (the state dimension plus one).
     seed : int or SeedSequence
     n_jobs : int
         Workers over chunks of :data:`CHUNK` trials (joblib); results do not depend on it.
@@ -197,8 +197,13 @@ def validate(
         raise ValueError(f"U: expected shape ({scenario.dim},) for scenario '{scenario.name}', got {U.shape}")
     if not np.all(np.isfinite(U)):
         raise ValueError("U: must be finite")
-    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 2:
-        raise ValueError(f"trials: need an integer >= 2, got {trials!r}")
+    # a covariance of the 3n-dimensional error needs more trials than dimensions
+    need = 3 * scenario.n_robots + 1
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < need:
+        raise ValueError(
+            f"trials: need an integer >= {need} (the state dimension 3n plus one) for scenario "
+            f"'{scenario.name}', got {trials!r}"
+        )
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
         raise ValueError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -252,16 +257,18 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
 
     import pandas as pd
 
+    from ._io import atomic_write
     from .report import load_runs
-    from .scenario import get_scenario, scenario_names
+    from .scenario import get_scenario
 
     directory = Path(directory)
     df = load_runs(directory)
     rows = []
     for scen in sorted(df["scenario"].unique()):
-        if scen not in scenario_names():
-            continue  # only built-in scenarios can be rebuilt from the records
-        sc = get_scenario(scen)
+        try:
+            sc = get_scenario(scen)
+        except ValueError:
+            continue  # a scenario file's runs: no definition to rebuild it from here
         sub = df[df.scenario == scen]
         cands = [(f"guess: {g}", "", sc.initial_guess(g)) for g in sorted(sub["guess"].unique())]
         for method, g in sub[np.isfinite(sub["cost"])].groupby("method"):
@@ -293,9 +300,9 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
                 )
     table = pd.DataFrame(rows)
     if table.empty:
-        raise ValueError(f"{directory}: no runs of built-in scenarios to validate")
-    table.to_csv(directory / "validation.csv", index=False, float_format="%.17g")
-    (directory / "validation.md").write_text(validation_markdown(table))
+        raise ValueError(f"{directory}: no runs of built-in or family scenarios to validate")
+    atomic_write(directory / "validation.csv", table.to_csv(index=False, float_format="%.17g"))
+    atomic_write(directory / "validation.md", validation_markdown(table))
     return table
 
 
@@ -341,8 +348,6 @@ def validation_markdown(table) -> str:
 
 
 def _cmd_validate(args) -> int:
-    if args.trials < 2:
-        raise ValueError(f"--trials: need at least 2, got {args.trials}")
     table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs)
     print(f"validated {len(table)} trajectory/control pairs -> {args.directory}/validation.csv, validation.md")
     return 0
@@ -350,8 +355,10 @@ def _cmd_validate(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("validate", help="Monte-Carlo validation of a run directory's best trajectories")
+    from .cli import count, natural
+
     p.add_argument("directory")
-    p.add_argument("--trials", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-jobs", type=int, default=1)
+    p.add_argument("--trials", type=count, default=1000, help="Monte-Carlo trials (at least 3n + 1)")
+    p.add_argument("--seed", type=natural, default=0)
+    p.add_argument("--n-jobs", type=count, default=1)
     p.set_defaults(func=_cmd_validate)

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from ._io import atomic_path, atomic_write
 from .runner import RUNS_FILE, read_runs
 
 __all__ = [
@@ -294,8 +295,10 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
             med, lo, hi = _bands(curves)
             ls = "-" if mode == "repair" else "--"
             # wall time at an evaluation count: the run's wall time, spread evenly over its evaluations
-            t = grid * float(np.median(g["wall_time"] / g["nfev"].clip(lower=1)))
-            for ax, xs in ((row[0], grid), (row[1], t)):
+            rate = float(np.median(g["wall_time"] / g["nfev"].clip(lower=1)))
+            # failed runs spend no time: their curves have no place on a log time axis
+            axes_xs = [(row[0], grid)] + ([(row[1], grid * rate)] if rate > 0 else [])
+            for ax, xs in axes_xs:
                 ax.plot(xs, med, ls, color=colour[method], label=_label(method, mode))
                 ax.fill_between(xs, lo, hi, color=colour[method], alpha=0.12)
         c0 = float(sub[sub.guess == guess]["initial_cost"].iloc[0])
@@ -306,10 +309,13 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
             ax.set_ylabel("best feasible ln det P_m")
             ax.set_title(f"{scenario}, from {guess}")
             ax.grid(alpha=0.3)
+        # fixed ranges: a panel whose runs all failed has no data for a log axis to scale to
+        row[0].set_xlim(1, budget)
+        times = sub[sub.guess == guess]["wall_time"]
+        row[1].set_xlim(1e-4, max(float(times.max()), 1e-3))
         row[0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -351,9 +357,18 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return path
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
 
 
 def _ellipse(ax, mean, cov, colour):
@@ -407,8 +422,7 @@ def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle(f"{sc.name}: paths, 1-sigma position ellipses after each ranging, goals (x)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
     return path
 
 
@@ -491,6 +505,9 @@ def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
                 p = "" if r.p_holm != r.p_holm else f", p(Holm) = {r.p_holm:.2g}"
                 beats.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}{p})")
         base_txt = ", ".join(f"{_num(v, 2)} ({mode})" for mode, v in base["improvement_om"].items())
+        if not np.isfinite(top["median"]):
+            lines += [f"### {scen}, from `{guess}` (C0 = {c0:.4f})", "", "No method has a strictly feasible median.", ""]
+            continue
         lines += [
             f"### {scen}, from `{guess}` (C0 = {c0:.4f})",
             "",
@@ -528,19 +545,25 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
 
     directory = Path(directory)
     df = load_runs(directory)
+    if baseline not in set(df["method"]):
+        raise ValueError(
+            f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
+            f"(methods there: {', '.join(sorted(df['method'].unique()))})"
+        )
     table = summary_table(df, baseline=baseline)
     written = []
     csv = directory / "summary.csv"
-    table.to_csv(csv, index=False, float_format="%.17g")
-    (directory / "summary.md").write_text(to_markdown(table))
-    (directory / "summary.tex").write_text(to_latex(table))
+    atomic_write(csv, table.to_csv(index=False, float_format="%.17g"))
+    atomic_write(directory / "summary.md", to_markdown(table))
+    atomic_write(directory / "summary.tex", to_latex(table))
     written += [csv, directory / "summary.md", directory / "summary.tex"]
     refs = reference_costs(df)
     per_group = fixed_target_table(df)
     overall = fixed_target_table(df, by=["method", "constraints"])
     targets_csv = directory / "targets.csv"
-    pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(
-        targets_csv, index=False, float_format="%.17g"
+    atomic_write(
+        targets_csv,
+        pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(index=False, float_format="%.17g"),
     )
     written.append(targets_csv)
     pics = []
@@ -589,7 +612,7 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
         "",
     ]
     md += [f"![{p.stem}]({p.name})" for p in pics]
-    (directory / "report.md").write_text("\n".join(md) + "\n")
+    atomic_write(directory / "report.md", "\n".join(md) + "\n")
     written.append(directory / "report.md")
     return written
 

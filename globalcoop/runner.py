@@ -70,6 +70,30 @@ _KEYS = {
 _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 
 
+#: Limits of one experiment file: past them a grid or its records would not fit a machine.
+MAX_SEEDS = 10_000
+MAX_RUNS = 1_000_000
+MAX_BUDGET = 10**9
+#: Seconds to reach a Dask scheduler before giving up.
+SCHEDULER_TIMEOUT = 10.0
+
+
+def check_scheduler_address(address) -> str:
+    """A Dask scheduler address ``tcp://host:port`` (or ``host:port``), checked for form only."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(address, str) or not address.strip():
+        raise ValueError(f"expected an address string like 'tcp://host:8786', got {address!r}")
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme not in ("tcp", "tls", "inproc", "ws", "wss") or not parts.hostname or port is None:
+        raise ValueError(f"expected an address like 'tcp://host:8786' with a host and a port, got {address!r}")
+    return address
+
+
 class ExperimentError(ValueError):
     """An experiment file that cannot be run; names the file and the field."""
 
@@ -202,29 +226,38 @@ def load_experiment(path: str | Path) -> Experiment:
             raise fail("constraints", f"unknown mode {c!r} (choose from {', '.join(CONSTRAINT_MODES)})")
 
     root = e.get("seed", 0)
-    if isinstance(root, bool) or not isinstance(root, int) or root < 0:
+    if isinstance(root, bool) or not isinstance(root, int) or not 0 <= root < 2**63:
         raise fail("seed", f"root seed must be a non-negative integer, got {root!r}")
     seeds = e["seeds"]
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > 0:
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and 0 < seeds <= MAX_SEEDS:
         # a count: independent seeds derived from the root seed
         seeds = [int(s) for s in np.random.SeedSequence(root).generate_state(seeds)]
-    elif not (isinstance(seeds, list) and seeds and all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
-        raise fail("seeds", f"expected a positive count or a list of integers, got {seeds!r}")
+    elif isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > MAX_SEEDS:
+        raise fail("seeds", f"at most {MAX_SEEDS} seeds, got {seeds}")
+    elif not (
+        isinstance(seeds, list)
+        and 0 < len(seeds) <= MAX_SEEDS
+        and all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**63 for s in seeds)
+    ):
+        raise fail("seeds", f"expected a count up to {MAX_SEEDS} or a list of non-negative integers, got {seeds!r}")
     if len(set(seeds)) != len(seeds):
         raise fail("seeds", "repeated seeds")
 
     budget = e["budget"]
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget <= 0:
-        raise fail("budget", f"must be a positive integer, got {budget!r}")
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 0 < budget <= MAX_BUDGET:
+        raise fail("budget", f"must be an integer from 1 to {MAX_BUDGET:g}, got {budget!r}")
     n_jobs = e.get("n_jobs", 1)
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
-        raise fail("n_jobs", f"must be a positive integer, got {n_jobs!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or not 1 <= n_jobs <= 1024:
+        raise fail("n_jobs", f"must be an integer from 1 to 1024, got {n_jobs!r}")
     backend = e.get("backend", "loky")
     if backend not in ("loky", "dask"):
         raise fail("backend", f"must be 'loky' or 'dask', got {backend!r}")
     scheduler = e.get("scheduler")
-    if scheduler is not None and not isinstance(scheduler, str):
-        raise fail("scheduler", f"expected an address string like 'tcp://host:8786', got {scheduler!r}")
+    if scheduler is not None:
+        try:
+            scheduler = check_scheduler_address(scheduler)
+        except ValueError as exc:
+            raise fail("scheduler", str(exc)) from None
     name = e.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise fail("name", f"must be a non-empty string, got {name!r}")
@@ -248,6 +281,9 @@ def load_experiment(path: str | Path) -> Experiment:
     if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
         identity |= tols
     fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
+    cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(constraints) * len(seeds)
+    if cells > MAX_RUNS:
+        raise fail("seeds", f"the grid has {cells} runs; at most {MAX_RUNS} in one experiment")
     return Experiment(
         name=name,
         scenarios=scenarios,
@@ -560,10 +596,22 @@ def _dask_backend(scheduler: str):
         from distributed import Client
     except ImportError:
         raise ValueError('backend "dask" needs the optional extra: pip install "globalcoop[dask]"') from None
-    try:
-        client = Client(scheduler, timeout="5s")
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"scheduler {scheduler!r} is unreachable: {exc}") from None
+    scheduler = check_scheduler_address(scheduler)
+    box: dict = {}
+
+    def connect():  # in a thread: a server that accepts but never answers must not hang the runner
+        try:
+            box["client"] = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT:g}s")
+        except Exception as exc:  # any failure to connect is reported as unreachable, below
+            box["error"] = exc
+
+    t = threading.Thread(target=connect, daemon=True)
+    t.start()
+    t.join(SCHEDULER_TIMEOUT + 5.0)
+    if "client" not in box:
+        why = box.get("error") or f"no answer in {SCHEDULER_TIMEOUT + 5:g} s (is a Dask scheduler listening there?)"
+        raise ValueError(f"scheduler {scheduler!r} is unreachable: {why}")
+    client = box["client"]
     try:
         with joblib.parallel_backend("dask"):
             yield client
@@ -762,8 +810,11 @@ class _Progress:
 # ---------------------------------------------------------------------- CLI
 def _cmd_run(args) -> int:
     exp = load_experiment(args.experiment)
-    if args.n_jobs is not None and args.n_jobs < 1:
-        raise ValueError(f"--n-jobs: must be a positive integer, got {args.n_jobs}")
+    if args.scheduler is not None:
+        try:
+            check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            raise ValueError(f"--scheduler: {exc}") from None
     stats = run_experiment(
         exp,
         args.out,
@@ -781,12 +832,14 @@ def _cmd_run(args) -> int:
 
 
 def add_commands(sub) -> None:
-    """Register ``run`` (and the report's commands) on the CLI."""
+    """Register ``run`` on the CLI."""
+    from .cli import count
+
     p = sub.add_parser("run", help="run (or resume) an experiment file into a directory")
     p.add_argument("experiment", help="experiment TOML file")
     p.add_argument("--out", required=True, help="directory for runs.jsonl")
     p.add_argument("--force", action="store_true", help="run a changed experiment into DIR, setting old runs aside")
     p.add_argument("--quiet", action="store_true", help="plain log lines instead of a progress bar")
-    p.add_argument("--n-jobs", type=int, default=None, help="parallel runs (default: the file's n_jobs)")
+    p.add_argument("--n-jobs", type=count, default=None, help="parallel runs (default: the file's n_jobs)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address; implies backend dask")
     p.set_defaults(func=_cmd_run)

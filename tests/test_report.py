@@ -65,7 +65,8 @@ def test_tests_with_known_answers():
     assert same[1] == 1.0 and same[0] == 0.0
 
 
-def test_summary_recomputed_by_hand(tmp_path):
+def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
+    monkeypatch.setattr("globalcoop.targets._table", dict)  # no best-known shipped: the best run is the reference
     df = report.load_runs(write_runs(tmp_path, hand_made()))
     t = report.summary_table(df).set_index("method")
     cm = np.array([-56.0, -55.5, -57.0, -55.2, -56.5])
@@ -83,6 +84,11 @@ def test_summary_recomputed_by_hand(tmp_path):
     assert t.loc["slsqp"].improvement_om == pytest.approx((C0 + 55.0) / math.log(10))
     assert bool(r.best_in_scenario) and not bool(g.best_in_scenario)
     np.testing.assert_allclose(t["p_holm"].dropna(), report.holm(t["p_value"].dropna().to_numpy()))
+    assert r.gap_to_reference == pytest.approx(np.median(cm) + 57.0)
+    # with a shipped best-known of -57.06 the reference is it, not the best run: no run within 0.05 of it
+    monkeypatch.setattr("globalcoop.targets._table", lambda: {"case1": {"cost": -57.06, "U": [0.0]}})
+    t2 = report.summary_table(df).set_index("method")
+    assert t2.loc["cmaes"].success_rate == 0.0 and t2.loc["cmaes"].gap_to_reference == pytest.approx(np.median(cm) + 57.06)
 
 
 def test_report_files_pictures_and_marks(tmp_path):

@@ -11,16 +11,17 @@ fraction of the wall time, and stays bit-reproducible from one Generator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from .core import Objective, register
+from .core import Objective, Options, register
 
 __all__ = ["SAOptions"]
 
 
 @dataclass(frozen=True)
-class SAOptions:
+class SAOptions(Options):
     """Options of ``sa``.
 
     chains : chains run in lock-step (one batch per step).
@@ -39,12 +40,13 @@ class SAOptions:
     step1: float = 0.002
     t_ratio: float = 1e-3
 
-    def __post_init__(self):
-        if not isinstance(self.chains, int) or self.chains < 1:
-            raise ValueError(f"chains must be a positive integer, got {self.chains!r}")
-        if not (0 < self.step1 <= self.step0 <= 1):
-            raise ValueError("need 0 < step1 <= step0 <= 1")
-        if not 0 < self.t_ratio < 1:
+    _ranges: ClassVar[dict] = {"chains": (1, None), "step0": (0, 1), "step1": (0, 1), "t_ratio": (0, 1)}
+    _open: ClassVar[frozenset] = frozenset({"step0", "step1", "t_ratio"})
+
+    def _check(self) -> None:
+        if self.step1 > self.step0:
+            raise ValueError(f"need step1 <= step0, got step0 = {self.step0!r}, step1 = {self.step1!r}")
+        if self.t_ratio >= 1:
             raise ValueError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
 
 

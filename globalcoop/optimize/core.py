@@ -11,9 +11,10 @@ import contextlib
 import dataclasses
 import math
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import joblib
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, TrajectoryProblem
 from ..scenario import Scenario
 
-__all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Result", "methods", "minimize", "register"]
+__all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Options", "Result", "methods", "minimize", "register"]
 
 #: An exact gradient (with the constraint Jacobians) counts as this many cost
 #: evaluations: its wall time over one evaluation, measured by
@@ -241,6 +242,84 @@ class _Tracker:
     def offer(self, x: np.ndarray, cost: float) -> None:
         if np.isfinite(cost) and (self.best is None or cost < self.best[1]):
             self.best = (x.copy(), cost)
+
+
+# ------------------------------------------------------------------ options
+class Options:
+    """Base of every method's options: a frozen dataclass whose fields are checked on construction.
+
+    Each field is checked against its type hint (``int``, ``float``, ``bool``,
+    ``str``, ``X | None``, ``tuple[float, ...]``; an ``int`` is accepted for a
+    ``float`` and a list for a tuple), then against the class's ``_ranges``
+    (``field: (low, high)``, inclusive, ``None`` for no upper bound; the
+    fields in ``_open`` exclude their lower bound) and ``_choices``
+    (``field: allowed values``). A subclass adds cross-field rules in
+    ``_check``.
+    """
+
+    _ranges: ClassVar[dict[str, tuple]] = {}
+    _open: ClassVar[frozenset[str]] = frozenset()  # fields whose lower bound is exclusive
+    _choices: ClassVar[dict[str, tuple]] = {}
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            v = _coerce(f.name, getattr(self, f.name), hints[f.name])
+            object.__setattr__(self, f.name, v)
+            if v is None:
+                continue
+            if f.name in self._choices and v not in self._choices[f.name]:
+                allowed = ", ".join(map(repr, self._choices[f.name]))
+                raise ValueError(f"{f.name} must be one of {allowed}, got {v!r}")
+            if f.name in self._ranges:
+                lo, hi = self._ranges[f.name]
+                for x in v if isinstance(v, tuple) else (v,):
+                    low_ok = lo is None or (x > lo if f.name in self._open else x >= lo)
+                    if not (low_ok and (hi is None or x <= hi)) or x != x:
+                        op = ">" if f.name in self._open else ">="
+                        if hi is None:
+                            want = f"{op} {lo}"
+                        else:
+                            want = f"in {'(' if op == '>' else '['}{lo}, {hi}]"
+                        raise ValueError(f"{f.name} must be {want}, got {v!r}")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules of a subclass."""
+
+
+def _coerce(name: str, v, hint):
+    """``v`` as the type ``hint`` names, or a ValueError naming the field."""
+    args = typing.get_args(hint)
+    if type(None) in args:  # X | None
+        if v is None:
+            return None
+        hint = next(a for a in args if a is not type(None))
+        args = typing.get_args(hint)
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(v, (tuple, list)) or (args[-1] is not Ellipsis and len(v) != len(args)):
+            raise ValueError(f"{name} must be a sequence of {len(args)} numbers, got {v!r}")
+        return tuple(_coerce(name, x, args[0]) for x in v)
+    if hint is bool:
+        if not isinstance(v, (bool, np.bool_)):
+            raise ValueError(f"{name} must be true or false, got {v!r}")
+        return bool(v)
+    if hint is int:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"{name} must be an integer, got {v!r}")
+        return int(v)
+    if hint is float:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ValueError(f"{name} must be a number, got {v!r}")
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v!r}")
+        return float(v)
+    if hint is str:
+        if not isinstance(v, str):
+            raise ValueError(f"{name} must be a string, got {v!r}")
+        return v
+    return v
 
 
 # ------------------------------------------------------------------ registry

@@ -8,10 +8,11 @@ ranges).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from .core import BudgetExhausted, Objective, register
+from .core import BudgetExhausted, Objective, Options, register
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
 
@@ -28,7 +29,7 @@ def _finite(f: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------- CMA-ES
 @dataclass(frozen=True)
-class CMAOptions:
+class CMAOptions(Options):
     """Options of ``cmaes``.
 
     popsize : initial population (default: cma's own, ``4 + 3 ln d``).
@@ -49,13 +50,9 @@ class CMAOptions:
     sigma0: float = 0.055
     restarts: str = "ipop"
 
-    def __post_init__(self):
-        if self.popsize is not None and (not isinstance(self.popsize, int) or self.popsize < 2):
-            raise ValueError(f"popsize must be an integer >= 2, got {self.popsize!r}")
-        if not 0 < self.sigma0 <= 1:
-            raise ValueError(f"sigma0 must be in (0, 1], got {self.sigma0!r}")
-        if self.restarts not in ("ipop", "none"):
-            raise ValueError(f"restarts must be 'ipop' or 'none', got {self.restarts!r}")
+    _ranges: ClassVar[dict] = {"popsize": (2, None), "sigma0": (0, 1)}
+    _open: ClassVar[frozenset] = frozenset({"sigma0"})
+    _choices: ClassVar[dict] = {"restarts": ("ipop", "none")}
 
 
 def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions) -> tuple[int, str]:
@@ -105,7 +102,7 @@ def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOp
 
 # ---------------------------------------------------------------------- GA
 @dataclass(frozen=True)
-class GAOptions:
+class GAOptions(Options):
     """Options of ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
 
     pop_size, eta_crossover, eta_mutation : pymoo's parameters; the defaults
@@ -120,9 +117,8 @@ class GAOptions:
     eta_mutation: float = 20.0
     native_constraints: bool | None = None
 
-    def __post_init__(self):
-        if not isinstance(self.pop_size, int) or self.pop_size < 4:
-            raise ValueError(f"pop_size must be an integer >= 4, got {self.pop_size!r}")
+    _ranges: ClassVar[dict] = {"pop_size": (4, None), "eta_crossover": (0, None), "eta_mutation": (0, None)}
+    _open: ClassVar[frozenset] = frozenset({"eta_crossover", "eta_mutation"})
 
 
 @register("ga", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation)")
@@ -170,7 +166,7 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
 
 # ---------------------------------------------------------------------- DE
 @dataclass(frozen=True)
-class DEOptions:
+class DEOptions(Options):
     """Options of ``de`` (scipy's ``differential_evolution``, vectorised).
 
     popsize : population = ``popsize * d`` (scipy's convention); 5 rather
@@ -183,6 +179,18 @@ class DEOptions:
     strategy: str = "best1bin"
     mutation: tuple[float, float] = (0.5, 1.0)
     recombination: float = 0.7
+
+    _ranges: ClassVar[dict] = {"popsize": (1, None), "mutation": (0, 2), "recombination": (0, 1)}
+    _choices: ClassVar[dict] = {
+        "strategy": (
+            "best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp", "randtobest1bin",
+            "randtobest1exp", "currenttobest1bin", "currenttobest1exp", "best2exp", "best2bin",
+        )
+    }  # fmt: skip
+
+    def _check(self) -> None:
+        if self.mutation[0] > self.mutation[1] or self.mutation[1] >= 2:
+            raise ValueError(f"mutation must be (low, high) with 0 <= low <= high < 2, got {self.mutation!r}")
 
 
 @register("de", DEOptions, "differential evolution (scipy, vectorized=True, deferred updating)")

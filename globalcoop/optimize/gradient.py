@@ -10,13 +10,14 @@ scipy's finite differences as fmincon does by default, and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
 from ..problem import SmoothConstraints
-from .core import BudgetExhausted, Objective, register
+from .core import BudgetExhausted, Objective, Options, register
 
 __all__ = ["SLSQPOptions"]
 
@@ -25,7 +26,7 @@ _BIG = 1e10
 
 
 @dataclass(frozen=True)
-class SLSQPOptions:
+class SLSQPOptions(Options):
     """Options of the ``slsqp`` family.
 
     maxiter : SQP iterations per start.
@@ -39,9 +40,8 @@ class SLSQPOptions:
     maxiter: int = 200
     ftol: float = 1e-10
 
-    def __post_init__(self):
-        if not isinstance(self.maxiter, int) or self.maxiter < 1:
-            raise ValueError(f"maxiter must be a positive integer, got {self.maxiter!r}")
+    _ranges: ClassVar[dict] = {"maxiter": (1, None), "ftol": (0, None)}
+    _open: ClassVar[frozenset] = frozenset({"ftol"})
 
 
 class _SmoothView:
@@ -190,7 +190,7 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
 
 
 @dataclass(frozen=True)
-class HybridOptions:
+class HybridOptions(Options):
     """Options of ``cmaes+slsqp``: CMA-ES options, and the budget share kept for the polish.
 
     sigma0 : as :class:`~globalcoop.optimize.evolution.CMAOptions` (the
@@ -203,8 +203,11 @@ class HybridOptions:
     polish_fraction: float = 0.2
     maxiter: int = 200
 
-    def __post_init__(self):
-        if not 0 < self.polish_fraction < 1:
+    _ranges: ClassVar[dict] = {"sigma0": (0, 1), "popsize": (2, None), "polish_fraction": (0, 1), "maxiter": (1, None)}
+    _open: ClassVar[frozenset] = frozenset({"sigma0", "polish_fraction"})
+
+    def _check(self) -> None:
+        if self.polish_fraction >= 1:
             raise ValueError(f"polish_fraction must be in (0, 1), got {self.polish_fraction!r}")
 
 
@@ -226,7 +229,7 @@ def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Hybr
 
 
 @dataclass(frozen=True)
-class BasinHoppingOptions:
+class BasinHoppingOptions(Options):
     """Options of ``mbh`` (monotonic basin hopping with SLSQP local steps).
 
     step : std of the Gaussian hop, as a fraction of each coordinate's range
@@ -244,13 +247,8 @@ class BasinHoppingOptions:
     patience: int = 8
     maxiter: int = 200
 
-    def __post_init__(self):
-        if isinstance(self.step, bool) or not isinstance(self.step, (int, float)) or not 0 < self.step <= 1:
-            raise ValueError(f"step must be in (0, 1], got {self.step!r}")
-        for f in ("patience", "maxiter"):
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{f} must be a positive integer, got {v!r}")
+    _ranges: ClassVar[dict] = {"step": (0, 1), "patience": (1, None), "maxiter": (1, None)}
+    _open: ClassVar[frozenset] = frozenset({"step"})
 
 
 def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np.ndarray:
