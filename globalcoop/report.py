@@ -506,7 +506,8 @@ def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
                 beats.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}{p})")
         base_txt = ", ".join(f"{_num(v, 2)} ({mode})" for mode, v in base["improvement_om"].items())
         if not np.isfinite(top["median"]):
-            lines += [f"### {scen}, from `{guess}` (C0 = {c0:.4f})", "", "No method has a strictly feasible median.", ""]
+            head = f"### {scen}, from `{guess}` (C0 = {c0:.4f})"
+            lines += [head, "", "No method has a strictly feasible median.", ""]
             continue
         lines += [
             f"### {scen}, from `{guess}` (C0 = {c0:.4f})",

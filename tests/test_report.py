@@ -88,7 +88,8 @@ def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
     # with a shipped best-known of -57.06 the reference is it, not the best run: no run within 0.05 of it
     monkeypatch.setattr("globalcoop.targets._table", lambda: {"case1": {"cost": -57.06, "U": [0.0]}})
     t2 = report.summary_table(df).set_index("method")
-    assert t2.loc["cmaes"].success_rate == 0.0 and t2.loc["cmaes"].gap_to_reference == pytest.approx(np.median(cm) + 57.06)
+    assert t2.loc["cmaes"].success_rate == 0.0
+    assert t2.loc["cmaes"].gap_to_reference == pytest.approx(np.median(cm) + 57.06)
 
 
 def test_report_files_pictures_and_marks(tmp_path):
