@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 
 __all__ = ["main"]
@@ -83,9 +84,18 @@ def _build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``globalcoop`` console script."""
     parser = _build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a bad flag (one line already printed) or --help: a status, in process too
+        return int(exc.code or 0)
+
+    def one_line(message, category, filename, lineno, file=None, line=None):
+        print(f"globalcoop {args.command}: warning: {message}", file=sys.stderr)
+
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            return int(args.func(args) or 0)
     except (ValueError, OSError) as exc:
         print(f"globalcoop {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -537,8 +537,13 @@ def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
     return lines
 
 
-def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
-    """Write every table and picture of ``directory``'s runs into it; returns the paths written."""
+def write_report(directory: str | Path, baseline: str | None = None) -> list[Path]:
+    """Write every table and picture of ``directory``'s runs into it; returns the paths written.
+
+    ``baseline`` is the method the others are compared with; by default
+    ``slsqp`` (the fmincon counterpart). A baseline named explicitly must
+    have runs in the directory; the default is only used where it has.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -546,7 +551,9 @@ def write_report(directory: str | Path, baseline: str = "slsqp") -> list[Path]:
 
     directory = Path(directory)
     df = load_runs(directory)
-    if baseline not in set(df["method"]):
+    explicit = baseline is not None
+    baseline = baseline or "slsqp"
+    if explicit and baseline not in set(df["method"]):
         raise ValueError(
             f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
             f"(methods there: {', '.join(sorted(df['method'].unique()))})"
@@ -656,5 +663,5 @@ def _cmd_report(args) -> int:
 def add_commands(sub) -> None:
     p = sub.add_parser("report", help="tables and pictures of a run directory")
     p.add_argument("directory", help="directory holding runs.jsonl")
-    p.add_argument("--baseline", default="slsqp", help="method the others are compared with (default: slsqp)")
+    p.add_argument("--baseline", default=None, help="method the others are compared with (default: slsqp)")
     p.set_defaults(func=_cmd_report)

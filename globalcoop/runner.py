@@ -74,6 +74,8 @@ _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 MAX_SEEDS = 10_000
 MAX_RUNS = 1_000_000
 MAX_BUDGET = 10**9
+#: Seconds an idle loky worker waits for work before it exits (loky's default is 300).
+LOKY_IDLE_TIMEOUT = 10
 #: Seconds to reach a Dask scheduler before giving up.
 SCHEDULER_TIMEOUT = 10.0
 
@@ -331,6 +333,26 @@ def _versions() -> dict[str, str]:
 
 def _jsonable(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
+
+
+def _watch_coordinator(coordinator: int) -> None:
+    """loky's worker initializer: exit as soon as the coordinator that started the worker is gone.
+
+    A worker's parent is the coordinator; when the coordinator dies (SIGKILL
+    included) the worker is re-parented, which a daemon thread notices
+    within half a second. A worker that finishes starting up after its
+    coordinator died exits at once. Without this, workers would go on with
+    every run already dispatched to them.
+    """
+    if os.getppid() != coordinator:
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == coordinator:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="globalcoop-watchdog", daemon=True).start()
 
 
 def run_one(
@@ -773,7 +795,14 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
         return (fn(*a, **k) for fn, a, k in calls)
     kw = {"n_jobs": n_jobs if backend == "loky" else -1, "return_as": "generator_unordered"}
     if backend == "loky":
-        kw["backend"] = "loky"
+        # idle workers exit after this; it bounds how long they outlive a coordinator killed by SIGKILL
+        # and each worker watches its coordinator from the start, so that a SIGKILL of it ends them too
+        kw |= {
+            "backend": "loky",
+            "idle_worker_timeout": LOKY_IDLE_TIMEOUT,
+            "initializer": _watch_coordinator,
+            "initargs": (os.getpid(),),
+        }
     return joblib.Parallel(**kw)(calls)
 
 

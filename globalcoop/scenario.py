@@ -33,6 +33,15 @@ _STEP_TOL = 1e-9
 MAX_SEGMENTS = 1000
 MAX_STEPS = 10**6  # per segment
 MAX_ROBOTS = 200
+#: Noise standard deviations outside these ranges (SI units) cannot be computed faithfully in double
+#: precision: ranging far more precise than the prior makes the update ill-conditioned (at
+#: sigma_range = 1e-6 the cost is already off by 1e-5 against the step-by-step oracle).
+NOISE_RANGES = {
+    "sigma_range": (1e-4, 1e3),
+    "sigma_v": (1e-9, 1e3),
+    "sigma_w": (1e-9, 1e3),
+    "p0_std": (1e-9, 1e2),
+}
 
 
 class ScenarioError(ValueError):
@@ -133,6 +142,12 @@ class Scenario:
         if not np.all(np.isfinite(p0)) or np.any(p0 <= 0):
             raise fail("p0_std", f"must be positive and finite, got {p0.tolist()}")
         object.__setattr__(self, "p0_std", _frozen(p0))
+        for fld, (lo, hi) in NOISE_RANGES.items():
+            vals = np.atleast_1d(getattr(self, fld))
+            if np.any(vals < lo) or np.any(vals > hi):
+                raise fail(
+                    fld, f"must lie in [{lo:g}, {hi:g}] (beyond it no cost is computed faithfully), got {vals.tolist()}"
+                )
 
         starts = _as_matrix(self.starts, 3, "start", fail)
         goals = _as_matrix(self.goals, 2, "goal", fail)
