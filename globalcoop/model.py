@@ -1,4 +1,4 @@
-"""The estimation maths of MODEL.md as pure, batched functions.
+"""The estimation maths of docs/model.md as pure, batched functions.
 
 Every function here is written in real arithmetic with analytic operations
 only (no ``abs``, no ``conj``, no branch on a perturbed value), so that the
@@ -120,7 +120,7 @@ def heading_sums(theta: np.ndarray, K) -> tuple[np.ndarray, np.ndarray]:
 def arc_inputs(poses: np.ndarray, targets: np.ndarray, K: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Constant ``(V, w)`` whose ``K``-step Euler rollout goes from a pose to a target point.
 
-    MODEL.md, repair: the displacement is ``dt V e^{i phi} sum_{k<K} e^{i k theta}``,
+    docs/model.md, repair: the displacement is ``dt V e^{i phi} sum_{k<K} e^{i k theta}``,
     whose angle is ``(K-1) theta / 2`` relative to the heading.
 
     Parameters
@@ -158,7 +158,7 @@ def arc_inputs(poses: np.ndarray, targets: np.ndarray, K: int, dt: float) -> tup
 
 
 def euler_poses(starts: np.ndarray, V: np.ndarray, w: np.ndarray, steps: tuple[int, ...], dt: float) -> np.ndarray:
-    """Noise-free Euler rollout, every step (MODEL.md, motion).
+    """Noise-free Euler rollout, every step (docs/model.md, motion).
 
     Parameters
     ----------

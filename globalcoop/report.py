@@ -8,7 +8,7 @@ collection of records.
 
 Conventions: a failed or infeasible run has cost ``+inf`` (it ranks last
 and can make a median ``inf``); improvements are in orders of magnitude of
-``det P_m``, ``(C0 - C) / ln 10`` (MODEL.md).
+``det P_m``, ``(C0 - C) / ln 10`` (docs/model.md).
 """
 
 from __future__ import annotations

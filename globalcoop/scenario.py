@@ -1,4 +1,4 @@
-"""Scenarios: everything MODEL.md fixes about one cooperative-localisation problem.
+"""Scenarios: everything docs/model.md fixes about one cooperative-localisation problem.
 
 A :class:`Scenario` is immutable and validated on construction, so every
 object downstream (evaluator, problem, optimiser) can trust it. Scenarios
@@ -58,7 +58,7 @@ def _frozen(a: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """One cooperative-localisation problem (MODEL.md), validated and immutable.
+    """One cooperative-localisation problem (docs/model.md), validated and immutable.
 
     Parameters
     ----------
@@ -395,7 +395,7 @@ def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
 _DEG = math.pi / 180.0
 
 
-#: The numbers MODEL.md fixes for the paper cases (and the defaults of generated formations).
+#: The numbers docs/model.md fixes for the paper cases (and the defaults of generated formations).
 PAPER_NUMBERS: dict[str, Any] = {
     "dt": 0.1,
     "sigma_v": 0.025,

@@ -1,4 +1,4 @@
-"""A plain, step-by-step implementation of MODEL.md: the oracle the fast evaluator is tested against.
+"""A plain, step-by-step implementation of docs/model.md: the oracle the fast evaluator is tested against.
 
 Deliberately naive: explicit block-diagonal ``F_k``, ``G_k``, ``Q`` every
 step, explicit ``H`` with one row per ordered pair, the update in

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from oracle import oracle_cost, oracle_strictly_feasible
@@ -122,3 +125,26 @@ def test_paper_best_known_targets():
 def test_unknown_best_known_is_a_value_error():
     with pytest.raises(ValueError, match="nosuch"):
         gc.best_known("nosuch")
+
+
+# ------------------------------------------------------------ committed results
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+
+@pytest.mark.parametrize("experiment", ["paper", "heldout"])
+def test_every_committed_record_marked_feasible_is_strictly_feasible(experiment):
+    path = RESULTS / experiment / "runs.jsonl"
+    if not path.exists():
+        pytest.skip(f"{path} is not committed")
+    recs = [json.loads(line) for line in path.read_text().splitlines()]
+    scenarios = {}
+    checked = 0
+    for r in recs:
+        if not r["feasible"]:
+            continue
+        sc = scenarios.setdefault(r["scenario"], gc.get_scenario(r["scenario"]))
+        U = np.asarray(r["x"], dtype=float)
+        assert oracle_strictly_feasible(sc, U), (r["scenario"], r["method"], r["seed"])
+        assert r["fun"] == pytest.approx(oracle_cost(sc, U), abs=1e-8)
+        checked += 1
+    assert checked >= 0.9 * len(recs)
