@@ -1,8 +1,9 @@
 """globalcoop: global optimisation of trajectories for cooperative localisation."""
 
+from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Rollout
 from .montecarlo import Validation, validate
-from .optimize import Result, methods, minimize
+from .optimize import IntermediateResult, Options, Result, Status, methods, minimize, register_method
 from .problem import FunctionProblem, TrajectoryProblem
 from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, make_formation, scenario_names
 from .targets import best_known
@@ -14,10 +15,14 @@ __all__ = [
     "VIOLATION_COLUMNS",
     "CostEvaluator",
     "FunctionProblem",
+    "GlobalcoopError",
+    "IntermediateResult",
+    "Options",
     "Result",
     "Rollout",
     "Scenario",
     "ScenarioError",
+    "Status",
     "TrajectoryProblem",
     "Validation",
     "best_known",
@@ -28,6 +33,7 @@ __all__ = [
     "make_formation",
     "methods",
     "minimize",
+    "register_method",
     "scenario_names",
     "validate",
 ]

@@ -11,6 +11,8 @@ import sys
 import warnings
 from collections.abc import Sequence
 
+from .errors import GlobalcoopError
+
 __all__ = ["main"]
 
 
@@ -96,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = one_line
             return int(args.func(args) or 0)
-    except (ValueError, OSError) as exc:
+    except (GlobalcoopError, OSError) as exc:
         print(f"globalcoop {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

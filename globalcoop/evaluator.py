@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .errors import GlobalcoopError
 from .model import (
     complex_step_rows,
     complex_step_split,
@@ -115,7 +116,7 @@ class CostEvaluator:
         """``C(U) = ln det P_m`` for one decision vector of shape (2nm,)."""
         U = np.asarray(U, dtype=float)
         if U.shape != (self.dim,):
-            raise ValueError(f"U: expected shape ({self.dim},), got {U.shape}")
+            raise GlobalcoopError(f"U: expected shape ({self.dim},), got {U.shape}")
         return float(self.cost_batch(U[None])[0])
 
     def cost_batch(self, X: np.ndarray) -> np.ndarray:
@@ -203,7 +204,7 @@ class CostEvaluator:
         """
         U = np.asarray(U, dtype=float)
         if U.shape != (self.dim,):
-            raise ValueError(f"U: expected shape ({self.dim},), got {U.shape}")
+            raise GlobalcoopError(f"U: expected shape ({self.dim},), got {U.shape}")
         value, grad = complex_step_split(self._forward(complex_step_rows(U))[0])
         return float(value), grad
 
@@ -213,7 +214,9 @@ class CostEvaluator:
         # complex input passes through (complex-step derivatives); anything else becomes float
         X = X if np.iscomplexobj(X) else X.astype(float, copy=False)
         if X.ndim != 2 or X.shape[1] != self.dim:
-            raise ValueError(f"X: expected shape (N, {self.dim}) for scenario '{self.scenario.name}', got {X.shape}")
+            raise GlobalcoopError(
+                f"X: expected shape (N, {self.dim}) for scenario '{self.scenario.name}', got {X.shape}"
+            )
         return X
 
     def _positions(self, V, w):

@@ -19,6 +19,7 @@ import joblib
 import numpy as np
 from scipy import stats
 
+from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .scenario import Scenario
 
@@ -194,18 +195,18 @@ def validate(
     """
     U = np.asarray(U, dtype=float)
     if U.shape != (scenario.dim,):
-        raise ValueError(f"U: expected shape ({scenario.dim},) for scenario '{scenario.name}', got {U.shape}")
+        raise GlobalcoopError(f"U: expected shape ({scenario.dim},) for scenario '{scenario.name}', got {U.shape}")
     if not np.all(np.isfinite(U)):
-        raise ValueError("U: must be finite")
+        raise GlobalcoopError("U: must be finite")
     # a covariance of the 3n-dimensional error needs more trials than dimensions
     need = 3 * scenario.n_robots + 1
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < need:
-        raise ValueError(
+        raise GlobalcoopError(
             f"trials: need an integer >= {need} (the state dimension 3n plus one) for scenario "
             f"'{scenario.name}', got {trials!r}"
         )
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise ValueError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
+        raise GlobalcoopError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     sizes = [CHUNK] * (trials // CHUNK) + ([trials % CHUNK] if trials % CHUNK else [])
     children = ss.spawn(len(sizes) + 1)
@@ -300,7 +301,7 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
                 )
     table = pd.DataFrame(rows)
     if table.empty:
-        raise ValueError(f"{directory}: no runs of built-in or family scenarios to validate")
+        raise GlobalcoopError(f"{directory}: no runs of built-in or family scenarios to validate")
     atomic_write(directory / "validation.csv", table.to_csv(index=False, float_format="%.17g"))
     atomic_write(directory / "validation.md", validation_markdown(table))
     return table

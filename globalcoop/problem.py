@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
 from .model import arc_inputs, complex_step_rows, complex_step_split, heading_sums, segment_headings
 from .scenario import Scenario
@@ -116,11 +117,18 @@ class BatchProblem:
         return ev.objective, ev.violation
 
     def evaluate_full(self, X: np.ndarray) -> BatchEvaluation:
-        """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`."""
-        X = self._check(X)
-        ev = self._evaluate(X)
-        self.nfev += X.shape[0]
+        """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`; counts ``N``."""
+        ev = self.evaluate_rows(X)
+        self.charge(len(ev.objective))
         return ev
+
+    def evaluate_rows(self, X: np.ndarray) -> BatchEvaluation:
+        """The :class:`BatchEvaluation` of ``X`` (N, d) without counting it (for parallel workers)."""
+        return self._evaluate(self._check(X))
+
+    def charge(self, n: int) -> None:
+        """Count ``n`` evaluations: :attr:`nfev` is the one counter, and this is where it moves."""
+        self.nfev += int(n)
 
     def to_full(self, X: np.ndarray) -> np.ndarray:
         """The full decision vectors that ``X`` stands for (identity unless repaired)."""
@@ -149,7 +157,7 @@ class BatchProblem:
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != self.n_var:
-            raise ValueError(f"X: expected shape (N, {self.n_var}), got {X.shape}")
+            raise GlobalcoopError(f"X: expected shape (N, {self.n_var}), got {X.shape}")
         return X
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:  # pragma: no cover - abstract
@@ -171,15 +179,15 @@ class FunctionProblem(BatchProblem):
     def __init__(self, f: Callable[[np.ndarray], np.ndarray], bounds, name: str | None = None) -> None:
         super().__init__()
         if not callable(f):
-            raise ValueError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
+            raise GlobalcoopError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
         try:
             lower, upper = (np.atleast_1d(np.asarray(b, dtype=float)) for b in bounds)
         except (TypeError, ValueError):
-            raise ValueError("bounds: expected (lower, upper) arrays of numbers") from None
+            raise GlobalcoopError("bounds: expected (lower, upper) arrays of numbers") from None
         if lower.shape != upper.shape or lower.ndim != 1 or lower.size == 0:
-            raise ValueError(f"bounds: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
+            raise GlobalcoopError(f"bounds: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
-            raise ValueError("bounds: need finite lower < upper in every coordinate")
+            raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
         self.f = f
         self.lower, self.upper = lower, upper
         self.name = name or getattr(f, "__name__", "function")
@@ -187,7 +195,7 @@ class FunctionProblem(BatchProblem):
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         y = np.asarray(self.f(X), dtype=float).reshape(-1)
         if y.shape != (X.shape[0],):
-            raise ValueError(f"objective returned shape {y.shape} for a batch of {X.shape[0]}")
+            raise GlobalcoopError(f"objective returned shape {y.shape} for a batch of {X.shape[0]}")
         y = np.where(np.isnan(y), np.inf, y)
         return BatchEvaluation(y, np.zeros_like(y), y, np.zeros((len(y), 0)))
 
@@ -256,17 +264,21 @@ class TrajectoryProblem(BatchProblem):
     ) -> None:
         super().__init__()
         if constraints not in CONSTRAINT_MODES:
-            raise ValueError(f"constraints: unknown mode {constraints!r}; choose one of {', '.join(CONSTRAINT_MODES)}")
+            raise GlobalcoopError(
+                f"constraints: unknown mode {constraints!r}; choose one of {', '.join(CONSTRAINT_MODES)}"
+            )
         if constraints == "repair":
             if scenario.n_segments < 2:
-                raise ValueError(f"constraints='repair' needs at least 2 segments, scenario '{scenario.name}' has 1")
+                raise GlobalcoopError(
+                    f"constraints='repair' needs at least 2 segments, scenario '{scenario.name}' has 1"
+                )
             if scenario.steps[-1] < 2:
-                raise ValueError("constraints='repair' needs at least 2 steps in the last segment")
+                raise GlobalcoopError("constraints='repair' needs at least 2 steps in the last segment")
         for fld, val in (("penalty_weight", penalty_weight), ("ineq_tol", ineq_tol), ("eq_tol", eq_tol)):
             if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-                raise ValueError(f"{fld}: expected a number, got {val!r}")
+                raise GlobalcoopError(f"{fld}: expected a number, got {val!r}")
             if not np.isfinite(val) or val < 0 or (fld == "penalty_weight" and val == 0):
-                raise ValueError(
+                raise GlobalcoopError(
                     f"{fld}: must be a finite number {'> 0' if fld == 'penalty_weight' else '>= 0'}, got {val!r}"
                 )
         self.scenario = scenario

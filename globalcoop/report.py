@@ -21,6 +21,7 @@ import pandas as pd
 from scipy import stats
 
 from ._io import atomic_path, atomic_write
+from .errors import GlobalcoopError
 from .runner import RUNS_FILE, read_runs
 
 __all__ = [
@@ -53,10 +54,10 @@ def load_runs(directory: str | Path) -> pd.DataFrame:
     """
     path = Path(directory) / RUNS_FILE
     if not path.exists():
-        raise ValueError(f"{path}: no runs file (run an experiment into {directory} first)")
+        raise GlobalcoopError(f"{path}: no runs file (run an experiment into {directory} first)")
     recs = read_runs(path)
     if not recs:
-        raise ValueError(f"{path}: no complete runs recorded")
+        raise GlobalcoopError(f"{path}: no complete runs recorded")
     return runs_frame(recs)
 
 
@@ -554,7 +555,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     explicit = baseline is not None
     baseline = baseline or "slsqp"
     if explicit and baseline not in set(df["method"]):
-        raise ValueError(
+        raise GlobalcoopError(
             f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
             f"(methods there: {', '.join(sorted(df['method'].unique()))})"
         )

@@ -29,6 +29,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ._io import atomic_write
+from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .optimize import minimize
 from .optimize.core import methods as registered_methods
@@ -85,18 +86,18 @@ def check_scheduler_address(address) -> str:
     from urllib.parse import urlsplit
 
     if not isinstance(address, str) or not address.strip():
-        raise ValueError(f"expected an address string like 'tcp://host:8786', got {address!r}")
+        raise GlobalcoopError(f"expected an address string like 'tcp://host:8786', got {address!r}")
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     try:
         port = parts.port
     except ValueError:
         port = None
     if parts.scheme not in ("tcp", "tls", "inproc", "ws", "wss") or not parts.hostname or port is None:
-        raise ValueError(f"expected an address like 'tcp://host:8786' with a host and a port, got {address!r}")
+        raise GlobalcoopError(f"expected an address like 'tcp://host:8786' with a host and a port, got {address!r}")
     return address
 
 
-class ExperimentError(ValueError):
+class ExperimentError(GlobalcoopError):
     """An experiment file that cannot be run; names the file and the field."""
 
 
@@ -312,7 +313,7 @@ def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
         return [instance(f, i, split=sp, seed=sd) for f, sp, i, sd in parsed]
     if entry.endswith(".toml"):
         return [load_scenario((folder / entry).resolve())]
-    raise ValueError(
+    raise GlobalcoopError(
         f"unknown scenario {entry!r} (built-in: {', '.join(scenario_names())}; a family instance such as "
         f"'crossing-test-0' or range 'crossing-test-0..4', families: {', '.join(families())}; or a .toml path)"
     )
@@ -388,7 +389,10 @@ def run_one(
     try:
         with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads
             prob = TrajectoryProblem(scenario, spec.constraints, **tolerances)
-            r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options)
+            r = minimize(
+                prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
+                catch=(Exception,),
+            )  # fmt: skip
         rec = {
             "fun": _jsonable(r.fun),
             "feasible": r.feasible,
@@ -460,7 +464,7 @@ def scan_runs(path: str | Path) -> RunsScan:
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read the runs file: {exc}") from None
+        raise GlobalcoopError(f"{path}: cannot read the runs file: {exc}") from None
     lines = text.splitlines(keepends=True)
     partial = bool(lines) and not lines[-1].endswith("\n")
     if partial:
@@ -527,7 +531,7 @@ def _archive_name(runs: Path) -> Path:
         cand = runs.with_name(f"{runs.name}.{stamp}" + (f"-{k}" if k > 1 else ""))
         if not cand.exists():
             return cand
-    raise ValueError(f"{runs.parent}: cannot find a free archive name for {runs.name}")
+    raise GlobalcoopError(f"{runs.parent}: cannot find a free archive name for {runs.name}")
 
 
 def _set_aside(src: Path) -> Path:
@@ -563,7 +567,7 @@ class _DirectoryLock:
             fh.seek(0)
             holder = fh.read().strip() or "another process"
             fh.close()
-            raise ValueError(
+            raise GlobalcoopError(
                 f"{self.path.parent}: another globalcoop run is writing into this directory ({holder}); "
                 "wait for it to finish, or use another --out"
             ) from None
@@ -584,12 +588,12 @@ def _read_manifest(manifest: Path) -> dict | None:
     try:
         data = json.loads(manifest.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(
+        raise GlobalcoopError(
             f"{manifest}: unreadable experiment manifest ({exc}); delete it to let the runs in "
             f"{manifest.parent / RUNS_FILE} be checked against the experiment again, or use --force"
         ) from None
     if not isinstance(data, dict) or not isinstance(data.get("fingerprint"), str):
-        raise ValueError(f"{manifest}: not an experiment manifest (no 'fingerprint'); delete it or use --force")
+        raise GlobalcoopError(f"{manifest}: not an experiment manifest (no 'fingerprint'); delete it or use --force")
     return data
 
 
@@ -617,7 +621,7 @@ def _dask_backend(scheduler: str):
     try:
         from distributed import Client
     except ImportError:
-        raise ValueError('backend "dask" needs the optional extra: pip install "globalcoop[dask]"') from None
+        raise GlobalcoopError('backend "dask" needs the optional extra: pip install "globalcoop[dask]"') from None
     scheduler = check_scheduler_address(scheduler)
     box: dict = {}
 
@@ -632,7 +636,7 @@ def _dask_backend(scheduler: str):
     t.join(SCHEDULER_TIMEOUT + 5.0)
     if "client" not in box:
         why = box.get("error") or f"no answer in {SCHEDULER_TIMEOUT + 5:g} s (is a Dask scheduler listening there?)"
-        raise ValueError(f"scheduler {scheduler!r} is unreachable: {why}")
+        raise GlobalcoopError(f"scheduler {scheduler!r} is unreachable: {why}")
     client = box["client"]
     try:
         with joblib.parallel_backend("dask"):
@@ -666,15 +670,17 @@ def run_experiment(
     dict with ``total``, ``done_before`` and ``ran``.
     """
     if str(out).strip() == "":
-        raise ValueError("--out: must name a directory, got an empty string")
+        raise GlobalcoopError("--out: must name a directory, got an empty string")
     out = Path(out)
     backend = backend or exp.backend
     scheduler = scheduler or exp.scheduler
     n_jobs = n_jobs or exp.n_jobs
     if backend == "dask" and not scheduler:
-        raise ValueError(f"{exp.source}: field 'scheduler': backend 'dask' needs a scheduler address (or --scheduler)")
+        raise GlobalcoopError(
+            f"{exp.source}: field 'scheduler': backend 'dask' needs a scheduler address (or --scheduler)"
+        )
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a directory")
+        raise GlobalcoopError(f"--out: {out} exists and is not a directory")
     manifest = out / MANIFEST
     runs = out / RUNS_FILE
     created = not out.exists()
@@ -735,7 +741,7 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
             else f"holds {len(foreign)} run record(s) that do not belong to this experiment "
             f"(e.g. {foreign[0].get('experiment')!r}, budget {foreign[0].get('budget')})"
         )
-        raise ValueError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
+        raise GlobalcoopError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
     return {"set_aside": bool(force and (other or (old is None and scan.records)) and runs.exists()),
             "rejected": scan.rejected}  # fmt: skip
 
@@ -843,7 +849,7 @@ def _cmd_run(args) -> int:
         try:
             check_scheduler_address(args.scheduler)
         except ValueError as exc:
-            raise ValueError(f"--scheduler: {exc}") from None
+            raise GlobalcoopError(f"--scheduler: {exc}") from None
     stats = run_experiment(
         exp,
         args.out,

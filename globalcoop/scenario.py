@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import GlobalcoopError
 from .model import arc_inputs
 
 __all__ = [
@@ -44,7 +45,7 @@ NOISE_RANGES = {
 }
 
 
-class ScenarioError(ValueError):
+class ScenarioError(GlobalcoopError):
     """A scenario that cannot be built; the message names the field and the source."""
 
 
@@ -275,12 +276,18 @@ class Scenario:
             "triangle-detour": _guess_triangle_detour,
         }
         if name not in self.guess_names():
-            raise ValueError(
+            raise GlobalcoopError(
                 f"unknown initial guess {name!r} for scenario '{self.name}'; available: {', '.join(self.guess_names())}"
             )
         U = makers[name](self)
         U.setflags(write=False)
         return U
+
+    def as_problem(self, constraints: str = "repair", **options: Any):
+        """This scenario's :class:`~globalcoop.TrajectoryProblem` (what :func:`~globalcoop.minimize` builds)."""
+        from .problem import TrajectoryProblem
+
+        return TrajectoryProblem(self, constraints, **options)
 
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with some fields changed."""
@@ -447,7 +454,7 @@ def get_scenario(name: str) -> Scenario:
     if parsed is not None and len(parsed) == 1:
         family, split, index, seed = parsed[0]
         return instance(family, index, split=split, seed=seed)
-    raise ValueError(
+    raise GlobalcoopError(
         f"unknown scenario {name!r}; built-in: {', '.join(_BUILTINS)}, or a family instance such as "
         "'crossing-test-0' (see globalcoop.families())"
     )
@@ -572,9 +579,9 @@ def make_formation(
         ``segment_duration`` (a number) is accepted as in the TOML format.
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= 20:
-        raise ValueError(f"make_formation: field 'n': need 2 <= n <= 20 robots, got {n!r}")
+        raise GlobalcoopError(f"make_formation: field 'n': need 2 <= n <= 20 robots, got {n!r}")
     if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 1 <= m <= 20:
-        raise ValueError(f"make_formation: field 'm': need 1 <= m <= 20 segments, got {m!r}")
+        raise GlobalcoopError(f"make_formation: field 'm': need 1 <= m <= 20 segments, got {m!r}")
     spacing = 2.0
     if shape == "circle":
         radius = spacing / (2 * math.sin(math.pi / n))
@@ -605,7 +612,7 @@ def make_formation(
             )
         xy = np.array(pts)
     else:
-        raise ValueError(f"make_formation: field 'shape': unknown {shape!r}; choose circle, line, grid or random")
+        raise GlobalcoopError(f"make_formation: field 'shape': unknown {shape!r}; choose circle, line, grid or random")
     kw: dict[str, Any] = dict(
         PAPER_NUMBERS,
         segment_durations=(10.0,) * m,
@@ -618,6 +625,6 @@ def make_formation(
         kw["segment_durations"] = (float(overrides.pop("segment_duration")),) * m
     unknown = sorted(set(overrides) - set(_INIT_FIELDS))
     if unknown:
-        raise ValueError(f"make_formation: field '{unknown[0]}': not a scenario field")
+        raise GlobalcoopError(f"make_formation: field '{unknown[0]}': not a scenario field")
     kw.update(overrides)
     return Scenario(**kw)

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import GlobalcoopError
+
 __all__ = ["BEST_KNOWN_FILE", "best_known", "best_known_names", "best_known_table", "check_record"]
 
 BEST_KNOWN_FILE = "best_known.json"
@@ -31,9 +33,9 @@ def _table() -> dict[str, dict[str, Any]]:
     except FileNotFoundError:
         return {}
     except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable best-known file: {exc}") from None
+        raise GlobalcoopError(f"{path}: unreadable best-known file: {exc}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a JSON object of scenario records")
+        raise GlobalcoopError(f"{path}: expected a JSON object of scenario records")
     return data
 
 
@@ -64,7 +66,7 @@ def best_known(name: str) -> tuple[float, np.ndarray]:
     rec = _table().get(name)
     if rec is None:
         known = ", ".join(_table()) or "none"
-        raise ValueError(f"best_known: no best-known value for scenario {name!r} (known: {known})")
+        raise GlobalcoopError(f"best_known: no best-known value for scenario {name!r} (known: {known})")
     U = np.array(rec["U"], dtype=float)
     U.setflags(write=False)
     return float(rec["cost"]), U
@@ -77,11 +79,11 @@ def check_record(name: str, rec: dict[str, Any], scenario=None) -> None:
 
     sc = scenario if scenario is not None else get_scenario(name)
     if scenario_from_dict(rec["scenario"], source=name).to_dict() != sc.to_dict():
-        raise ValueError(f"best_known: the record for {name!r} was made for a different scenario definition")
+        raise GlobalcoopError(f"best_known: the record for {name!r} was made for a different scenario definition")
     U = np.asarray(rec["U"], dtype=float)
     pr = TrajectoryProblem(sc, "penalty")
     ev = pr.evaluate_full(U[None])
     if not ev.feasible[0]:
-        raise ValueError(f"best_known: the record for {name!r} is not strictly feasible")
+        raise GlobalcoopError(f"best_known: the record for {name!r} is not strictly feasible")
     if not math.isclose(float(ev.cost[0]), float(rec["cost"]), abs_tol=1e-9):
-        raise ValueError(f"best_known: the record for {name!r} has cost {rec['cost']}, recomputed {ev.cost[0]}")
+        raise GlobalcoopError(f"best_known: the record for {name!r} has cost {rec['cost']}, recomputed {ev.cost[0]}")

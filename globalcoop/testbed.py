@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import GlobalcoopError
 from .scenario import PAPER_NUMBERS, Scenario, ScenarioError
 
 __all__ = ["FAMILIES", "SPLITS", "Family", "families", "instance", "instances", "parse_instance_name"]
@@ -142,7 +143,7 @@ def families() -> tuple[str, ...]:
 
 def _check_index(value, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"{what}: must be a non-negative integer, got {value!r}")
+        raise GlobalcoopError(f"{what}: must be a non-negative integer, got {value!r}")
     return int(value)
 
 
@@ -160,9 +161,9 @@ def instance(family: str, index: int, *, split: str = "test", seed: int = 0) -> 
         For an unknown family or split, or a negative index or seed.
     """
     if family not in FAMILIES:
-        raise ValueError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
+        raise GlobalcoopError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
     if split not in SPLITS:
-        raise ValueError(f"split: must be one of {', '.join(SPLITS)}, got {split!r}")
+        raise GlobalcoopError(f"split: must be one of {', '.join(SPLITS)}, got {split!r}")
     index = _check_index(index, "index")
     seed = _check_index(seed, "seed")
     fam = FAMILIES[family]
@@ -209,9 +210,9 @@ def parse_instance_name(name: str) -> list[tuple[str, str, int, int]] | None:
     if m and m["family"] in FAMILIES:
         a, b = int(m["a"]), int(m["b"])
         if b < a:
-            raise ValueError(f"scenario range {name!r}: {b} < {a}")
+            raise GlobalcoopError(f"scenario range {name!r}: {b} < {a}")
         if b - a >= 1000:
-            raise ValueError(f"scenario range {name!r}: at most 1000 instances at once")
+            raise GlobalcoopError(f"scenario range {name!r}: at most 1000 instances at once")
         return [(m["family"], m["split"], i, int(m["seed"] or 0)) for i in range(a, b + 1)]
     return None
 

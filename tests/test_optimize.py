@@ -96,13 +96,67 @@ def test_paper_cases_feasible_in_bounds_and_honest(method, name, mode):
     assert r.fun <= ev.cost(sc.initial_guess("straight")) + 1e-12
 
 
-def test_a_failing_objective_is_a_result_not_a_crash():
+@pytest.mark.parametrize("method", METHODS)
+def test_a_failing_objective_propagates_unless_caught(method):
     def broken(X):
         raise RuntimeError("boom")
 
-    for method in METHODS:
-        r = gc.minimize(broken, method, budget=100, seed=0, bounds=BOX)
-        assert not r.success and "boom" in r.message
+    with pytest.raises(RuntimeError, match="boom"):  # a bug in the user's objective shows as a bug
+        gc.minimize(broken, method, budget=100, seed=0, bounds=BOX)
+    r = gc.minimize(broken, method, budget=100, seed=0, bounds=BOX, catch=(RuntimeError,))
+    assert not r.success and "boom" in r.message and r.status == gc.Status.FAILED and r.error
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_callback_sees_progress_and_stops_the_run(method):
+    seen = []
+
+    def cb(info):
+        seen.append((info.nfev, info.fun, info.nit, info.feasible))
+        assert info.x.shape == (10,)
+        return info.nfev >= 12
+
+    r = gc.minimize(sphere, method, budget=5000, seed=0, bounds=BOX, callback=cb)
+    assert r.status == gc.Status.STOPPED_BY_CALLBACK and "callback" in r.message
+    assert seen and seen[-1][0] >= 12 and r.nfev < 12 + 400  # at most one batch past the request
+    assert [n for n, *_ in seen] == sorted(n for n, *_ in seen)
+    assert [f for _, f, *_ in seen] == sorted((f for _, f, *_ in seen), reverse=True)
+    full = gc.minimize(sphere, method, budget=300, seed=0, bounds=BOX)
+    assert full.status in (gc.Status.BUDGET_EXHAUSTED, gc.Status.CONVERGED)
+
+
+def test_register_method_is_public_and_guards_names():
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class NoOptions(gc.Options):
+        pass
+
+    @gc.register_method("test-centre-only", NoOptions, "evaluates the start point only")
+    def centre(obj, x0, rng, opts):
+        return 0, "nothing to do"
+
+    try:
+        r = gc.minimize(sphere, "test-centre-only", budget=10, seed=0, bounds=BOX)
+        assert r.nfev == 1 and r.status == gc.Status.CONVERGED and r.message == "nothing to do"
+        with pytest.raises(ValueError, match="already registered"):
+            gc.register_method("test-centre-only", NoOptions, "again")(centre)
+        gc.register_method("test-centre-only", NoOptions, "again", replace=True)(centre)
+        with pytest.raises(ValueError, match="dataclass"):
+            gc.register_method("test-bad", dict, "no")
+    finally:
+        from globalcoop.optimize import core
+
+        core._REGISTRY.pop("test-centre-only", None)
+
+
+def test_the_registry_is_complete_in_a_fresh_interpreter():
+    import subprocess
+    import sys
+
+    code = "from globalcoop.optimize.core import parse_options; print(parse_options('cmaes', {}).sigma0)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "0.055"
 
 
 def test_bad_arguments_name_themselves():

@@ -15,6 +15,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..errors import GlobalcoopError
 from .core import Objective, Options, register
 
 __all__ = ["SAOptions"]
@@ -45,9 +46,9 @@ class SAOptions(Options):
 
     def _check(self) -> None:
         if self.step1 > self.step0:
-            raise ValueError(f"need step1 <= step0, got step0 = {self.step0!r}, step1 = {self.step1!r}")
+            raise GlobalcoopError(f"need step1 <= step0, got step0 = {self.step0!r}, step1 = {self.step1!r}")
         if self.t_ratio >= 1:
-            raise ValueError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
+            raise GlobalcoopError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
 
 
 def _reflect(z: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import enum
 import math
 import time
 import typing
@@ -19,8 +20,8 @@ from typing import Any, ClassVar
 import joblib
 import numpy as np
 
-from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, TrajectoryProblem
-from ..scenario import Scenario
+from ..errors import GlobalcoopError
+from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints
 
 __all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Options", "Result", "methods", "minimize", "register"]
 
@@ -32,6 +33,48 @@ GRADIENT_COST = 4
 
 class BudgetExhausted(Exception):
     """Raised inside a method when the evaluation budget is spent; ends the run normally."""
+
+
+class Status(enum.IntEnum):
+    """Why a run ended: :attr:`Result.status`, an integer code as in scipy."""
+
+    #: the method ended by its own stopping rule, within the budget
+    CONVERGED = 0
+    #: the evaluation budget was spent
+    BUDGET_EXHAUSTED = 1
+    #: the callback returned True
+    STOPPED_BY_CALLBACK = 2
+    #: the method or the objective raised an exception listed in ``catch``
+    FAILED = 3
+
+
+class StopRun(Exception):
+    """Raised inside a method when the callback asks to stop; ends the run normally."""
+
+
+@dataclass(frozen=True)
+class IntermediateResult:
+    """What :func:`minimize`'s ``callback`` receives after each batch, as scipy's ``intermediate_result``.
+
+    Attributes
+    ----------
+    x : ndarray, shape (d,)
+        The best point so far, in the problem's decision space.
+    fun : float
+        Its true objective.
+    nfev : int
+        Evaluations spent so far.
+    nit : int
+        Batches evaluated so far (generations for population methods).
+    feasible : bool
+        Whether ``x`` is strictly feasible.
+    """
+
+    x: np.ndarray
+    fun: float
+    nfev: int
+    nit: int
+    feasible: bool
 
 
 @dataclass(frozen=True)
@@ -67,6 +110,9 @@ class Result:
     violations : dict of str to float
         Per constraint kind (speed, turning, separation, goal), the largest
         violation at ``x``; empty for unconstrained problems.
+    status : int
+        A :class:`Status` code: 0 converged, 1 budget exhausted, 2 stopped by
+        the callback, 3 failed.
     """
 
     x: np.ndarray
@@ -85,6 +131,7 @@ class Result:
     constraints: str | None = None
     error: str | None = None
     violations: dict[str, float] = dataclasses.field(default_factory=dict)
+    status: int = Status.CONVERGED
 
     def __repr__(self) -> str:
         return (
@@ -117,7 +164,7 @@ class Objective:
         self.problem = problem
         self.budget = budget
         self.parallel = parallel
-        self.nfev = 0
+        self._nfev0 = problem.nfev  # the problem's counter is the one counter; this run's share is the rise
         self.njev = 0
         self.lower = problem.lower
         self.upper = problem.upper
@@ -125,6 +172,13 @@ class Objective:
         self._best_objective: tuple[float, np.ndarray, float] | None = None  # (objective, x, cost)
         self.history: list[tuple[int, float]] = []
         self._trackers: list[_Tracker] = []
+        self.callback: Callable[[IntermediateResult], Any] | None = None
+        self.batches = 0
+
+    @property
+    def nfev(self) -> int:
+        """Evaluations this run has spent (its share of the problem's :attr:`~BatchProblem.nfev`)."""
+        return self.problem.nfev - self._nfev0
 
     @property
     def remaining(self) -> int:
@@ -168,14 +222,14 @@ class Objective:
         if X.ndim == 1:
             X = X[None]
         if len(X) == 0:  # nothing to evaluate, nothing to count
-            return self.problem._evaluate(X)
+            return self.problem.evaluate_rows(X)
         if self.exhausted:
             raise BudgetExhausted
         take = min(len(X), self.remaining)
         ev = self._evaluate(X[:take])
-        self.nfev += take
-        self.problem.nfev += take
+        self.problem.charge(take)
         self._record(X[:take], ev.objective, ev.cost, ev.violation, ev.feasible)
+        self._after_batch()
         return ev.pad(len(X) - take)
 
     def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
@@ -188,19 +242,28 @@ class Objective:
         if self.remaining < charge:
             raise BudgetExhausted
         sm = self.problem.smooth_constraints(x, jac=jac)
-        self.nfev += charge
+        self.problem.charge(charge)
         self.njev += int(jac)
-        self.problem.nfev += charge
         cost = np.array([sm.cost])
         objective = self.problem.penalised_value(cost, np.array([sm.violation]))
         self._record(x[None], objective, cost, np.array([sm.violation]), np.array([sm.feasible]))
+        self._after_batch()
         return sm
+
+    def _after_batch(self) -> None:
+        self.batches += 1
+        if self.callback is not None and self._best is not None:
+            _, x, cost, _, feasible = self._best
+            info = IntermediateResult(x.copy(), cost, self.nfev, self.batches, feasible)
+            if self.callback(info) is True:
+                raise StopRun
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         if self.parallel is None or len(X) < 2 * self.parallel.n_jobs:
-            return self.problem._evaluate(X)
+            return self.problem.evaluate_rows(X)
         chunks = np.array_split(X, self.parallel.n_jobs)
-        return BatchEvaluation.concatenate(self.parallel(joblib.delayed(self.problem._evaluate)(c) for c in chunks))
+        parts = self.parallel(joblib.delayed(self.problem.evaluate_rows)(c) for c in chunks)
+        return BatchEvaluation.concatenate(parts)
 
     def _record(self, X, objective, cost, violation, feasible) -> None:
         # the lowest penalised objective, whatever its feasibility (the restoration's start)
@@ -270,7 +333,7 @@ class Options:
                 continue
             if f.name in self._choices and v not in self._choices[f.name]:
                 allowed = ", ".join(map(repr, self._choices[f.name]))
-                raise ValueError(f"{f.name} must be one of {allowed}, got {v!r}")
+                raise GlobalcoopError(f"{f.name} must be one of {allowed}, got {v!r}")
             if f.name in self._ranges:
                 lo, hi = self._ranges[f.name]
                 for x in v if isinstance(v, tuple) else (v,):
@@ -281,7 +344,7 @@ class Options:
                             want = f"{op} {lo}"
                         else:
                             want = f"in {'(' if op == '>' else '['}{lo}, {hi}]"
-                        raise ValueError(f"{f.name} must be {want}, got {v!r}")
+                        raise GlobalcoopError(f"{f.name} must be {want}, got {v!r}")
         self._check()
 
     def _check(self) -> None:
@@ -299,25 +362,25 @@ def _coerce(name: str, v, hint):
     origin = typing.get_origin(hint)
     if origin is tuple:
         if not isinstance(v, (tuple, list)) or (args[-1] is not Ellipsis and len(v) != len(args)):
-            raise ValueError(f"{name} must be a sequence of {len(args)} numbers, got {v!r}")
+            raise GlobalcoopError(f"{name} must be a sequence of {len(args)} numbers, got {v!r}")
         return tuple(_coerce(name, x, args[0]) for x in v)
     if hint is bool:
         if not isinstance(v, (bool, np.bool_)):
-            raise ValueError(f"{name} must be true or false, got {v!r}")
+            raise GlobalcoopError(f"{name} must be true or false, got {v!r}")
         return bool(v)
     if hint is int:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-            raise ValueError(f"{name} must be an integer, got {v!r}")
+            raise GlobalcoopError(f"{name} must be an integer, got {v!r}")
         return int(v)
     if hint is float:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ValueError(f"{name} must be a number, got {v!r}")
+            raise GlobalcoopError(f"{name} must be a number, got {v!r}")
         if not math.isfinite(v):
-            raise ValueError(f"{name} must be finite, got {v!r}")
+            raise GlobalcoopError(f"{name} must be finite, got {v!r}")
         return float(v)
     if hint is str:
         if not isinstance(v, str):
-            raise ValueError(f"{name} must be a string, got {v!r}")
+            raise GlobalcoopError(f"{name} must be a string, got {v!r}")
         return v
     return v
 
@@ -334,52 +397,105 @@ class MethodSpec:
 _REGISTRY: dict[str, MethodSpec] = {}
 
 
-def register(name: str, options: type, summary: str):
-    """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` under ``name``."""
+def register_method(name: str, options: type, summary: str, *, replace: bool = False):
+    """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` as method ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The name :func:`minimize` and experiment files use.
+    options : type
+        A frozen dataclass of the method's options (subclass
+        :class:`Options` to get every field checked); :func:`minimize`
+        builds it from the ``options`` mapping.
+    summary : str
+        One line for ``globalcoop methods``.
+    replace : bool
+        Registering a name that exists raises unless this is true.
+
+    Notes
+    -----
+    ``solve`` sees the problem only through its :class:`Objective`: ``objective(X)``
+    evaluates a batch ``X (N, d)`` within the budget, ``objective.lower`` and
+    ``.upper`` are the bounds, and :class:`BudgetExhausted` ends the run normally.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class RandomOptions(gc.Options):
+    ...     batch: int = 32
+    >>> @gc.register_method("random-search-doc", RandomOptions, "uniform random search")
+    ... def random_search(obj, x0, rng, opts):
+    ...     while not obj.exhausted:
+    ...         obj(rng.uniform(obj.lower, obj.upper, (opts.batch, len(x0))))
+    ...     return 0, "budget spent"
+    >>> r = gc.minimize(lambda X: (X**2).sum(axis=1), "random-search-doc", budget=500, seed=0,
+    ...                 bounds=([-1.0] * 2, [1.0] * 2))
+    >>> r.nfev, r.fun < 0.05
+    (500, True)
+    """
+    if not isinstance(name, str) or not name:
+        raise GlobalcoopError(f"register_method: name must be a non-empty string, got {name!r}")
+    if not (isinstance(options, type) and dataclasses.is_dataclass(options)):
+        raise GlobalcoopError(f"register_method: options for {name!r} must be a dataclass type, got {options!r}")
 
     def deco(fn):
-        if name in _REGISTRY:
-            raise ValueError(f"method {name!r} is already registered")
+        if name in _REGISTRY and not replace:
+            raise GlobalcoopError(f"method {name!r} is already registered (pass replace=True to replace it)")
         _REGISTRY[name] = MethodSpec(name, fn, options, summary)
         return fn
 
     return deco
 
 
-def methods() -> tuple[str, ...]:
-    """Names of the registered methods."""
-    from . import annealing, evolution, gradient  # noqa: F401  (registration side effect)
+#: The internal spelling of :func:`register_method`.
+register = register_method
 
+
+def methods() -> tuple[str, ...]:
+    """Names of the registered methods (complete on import of :mod:`globalcoop`)."""
     return tuple(_REGISTRY)
 
 
 def method_summary(name: str) -> str:
-    methods()
-    return _REGISTRY[name].summary
+    """The one-line summary of a registered method."""
+    return _spec(name).summary
+
+
+def _spec(name: str) -> MethodSpec:
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(_REGISTRY)}") from None
 
 
 def parse_options(method: str, options: dict[str, Any] | None):
     """Method options from a mapping into the method's typed, frozen options class."""
-    spec = _REGISTRY[method]
+    spec = _spec(method)
+    if options is not None and not isinstance(options, dict):
+        raise GlobalcoopError(f"options for method {method!r}: expected a mapping of option names, got {options!r}")
     options = dict(options or {})
     fields = {f.name: f for f in dataclasses.fields(spec.options)}
     unknown = sorted(set(options) - set(fields))
     if unknown:
         known = ", ".join(fields) or "none"
-        raise ValueError(
+        raise GlobalcoopError(
             f"options: unknown option(s) {', '.join(map(repr, unknown))} for method {method!r} (known: {known})"
         )
     try:
         return spec.options(**options)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"options for method {method!r}: {exc}") from None
+        raise GlobalcoopError(f"options for method {method!r}: {exc}") from None
 
 
 def _as_problem(problem, constraints: str, bounds, tolerances: dict[str, float]) -> BatchProblem:
-    if isinstance(problem, Scenario):
-        return TrajectoryProblem(problem, constraints, **tolerances)
+    if hasattr(problem, "as_problem"):  # a problem description, such as a Scenario, that builds its problem
+        return problem.as_problem(constraints, **tolerances)
     if tolerances:
-        raise ValueError(
+        raise GlobalcoopError(
             f"{', '.join(tolerances)}: set the tolerances on the problem object, not in minimize, for a "
             f"{type(problem).__name__}"
         )
@@ -387,10 +503,11 @@ def _as_problem(problem, constraints: str, bounds, tolerances: dict[str, float])
         return problem
     if callable(problem):
         if bounds is None:
-            raise ValueError("bounds: a plain callable needs bounds=(lower, upper)")
+            raise GlobalcoopError("bounds: a plain callable needs bounds=(lower, upper)")
         return FunctionProblem(problem, bounds)
-    raise ValueError(
-        f"problem: expected a Scenario, a BatchProblem or a vectorised callable, got {type(problem).__name__}"
+    raise GlobalcoopError(
+        f"problem: expected a BatchProblem, an object with as_problem() such as a Scenario, or a vectorised "
+        f"callable, got {type(problem).__name__}"
     )
 
 
@@ -398,7 +515,7 @@ def _seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, np.random.SeedSequence):
         return seed
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ValueError(f"seed: expected a non-negative integer, a SeedSequence or None, got {seed!r}")
+        raise GlobalcoopError(f"seed: expected a non-negative integer, a SeedSequence or None, got {seed!r}")
     return np.random.SeedSequence(seed)
 
 
@@ -426,23 +543,26 @@ def minimize(
     ineq_tol: float | None = None,
     eq_tol: float | None = None,
     restore: bool = True,
+    callback: Callable[[IntermediateResult], Any] | None = None,
+    catch: tuple[type[BaseException], ...] = (),
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
     Parameters
     ----------
-    problem : Scenario, BatchProblem or callable
-        A scenario (turned into a :class:`TrajectoryProblem` with
-        ``constraints``), a problem object, or a vectorised ``f(X (N, d)) -> (N,)``
-        together with ``bounds``.
+    problem : BatchProblem, Scenario or callable
+        A problem object; anything with ``as_problem(constraints, **tolerances)``
+        (a :class:`~globalcoop.Scenario` builds its
+        :class:`~globalcoop.TrajectoryProblem`); or a vectorised
+        ``f(X (N, d)) -> (N,)`` together with ``bounds``.
     method : str
         One of :func:`methods`.
     budget : int
         Maximum cost evaluations (exact gradients count ``GRADIENT_COST``).
     seed : int or SeedSequence
         The only source of randomness; same seed, same result, whatever ``n_jobs``.
-    constraints : {"repair", "penalty"}
-        For scenarios only.
+    constraints : str
+        Passed to ``as_problem`` (for scenarios: ``"repair"`` or ``"penalty"``).
     n_jobs : int
         Workers evaluating each batch (joblib); 1 evaluates in process.
     x0 : ndarray, optional
@@ -455,26 +575,44 @@ def minimize(
     options : mapping, optional
         Method options (see each method's options class); unknown names raise.
     ineq_tol, eq_tol : float, optional
-        Strict-feasibility tolerances for a scenario (defaults 1e-8 and
-        1e-4 m, see :class:`TrajectoryProblem`).
+        Strict-feasibility tolerances, passed to ``as_problem`` (for a
+        scenario, defaults 1e-8 and 1e-4 m, see ``TrajectoryProblem``).
     restore : bool
         Run the shared feasibility restoration after the method (for
         problems with smooth constraints): :func:`restoration_reserve`
         evaluations are kept back from the method for it, and it projects
         the lowest-objective point onto the strictly feasible set when that
         point is infeasible and better than the best feasible one.
+    callback : callable, optional
+        ``callback(intermediate)`` after every batch the method evaluates (a
+        generation of a population method; a point or a gradient of SLSQP),
+        with an :class:`IntermediateResult`. Returning ``True`` stops the run
+        cleanly (status 2); the restoration still runs.
+    catch : tuple of exception types
+        Exceptions raised by the method or the objective that become a
+        recorded, failed result (status 3) instead of propagating, as in
+        optuna. By default, ``()``, they propagate: a bug in a user's objective
+        shows as a bug. The experiment runner passes ``(Exception,)``.
 
     Returns
     -------
     Result
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> r = gc.minimize(gc.get_scenario("case1"), "cmaes", budget=2000, seed=1)
+    >>> r.feasible, r.nfev <= 2000, r.fun < -56.0
+    (True, True, True)
+    >>> stop = gc.minimize(gc.get_scenario("case1"), "cmaes", budget=2000, seed=1, callback=lambda i: i.nfev >= 100)
+    >>> int(stop.status), stop.nfev < 200
+    (2, True)
     """
-    names = methods()
-    if method not in names:
-        raise ValueError(f"method: unknown {method!r}; registered: {', '.join(names)}")
+    _spec(method)
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget <= 0:
-        raise ValueError(f"budget: must be a positive integer, got {budget!r}")
+        raise GlobalcoopError(f"budget: must be a positive integer, got {budget!r}")
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise ValueError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
+        raise GlobalcoopError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
     opts = parse_options(method, options)
     tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
     prob = _as_problem(problem, constraints, bounds, tolerances)
@@ -483,11 +621,11 @@ def minimize(
     try:
         x0 = np.asarray(x0, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"x0: expected an array of {prob.n_var} numbers") from None
+        raise GlobalcoopError(f"x0: expected an array of {prob.n_var} numbers") from None
     if x0.shape != (prob.n_var,):
-        raise ValueError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
+        raise GlobalcoopError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
-        raise ValueError("x0: must be finite in every coordinate")
+        raise GlobalcoopError("x0: must be finite in every coordinate")
     x0 = np.clip(x0, prob.lower, prob.upper)
     ss = _seed_sequence(seed)
     rng = np.random.default_rng(ss)
@@ -497,7 +635,12 @@ def minimize(
     parallel = joblib.Parallel(n_jobs=n_jobs, backend="loky") if n_jobs > 1 else None
     obj = Objective(prob, int(budget), parallel)
     restore = restore and prob.has_smooth_constraints
-    nit, message, ok = 0, "", True
+    if callback is not None and not callable(callback):
+        raise GlobalcoopError(f"callback: expected a callable, got {callback!r}")
+    if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
+        raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
+    obj.callback = callback
+    nit, message, ok, status = 0, "", True, Status.CONVERGED
     try:
         if parallel is not None:
             parallel.__enter__()
@@ -506,11 +649,16 @@ def minimize(
             obj.evaluate(x0[None])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
                 nit, message = _REGISTRY[method].solve(obj, x0, rng, opts)
+                if obj.exhausted:
+                    status = Status.BUDGET_EXHAUSTED
         except BudgetExhausted:
-            message = "evaluation budget exhausted"
-        except Exception as exc:  # a library failing inside a method is a recorded result
-            ok = False
+            message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
+        except StopRun:
+            message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
+        except catch as exc:  # a failure the caller asked to record
+            ok, status = False, Status.FAILED
             message = f"{type(exc).__name__}: {exc}"
+        obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
         if restore and ok:
             from .gradient import restore_feasibility
 
@@ -520,10 +668,10 @@ def minimize(
     finally:
         if parallel is not None:
             parallel.__exit__(None, None, None)
-    return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0)
+    return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
 
 
-def _result(obj, prob, method, seed, nit, message, ok, wall, x0) -> Result:
+def _result(obj, prob, method, seed, nit, message, ok, wall, x0, status) -> Result:
     if obj.best is None:  # nothing was evaluated: report the start point unevaluated
         xb, cost, viol, feasible = x0, math.inf, math.inf, False
     else:
@@ -552,4 +700,5 @@ def _result(obj, prob, method, seed, nit, message, ok, wall, x0) -> Result:
         constraints=getattr(prob, "constraints", None),
         error=None if ok else message,
         violations=report,
+        status=int(status),
     )

@@ -12,6 +12,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..errors import GlobalcoopError
 from .core import BudgetExhausted, Objective, Options, register
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
@@ -190,7 +191,7 @@ class DEOptions(Options):
 
     def _check(self) -> None:
         if self.mutation[0] > self.mutation[1] or self.mutation[1] >= 2:
-            raise ValueError(f"mutation must be (low, high) with 0 <= low <= high < 2, got {self.mutation!r}")
+            raise GlobalcoopError(f"mutation must be (low, high) with 0 <= low <= high < 2, got {self.mutation!r}")
 
 
 @register("de", DEOptions, "differential evolution (scipy, vectorized=True, deferred updating)")

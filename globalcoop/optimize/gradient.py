@@ -16,6 +16,7 @@ import numpy as np
 from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
+from ..errors import GlobalcoopError
 from ..problem import SmoothConstraints
 from .core import BudgetExhausted, Objective, Options, register
 
@@ -208,7 +209,7 @@ class HybridOptions(Options):
 
     def _check(self) -> None:
         if self.polish_fraction >= 1:
-            raise ValueError(f"polish_fraction must be in (0, 1), got {self.polish_fraction!r}")
+            raise GlobalcoopError(f"polish_fraction must be in (0, 1), got {self.polish_fraction!r}")
 
 
 @register("cmaes+slsqp", HybridOptions, "CMA-ES, then SLSQP (exact gradients) polishing its best point")
