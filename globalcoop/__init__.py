@@ -5,7 +5,16 @@ from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Rollout
 from .montecarlo import Validation, validate
 from .optimize import IntermediateResult, Options, Result, Status, methods, minimize, register_method
 from .problem import FunctionProblem, TrajectoryProblem
-from .scenario import Scenario, ScenarioError, get_scenario, load_scenario, make_formation, scenario_names
+from .scenario import (
+    Scenario,
+    ScenarioError,
+    get_scenario,
+    load_scenario,
+    make_formation,
+    register_guess,
+    register_scenario,
+    scenario_names,
+)
 from .targets import best_known
 from .testbed import families, instances
 
@@ -33,7 +42,9 @@ __all__ = [
     "make_formation",
     "methods",
     "minimize",
+    "register_guess",
     "register_method",
+    "register_scenario",
     "scenario_names",
     "validate",
 ]

@@ -260,18 +260,22 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
 
     from ._io import atomic_write
     from .report import load_runs
+    from .runner import directory_scenarios
     from .scenario import get_scenario
 
     directory = Path(directory)
     df = load_runs(directory)
     rows = []
+    defined = directory_scenarios(directory)
     for scen in sorted(df["scenario"].unique()):
         try:
-            sc = get_scenario(scen)
-        except ValueError:
-            continue  # a scenario file's runs: no definition to rebuild it from here
+            sc = defined[scen] if scen in defined else get_scenario(scen)
+        except GlobalcoopError:
+            continue  # no definition in the manifest and no registered name: nothing to rebuild
         sub = df[df.scenario == scen]
-        cands = [(f"guess: {g}", "", sc.initial_guess(g)) for g in sorted(sub["guess"].unique())]
+        cands = [
+            (f"guess: {g}", "", sc.initial_guess(g)) for g in sorted(sub["guess"].unique()) if g in sc.guess_names()
+        ]
         for method, g in sub[np.isfinite(sub["cost"])].groupby("method"):
             r = g.loc[g["cost"].idxmin()]
             cands.append((method, f"{r['constraints']}, from {r['guess']}, seed {r['seed']}", np.asarray(r["x"])))
@@ -301,7 +305,7 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
                 )
     table = pd.DataFrame(rows)
     if table.empty:
-        raise GlobalcoopError(f"{directory}: no runs of built-in or family scenarios to validate")
+        raise GlobalcoopError(f"{directory}: no runs of a scenario it can rebuild to validate")
     atomic_write(directory / "validation.csv", table.to_csv(index=False, float_format="%.17g"))
     atomic_write(directory / "validation.md", validation_markdown(table))
     return table

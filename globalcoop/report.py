@@ -22,7 +22,7 @@ from scipy import stats
 
 from ._io import atomic_path, atomic_write
 from .errors import GlobalcoopError
-from .runner import RUNS_FILE, read_runs
+from .runner import RUNS_FILE, directory_scenarios, read_runs
 
 __all__ = [
     "DELTAS",
@@ -395,8 +395,11 @@ def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
     sc = scenario
     sub = df[(df.scenario == sc.name) & np.isfinite(df["cost"])]
     ev = CostEvaluator(sc)
+    # a guess a plugin registered is drawn only where that plugin is importable
     panels = [
-        (f"initial guess: {g}", sc.initial_guess(g)) for g in sorted(df[df.scenario == sc.name]["guess"].unique())
+        (f"initial guess: {g}", sc.initial_guess(g))
+        for g in sorted(df[df.scenario == sc.name]["guess"].unique())
+        if g in sc.guess_names()
     ]
     for method, g in sub.groupby("method"):
         r = g.loc[g["cost"].idxmin()]
@@ -576,11 +579,12 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     )
     written.append(targets_csv)
     pics = []
+    defined = directory_scenarios(directory)
     for scen in sorted(df["scenario"].unique()):
         pics.append(plot_convergence(df, scen, directory / f"convergence_{scen}.png"))
         try:
-            sc = get_scenario(scen)
-        except ValueError:  # a scenario file's runs: no definition to draw from here
+            sc = defined[scen] if scen in defined else get_scenario(scen)
+        except GlobalcoopError:  # no definition in the manifest and no registered name: nothing to draw
             continue
         pics.append(plot_trajectories(df, sc, directory / f"trajectories_{scen}.png"))
     pics.append(plot_ecdf(df, directory / "ecdf.png"))

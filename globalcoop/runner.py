@@ -11,6 +11,7 @@ kept aside as ``runs.jsonl.<timestamp>``, never deleted).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import math
@@ -35,8 +36,8 @@ from .optimize import minimize
 from .optimize.core import methods as registered_methods
 from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, TrajectoryProblem
-from .scenario import Scenario, get_scenario, load_scenario, read_toml, scenario_names
-from .testbed import families, instance, parse_instance_name
+from .scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
+from .testbed import families
 
 __all__ = [
     "RUNS_FILE",
@@ -67,6 +68,7 @@ _KEYS = {
     "scheduler",
     "ineq_tol",
     "eq_tol",
+    "plugins",
 }
 _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 
@@ -139,6 +141,7 @@ class Experiment:
     fingerprint: str
     ineq_tol: float = INEQ_TOL
     eq_tol: float = EQ_TOL
+    plugins: tuple[Plugin, ...] = ()
 
     def grid(self) -> list[RunSpec]:
         """Every run, in a stable order; guesses a scenario does not offer are skipped."""
@@ -151,6 +154,94 @@ class Experiment:
             for c in self.constraints
             for seed in self.seeds
         ]
+
+
+@dataclass(frozen=True)
+class Plugin:
+    """A module an experiment imports for its registrations (methods, scenarios, guesses).
+
+    Attributes
+    ----------
+    name : str
+        The module's import name.
+    path : str or None
+        Its file (``NAME.py`` or ``NAME/__init__.py``) when found beside the
+        experiment file; None when it came from ``sys.path``.
+    version : str
+        ``__version__``, the installed distribution's version, or the first
+        12 hex digits of the file's SHA-256.
+    """
+
+    name: str
+    path: str | None
+    version: str
+
+    @property
+    def folder(self) -> Path | None:
+        """The folder to import it from again: where its file, or its package's folder, lies."""
+        if not self.path:
+            return None
+        p = Path(self.path)
+        return p.parent.parent if p.name == "__init__.py" else p.parent
+
+
+def load_plugin(name: str, folder: Path | None = None) -> Plugin:
+    """Import plugin module ``name``: from ``folder`` (``NAME.py`` or ``NAME/``) first, then from ``sys.path``.
+
+    Raises
+    ------
+    GlobalcoopError
+        If the module cannot be found or raises on import (its error is named).
+    """
+    import importlib
+    import importlib.metadata as md
+    import importlib.util
+
+    if not isinstance(name, str) or not name.replace("_", "a").replace(".", "a").isalnum():
+        raise GlobalcoopError(f"plugin {name!r}: not a module name")
+    path = None
+    if folder is not None:
+        for cand in (folder / f"{name}.py", folder / name / "__init__.py"):
+            if cand.is_file():
+                path = cand.resolve()
+                break
+    try:
+        if name in sys.modules:
+            mod = sys.modules[name]
+        elif path is not None:
+            spec = importlib.util.spec_from_file_location(
+                name, path, submodule_search_locations=[str(path.parent)] if path.name == "__init__.py" else None
+            )
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            try:
+                spec.loader.exec_module(mod)
+            except BaseException:
+                del sys.modules[name]
+                raise
+        else:
+            mod = importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            where = f"{folder} or sys.path" if folder is not None else "sys.path"
+            raise GlobalcoopError(f"plugin {name!r}: no module of that name in {where}") from None
+        raise GlobalcoopError(f"plugin {name!r}: importing it failed: {exc}") from None
+    except Exception as exc:  # the plugin's own error, named, is the user's to fix
+        raise GlobalcoopError(f"plugin {name!r}: importing it failed: {type(exc).__name__}: {exc}") from None
+    version = getattr(mod, "__version__", None)
+    if version is None:
+        try:
+            version = md.version(name)
+        except (md.PackageNotFoundError, ValueError):
+            file = getattr(mod, "__file__", None)
+            version = hashlib.sha256(Path(file).read_bytes()).hexdigest()[:12] if file else "unknown"
+    return Plugin(name, str(path) if path is not None else getattr(mod, "__file__", None), str(version))
+
+
+def _import_plugins(plugins: tuple[Plugin, ...]) -> None:
+    """In a worker: import every plugin, from its recorded folder when it has one."""
+    for p in plugins:
+        load_plugin(p.name, p.folder)
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -178,6 +269,14 @@ def load_experiment(path: str | Path) -> Experiment:
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
             raise fail(field, f"expected a non-empty list of names, got {value!r}")
         return value
+
+    # plugins first: the methods, scenarios and guesses they register are named below
+    plugins = []
+    for name in str_list("plugins", e["plugins"]) if "plugins" in e else []:
+        try:
+            plugins.append(load_plugin(name, path.parent))
+        except GlobalcoopError as exc:
+            raise fail("plugins", str(exc)) from None
 
     scenarios: dict[str, Scenario] = {}
     for s in str_list("scenarios", e["scenarios"]):
@@ -283,6 +382,8 @@ def load_experiment(path: str | Path) -> Experiment:
     }
     if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
         identity |= tols
+    if plugins:
+        identity["plugins"] = [p.name for p in plugins]
     fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
     cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(constraints) * len(seeds)
     if cells > MAX_RUNS:
@@ -301,16 +402,15 @@ def load_experiment(path: str | Path) -> Experiment:
         source=src,
         fingerprint=fingerprint,
         **tols,
+        plugins=tuple(plugins),
     )
 
 
 def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
     """The scenarios one ``scenarios`` entry names: a built-in, a family instance or range, or a TOML file."""
-    if entry in scenario_names():
-        return [get_scenario(entry)]
-    parsed = parse_instance_name(entry)
-    if parsed is not None:
-        return [instance(f, i, split=sp, seed=sd) for f, sp, i, sd in parsed]
+    found = resolve_scenarios(entry)
+    if found is not None:
+        return found
     if entry.endswith(".toml"):
         return [load_scenario((folder / entry).resolve())]
     raise GlobalcoopError(
@@ -320,10 +420,10 @@ def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
 
 
 # --------------------------------------------------------------------- runs
-def _versions() -> dict[str, str]:
+def _versions(plugins: tuple[Plugin, ...] = ()) -> dict[str, str]:
     import importlib.metadata as md
 
-    out = {}
+    out = {f"plugin:{p.name}": p.version for p in plugins}
     for pkg in ("globalcoop", "numpy", "scipy", "cma", "pymoo", "joblib"):
         try:
             out[pkg] = md.version(pkg)
@@ -334,6 +434,12 @@ def _versions() -> dict[str, str]:
 
 def _jsonable(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
+
+
+def _worker_init(coordinator: int, plugins: tuple[Plugin, ...]) -> None:
+    """loky's worker initializer: watch the coordinator, then import the experiment's plugins."""
+    _watch_coordinator(coordinator)
+    _import_plugins(plugins)
 
 
 def _watch_coordinator(coordinator: int) -> None:
@@ -617,7 +723,7 @@ def _foreign(exp: Experiment, records: list[dict]) -> list[dict]:
 
 
 @contextlib.contextmanager
-def _dask_backend(scheduler: str):
+def _dask_backend(scheduler: str, plugins: tuple[Plugin, ...] = ()):
     try:
         from distributed import Client
     except ImportError:
@@ -639,6 +745,11 @@ def _dask_backend(scheduler: str):
         raise GlobalcoopError(f"scheduler {scheduler!r} is unreachable: {why}")
     client = box["client"]
     try:
+        for p in plugins:  # ship file plugins, then import every plugin on every worker
+            if p.path and Path(p.path).name != "__init__.py":
+                client.upload_file(p.path)
+        if plugins:
+            client.run(_import_plugins, tuple(Plugin(p.name, None, p.version) for p in plugins))
         with joblib.parallel_backend("dask"):
             yield client
     finally:
@@ -686,7 +797,7 @@ def run_experiment(
     created = not out.exists()
     with contextlib.ExitStack() as stack:
         if backend == "dask":  # reached before anything is written or moved
-            stack.enter_context(_dask_backend(scheduler))
+            stack.enter_context(_dask_backend(scheduler, exp.plugins))
         out.mkdir(parents=True, exist_ok=True)
         try:
             stack.enter_context(_DirectoryLock(out))
@@ -700,9 +811,7 @@ def run_experiment(
             _set_aside(runs)
         elif plan["rejected"]:
             _keep_rejected_aside(runs, plan["rejected"])
-        atomic_write(
-            manifest, json.dumps({"fingerprint": exp.fingerprint, "source": exp.source, "name": exp.name}) + "\n"
-        )
+        atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
         _drop_partial_tail(runs)
         done = {record_key(r) for r in read_runs(runs, warn=False)}
         grid = exp.grid()
@@ -721,6 +830,50 @@ def run_experiment(
                 bar.update(rec, best)
         bar.close()
     return {"total": len(grid), "done_before": len(grid) - len(todo), "ran": ran}
+
+
+def _manifest(exp: Experiment) -> dict:
+    """What a run directory keeps of its experiment: enough to report and validate it without the file."""
+    return {
+        "fingerprint": exp.fingerprint,
+        "source": exp.source,
+        "name": exp.name,
+        "scenarios": {k: sc.to_dict() for k, sc in exp.scenarios.items()},
+        "plugins": [dataclasses.asdict(p) for p in exp.plugins],
+    }
+
+
+def directory_scenarios(directory: str | Path) -> dict[str, Scenario]:
+    """The scenarios a run directory's manifest defines, after importing its recorded plugins.
+
+    Report and validation use them, so a directory is self-contained: its
+    scenario files may have moved or changed. Older manifests without
+    definitions give an empty mapping (names are then looked up as registered).
+    """
+    import warnings
+
+    from .scenario import scenario_from_dict
+
+    manifest = Path(directory) / MANIFEST
+    try:
+        data = _read_manifest(manifest)
+    except GlobalcoopError as exc:  # the runs are still there: report them, say why no definitions
+        warnings.warn(str(exc), stacklevel=2)
+        return {}
+    if not data:
+        return {}
+    for p in data.get("plugins", []):
+        try:
+            _import_plugins((Plugin(p["name"], p.get("path"), p.get("version", "")),))
+        except (GlobalcoopError, KeyError, TypeError) as exc:
+            warnings.warn(f"{manifest}: plugin {p!r} could not be imported: {exc}", stacklevel=2)
+    out = {}
+    for name, d in (data.get("scenarios") or {}).items():
+        try:
+            out[name] = scenario_from_dict(dict(d), source=f"{manifest} (scenario {name!r})")
+        except (GlobalcoopError, TypeError, AttributeError) as exc:
+            warnings.warn(f"{manifest}: scenario {name!r} cannot be rebuilt: {exc}", stacklevel=2)
+    return out
 
 
 def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -> dict:
@@ -806,8 +959,8 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
         kw |= {
             "backend": "loky",
             "idle_worker_timeout": LOKY_IDLE_TIMEOUT,
-            "initializer": _watch_coordinator,
-            "initargs": (os.getpid(),),
+            "initializer": _worker_init,
+            "initargs": (os.getpid(), exp.plugins),
         }
     return joblib.Parallel(**kw)(calls)
 

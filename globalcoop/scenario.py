@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,10 @@ __all__ = [
     "get_scenario",
     "load_scenario",
     "make_formation",
+    "register_guess",
+    "register_scenario",
+    "register_scenario_resolver",
+    "resolve_scenarios",
     "scenario_names",
 ]
 
@@ -34,15 +39,18 @@ _STEP_TOL = 1e-9
 MAX_SEGMENTS = 1000
 MAX_STEPS = 10**6  # per segment
 MAX_ROBOTS = 200
-#: Noise standard deviations outside these ranges (SI units) cannot be computed faithfully in double
-#: precision: ranging far more precise than the prior makes the update ill-conditioned (at
-#: sigma_range = 1e-6 the cost is already off by 1e-5 against the step-by-step oracle).
+#: Noise standard deviations outside these ranges (SI units) are refused: nothing physical needs them,
+#: and past them squares and products leave double precision.
 NOISE_RANGES = {
-    "sigma_range": (1e-4, 1e3),
+    "sigma_range": (1e-9, 1e3),
     "sigma_v": (1e-9, 1e3),
     "sigma_w": (1e-9, 1e3),
     "p0_std": (1e-9, 1e2),
 }
+#: Ranging far more precise than the prior position makes the update ill-conditioned: at
+#: sigma_range = 1e-5 x the prior's std the cost is off by 1e-5 against the step-by-step oracle, at
+#: 1e-3 x by 1e-9. So sigma_range must be at least this times the larger prior position std.
+MIN_RANGE_TO_PRIOR = 1e-3
 
 
 class ScenarioError(GlobalcoopError):
@@ -146,9 +154,14 @@ class Scenario:
         for fld, (lo, hi) in NOISE_RANGES.items():
             vals = np.atleast_1d(getattr(self, fld))
             if np.any(vals < lo) or np.any(vals > hi):
-                raise fail(
-                    fld, f"must lie in [{lo:g}, {hi:g}] (beyond it no cost is computed faithfully), got {vals.tolist()}"
-                )
+                raise fail(fld, f"must lie in [{lo:g}, {hi:g}], got {vals.tolist()}")
+        prior = float(max(p0[0], p0[1]))
+        if self.sigma_range < MIN_RANGE_TO_PRIOR * prior:
+            raise fail(
+                "sigma_range",
+                f"{self.sigma_range:g} m is below {MIN_RANGE_TO_PRIOR:g} x the prior position std {prior:g} m: "
+                "the ranging update cannot be computed faithfully in double precision",
+            )
 
         starts = _as_matrix(self.starts, 3, "start", fail)
         goals = _as_matrix(self.goals, 2, "goal", fail)
@@ -251,11 +264,8 @@ class Scenario:
 
     # -------------------------------------------------------- initial guesses
     def guess_names(self) -> tuple[str, ...]:
-        """Names accepted by :meth:`initial_guess` for this scenario."""
-        names = ["straight", "arc", "drive-then-range"]
-        if _is_colinear(self):
-            names.append("triangle-detour")
-        return tuple(names)
+        """Names accepted by :meth:`initial_guess` for this scenario (every registered guess that applies)."""
+        return tuple(name for name, (_, applies) in _GUESSES.items() if applies(self))
 
     def initial_guess(self, name: str = "straight") -> np.ndarray:
         """A named initial guess as a full decision vector, shape (2nm,).
@@ -268,18 +278,15 @@ class Scenario:
         Fig. 4 left for case2). ``triangle-detour`` (robots starting on one
         line): the middle robots leave the line into a triangle, advance in
         it, and return to the line in the last segment (Fig. 4 middle).
+        Further guesses are added with :func:`register_guess`.
         """
-        makers = {
-            "straight": _guess_straight,
-            "arc": _guess_arc,
-            "drive-then-range": _guess_drive_then_range,
-            "triangle-detour": _guess_triangle_detour,
-        }
         if name not in self.guess_names():
             raise GlobalcoopError(
                 f"unknown initial guess {name!r} for scenario '{self.name}'; available: {', '.join(self.guess_names())}"
             )
-        U = makers[name](self)
+        U = np.array(_GUESSES[name][0](self), dtype=float)
+        if U.shape != (self.dim,):
+            raise GlobalcoopError(f"initial guess {name!r} gave shape {U.shape}, expected ({self.dim},)")
         U.setflags(write=False)
         return U
 
@@ -398,6 +405,75 @@ def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
     return sc.pack(V, w)
 
 
+# ---------------------------------------------------------------- registries
+#: name -> (maker(scenario) -> U (2nm,), applies(scenario) -> bool)
+_GUESSES: dict[str, tuple[Callable[[Scenario], np.ndarray], Callable[[Scenario], bool]]] = {}
+#: exact names -> factory() -> Scenario
+_SCENARIOS: dict[str, Callable[[], Scenario]] = {}
+#: resolvers for patterned names: resolver(name) -> list of Scenario, or None if it does not know the name
+_RESOLVERS: list[Callable[[str], list[Scenario] | None]] = []
+
+
+def register_guess(
+    name: str,
+    maker: Callable[[Scenario], np.ndarray],
+    *,
+    applies: Callable[[Scenario], bool] | None = None,
+    replace: bool = False,
+) -> None:
+    """Add a named initial guess: ``maker(scenario) -> U`` of shape (2nm,), offered where ``applies(scenario)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> gc.register_guess("still-doc", lambda sc: np.zeros(sc.dim))
+    >>> "still-doc" in gc.get_scenario("case1").guess_names()
+    True
+    """
+    _register(_GUESSES, "initial guess", name, (maker, applies or (lambda sc: True)), replace)
+
+
+def register_scenario(name: str, factory: Callable[[], Scenario], *, replace: bool = False) -> None:
+    """Make ``get_scenario(name)`` (and experiment files) return ``factory()``."""
+    _register(_SCENARIOS, "scenario", name, factory, replace)
+
+
+def register_scenario_resolver(resolver: Callable[[str], list[Scenario] | None]) -> None:
+    """Add a resolver of patterned scenario names (as the families' ``"crossing-test-3"``).
+
+    ``resolver(name)`` returns the scenarios the name stands for (one, or
+    several for a range), or None when it does not know the name.
+    """
+    if resolver not in _RESOLVERS:
+        _RESOLVERS.append(resolver)
+
+
+def _register(table: dict, what: str, name: str, value, replace: bool) -> None:
+    if not isinstance(name, str) or not name:
+        raise GlobalcoopError(f"register: the {what} name must be a non-empty string, got {name!r}")
+    if name in table and not replace:
+        raise GlobalcoopError(f"{what} {name!r} is already registered (pass replace=True to replace it)")
+    table[name] = value
+
+
+def resolve_scenarios(name: str) -> list[Scenario] | None:
+    """The scenarios a registered name or pattern stands for; None if no registry knows it."""
+    if name in _SCENARIOS:
+        return [_SCENARIOS[name]()]
+    for resolver in _RESOLVERS:
+        found = resolver(name)
+        if found is not None:
+            return found
+    return None
+
+
+register_guess("straight", _guess_straight)
+register_guess("arc", _guess_arc)
+register_guess("drive-then-range", _guess_drive_then_range)
+register_guess("triangle-detour", _guess_triangle_detour, applies=lambda sc: _is_colinear(sc))
+
+
 # ---------------------------------------------------------------- builtins
 _DEG = math.pi / 180.0
 
@@ -428,34 +504,35 @@ def _paper_case(name: str, starts_xy: list[tuple[float, float]]) -> Scenario:
     )
 
 
-_BUILTINS = {
-    "case1": lambda: _paper_case("case1", [(-1.0, 0.0), (1.0, 0.0), (0.0, math.sqrt(3.0))]),
-    "case2": lambda: _paper_case("case2", [(-2.0, 0.0), (0.0, 0.0), (2.0, 0.0)]),
-}
+register_scenario("case1", lambda: _paper_case("case1", [(-1.0, 0.0), (1.0, 0.0), (0.0, math.sqrt(3.0))]))
+register_scenario("case2", lambda: _paper_case("case2", [(-2.0, 0.0), (0.0, 0.0), (2.0, 0.0)]))
 
 
 def scenario_names() -> tuple[str, ...]:
-    """Names accepted by :func:`get_scenario`."""
-    return tuple(_BUILTINS)
+    """Names registered with :func:`register_scenario` (the paper's ``case1`` and ``case2``, and any a plugin adds)."""
+    return tuple(_SCENARIOS)
 
 
 def get_scenario(name: str) -> Scenario:
-    """A built-in scenario by name.
+    """A registered scenario by name.
 
-    ``"case1"`` (equilateral triangle), ``"case2"`` (co-linear), or a family
+    ``"case1"`` (equilateral triangle), ``"case2"`` (co-linear), a family
     instance ``"<family>-<split>-<i>"`` such as ``"crossing-test-3"``
-    (:mod:`globalcoop.testbed`).
-    """
-    if name in _BUILTINS:
-        return _BUILTINS[name]()
-    from .testbed import instance, parse_instance_name
+    (:mod:`globalcoop.testbed`), or any name a plugin registered.
 
-    parsed = parse_instance_name(name) if isinstance(name, str) else None
-    if parsed is not None and len(parsed) == 1:
-        family, split, index, seed = parsed[0]
-        return instance(family, index, split=split, seed=seed)
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> gc.get_scenario("case2")
+    Scenario(name='case2', n=3, m=4, steps=(100, 100, 100, 100), dt=0.1)
+    >>> round(gc.CostEvaluator(gc.get_scenario("case1")).cost(gc.get_scenario("case1").initial_guess()), 8)
+    -54.11953189
+    """
+    found = resolve_scenarios(name) if isinstance(name, str) else None
+    if found is not None and len(found) == 1:
+        return found[0]
     raise GlobalcoopError(
-        f"unknown scenario {name!r}; built-in: {', '.join(_BUILTINS)}, or a family instance such as "
+        f"unknown scenario {name!r}; registered: {', '.join(_SCENARIOS)}, or a family instance such as "
         "'crossing-test-0' (see globalcoop.families())"
     )
 

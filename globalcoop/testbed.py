@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import GlobalcoopError
-from .scenario import PAPER_NUMBERS, Scenario, ScenarioError
+from .scenario import PAPER_NUMBERS, Scenario, ScenarioError, register_scenario_resolver
 
 __all__ = ["FAMILIES", "SPLITS", "Family", "families", "instance", "instances", "parse_instance_name"]
 
@@ -257,3 +257,13 @@ def _draw(fam: Family, rng: np.random.Generator, name: str) -> Scenario | None:
         if not pr.evaluate_full(pr.from_full(U)[None]).feasible[0]:
             return None
     return sc
+
+
+def _resolve(name: str) -> list[Scenario] | None:
+    parsed = parse_instance_name(name)
+    if parsed is None:
+        return None
+    return [instance(f, i, split=sp, seed=sd) for f, sp, i, sd in parsed]
+
+
+register_scenario_resolver(_resolve)

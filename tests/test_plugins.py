@@ -1,0 +1,165 @@
+"""A user's own module registers a method, a scenario and a guess, and they work everywhere.
+
+In process, in loky workers, on a Dask cluster; and a run directory keeps what
+it needs to be reported and validated after the files it came from are gone.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from globalcoop.cli import main
+from globalcoop.runner import read_runs
+
+PLUGIN = '''
+"""A user's plugin: a method, a scenario and a guess."""
+from dataclasses import dataclass
+
+import numpy as np
+
+import globalcoop as gc
+
+__version__ = "1.2.3"
+
+
+@dataclass(frozen=True)
+class RandomSearchOptions(gc.Options):
+    batch: int = 16
+
+    _ranges = {"batch": (1, None)}
+
+
+@gc.register_method("random-search", RandomSearchOptions, "uniform random search (a user's plugin)", replace=True)
+def random_search(obj, x0, rng, opts):
+    n = 0
+    while obj.remaining > 0:
+        obj(rng.uniform(obj.lower, obj.upper, (opts.batch, len(x0))))
+        n += 1
+    return n, "budget spent"
+
+
+gc.register_scenario("plug-pair", lambda: gc.get_scenario("case1").replace(name="plug-pair"), replace=True)
+gc.register_guess("slow-straight", lambda sc: 0.5 * np.asarray(sc.initial_guess("straight")) + 0.0, replace=True,
+                  applies=lambda sc: sc.name == "plug-pair")
+'''
+
+SCENARIO = """
+name = "filed"
+dt = 0.1
+segments = 3
+segment_duration = 6.0
+sigma_v = 0.025
+sigma_w = 0.035
+sigma_range = 0.05
+p0_std = [0.1, 0.1, 0.0174]
+v_max = 0.5
+r_min = 0.5
+rho_min = 0.5
+
+[[robots]]
+start = [0.0, 0.0, 1.5707963267948966]
+goal = [0.0, 5.0]
+
+[[robots]]
+start = [2.0, 0.0, 1.5707963267948966]
+goal = [2.0, 5.0]
+"""
+
+EXPERIMENT = """
+[experiment]
+name = "plugged"
+plugins = ["myplug"]
+scenarios = ["plug-pair", "filed.toml"]
+methods = ["random-search", "sa"]
+constraints = ["repair"]
+seeds = 2
+budget = 120
+n_jobs = {n_jobs}
+
+[experiment.guesses]
+plug-pair = ["straight", "slow-straight"]
+"""
+
+
+def setup(tmp_path: Path, n_jobs: int) -> Path:
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    (folder / "myplug.py").write_text(textwrap.dedent(PLUGIN))
+    (folder / "filed.toml").write_text(SCENARIO)
+    exp = folder / "plugged.toml"
+    exp.write_text(EXPERIMENT.format(n_jobs=n_jobs))
+    return exp
+
+
+def check(out: Path) -> list[dict]:
+    recs = read_runs(out / "runs.jsonl")
+    assert len(recs) == 2 * 2 * (2 + 1)  # methods x seeds x (plug-pair: two guesses + filed: one)
+    assert all(r["error"] is None for r in recs), [r["error"] for r in recs if r["error"]]
+    assert {r["method"] for r in recs} == {"random-search", "sa"}
+    assert {(r["scenario"], r["guess"]) for r in recs} == {
+        ("plug-pair", "straight"), ("plug-pair", "slow-straight"), ("filed", "straight")
+    }  # fmt: skip
+    return recs
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_a_plugin_method_runs_in_process_and_in_loky_workers(tmp_path, n_jobs):
+    exp = setup(tmp_path, n_jobs)
+    assert main(["run", str(exp), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    check(tmp_path / "out")
+    manifest = json.loads((tmp_path / "out" / "experiment.json").read_text())
+    assert manifest["plugins"][0]["name"] == "myplug" and manifest["plugins"][0]["version"] == "1.2.3"
+    assert set(manifest["scenarios"]) == {"plug-pair", "filed"}
+
+
+def test_a_plugin_method_runs_on_a_dask_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    exp = setup(tmp_path, 2)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        code = main(
+            ["run", str(exp), "--out", str(tmp_path / "dask"), "--quiet", "--scheduler", cluster.scheduler_address]
+        )
+    assert code == 0
+    check(tmp_path / "dask")
+
+
+def test_a_run_directory_is_self_contained(tmp_path):
+    exp = setup(tmp_path, 1)
+    out = tmp_path / "out"
+    assert main(["run", str(exp), "--out", str(out), "--quiet"]) == 0
+    # the experiment's folder is gone; a fresh interpreter that never imported the plugin reports and validates
+    moved = tmp_path / "elsewhere"
+    (tmp_path / "exp").rename(moved)
+    (moved / "filed.toml").unlink()
+    code = (
+        "import sys; from globalcoop.cli import main; "
+        f"sys.exit(main(['report', {str(out)!r}]) or main(['validate', {str(out)!r}, '--trials', '20']))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    # the plugin's file moved: its guess cannot be imported again, which is a warning, not a failure
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "trajectories_filed.png").exists() and (out / "trajectories_plug-pair.png").exists()
+    table = (out / "validation.csv").read_text()
+    assert "filed," in table and "plug-pair," in table
+
+
+def test_a_missing_or_broken_plugin_is_one_line(tmp_path, capsys):
+    exp = setup(tmp_path, 1)
+    exp.write_text(exp.read_text().replace('plugins = ["myplug"]', 'plugins = ["nosuchplug"]'))
+    assert main(["run", str(exp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nosuchplug" in err[0] and "plugins" in err[0]
+    (tmp_path / "exp" / "broken.py").write_text("raise RuntimeError('plugin bug')\n")
+    exp.write_text(exp.read_text().replace('plugins = ["nosuchplug"]', 'plugins = ["broken"]'))
+    assert main(["run", str(exp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plugin bug" in err[0]
+    assert not (tmp_path / "o").exists()
