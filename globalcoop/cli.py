@@ -10,6 +10,7 @@ import argparse
 import sys
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 from .errors import GlobalcoopError
 
@@ -66,6 +67,47 @@ def _methods(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .runner import RUNS_FILE, check_scheduler_address, load_experiment, run_experiment
+
+    exp = load_experiment(args.experiment)
+    if args.scheduler is not None:
+        try:
+            check_scheduler_address(args.scheduler)
+        except GlobalcoopError as exc:
+            raise GlobalcoopError(f"--scheduler: {exc}") from None
+    stats = run_experiment(
+        exp,
+        args.out,
+        force=args.force,
+        quiet=args.quiet,
+        n_jobs=args.n_jobs,
+        backend="dask" if args.scheduler else None,
+        scheduler=args.scheduler,
+    )
+    print(
+        f"{exp.name}: {stats['ran']} run(s) done now, {stats['done_before']} already recorded, "
+        f"{stats['total']} in the grid -> {Path(args.out) / RUNS_FILE}"
+    )
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    paths = write_report(args.directory, baseline=args.baseline)
+    print(f"wrote {len(paths)} files to {args.directory}: " + ", ".join(p.name for p in paths))
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from .montecarlo import validate_runs
+
+    table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs)
+    print(f"validated {len(table)} trajectory/control pairs -> {args.directory}/validation.csv, validation.md")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="globalcoop", description="Optimised motion strategies for cooperative localisation.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -75,11 +117,26 @@ def _build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_demo)
     sub.add_parser("methods", help="list the registered optimisation methods").set_defaults(func=_methods)
 
-    from . import montecarlo, report, runner
+    r = sub.add_parser("run", help="run (or resume) an experiment file into a directory")
+    r.add_argument("experiment", help="experiment TOML file")
+    r.add_argument("--out", required=True, help="directory for runs.jsonl")
+    r.add_argument("--force", action="store_true", help="run a changed experiment into DIR, setting old runs aside")
+    r.add_argument("--quiet", action="store_true", help="plain log lines instead of a progress bar")
+    r.add_argument("--n-jobs", type=count, default=None, help="parallel runs (default: the file's n_jobs)")
+    r.add_argument("--scheduler", default=None, help="Dask scheduler address; implies backend dask")
+    r.set_defaults(func=_run)
 
-    runner.add_commands(sub)
-    report.add_commands(sub)
-    montecarlo.add_commands(sub)
+    rep = sub.add_parser("report", help="tables and pictures of a run directory")
+    rep.add_argument("directory", help="directory holding runs.jsonl")
+    rep.add_argument("--baseline", default=None, help="method the others are compared with (default: slsqp)")
+    rep.set_defaults(func=_report)
+
+    v = sub.add_parser("validate", help="Monte-Carlo validation of a run directory's best trajectories")
+    v.add_argument("directory")
+    v.add_argument("--trials", type=count, default=1000, help="Monte-Carlo trials (at least 3n + 1)")
+    v.add_argument("--seed", type=natural, default=0)
+    v.add_argument("--n-jobs", type=count, default=1)
+    v.set_defaults(func=_validate)
     return p
 
 

@@ -97,6 +97,18 @@ class CostEvaluator:
     Rows that are degenerate (non-finite entries, two robots on the same
     point at a ranging, a covariance that is not positive definite) get cost
     ``inf``; they never raise and never spoil the rest of the batch.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> sc = gc.get_scenario("case1")
+    >>> ev = gc.CostEvaluator(sc)
+    >>> U = sc.initial_guess("straight")
+    >>> round(ev.cost(U), 8)
+    -54.11953189
+    >>> ev.cost_batch(np.stack([U, 0.9 * U])).shape, ev.violations_batch(U[None]).tolist()
+    ((2,), [[0.0, 0.0, 0.0, 0.0]])
     """
 
     def __init__(self, scenario: Scenario) -> None:

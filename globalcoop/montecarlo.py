@@ -19,6 +19,7 @@ import joblib
 import numpy as np
 from scipy import stats
 
+from ._checks import integer
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .scenario import Scenario
@@ -192,6 +193,20 @@ def validate(
         instead of replaying the inputs open-loop.
     bootstrap : int
         Bootstrap resamples for the intervals.
+
+    Returns
+    -------
+    Validation
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> sc = gc.get_scenario("case1")
+    >>> v = gc.validate(sc, sc.initial_guess("straight"), trials=200, seed=0)
+    >>> round(v.predicted_logdet, 4), v.trials
+    (-54.1195, 200)
+    >>> v.empirical_interval[0] < v.empirical_logdet < v.empirical_interval[1]
+    True
     """
     U = np.asarray(U, dtype=float)
     if U.shape != (scenario.dim,):
@@ -200,13 +215,8 @@ def validate(
         raise GlobalcoopError("U: must be finite")
     # a covariance of the 3n-dimensional error needs more trials than dimensions
     need = 3 * scenario.n_robots + 1
-    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < need:
-        raise GlobalcoopError(
-            f"trials: need an integer >= {need} (the state dimension 3n plus one) for scenario "
-            f"'{scenario.name}', got {trials!r}"
-        )
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise GlobalcoopError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
+    trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need)
+    n_jobs = integer(n_jobs, "n_jobs", 1)
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     sizes = [CHUNK] * (trials // CHUNK) + ([trials % CHUNK] if trials % CHUNK else [])
     children = ss.spawn(len(sizes) + 1)
@@ -350,20 +360,3 @@ def validation_markdown(table) -> str:
             f"[{r.nees_lo:.2f}, {r.nees_hi:.2f}]{'' if r.consistent else ' (inconsistent)'} | {r.rms_position:.3f} |"
         )
     return "\n".join(out) + "\n"
-
-
-def _cmd_validate(args) -> int:
-    table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs)
-    print(f"validated {len(table)} trajectory/control pairs -> {args.directory}/validation.csv, validation.md")
-    return 0
-
-
-def add_commands(sub) -> None:
-    p = sub.add_parser("validate", help="Monte-Carlo validation of a run directory's best trajectories")
-    from .cli import count, natural
-
-    p.add_argument("directory")
-    p.add_argument("--trials", type=count, default=1000, help="Monte-Carlo trials (at least 3n + 1)")
-    p.add_argument("--seed", type=natural, default=0)
-    p.add_argument("--n-jobs", type=count, default=1)
-    p.set_defaults(func=_cmd_validate)

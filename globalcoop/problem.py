@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
 from .model import arc_inputs, complex_step_rows, complex_step_split, heading_sums, segment_headings
@@ -274,13 +275,9 @@ class TrajectoryProblem(BatchProblem):
                 )
             if scenario.steps[-1] < 2:
                 raise GlobalcoopError("constraints='repair' needs at least 2 steps in the last segment")
-        for fld, val in (("penalty_weight", penalty_weight), ("ineq_tol", ineq_tol), ("eq_tol", eq_tol)):
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-                raise GlobalcoopError(f"{fld}: expected a number, got {val!r}")
-            if not np.isfinite(val) or val < 0 or (fld == "penalty_weight" and val == 0):
-                raise GlobalcoopError(
-                    f"{fld}: must be a finite number {'> 0' if fld == 'penalty_weight' else '>= 0'}, got {val!r}"
-                )
+        penalty_weight = number(penalty_weight, "penalty_weight", 0.0, above=True)
+        ineq_tol = number(ineq_tol, "ineq_tol", 0.0)
+        eq_tol = number(eq_tol, "eq_tol", 0.0)
         self.scenario = scenario
         self.constraints = constraints
         self.penalty_weight = float(penalty_weight)
@@ -421,14 +418,19 @@ class TrajectoryProblem(BatchProblem):
             axis=1,
         )
         eq = (pos[:, -1] - sc.goals).reshape(rows, -1) if self.constraints == "penalty" else np.zeros((rows, 0))
-        # the real point is the last row of a complex-step batch
-        violation = float(f.violations[-1].sum())
-        feasible = bool(self.feasible_mask(f.worst[-1]) and np.isfinite(np.real(f.cost[-1])))
+        # cost, violation and the strict test come from a real pass, the one that reports results: under
+        # repair, a rounding-sized last displacement has a noisy angle, and the complex batch's real row
+        # may repair it to another turn rate than real arithmetic does
+        real = f if not jac else self.evaluator.forward(np.real(U[-1:]) if self.constraints == "penalty"
+                                                         else self.to_full(x[None]))  # fmt: skip
+        cost = float(np.real(real.cost[-1]))
+        violation = float(real.violations[-1].sum())
+        feasible = bool(self.feasible_mask(real.worst[-1]) and np.isfinite(cost))
         if not jac:  # values only: empty Jacobians
             g, h = ineq[0], eq[0]
             none = np.zeros(0)
             return SmoothConstraints(
-                float(f.cost[0]), violation, feasible, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
+                cost, violation, feasible, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
             )
-        (c0, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (f.cost, ineq, eq))
-        return SmoothConstraints(float(c0), violation, feasible, grad, g, g_jac, h, h_jac)
+        (_, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (f.cost, ineq, eq))
+        return SmoothConstraints(cost, violation, feasible, grad, g, g_jac, h, h_jac)

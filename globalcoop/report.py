@@ -657,16 +657,3 @@ def _targets_markdown(t: pd.DataFrame, keys: list[str]) -> str:
             cells.append(f"{'-' if math.isinf(a) else f'{a:.0f}'} ({r[f'succ_{d}']}/{r['runs']})")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def _cmd_report(args) -> int:
-    paths = write_report(args.directory, baseline=args.baseline)
-    print(f"wrote {len(paths)} files to {args.directory}: " + ", ".join(p.name for p in paths))
-    return 0
-
-
-def add_commands(sub) -> None:
-    p = sub.add_parser("report", help="tables and pictures of a run directory")
-    p.add_argument("directory", help="directory holding runs.jsonl")
-    p.add_argument("--baseline", default=None, help="method the others are compared with (default: slsqp)")
-    p.set_defaults(func=_cmd_report)

@@ -29,6 +29,7 @@ import joblib
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ._checks import choice, integer, number
 from ._io import atomic_write
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
@@ -81,6 +82,32 @@ MAX_BUDGET = 10**9
 LOKY_IDLE_TIMEOUT = 10
 #: Seconds to reach a Dask scheduler before giving up.
 SCHEDULER_TIMEOUT = 10.0
+
+
+def _name(v) -> str:
+    if not isinstance(v, str) or not v:
+        raise GlobalcoopError(f"'name': must be a non-empty string, got {v!r}")
+    return v
+
+
+def _scheduler(v) -> str:
+    try:
+        return check_scheduler_address(v)
+    except GlobalcoopError as exc:
+        raise GlobalcoopError(f"'scheduler': {exc}") from None
+
+
+#: The experiment file's scalar fields: field -> (check(value) -> value, default when absent).
+_SCALARS: dict[str, tuple] = {
+    "name": (_name, None),
+    "budget": (lambda v: integer(v, "'budget'", 1, MAX_BUDGET), None),
+    "seed": (lambda v: integer(v, "'seed'", 0, 2**63 - 1), 0),
+    "n_jobs": (lambda v: integer(v, "'n_jobs'", 1, 1024), 1),
+    "backend": (lambda v: choice(v, "'backend'", ("loky", "dask")), "loky"),
+    "scheduler": (_scheduler, None),
+    "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), INEQ_TOL),
+    "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), EQ_TOL),
+}
 
 
 def check_scheduler_address(address) -> str:
@@ -327,48 +354,31 @@ def load_experiment(path: str | Path) -> Experiment:
         if c not in CONSTRAINT_MODES:
             raise fail("constraints", f"unknown mode {c!r} (choose from {', '.join(CONSTRAINT_MODES)})")
 
-    root = e.get("seed", 0)
-    if isinstance(root, bool) or not isinstance(root, int) or not 0 <= root < 2**63:
-        raise fail("seed", f"root seed must be a non-negative integer, got {root!r}")
+    # the scalar fields, one check each (table: _SCALARS); a check's message names its field
+    try:
+        scalars = {k: check(e[k]) if k in e else default for k, (check, default) in _SCALARS.items()}
+    except GlobalcoopError as exc:
+        raise ExperimentError(f"{src}: field {exc}") from None
+    name = scalars["name"] or path.stem
+    root, budget, n_jobs = scalars["seed"], scalars["budget"], scalars["n_jobs"]
+    backend, scheduler = scalars["backend"], scalars["scheduler"]
+    tols = {"ineq_tol": scalars["ineq_tol"], "eq_tol": scalars["eq_tol"]}
     seeds = e["seeds"]
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and 0 < seeds <= MAX_SEEDS:
-        # a count: independent seeds derived from the root seed
-        seeds = [int(s) for s in np.random.SeedSequence(root).generate_state(seeds)]
-    elif isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > MAX_SEEDS:
-        raise fail("seeds", f"at most {MAX_SEEDS} seeds, got {seeds}")
-    elif not (
-        isinstance(seeds, list)
-        and 0 < len(seeds) <= MAX_SEEDS
-        and all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**63 for s in seeds)
-    ):
-        raise fail("seeds", f"expected a count up to {MAX_SEEDS} or a list of non-negative integers, got {seeds!r}")
+    if isinstance(seeds, list):
+        if not 0 < len(seeds) <= MAX_SEEDS:
+            raise fail("seeds", f"expected a count up to {MAX_SEEDS} or a non-empty list of seeds, got {seeds!r}")
+        try:
+            seeds = [integer(s, "'seeds'", 0, 2**63 - 1) for s in seeds]
+        except GlobalcoopError as exc:
+            raise ExperimentError(f"{src}: field {exc}") from None
+    else:  # a count: independent seeds derived from the root seed
+        try:
+            count = integer(seeds, "'seeds'", 1, MAX_SEEDS)
+        except GlobalcoopError as exc:
+            raise ExperimentError(f"{src}: field {exc} (a count, or a list of seeds)") from None
+        seeds = [int(s) for s in np.random.SeedSequence(root).generate_state(count)]
     if len(set(seeds)) != len(seeds):
         raise fail("seeds", "repeated seeds")
-
-    budget = e["budget"]
-    if isinstance(budget, bool) or not isinstance(budget, int) or not 0 < budget <= MAX_BUDGET:
-        raise fail("budget", f"must be an integer from 1 to {MAX_BUDGET:g}, got {budget!r}")
-    n_jobs = e.get("n_jobs", 1)
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or not 1 <= n_jobs <= 1024:
-        raise fail("n_jobs", f"must be an integer from 1 to 1024, got {n_jobs!r}")
-    backend = e.get("backend", "loky")
-    if backend not in ("loky", "dask"):
-        raise fail("backend", f"must be 'loky' or 'dask', got {backend!r}")
-    scheduler = e.get("scheduler")
-    if scheduler is not None:
-        try:
-            scheduler = check_scheduler_address(scheduler)
-        except ValueError as exc:
-            raise fail("scheduler", str(exc)) from None
-    name = e.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise fail("name", f"must be a non-empty string, got {name!r}")
-    tols = {}
-    for key, default in (("ineq_tol", INEQ_TOL), ("eq_tol", EQ_TOL)):
-        v = e.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise fail(key, f"must be a finite number >= 0, got {v!r}")
-        tols[key] = float(v)
 
     # what the runs depend on (not how they are executed): a changed one refuses to resume
     identity = {
@@ -996,38 +1006,3 @@ class _Progress:
 
 
 # ---------------------------------------------------------------------- CLI
-def _cmd_run(args) -> int:
-    exp = load_experiment(args.experiment)
-    if args.scheduler is not None:
-        try:
-            check_scheduler_address(args.scheduler)
-        except ValueError as exc:
-            raise GlobalcoopError(f"--scheduler: {exc}") from None
-    stats = run_experiment(
-        exp,
-        args.out,
-        force=args.force,
-        quiet=args.quiet,
-        n_jobs=args.n_jobs,
-        backend="dask" if args.scheduler else None,
-        scheduler=args.scheduler,
-    )
-    print(
-        f"{exp.name}: {stats['ran']} run(s) done now, {stats['done_before']} already recorded, "
-        f"{stats['total']} in the grid -> {Path(args.out) / RUNS_FILE}"
-    )
-    return 0
-
-
-def add_commands(sub) -> None:
-    """Register ``run`` on the CLI."""
-    from .cli import count
-
-    p = sub.add_parser("run", help="run (or resume) an experiment file into a directory")
-    p.add_argument("experiment", help="experiment TOML file")
-    p.add_argument("--out", required=True, help="directory for runs.jsonl")
-    p.add_argument("--force", action="store_true", help="run a changed experiment into DIR, setting old runs aside")
-    p.add_argument("--quiet", action="store_true", help="plain log lines instead of a progress bar")
-    p.add_argument("--n-jobs", type=count, default=None, help="parallel runs (default: the file's n_jobs)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address; implies backend dask")
-    p.set_defaults(func=_cmd_run)

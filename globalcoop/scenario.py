@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ._checks import integer
 from .errors import GlobalcoopError
 from .model import arc_inputs
 
@@ -585,11 +586,10 @@ def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str =
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
         raise fail(missing[0], "missing" + (f" (also missing: {', '.join(missing[1:])})" if missing[1:] else ""))
-    m = data["segments"]
-    if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-        raise fail("segments", f"must be a positive integer, got {m!r}")
-    if m > MAX_SEGMENTS:
-        raise fail("segments", f"at most {MAX_SEGMENTS} segments, got {m}")
+    try:
+        m = integer(data["segments"], f"{source}: field 'segments'", 1, MAX_SEGMENTS)
+    except GlobalcoopError as exc:
+        raise ScenarioError(str(exc)) from None
     dur = data["segment_duration"]
     if isinstance(dur, list):
         if len(dur) != m:
@@ -655,10 +655,8 @@ def make_formation(
         Any :class:`Scenario` field (``dt``, ``sigma_v``, ``segment_durations``, ...).
         ``segment_duration`` (a number) is accepted as in the TOML format.
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= 20:
-        raise GlobalcoopError(f"make_formation: field 'n': need 2 <= n <= 20 robots, got {n!r}")
-    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 1 <= m <= 20:
-        raise GlobalcoopError(f"make_formation: field 'm': need 1 <= m <= 20 segments, got {m!r}")
+    n = integer(n, "make_formation: field 'n' (robots)", 2, 20)
+    m = integer(m, "make_formation: field 'm' (segments)", 1, 20)
     spacing = 2.0
     if shape == "circle":
         radius = spacing / (2 * math.sin(math.pi / n))

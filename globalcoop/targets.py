@@ -60,8 +60,17 @@ def best_known(name: str) -> tuple[float, np.ndarray]:
 
     Raises
     ------
-    ValueError
+    GlobalcoopError
         If no best-known value is shipped for ``name``.
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> cost, U = gc.best_known("case1")
+    >>> cost <= -57.85, U.shape
+    (True, (24,))
+    >>> abs(gc.CostEvaluator(gc.get_scenario("case1")).cost(U) - cost) < 1e-9
+    True
     """
     rec = _table().get(name)
     if rec is None:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import integer
 from .errors import GlobalcoopError
 from .scenario import PAPER_NUMBERS, Scenario, ScenarioError, register_scenario_resolver
 
@@ -137,14 +138,15 @@ FAMILIES: dict[str, Family] = {
 
 
 def families() -> tuple[str, ...]:
-    """Names of the problem families (:data:`FAMILIES`)."""
+    """Names of the problem families (:data:`FAMILIES`).
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> gc.families()
+    ('translate', 'line', 'crossing', 'rendezvous', 'disperse')
+    """
     return tuple(FAMILIES)
-
-
-def _check_index(value, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise GlobalcoopError(f"{what}: must be a non-negative integer, got {value!r}")
-    return int(value)
 
 
 def instance_name(family: str, split: str, index: int, seed: int = 0) -> str:
@@ -164,8 +166,8 @@ def instance(family: str, index: int, *, split: str = "test", seed: int = 0) -> 
         raise GlobalcoopError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
     if split not in SPLITS:
         raise GlobalcoopError(f"split: must be one of {', '.join(SPLITS)}, got {split!r}")
-    index = _check_index(index, "index")
-    seed = _check_index(seed, "seed")
+    index = integer(index, "index", 0)
+    seed = integer(seed, "seed", 0)
     fam = FAMILIES[family]
     # a stable key: crc32 of the name, not Python's salted hash
     ss = np.random.SeedSequence(seed, spawn_key=(zlib.crc32(family.encode()), SPLITS.index(split), index))
@@ -196,8 +198,16 @@ def instances(family: str, count: int, *, seed: int = 0, split: str = "test") ->
     Returns
     -------
     list of Scenario
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> [sc.name for sc in gc.instances("crossing", 3, seed=0)]
+    ['crossing-test-0', 'crossing-test-1', 'crossing-test-2']
+    >>> gc.instances("line", 1)[0].to_dict() == gc.get_scenario("line-test-0").to_dict()
+    True
     """
-    count = _check_index(count, "count")
+    count = integer(count, "count", 0)
     return [instance(family, i, split=split, seed=seed) for i in range(count)]
 
 

@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import joblib
 import numpy as np
 
+from .._checks import integer
 from ..errors import GlobalcoopError
 from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints
 
@@ -514,9 +515,7 @@ def _as_problem(problem, constraints: str, bounds, tolerances: dict[str, float])
 def _seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, np.random.SeedSequence):
         return seed
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise GlobalcoopError(f"seed: expected a non-negative integer, a SeedSequence or None, got {seed!r}")
-    return np.random.SeedSequence(seed)
+    return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
 
 
 def restoration_reserve(budget: int) -> int:
@@ -609,10 +608,8 @@ def minimize(
     (2, True)
     """
     _spec(method)
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget <= 0:
-        raise GlobalcoopError(f"budget: must be a positive integer, got {budget!r}")
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs < 1:
-        raise GlobalcoopError(f"n_jobs: must be a positive integer, got {n_jobs!r}")
+    budget = integer(budget, "budget", 1)
+    n_jobs = integer(n_jobs, "n_jobs", 1)
     opts = parse_options(method, options)
     tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
     prob = _as_problem(problem, constraints, bounds, tolerances)

@@ -1,0 +1,51 @@
+"""The shared checks of user input: one integer check, one number check, one choice check.
+
+Each returns the value in its proper type or raises :class:`GlobalcoopError`
+with a message that names ``what`` (a field or an argument).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import GlobalcoopError
+
+__all__ = ["choice", "integer", "number"]
+
+
+def integer(value, what: str, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an ``int`` in ``[low, high]`` (bools are not integers)."""
+    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, np.integer))
+    if ok and (low is None or value >= low) and (high is None or value <= high):
+        return int(value)
+    raise GlobalcoopError(f"{what}: must be {_span('an integer', low, high)}, got {value!r}")
+
+
+def number(value, what: str, low: float | None = None, high: float | None = None, *, above: bool = False) -> float:
+    """``value`` as a finite ``float`` in ``[low, high]`` (``(low, high]`` with ``above``)."""
+    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+    if ok and math.isfinite(value):
+        v = float(value)
+        if (low is None or (v > low if above else v >= low)) and (high is None or v <= high):
+            return v
+    kind = "a finite number" + (f" > {low:g}" if above and low is not None else "")
+    raise GlobalcoopError(f"{what}: must be {_span(kind, None if above else low, high)}, got {value!r}")
+
+
+def choice(value, what: str, options: tuple) -> object:
+    """``value`` if it is one of ``options``."""
+    if value in options:
+        return value
+    raise GlobalcoopError(f"{what}: must be one of {', '.join(map(repr, options))}, got {value!r}")
+
+
+def _span(kind: str, low, high) -> str:
+    if low is not None and high is not None:
+        return f"{kind} from {low:g} to {high:g}"
+    if low is not None:
+        return f"{kind} >= {low:g}"
+    if high is not None:
+        return f"{kind} <= {high:g}"
+    return kind
