@@ -12,7 +12,19 @@ import numpy as np
 
 from .errors import GlobalcoopError
 
-__all__ = ["choice", "integer", "number"]
+__all__ = ["choice", "field_error", "integer", "number"]
+
+
+def field_error(error: type[GlobalcoopError], source: str):
+    """``fail(field, message)`` making one ``error`` that names ``source`` (a file) and the field.
+
+    The one way a file's bad field is reported: ``"<source>: field '<field>': <message>"``.
+    """
+
+    def fail(field: str, message: str) -> GlobalcoopError:
+        return error(f"{source}: field '{field}': {message}")
+
+    return fail
 
 
 def integer(value, what: str, low: int | None = None, high: int | None = None) -> int:

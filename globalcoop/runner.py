@@ -29,7 +29,7 @@ import joblib
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ._checks import choice, integer, number
+from ._checks import choice, field_error, integer, number
 from ._io import atomic_write
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
@@ -276,8 +276,7 @@ def load_experiment(path: str | Path) -> Experiment:
     path = Path(path)
     src = str(path)
 
-    def fail(field: str, msg: str) -> ExperimentError:
-        return ExperimentError(f"{src}: field '{field}': {msg}")
+    fail = field_error(ExperimentError, src)
 
     data = read_toml(path, "experiment", ExperimentError)
     if set(data) != {"experiment"} or not isinstance(data["experiment"], dict):

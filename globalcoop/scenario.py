@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import integer
+from ._checks import field_error, integer
 from .errors import GlobalcoopError
 from .model import arc_inputs
 
@@ -110,8 +110,7 @@ class Scenario:
     def __post_init__(self) -> None:
         src = self.source
 
-        def fail(fld: str, msg: str) -> ScenarioError:
-            return ScenarioError(f"{src}: field '{fld}': {msg}")
+        fail = field_error(ScenarioError, src)
 
         for fld in ("dt", "sigma_v", "sigma_w", "sigma_range", "v_max", "r_min", "rho_min"):
             val = getattr(self, fld)
@@ -577,8 +576,7 @@ def read_toml(path: Path, what: str, error: type[ValueError]) -> dict[str, Any]:
 def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str = "scenario") -> Scenario:
     """Build a scenario from the TOML file's vocabulary (see :func:`load_scenario`)."""
 
-    def fail(fld: str, msg: str) -> ScenarioError:
-        return ScenarioError(f"{source}: field '{fld}': {msg}")
+    fail = field_error(ScenarioError, source)
 
     unknown = sorted(set(data) - set(_REQUIRED) - set(_OPTIONAL))  # first: a misspelt key is also a missing one
     if unknown:

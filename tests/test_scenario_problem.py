@@ -254,3 +254,26 @@ def test_function_problem_contract():
         FunctionProblem(lambda X: X[:, 0], ([0, 0], [1]))
     with pytest.raises(ValueError, match="X"):
         pr.evaluate_batch(np.zeros((2, 4)))
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+def test_gradient_path_and_batch_path_agree_on_cost_and_feasibility(mode):
+    # a robot that is a few nanometres from its goal before the last segment: the repaired turn rate of such a
+    # displacement is noise, and the two paths must judge the same point the same way
+    sc = gc.get_scenario("case1")
+    pr = TrajectoryProblem(sc, mode)
+    rep = TrajectoryProblem(sc, "repair")
+    rng = np.random.default_rng(5)
+    for k in range(12):
+        x = rep.random_starts(rng, 1)[0]
+        U = rep.to_full(x[None])[0].reshape(sc.n_segments, sc.n_robots, 2)
+        # robot 1 covers its last segment's distance early, minus a few nanometres
+        U[-2, 0, 0] += U[-1, 0, 0] * (sc.steps[-1] / sc.steps[-2]) * (1 - 10.0 ** -(7 + k % 3))
+        U[-2, 0, 1] = 0.0
+        xd = pr.from_full(U.reshape(-1)) if mode == "penalty" else rep.from_full(U.reshape(-1))
+        xd = np.clip(xd, pr.lower, pr.upper)
+        ev = pr.evaluate_full(xd[None])
+        sm = pr.smooth_constraints(xd)
+        assert sm.feasible == bool(ev.feasible[0])
+        assert sm.cost == ev.cost[0] or (np.isinf(sm.cost) and np.isinf(ev.cost[0]))
+        assert sm.violation == pytest.approx(ev.violation[0], abs=1e-15)
