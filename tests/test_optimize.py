@@ -236,6 +236,7 @@ def test_strict_tolerances_are_settable_and_checked():
     x[2], x[8] = sc.v_max + 2e-8, 0.0  # robot 2: 2e-8 m/s too fast in segment 1, then waits in segment 2
     assert not rep.evaluate_full(x[None]).feasible[0]
     assert oracle_worst_violations(sc, rep.to_full(x[None])[0])[0] == pytest.approx(2e-8, rel=1e-6)
+    assert rep.worst_violations(x[None])[0, 0] == pytest.approx(2e-8, rel=1e-6)
     assert TrajectoryProblem(sc, "repair", ineq_tol=1e-7).evaluate_full(x[None]).feasible[0]
 
     for bad in (-1.0, float("nan"), "x"):
