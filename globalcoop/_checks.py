@@ -42,8 +42,11 @@ def number(value, what: str, low: float | None = None, high: float | None = None
         v = float(value)
         if (low is None or (v > low if above else v >= low)) and (high is None or v <= high):
             return v
-    kind = "a finite number" + (f" > {low:g}" if above and low is not None else "")
-    raise GlobalcoopError(f"{what}: must be {_span(kind, None if above else low, high)}, got {value!r}")
+    if above and low is not None:
+        want = f"a finite number > {low:g}" + (f" and <= {high:g}" if high is not None else "")
+    else:
+        want = _span("a finite number", low, high)
+    raise GlobalcoopError(f"{what}: must be {want}, got {value!r}")
 
 
 def choice(value, what: str, options: tuple) -> object:

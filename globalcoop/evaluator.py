@@ -299,10 +299,11 @@ class CostEvaluator:
         r, s = np.triu_indices(n, k=1)
         rho = np.linalg.norm(pos[:, :, r] - pos[:, :, s], axis=-1)
         miss = np.linalg.norm(pos[:, -1] - sc.goals, axis=-1)
+        inputs, pairs = sc.n_segments * n, sc.n_segments * len(r)  # explicit sizes: an empty batch reshapes too
         parts = (
-            np.maximum(aV - sc.v_max, 0.0).reshape(N, aV[0].size if N else 0),
-            np.maximum(np.abs(w) * sc.r_min - aV, 0.0).reshape(N, aV[0].size if N else 0),
-            np.maximum(sc.rho_min - rho, 0.0).reshape(N, rho[0].size if N else 0),
+            np.maximum(aV - sc.v_max, 0.0).reshape(N, inputs),
+            np.maximum(np.abs(w) * sc.r_min - aV, 0.0).reshape(N, inputs),
+            np.maximum(sc.rho_min - rho, 0.0).reshape(N, pairs),
             # a goal reached up to rounding counts as reached, so feasible inputs give exactly 0
             np.where(miss <= GOAL_TOL, 0.0, miss),
         )

@@ -280,9 +280,9 @@ class TrajectoryProblem(BatchProblem):
         eq_tol = number(eq_tol, "eq_tol", 0.0)
         self.scenario = scenario
         self.constraints = constraints
-        self.penalty_weight = float(penalty_weight)
-        self.ineq_tol = float(ineq_tol)
-        self.eq_tol = float(eq_tol)
+        self.penalty_weight = penalty_weight
+        self.ineq_tol = ineq_tol
+        self.eq_tol = eq_tol
         self.evaluator = CostEvaluator(scenario)
         self.name = scenario.name
         sc = scenario
@@ -374,11 +374,12 @@ class TrajectoryProblem(BatchProblem):
         return np.where(np.isnan(objective), np.inf, objective)
 
     def violation_report(self, x: np.ndarray) -> dict[str, float]:
-        """Per constraint kind (:data:`VIOLATION_COLUMNS`), the largest violation of the full vector ``x``."""
-        x = np.asarray(x, dtype=float)
-        if not np.all(np.isfinite(x)):
-            return dict.fromkeys(VIOLATION_COLUMNS, np.inf)
-        return dict(zip(VIOLATION_COLUMNS, map(float, self.evaluator.worst_violations_batch(x[None])[0]), strict=True))
+        """Per constraint kind (:data:`VIOLATION_COLUMNS`), the largest violation of the full vector ``x``.
+
+        A non-finite ``x`` gets ``inf`` in every kind (as the evaluator gives it).
+        """
+        worst = self.evaluator.worst_violations_batch(np.asarray(x, dtype=float)[None])[0]
+        return dict(zip(VIOLATION_COLUMNS, map(float, worst), strict=True))
 
     def violations(self, X: np.ndarray) -> np.ndarray:
         """Per-kind total violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
@@ -421,8 +422,7 @@ class TrajectoryProblem(BatchProblem):
         # cost, violation and the strict test come from a real pass, the one that reports results: under
         # repair, a rounding-sized last displacement has a noisy angle, and the complex batch's real row
         # may repair it to another turn rate than real arithmetic does
-        real = f if not jac else self.evaluator.forward(np.real(U[-1:]) if self.constraints == "penalty"
-                                                         else self.to_full(x[None]))  # fmt: skip
+        real = self.evaluator.forward(self.to_full(x[None])) if jac else f
         cost = float(np.real(real.cost[-1]))
         violation = float(real.violations[-1].sum())
         feasible = bool(self.feasible_mask(real.worst[-1]) and np.isfinite(cost))

@@ -34,6 +34,7 @@ __all__ = [
     "holm",
     "load_runs",
     "reference_costs",
+    "runtimes",
     "summary_table",
     "write_report",
 ]
@@ -127,6 +128,19 @@ def evaluations_to_target(history: list, target: float) -> float:
     return math.inf
 
 
+def runtimes(g: pd.DataFrame, ref: pd.Series, deltas) -> np.ndarray:
+    """Evaluations each run of ``g`` needed for each target ``ref[scenario] + delta``: shape (runs, deltas).
+
+    A failed or infeasible run never reaches a target (``inf``).
+    """
+    return np.array(
+        [
+            [evaluations_to_target(h, ref[s] + d) if ok else math.inf for d in deltas]
+            for h, s, ok in zip(g["history"], g["scenario"], g["ok"], strict=True)
+        ]
+    ).reshape(len(g), len(deltas))
+
+
 def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFrame:
     """COCO's fixed-target view: per group and target ``reference + delta``, successes and aRT.
 
@@ -140,13 +154,8 @@ def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFram
     for key, g in df.groupby(list(by), sort=True):
         row = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
         row["runs"] = len(g)
-        for d in deltas:
-            hits = np.array(
-                [
-                    evaluations_to_target(h, ref[s] + d) if ok else math.inf
-                    for h, s, ok in zip(g["history"], g["scenario"], g["ok"], strict=True)
-                ]
-            )
+        spans = runtimes(g, ref, deltas)
+        for d, hits in zip(deltas, spans.T, strict=True):
             ok = np.isfinite(hits)
             spent = np.where(ok, hits, g["nfev"].to_numpy(dtype=float)).sum()
             row[f"succ_{d:g}"] = int(ok.sum())
@@ -341,14 +350,8 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
     for ax, (title, sub) in zip(axes[0], panels, strict=True):
         for (method, mode), g in sub.groupby(["method", "constraints"]):
-            runtimes = np.array(
-                [
-                    evaluations_to_target(h, ref[s] + d) if ok else math.inf
-                    for h, s, ok in zip(g["history"], g["scenario"], g["ok"], strict=True)
-                    for d in deltas
-                ]
-            )
-            frac = (runtimes[:, None] <= grid[None, :]).mean(axis=0)
+            pairs = runtimes(g, ref, deltas).ravel()  # every (run, target) pair
+            frac = (pairs[:, None] <= grid[None, :]).mean(axis=0)
             ax.plot(grid, frac, "-" if mode == "repair" else "--", color=colour[method], label=_label(method, mode))
         ax.set_xscale("log")
         ax.set_ylim(0, 1)

@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .core import Objective, Options, register
+from .core import Objective, Options, reflect, register
 
 __all__ = ["SAOptions"]
 
@@ -51,12 +51,6 @@ class SAOptions(Options):
             raise GlobalcoopError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
 
 
-def _reflect(z: np.ndarray) -> np.ndarray:
-    # mirror into [0, 1] (a proposal symmetric in the box, unlike clipping)
-    z = np.mod(z, 2.0)
-    return np.where(z > 1.0, 2.0 - z, z)
-
-
 @register("sa", SAOptions, "simulated annealing: batched Metropolis chains, geometric cooling")
 def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
     lo, span = obj.lower, obj.upper - obj.lower
@@ -64,7 +58,7 @@ def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOption
     z = np.tile((x0 - lo) / span, (opts.chains, 1))
     f = np.repeat(obj((x0[None] - lo) / span * span + lo)[0], opts.chains)
     # probe moves from the start to set the temperature scale
-    probe = _reflect(z + opts.step0 * rng.standard_normal(z.shape))
+    probe = reflect(z + opts.step0 * rng.standard_normal(z.shape))
     fp = obj(lo + probe * span)
     up = (fp - f)[np.isfinite(fp) & (fp > f)]
     t0 = float(np.median(up)) / np.log(2.0) if up.size else 1.0
@@ -78,7 +72,7 @@ def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOption
         frac = k / max(1, steps - 1)
         temp = t0 * opts.t_ratio**frac
         step = opts.step0 * (opts.step1 / opts.step0) ** frac
-        prop = _reflect(z + step * rng.standard_normal(z.shape))
+        prop = reflect(z + step * rng.standard_normal(z.shape))
         fp = obj(lo + prop * span)
         u = rng.random(opts.chains)
         with np.errstate(over="ignore", invalid="ignore"):

@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 import joblib
 import numpy as np
 
-from .._checks import integer
+from .._checks import choice, integer, number
 from ..errors import GlobalcoopError
 from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints
 
@@ -271,14 +271,16 @@ class Objective:
         j = int(np.argmin(objective))
         if np.isfinite(objective[j]) and (self._best_objective is None or objective[j] < self._best_objective[0]):
             self._best_objective = (float(objective[j]), X[j].copy(), float(cost[j]))
-        if self._trackers and np.any(feasible):
-            k = int(np.argmin(np.where(feasible, cost, np.inf)))
+        # feasible first, then the lower true cost; while none is feasible, the lower violation
+        feasible_cost = np.where(feasible, cost, np.inf)
+        i = int(np.argmin(feasible_cost))
+        if feasible[i]:
+            cand = (0.0, float(cost[i]))
             for t in self._trackers:
-                t.offer(X[k], float(cost[k]))
-        # feasible first, then the lower true cost; infeasible by the lower violation
-        key = np.where(feasible, 0.0, 1.0), np.where(feasible, cost, violation)
-        i = int(np.lexsort((key[1], key[0]))[0])
-        cand = (float(key[0][i]), float(key[1][i]))
+                t.offer(X[i], float(cost[i]))
+        else:
+            i = int(np.argmin(violation))
+            cand = (1.0, float(violation[i]))
         if not np.isfinite(cand[1]) and self._best is not None:
             return
         if self._best is None or cand < self._best[0]:
@@ -332,20 +334,12 @@ class Options:
             object.__setattr__(self, f.name, v)
             if v is None:
                 continue
-            if f.name in self._choices and v not in self._choices[f.name]:
-                allowed = ", ".join(map(repr, self._choices[f.name]))
-                raise GlobalcoopError(f"{f.name} must be one of {allowed}, got {v!r}")
+            if f.name in self._choices:
+                choice(v, f.name, self._choices[f.name])
             if f.name in self._ranges:
                 lo, hi = self._ranges[f.name]
                 for x in v if isinstance(v, tuple) else (v,):
-                    low_ok = lo is None or (x > lo if f.name in self._open else x >= lo)
-                    if not (low_ok and (hi is None or x <= hi)) or x != x:
-                        op = ">" if f.name in self._open else ">="
-                        if hi is None:
-                            want = f"{op} {lo}"
-                        else:
-                            want = f"in {'(' if op == '>' else '['}{lo}, {hi}]"
-                        raise GlobalcoopError(f"{f.name} must be {want}, got {v!r}")
+                    number(x, f.name, lo, hi, above=f.name in self._open)
         self._check()
 
     def _check(self) -> None:
@@ -353,7 +347,7 @@ class Options:
 
 
 def _coerce(name: str, v, hint):
-    """``v`` as the type ``hint`` names, or a ValueError naming the field."""
+    """``v`` as the type ``hint`` names (checked by :mod:`globalcoop._checks`), or an error naming the field."""
     args = typing.get_args(hint)
     if type(None) in args:  # X | None
         if v is None:
@@ -370,15 +364,9 @@ def _coerce(name: str, v, hint):
             raise GlobalcoopError(f"{name} must be true or false, got {v!r}")
         return bool(v)
     if hint is int:
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-            raise GlobalcoopError(f"{name} must be an integer, got {v!r}")
-        return int(v)
+        return integer(v, name)
     if hint is float:
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise GlobalcoopError(f"{name} must be a number, got {v!r}")
-        if not math.isfinite(v):
-            raise GlobalcoopError(f"{name} must be finite, got {v!r}")
-        return float(v)
+        return number(v, name)
     if hint is str:
         if not isinstance(v, str):
             raise GlobalcoopError(f"{name} must be a string, got {v!r}")
@@ -516,6 +504,12 @@ def _seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, np.random.SeedSequence):
         return seed
     return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
+
+
+def reflect(z: np.ndarray) -> np.ndarray:
+    """Mirror points into the unit cube ``[0, 1]^d`` (a step symmetric in the box, unlike clipping)."""
+    z = np.mod(z, 2.0)
+    return np.where(z > 1.0, 2.0 - z, z)
 
 
 def restoration_reserve(budget: int) -> int:

@@ -18,7 +18,7 @@ from scipy.optimize import minimize as scipy_minimize
 
 from ..errors import GlobalcoopError
 from ..problem import SmoothConstraints
-from .core import BudgetExhausted, Objective, Options, register
+from .core import BudgetExhausted, Objective, Options, reflect, register
 
 __all__ = ["SLSQPOptions"]
 
@@ -183,10 +183,7 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
         starts += 1
         if obj.remaining < 64:
             break
-        X = obj.problem.random_starts(rng, 32)
-        ev = obj.evaluate(X)
-        ok = ev.feasible
-        x = X[np.argmin(np.where(ok, ev.cost, np.inf))] if ok.any() else X[np.argmin(ev.violation)]
+        x = _best_of_random(obj, rng)
     return nit, f"{starts} start(s)"
 
 
@@ -238,10 +235,9 @@ class BasinHoppingOptions(Options):
         was chosen on training instances only (``experiments/tune.py --method
         mbh``, a grid over 0.01, 0.02, 0.05 and 0.1 on three ``-train-1``
         instances at 20,000 evaluations).
-    patience, maxiter : not tuned.
     patience : failed hops in a row before the walk restarts from the best
-        of 32 random feasible starts (the best point found is kept).
-    maxiter : SQP iterations per local step.
+        of 32 random feasible starts (the best point found is kept); not tuned.
+    maxiter : SQP iterations per local step; not tuned.
     """
 
     step: float = 0.02
@@ -253,6 +249,7 @@ class BasinHoppingOptions(Options):
 
 
 def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np.ndarray:
+    """The best of ``k`` random starts: the cheapest strictly feasible one, else the least violating."""
     X = obj.problem.random_starts(rng, k)
     ev = obj.evaluate(X)
     return X[np.argmin(np.where(ev.feasible, ev.cost, np.inf))] if ev.feasible.any() else X[np.argmin(ev.violation)]
@@ -283,9 +280,7 @@ def _mbh(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: BasinHo
             nit += it
             fails = 0
             continue
-        z = (cur - lo) / span + opts.step * rng.standard_normal(len(lo))
-        z = np.mod(z, 2.0)
-        z = np.where(z > 1.0, 2.0 - z, z)  # reflect into the box
+        z = reflect((cur - lo) / span + opts.step * rng.standard_normal(len(lo)))
         (x, f), it = local(lo + z * span)
         nit += it
         hops += 1
