@@ -16,9 +16,11 @@ import numpy as np
 
 from .errors import GlobalcoopError
 from .model import (
+    arc_inputs,
     complex_step_rows,
     complex_step_split,
     euler_poses,
+    heading_sums,
     information_update,
     ranging_information,
     segment_headings,
@@ -28,7 +30,10 @@ from .model import (
 )
 from .scenario import Scenario
 
-__all__ = ["VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Rollout"]
+__all__ = ["BACKENDS", "VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Rollout", "compiled_available"]
+
+#: Values of ``CostEvaluator(..., backend=)``.
+BACKENDS = ("auto", "numba", "numpy")
 
 #: Columns of :meth:`CostEvaluator.violations_batch`.
 VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
@@ -52,12 +57,16 @@ class Forward(NamedTuple):
     worst : ndarray, shape (N, 4)
         Per kind, the largest single violation, in that kind's own unit
         (what strict feasibility tests).
+    inputs : ndarray, shape (N, 2nm)
+        The full decision vectors evaluated: under ``repair``, with the
+        solved last segment.
     """
 
     cost: np.ndarray
     positions: np.ndarray
     violations: np.ndarray
     worst: np.ndarray
+    inputs: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -85,12 +94,27 @@ class Rollout:
     cost: float
 
 
+def compiled_available() -> bool:
+    """Whether the compiled kernel (numba) can be used here; ``backend="auto"`` falls back to numpy without it."""
+    try:
+        from . import _kernel  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 class CostEvaluator:
     """Batched cost, constraint violations and rollouts for one scenario.
 
     Parameters
     ----------
     scenario : Scenario
+    backend : {"auto", "numba", "numpy"}
+        ``"numba"``: the compiled kernel (:mod:`globalcoop._kernel`), one row
+        at a time in scalar loops, fast from a batch of one. ``"numpy"``: the
+        reference, whole batches as array operations over the functions of
+        :mod:`globalcoop.model`. Both compute the same closed forms and agree
+        to rounding. ``"auto"`` (default) is ``"numba"`` where numba imports.
 
     Notes
     -----
@@ -111,9 +135,18 @@ class CostEvaluator:
     ((2,), [[0.0, 0.0, 0.0, 0.0]])
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
+        if backend not in BACKENDS:
+            raise GlobalcoopError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        if backend == "auto":
+            backend = "numba" if compiled_available() else "numpy"
+        self.backend = backend
         self.scenario = scenario
         sc = scenario
+        if backend == "numba":
+            from . import _kernel
+
+            self._arrays = _kernel.scenario_arrays(sc)
         self._P0 = sc.P0
         # segments grouped by step count: one doubling pass per distinct K
         self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
@@ -160,22 +193,55 @@ class CostEvaluator:
         """
         return self.forward(X).worst
 
-    def forward(self, X: np.ndarray) -> Forward:
+    def forward(self, X: np.ndarray, *, repair: bool = False) -> Forward:
         """Cost, ranging positions and both forms of the violations of a batch, in one pass.
 
         Parameters
         ----------
-        X : array_like, shape (N, 2nm)
+        X : array_like, shape (N, 2nm), or (N, 2n(m-1)) with ``repair``
+            Real, or complex for complex-step derivatives.
+        repair : bool
+            ``X`` holds all segments but the last, which is solved onto the
+            goals (:meth:`repair`) in the same pass.
 
         Returns
         -------
         Forward
         """
-        X = self._check(X)
-        cost, pos, _ = self._forward(X)
+        if self.backend == "numba":
+            return Forward(*self._compiled(self._check(X, repair)[0], repair=repair))
+        U = self.repair(X) if repair else self._check(X)
+        cost, pos, _ = self._forward(U)
         # violations are real quantities: under complex step, of the real point
-        total, worst = self._violations(np.real(X), np.real(pos))
-        return Forward(cost, pos, total, worst)
+        total, worst = self._violations(np.real(U), np.real(pos))
+        return Forward(cost, pos, total, worst, U)
+
+    def repair(self, X: np.ndarray) -> np.ndarray:
+        """Full decision vectors (N, 2nm) whose last segment is solved onto the goals (docs/model.md, repair).
+
+        Parameters
+        ----------
+        X : array_like, shape (N, 2n(m-1))
+            All segments but the last; complex input carries complex-step derivatives through.
+        """
+        X, n_free = self._check(X, repair=True)
+        if self.backend == "numba":
+            return self._compiled(X, repair=True)[4]
+        sc = self.scenario
+        n = sc.n_robots
+        Vf, wf = (a.reshape((*X.shape[:-1], n_free, n)) for a in (X[..., 0::2], X[..., 1::2]))
+        theta = sc.dt * wf
+        c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
+        # heading at each free segment's start, and where the last segment starts
+        heads, phi_last = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps[:-1])
+        ch, sh = np.cos(heads), np.sin(heads)
+        # displacement of a segment = dt V sum_k (cos, sin)(phi0_j + k theta)
+        dx = sc.dt * Vf * (ch * c - sh * s)
+        dy = sc.dt * Vf * (sh * c + ch * s)
+        pose = np.stack([sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi_last], axis=-1)
+        V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
+        last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
+        return np.concatenate([X, last], axis=-1)
 
     def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cost and violations of a batch in one pass.
@@ -221,15 +287,31 @@ class CostEvaluator:
         return float(value), grad
 
     # ------------------------------------------------------------- internals
-    def _check(self, X) -> np.ndarray:
+    def _check(self, X, repair: bool | None = None):
+        """``X`` as a float or complex (N, d) array; with ``repair`` given, also the number of free segments."""
         X = np.asarray(X)
         # complex input passes through (complex-step derivatives); anything else becomes float
-        X = X if np.iscomplexobj(X) else X.astype(float, copy=False)
-        if X.ndim != 2 or X.shape[1] != self.dim:
+        X = X.astype(complex if np.iscomplexobj(X) else float, copy=False)
+        sc = self.scenario
+        free = sc.n_segments - (1 if repair else 0)
+        if repair and (sc.n_segments < 2 or sc.steps[-1] < 2):
+            raise GlobalcoopError(f"repair: needs 2 segments and 2 steps in the last; scenario '{sc.name}' has not")
+        if X.ndim != 2 or X.shape[1] != 2 * sc.n_robots * free:
             raise GlobalcoopError(
-                f"X: expected shape (N, {self.dim}) for scenario '{self.scenario.name}', got {X.shape}"
+                f"X: expected shape (N, {2 * sc.n_robots * free}) for scenario '{sc.name}', got {X.shape}"
             )
-        return X
+        return X if repair is None else (X, free)
+
+    def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):
+        """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""
+        X = np.ascontiguousarray(X)
+        D = 3 * self.scenario.n_robots
+        shape = (X.shape[0], self.scenario.n_segments, D, D) if keep else (0, 0, 0, 0)
+        covs = np.zeros(shape, dtype=X.dtype)
+        from ._kernel import forward_rows  # looked up here: a dispatcher kept on self would be pickled to workers
+
+        out = forward_rows(X, *self._arrays, covs, np.iscomplexobj(X), repair)
+        return (*out, covs) if keep else out
 
     def _positions(self, V, w):
         """Positions after each segment (N, m, n, 2), displacements (N, m, n) and noise (N, m, n, 3, 3)."""
@@ -250,6 +332,9 @@ class CostEvaluator:
 
     def _forward(self, X: np.ndarray, keep: bool = False):
         """Cost (N,), ranging positions (N, m, n, 2) and, if ``keep``, all posterior covariances."""
+        if self.backend == "numba":
+            cost, pos, _, _, _, covs = self._compiled(X, keep=True) if keep else (*self._compiled(X), None)
+            return cost, pos, (np.moveaxis(covs, 1, 0) if keep else None)
         sc = self.scenario
         n = sc.n_robots
         N = X.shape[0]

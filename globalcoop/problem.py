@@ -27,7 +27,7 @@ import numpy as np
 from ._checks import number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
-from .model import arc_inputs, complex_step_rows, complex_step_split, heading_sums, segment_headings
+from .model import complex_step_rows, complex_step_split
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
@@ -241,6 +241,8 @@ class TrajectoryProblem(BatchProblem):
         or separation constraint may have, in its own unit (m/s or m).
     eq_tol : float
         Strict feasibility: the largest goal miss any robot may have [m].
+    backend : {"auto", "numba", "numpy"}
+        The evaluator's (:class:`CostEvaluator`); the values agree to rounding.
 
     Notes
     -----
@@ -262,6 +264,7 @@ class TrajectoryProblem(BatchProblem):
         penalty_weight: float = 100.0,
         ineq_tol: float = INEQ_TOL,
         eq_tol: float = EQ_TOL,
+        backend: str = "auto",
     ) -> None:
         super().__init__()
         if constraints not in CONSTRAINT_MODES:
@@ -283,7 +286,7 @@ class TrajectoryProblem(BatchProblem):
         self.penalty_weight = penalty_weight
         self.ineq_tol = ineq_tol
         self.eq_tol = eq_tol
-        self.evaluator = CostEvaluator(scenario)
+        self.evaluator = CostEvaluator(scenario, backend)
         self.name = scenario.name
         sc = scenario
         free = sc.n_segments - (1 if constraints == "repair" else 0)
@@ -303,23 +306,7 @@ class TrajectoryProblem(BatchProblem):
         Accepts complex input (complex-step derivatives pass through).
         """
         X = np.asarray(X)
-        if self.constraints == "penalty":
-            return X
-        sc = self.scenario
-        n = sc.n_robots
-        Vf, wf = (a.reshape((*X.shape[:-1], self._free, n)) for a in (X[..., 0::2], X[..., 1::2]))
-        theta = sc.dt * wf
-        c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
-        # heading at each free segment's start, and where the last segment starts
-        heads, phi_last = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps[:-1])
-        ch, sh = np.cos(heads), np.sin(heads)
-        # displacement of a segment = dt V sum_k (cos, sin)(phi0_j + k theta)
-        dx = sc.dt * Vf * (ch * c - sh * s)
-        dy = sc.dt * Vf * (sh * c + ch * s)
-        pose = np.stack([sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi_last], axis=-1)
-        V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
-        last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
-        return np.concatenate([X, last], axis=-1)
+        return X if self.constraints == "penalty" else self.evaluator.repair(X)
 
     def from_full(self, U: np.ndarray) -> np.ndarray:
         """The decision vector for a full ``U``: drop the solved segment under repair."""
@@ -352,7 +339,7 @@ class TrajectoryProblem(BatchProblem):
         return np.all(worst <= self.tolerances, axis=-1)
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        f = self.evaluator.forward(self.to_full(X))
+        f = self.evaluator.forward(X, repair=self.constraints == "repair")
         return self.penalised(f.cost, f.violations.sum(axis=1), f.worst)
 
     def penalised(self, cost: np.ndarray, violation: np.ndarray, worst: np.ndarray) -> BatchEvaluation:
@@ -402,9 +389,9 @@ class TrajectoryProblem(BatchProblem):
         """
         x = np.asarray(x, dtype=float)
         Z = complex_step_rows(x) if jac else x[None]
-        U = self.to_full(Z)
-        f = self.evaluator.forward(U)
-        pos = f.positions
+        repair = self.constraints == "repair"
+        f = self.evaluator.forward(Z, repair=repair)
+        U, pos = f.inputs, f.positions
         sc = self.scenario
         V, w = sc.inputs(U)
         r, s = np.triu_indices(sc.n_robots, k=1)
@@ -422,7 +409,7 @@ class TrajectoryProblem(BatchProblem):
         # cost, violation and the strict test come from a real pass, the one that reports results: under
         # repair, a rounding-sized last displacement has a noisy angle, and the complex batch's real row
         # may repair it to another turn rate than real arithmetic does
-        real = self.evaluator.forward(self.to_full(x[None])) if jac else f
+        real = self.evaluator.forward(x[None], repair=repair) if jac else f
         cost = float(np.real(real.cost[-1]))
         violation = float(real.violations[-1].sum())
         feasible = bool(self.feasible_mask(real.worst[-1]) and np.isfinite(cost))

@@ -205,9 +205,12 @@ def test_restoration_projects_a_slightly_infeasible_better_point(mode):
     pr = TrajectoryProblem(sc, mode, penalty_weight=1.0)
     good = gc.minimize(sc, "slsqp", budget=3000, seed=0, constraints="penalty")
     x = np.array(pr.from_full(good.x))
-    assert x[0] == pytest.approx(sc.v_max)  # robot 1 drives at full speed in segment 1 there
-    if mode == "repair":  # push the optimum just outside: robot 1 drives 1e-6 m/s too fast in segment 1
-        x[0] += 1e-6
+    # a speed at its limit in a free segment (the optimum drives some robot flat out)
+    at_limit = np.flatnonzero(np.isclose(np.abs(x[0::2]), sc.v_max, rtol=0, atol=1e-9))
+    assert at_limit.size
+    if mode == "repair":  # push the optimum just outside: that robot drives 1e-6 m/s too fast
+        k = 2 * at_limit[0]
+        x[k] += 1e-6 * np.sign(x[k])
     else:  # robot 1 drives 2e-5 m/s faster in the last segment: it misses its goal by 2e-4 m
         x[-2 * sc.n_robots] += 2e-5
     obj = Objective(pr, 1000)

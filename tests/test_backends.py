@@ -1,0 +1,118 @@
+"""The compiled kernel against the numpy reference: same closed forms, same numbers to rounding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import globalcoop as gc
+from globalcoop.model import complex_step_rows
+
+pytestmark = pytest.mark.skipif(not gc.compiled_available(), reason="numba is not installed")
+
+
+def uneven(n: int, seed: int) -> gc.Scenario:
+    """``n`` robots at random starts over segments of 1, 99, 203 and 157 steps (K = 1 and odd K included)."""
+    return gc.make_formation(n, 4, "random", seed=seed, segment_durations=(0.1, 9.9, 20.3, 15.7))
+
+
+def inputs(sc: gc.Scenario, rng: np.random.Generator, N: int) -> np.ndarray:
+    lo = -np.tile([sc.v_max, sc.turn_bound], sc.n_robots * sc.n_segments)
+    return np.clip(sc.initial_guess() + rng.normal(0, 0.3, (N, sc.dim)) * -lo, lo, -lo)
+
+
+def both(sc: gc.Scenario) -> tuple[gc.CostEvaluator, gc.CostEvaluator]:
+    return gc.CostEvaluator(sc, backend="numpy"), gc.CostEvaluator(sc, backend="numba")
+
+
+# n = 6 is the first size where the pairs outnumber the positions (the push-through branch)
+@pytest.mark.parametrize("n", [2, 3, 5, 6, 9, 14, 20])
+def test_forward_agrees(n):
+    sc = uneven(n, seed=n)
+    ref, fast = both(sc)
+    X = inputs(sc, np.random.default_rng(n), 9)
+    a, b = ref.forward(X), fast.forward(X)
+    np.testing.assert_allclose(b.cost, a.cost, rtol=0, atol=1e-10 * (1 + np.abs(a.cost).max()))
+    np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.violations, a.violations, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.worst, a.worst, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("n", [2, 3, 6, 11])
+def test_gradients_agree_and_match_central_differences(n):
+    sc = uneven(n, seed=100 + n)
+    ref, fast = both(sc)
+    U = inputs(sc, np.random.default_rng(n), 1)[0]
+    (fa, ga), (fb, gb) = ref.cost_gradient(U), fast.cost_gradient(U)
+    assert fb == pytest.approx(fa, abs=1e-10)
+    np.testing.assert_allclose(gb, ga, rtol=1e-8, atol=1e-8)
+    h = 1e-6
+    E = np.eye(sc.dim) * h
+    central = (fast.cost_batch(U + E) - fast.cost_batch(U - E)) / (2 * h)
+    np.testing.assert_allclose(gb, central, rtol=1e-5, atol=1e-4 * (1 + np.abs(gb).max()))
+
+
+def test_constraint_jacobians_agree_in_both_modes():
+    sc = uneven(4, seed=3)
+    U = inputs(sc, np.random.default_rng(5), 1)[0]
+    for mode in ("penalty", "repair"):
+        a = gc.TrajectoryProblem(sc, mode, backend="numpy")
+        b = gc.TrajectoryProblem(sc, mode, backend="numba")
+        x = U if mode == "penalty" else U[: a.n_var]
+        sa, sb = a.smooth_constraints(x), b.smooth_constraints(x)
+        for field in ("grad", "ineq", "ineq_jac", "eq", "eq_jac"):
+            np.testing.assert_allclose(getattr(sb, field), getattr(sa, field), rtol=1e-8, atol=1e-8, err_msg=field)
+        assert sb.feasible == sa.feasible
+
+
+def test_rollouts_agree():
+    sc = uneven(5, seed=1)
+    ref, fast = both(sc)
+    U = inputs(sc, np.random.default_rng(2), 1)[0]
+    a, b = ref.rollout(U), fast.rollout(U)
+    np.testing.assert_allclose(b.covariances, a.covariances, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.poses, a.poses, rtol=0, atol=1e-12)
+    assert b.cost == pytest.approx(a.cost, abs=1e-10)
+
+
+def test_complex_step_shortcut_equals_running_every_row_whole():
+    # the kernel starts each perturbed row at its first perturbed segment; a batch whose rows do not share
+    # a real part runs every row whole, so shifting one row's real part by nothing-at-all must not matter
+    sc = uneven(4, seed=9)
+    fast = gc.CostEvaluator(sc, backend="numba")
+    Z = complex_step_rows(inputs(sc, np.random.default_rng(1), 1)[0])
+    whole = np.concatenate([fast.cost_batch(Z[i : i + 1]) for i in range(len(Z))])
+    np.testing.assert_array_equal(fast.cost_batch(Z), whole)
+
+
+def test_degenerate_rows_agree():
+    sc = gc.get_scenario("case1")
+    ref, fast = both(sc)
+    X = inputs(sc, np.random.default_rng(0), 4)
+    X[1, 3] = np.nan
+    X[2, 0] = np.inf
+    a, b = ref.forward(X), fast.forward(X)
+    np.testing.assert_array_equal(np.isinf(a.cost), [False, True, True, False])
+    np.testing.assert_array_equal(np.isinf(b.cost), np.isinf(a.cost))
+    np.testing.assert_allclose(b.violations, a.violations, rtol=0, atol=1e-10)
+
+
+def test_backend_is_checked():
+    with pytest.raises(ValueError, match="backend"):
+        gc.CostEvaluator(gc.get_scenario("case1"), backend="gpu")
+
+
+@pytest.mark.parametrize("n", [3, 7])
+def test_repair_in_the_kernel_agrees_with_the_closed_form(n):
+    sc = uneven(n, seed=20 + n)
+    a = gc.TrajectoryProblem(sc, "repair", backend="numpy")
+    b = gc.TrajectoryProblem(sc, "repair", backend="numba")
+    X = inputs(sc, np.random.default_rng(n), 6)[:, : a.n_var]
+    np.testing.assert_allclose(b.to_full(X), a.to_full(X), rtol=0, atol=1e-10)
+    ea, eb = a.evaluate_rows(X), b.evaluate_rows(X)
+    # random free segments can ask the solved one for hundreds of m/s, where the cost is steep in the inputs
+    np.testing.assert_allclose(eb.cost, ea.cost, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(eb.violation, ea.violation, rtol=0, atol=1e-10)
+    fa, fb = a.evaluator.forward(X, repair=True), b.evaluator.forward(X, repair=True)
+    np.testing.assert_allclose(fb.worst, fa.worst, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fb.inputs, fa.inputs, rtol=0, atol=1e-10)
