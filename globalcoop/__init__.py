@@ -1,7 +1,7 @@
 """globalcoop: global optimisation of trajectories for cooperative localisation."""
 
 from .errors import GlobalcoopError
-from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Rollout, compiled_available
+from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available
 from .montecarlo import Validation, validate
 from .optimize import IntermediateResult, Options, Result, Status, methods, minimize, register_method
 from .problem import FunctionProblem, TrajectoryProblem
@@ -25,6 +25,7 @@ __all__ = [
     "CostEvaluator",
     "FunctionProblem",
     "GlobalcoopError",
+    "Gradient",
     "IntermediateResult",
     "Options",
     "Result",

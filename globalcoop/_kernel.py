@@ -127,23 +127,70 @@ def _solve(M, B):
                     M[i, j] -= f * M[col, j]
                 for j in range(c):
                     B[i, j] -= f * B[col, j]
+    # back substitution row by row, so that the inner loop runs along B's contiguous rows
     for col in range(k - 1, -1, -1):
+        for i in range(col + 1, k):
+            f = M[col, i]
+            for j in range(c):
+                B[col, j] -= f * B[i, j]
         inv = 1.0 / M[col, col]
         for j in range(c):
-            s = B[col, j]
-            for i in range(col + 1, k):
-                s -= M[col, i] * B[i, j]
-            B[col, j] = s * inv
+            B[col, j] *= inv
     return B
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _segment(x, j, steps, dt, sigma_v, sigma_w, sigma_range, P, phi, px, py, pos, ws):
+def _noise(V, p0, sums, K, dt, a, q):
+    """Displacement ``(dx, dy)`` and process noise ``S`` (00, 11, 01, 02, 12, 22) of one robot's segment.
+
+    :func:`globalcoop.model.segment_noise` for scalars: ``V`` and ``p0`` the speed and start heading, ``sums``
+    the nine numbers of :func:`_segment_sums`, ``a = dt^2 sigma_v^2``, ``q = dt^2 sigma_w^2``.
+    """
+    gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi = sums
+    cp, sp = np.cos(p0), np.sin(p0)
+    # c = dt V e^{i phi0}
+    cr, ci = dt * V * cp, dt * V * sp
+    # displacement c g(K)
+    dx, dy = cr * gr - ci * gi, cr * gi + ci * gr
+    # sum_k e^{2 i phi_k} = e^{2 i phi0} h
+    c2r, c2i = cp * cp - sp * sp, 2.0 * cp * sp
+    Hr, Hi = c2r * hr - c2i * hi, c2r * hi + c2i * hr
+    # sum D_k (metres) = c d1;  sum |D_k|^2 = |c|^2 d2;  sum D_k^2 = c^2 dd
+    Dr, Di = cr * d1r - ci * d1i, cr * d1i + ci * d1r
+    DD2 = (dt * V) ** 2 * d2
+    ccr, cci = cr * cr - ci * ci, 2.0 * cr * ci
+    DDr, DDi = ccr * ddr - cci * ddi, ccr * ddi + cci * ddr
+    # S = [[a sum u u^T + q sum d d^T, q sum d], [q sum d^T, K q]]
+    return (
+        dx,
+        dy,
+        a * (K + Hr) / 2 + q * (DD2 - DDr) / 2,
+        a * (K - Hr) / 2 + q * (DD2 + DDr) / 2,
+        a * Hi / 2 - q * DDi / 2,
+        -q * Di,
+        q * Dr,
+        K * q + 0.0 * V,
+    )
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _segment(x, j, steps, dt, sigma_v, sigma_w, sigma_range, P, phi, px, py, pos, ws, sums, cache):
     """Advance one row's state over segment ``j``: propagate, add noise, range. Returns False if degenerate.
+
+    :func:`_propagate` then :func:`_range_update`; the arguments are theirs.
+    """
+    _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums, cache)
+    return _range_update(P, px, py, sigma_range, ws)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums, cache):
+    """Propagate one row's state over segment ``j``: move, shear ``P`` and add the segment's process noise.
 
     ``x`` (2nm,) is the row; ``P`` (3n, 3n), ``phi``, ``px``, ``py`` (n,) are its state, updated in place;
     ``pos`` (m, n, 2) receives the positions at this segment's ranging; ``ws`` is the row's workspace
-    (:func:`_workspace`).
+    (:func:`_workspace`). The moment sums depend on ``theta`` alone: ``cache`` 1 stores them in ``sums``
+    (m, n, 9), 2 reuses them where this row's ``theta`` is real (a complex-step row that does not perturb it).
     """
     n = phi.shape[0]
     D = 3 * n
@@ -154,28 +201,18 @@ def _segment(x, j, steps, dt, sigma_v, sigma_w, sigma_range, P, phi, px, py, pos
     for r in range(n):
         V = x[2 * (j * n + r)]
         theta = dt * x[2 * (j * n + r) + 1]
-        gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi = _segment_sums(theta, K)
+        if cache == 2 and theta.imag == 0.0:
+            c9 = sums[j, r]
+            gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi = c9[0], c9[1], c9[2], c9[3], c9[4], c9[5], c9[6], c9[7], c9[8]
+        else:
+            gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi = _segment_sums(theta, K)
+            if cache == 1:
+                c9 = sums[j, r]
+                c9[0], c9[1], c9[2], c9[3], c9[4], c9[5], c9[6], c9[7], c9[8] = gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi
         p0 = phi[r]
-        cp, sp = np.cos(p0), np.sin(p0)
-        # c = dt V e^{i phi0}
-        cr, ci = dt * V * cp, dt * V * sp
-        # displacement c g(K)
-        disp[r, 0], disp[r, 1] = cr * gr - ci * gi, cr * gi + ci * gr
-        # sum_k e^{2 i phi_k} = e^{2 i phi0} h
-        c2r, c2i = cp * cp - sp * sp, 2.0 * cp * sp
-        Hr, Hi = c2r * hr - c2i * hi, c2r * hi + c2i * hr
-        # sum D_k (metres) = c d1;  sum |D_k|^2 = |c|^2 d2;  sum D_k^2 = c^2 dd
-        Dr, Di = cr * d1r - ci * d1i, cr * d1i + ci * d1r
-        DD2 = (dt * V) ** 2 * d2
-        ccr, cci = cr * cr - ci * ci, 2.0 * cr * ci
-        DDr, DDi = ccr * ddr - cci * ddi, ccr * ddi + cci * ddr
-        # S = [[a sum u u^T + q sum d d^T, q sum d], [q sum d^T, K q]]: entries 00, 11, 01, 02, 12, 22
-        S[r, 0] = a * (K + Hr) / 2 + q * (DD2 - DDr) / 2
-        S[r, 1] = a * (K - Hr) / 2 + q * (DD2 + DDr) / 2
-        S[r, 2] = a * Hi / 2 - q * DDi / 2
-        S[r, 3] = -q * Di
-        S[r, 4] = q * Dr
-        S[r, 5] = K * q
+        disp[r, 0], disp[r, 1], S[r, 0], S[r, 1], S[r, 2], S[r, 3], S[r, 4], S[r, 5] = _noise(
+            V, p0, (gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi), K, dt, a, q
+        )
         # phi after the segment; positions at its ranging
         phi[r] = p0 + K * theta
         px[r] += disp[r, 0]
@@ -207,7 +244,6 @@ def _segment(x, j, steps, dt, sigma_v, sigma_w, sigma_range, P, phi, px, py, pos
         P[b + 1, b + 2] += S[r, 4]
         P[b + 2, b + 1] += S[r, 4]
         P[b + 2, b + 2] += S[r, 5]
-    return _range_update(P, px, py, sigma_range, ws)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -229,9 +265,8 @@ def _workspace(n, dtype):
         np.empty((max(npairs, 2 * n), D), dtype=dtype),  # 3: B = L^T E P, or E P
         np.empty((k, k), dtype=dtype),  # 4: the system matrix
         np.empty((k, D), dtype=dtype),  # 5: its right-hand side, then solution
-        np.empty((2 * n, 2 * n), dtype=dtype),  # 6: J = L L^T
-        np.empty((D, D), dtype=dtype),  # 7: elimination for ln det
-        pairs,  # 8: the unordered pairs (r, s), triu order
+        np.empty((D, D), dtype=dtype),  # 6: elimination for ln det
+        pairs,  # 7: the unordered pairs (r, s), triu order
     )
 
 
@@ -246,8 +281,8 @@ def _range_update(P, px, py, sigma_range, ws):
     npairs = n * (n - 1) // 2
     # one column of L per unordered pair (triu order): sqrt(2)/sigma e_rs on p_s, minus that on p_r
     ex, ey = ws[2][0], ws[2][1]
-    B, M, Y, J = ws[3], ws[4], ws[5], ws[6]
-    pr, ps = ws[8][0], ws[8][1]
+    B, M, Y = ws[3], ws[4], ws[5]
+    pr, ps = ws[7][0], ws[7][1]
     scale = np.sqrt(2.0) / sigma_range
     for c in range(npairs):
         r, s = pr[c], ps[c]
@@ -287,13 +322,12 @@ def _range_update(P, px, py, sigma_range, ws):
                 for e in range(c):
                     acc -= M[c, e] * B[e, k]
                 B[c, k] = acc * inv
-        # P+ = P - W^T W, upper triangle
-        for i in range(D):
-            for k in range(i, D):
-                acc = P[i, k]
-                for c in range(npairs):
-                    acc -= B[c, i] * B[c, k]
-                P[i, k] = acc
+        # P+ = P - W^T W, upper triangle, row by row
+        for c in range(npairs):
+            for i in range(D):
+                a = B[c, i]
+                for k in range(i, D):
+                    P[i, k] -= a * B[c, k]
     else:
         # push-through: P+ = P - (E P)^T (I + J P_pp)^{-1} J E P with J = L L^T (2n, 2n)
         Pp = B
@@ -301,44 +335,35 @@ def _range_update(P, px, py, sigma_range, ws):
             for k in range(D):
                 Pp[2 * r, k] = P[3 * r, k]
                 Pp[2 * r + 1, k] = P[3 * r + 1, k]
-        J[:, :] = 0.0
+        # Y = J E P = sum_c l_c (l_c^T E P), from each pair's four entries of l_c
+        Y[:, :] = 0.0
         for c in range(npairs):
-            idx = (2 * pr[c], 2 * pr[c] + 1, 2 * ps[c], 2 * ps[c] + 1)
-            val = (-ex[c], -ey[c], ex[c], ey[c])
-            for u in range(4):
-                for v in range(4):
-                    J[idx[u], idx[v]] += val[u] * val[v]
-        # Y = J E P; M = I + J P_pp
-        _matmul(J, Pp, Y)
+            r3, s3 = 3 * pr[c], 3 * ps[c]
+            r2, s2 = 2 * pr[c], 2 * ps[c]
+            for k in range(D):
+                b = ex[c] * (P[s3, k] - P[r3, k]) + ey[c] * (P[s3 + 1, k] - P[r3 + 1, k])
+                Y[r2, k] -= ex[c] * b
+                Y[r2 + 1, k] -= ey[c] * b
+                Y[s2, k] += ex[c] * b
+                Y[s2 + 1, k] += ey[c] * b
+        # M = I + J P_pp
         for i in range(2 * n):
             for r in range(n):
                 M[i, 2 * r] = Y[i, 3 * r]
                 M[i, 2 * r + 1] = Y[i, 3 * r + 1]
             M[i, i] += 1.0
         _solve(M, Y)
-        for i in range(D):
-            for k in range(i, D):
-                acc = P[i, k]
-                for u in range(2 * n):
-                    acc -= Pp[u, i] * Y[u, k]
-                P[i, k] = acc
+        # P+ = P - (E P)^T Y, upper triangle, row by row
+        for u in range(2 * n):
+            for i in range(D):
+                a = Pp[u, i]
+                for k in range(i, D):
+                    P[i, k] -= a * Y[u, k]
     # symmetric by construction: keep the upper triangle's values (numpy symmetrises the same way to rounding)
     for i in range(D):
         for k in range(i + 1, D):
             P[k, i] = P[i, k]
     return True
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _matmul(A, B, out):
-    out[:, :] = 0.0
-    for i in range(A.shape[0]):
-        for u in range(A.shape[1]):
-            a = A[i, u]
-            if a != 0.0:
-                for k in range(B.shape[1]):
-                    out[i, k] += a * B[u, k]
-    return out
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -493,6 +518,7 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
     base_pos = np.zeros((mb, n, 2), dtype=X.dtype)
     base_ok = np.ones(mb + 1, dtype=np.bool_)
     base_u = np.zeros(full, dtype=X.dtype)
+    sums = np.empty((mb, n, 9), dtype=X.dtype)
     if shared:
         for k in range(d):
             base_u[k] = X[0, k].real
@@ -504,9 +530,12 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
             base_st[j] = st
             if repair and j == m - 1:
                 _repair(base_u, st, goals, steps[m - 1], dt, last)
-            ranged = _segment(base_u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], base_pos, ws)
+            ranged = _segment(
+                base_u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], base_pos, ws, sums, 1
+            )
             base_ok[j + 1] = base_ok[j] and ranged
         base_P[m] = P
+    cache = 2 if shared else 0
     for i in range(N):
         ok = _finite(X[i])
         for k in range(d):
@@ -531,11 +560,13 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
         for j in range(j0, m):
             if repair and j == m - 1:
                 _repair(u, st, goals, steps[m - 1], dt, last)
-            ranged = _segment(u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], pos[i], ws)
+            ranged = _segment(
+                u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], pos[i], ws, sums, cache
+            )
             ok = ok and ranged
             if keep:
                 covs[i, j] = P
-        c = _logdet(P, ws[7]) if ok else P[0, 0] * 0.0 + np.inf
+        c = _logdet(P, ws[6]) if ok else P[0, 0] * 0.0 + np.inf
         if not (math.isfinite(c.real) and math.isfinite(c.imag)):
             c = P[0, 0] * 0.0 + np.inf
         cost[i] = c
@@ -575,3 +606,306 @@ def scenario_arrays(scenario) -> tuple:
         params,
         np.ascontiguousarray(sc.P0, dtype=float),
     )
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Exact gradients by the adjoint method: one forward pass that keeps every segment's state, one backward pass.
+# Each segment's closed forms are differentiated locally by complex step on a handful of scalars (one robot's
+# displacement and noise in three directions; the repair's arc in three); the matrix recursion is differentiated
+# by hand. The work is a few forward passes, whatever the number of inputs.
+
+#: Complex-step size of the local derivatives (no subtraction is involved, so any tiny step is exact).
+_H = 1e-30
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _local_jacobian(V, theta, p0, K, dt, a, q, out):
+    """``out`` (8, 3) = d(dx, dy, S00, S11, S01, S02, S12, S22) / d(V, theta, phi0) of one robot's segment."""
+    sums = _segment_sums(theta, K)
+    sums_c = _segment_sums(theta + 1j * _H, K)
+    for col in range(3):
+        if col == 0:
+            vals = _noise(V + 1j * _H, p0 + 0j, sums, K, dt, a, q)
+        elif col == 1:
+            vals = _noise(V + 0j, p0 + 0j, sums_c, K, dt, a, q)
+        else:
+            vals = _noise(V + 0j, p0 + 1j * _H, sums, K, dt, a, q)
+        for row in range(8):
+            out[row, col] = vals[row].imag / _H
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _arc_jacobian(px, py, phi, gx, gy, K, dt, out):
+    """``out`` (2, 3) = d(V, w) / d(px, py, phi) of :func:`_arc`."""
+    for col in range(3):
+        zx = px + (1j * _H if col == 0 else 0j)
+        zy = py + (1j * _H if col == 1 else 0j)
+        zp = phi + (1j * _H if col == 2 else 0j)
+        V, w = _arc(zx, zy, zp, gx + 0j, gy + 0j, K, dt)
+        out[0, col], out[1, col] = V.imag / _H, w.imag / _H
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def gradient_row(x, starts, goals, steps, params, P0, repair):
+    """Cost, its exact gradient and the Jacobians the smooth constraints need, for one real row.
+
+    Parameters
+    ----------
+    x : ndarray, shape (d,)
+        ``d = 2nm``, or ``2n(m-1)`` with ``repair``.
+    starts, goals, steps, params, P0, repair
+        As :func:`forward_rows`.
+
+    Returns
+    -------
+    cost : float
+        ``ln det P_m``, ``inf`` if degenerate.
+    grad : ndarray, shape (d,)
+        ``d cost / d x`` (NaN if degenerate).
+    U : ndarray, shape (2nm,)
+        The full inputs (with the solved last segment under repair).
+    pos : ndarray, shape (m, n, 2)
+        Positions at each ranging.
+    dpos : ndarray, shape (m, n, 2, d)
+        ``d pos / d x``.
+    dlast : ndarray, shape (2n, d)
+        ``d U_last / d x`` of the solved segment (zeros without repair).
+    total, worst : ndarray, shape (4,)
+        The violations, as :func:`forward_rows`.
+    """
+    dt, sigma_v, sigma_w, sigma_range = params[0], params[1], params[2], params[3]
+    v_max, r_min, rho_min = params[4], params[5], params[6]
+    d = x.shape[0]
+    n = starts.shape[0]
+    m = steps.shape[0]
+    D = 3 * n
+    n2 = 2 * n
+    last = 2 * n * (m - 1)
+    npairs = n * (n - 1) // 2
+    a = dt * dt * sigma_v * sigma_v
+    q = dt * dt * sigma_w * sigma_w
+    ws = _workspace(n, np.float64)
+    pr, ps = ws[7][0], ws[7][1]
+    finite = _finite(x)
+    U = np.zeros(2 * n * m)
+    if finite:
+        U[:d] = x
+    # ------------------------------------------------------------------ forward, keeping each segment's state
+    Pa = np.empty((m, D, D))  # P after each ranging
+    head = np.empty((m, n))  # heading at each segment's start
+    disp = np.empty((m, n, 2))
+    Jl = np.empty((m, n, 8, 3))
+    arcJ = np.zeros((n, 2, 3))
+    pos = np.zeros((m, n, 2))
+    st = np.empty((3, n))
+    P = np.empty((D, D))
+    nosums = np.zeros((0, 0, 9))
+    _reset(P, st, P0, starts)
+    ok = finite
+    for j in range(m):
+        K = steps[j]
+        if repair and j == m - 1:
+            _repair(U, st, goals, K, dt, last)
+            for r in range(n):
+                _arc_jacobian(st[1, r], st[2, r], st[0, r], goals[r, 0], goals[r, 1], K, dt, arcJ[r])
+        for r in range(n):
+            head[j, r] = st[0, r]
+            _local_jacobian(U[2 * (j * n + r)], dt * U[2 * (j * n + r) + 1], st[0, r], K, dt, a, q, Jl[j, r])
+        _propagate(U, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], pos, ws, nosums, 0)
+        disp[j] = ws[0]
+        ok = _range_update(P, st[1], st[2], sigma_range, ws) and ok
+        Pa[j] = P
+    total = np.empty(4)
+    worst = np.empty(4)
+    if finite:
+        _violations(U, pos, n, m, v_max, r_min, rho_min, goals, total, worst)
+    else:
+        U[d:] = np.nan
+        total[:] = np.inf
+        worst[:] = np.inf
+    grad = np.full(d, np.nan)
+    dpos = np.zeros((m, n, 2, d))
+    dlast = np.zeros((n2, d))
+    cost = _logdet(P, ws[6]) if ok else np.inf
+    if not (ok and math.isfinite(cost)):
+        return np.inf, grad, U, pos, dpos, dlast, total, worst
+    # ------------------------------------------------------------------ backward
+    # d ln det P_m / d P_m = P_m^-1
+    Pbar = np.eye(D)
+    _solve(P.copy(), Pbar)
+    gV = np.zeros((m, n))
+    gth = np.zeros((m, n))
+    psum = np.zeros((n, 2))  # adjoint of the positions, summed over this and every later ranging
+    phisum = np.zeros(n)  # adjoint of the start headings of later segments
+    Q = np.empty((D, n2))
+    v = np.empty(D)
+    G = np.empty((D, n2))
+    R = np.empty((n2, D))
+    Hb = np.empty((n2, n2))
+    Ybar = np.empty((D, D))
+    scale = np.sqrt(2.0) / sigma_range
+    rows = np.empty(n2, dtype=np.int64)  # E: the position rows of P
+    for u in range(n2):
+        rows[u] = 3 * (u // 2) + u % 2
+    for j in range(m - 1, -1, -1):
+        Pj = Pa[j]
+        # P = (Y^-1 + E^T J E)^-1 with J = sum_c l_c l_c^T. Q = P E^T J (D, 2n)
+        Q[:, :] = 0.0
+        for c in range(npairs):
+            r3, s3, r2, s2 = 3 * pr[c], 3 * ps[c], 2 * pr[c], 2 * ps[c]
+            ux, uy = pos[j, ps[c], 0] - pos[j, pr[c], 0], pos[j, ps[c], 1] - pos[j, pr[c], 1]
+            rho = np.sqrt(ux * ux + uy * uy)
+            lx, ly = scale * ux / rho, scale * uy / rho
+            for i in range(D):
+                v[i] = lx * (Pj[i, s3] - Pj[i, r3]) + ly * (Pj[i, s3 + 1] - Pj[i, r3 + 1])
+            for i in range(D):
+                Q[i, r2] -= lx * v[i]
+                Q[i, r2 + 1] -= ly * v[i]
+                Q[i, s2] += lx * v[i]
+                Q[i, s2 + 1] += ly * v[i]
+        # dP = P Y^-1 dY Y^-1 P - P dH P: Hbar = -(P Pbar P)[pos, pos]; Ybar = T^T Pbar T, T = P Y^-1 = I - Q E
+        for u in range(n2):
+            for k in range(D):
+                acc = 0.0
+                for i in range(D):
+                    acc += Pj[rows[u], i] * Pbar[i, k]
+                R[u, k] = acc
+        for u in range(n2):
+            for w_ in range(n2):
+                acc = 0.0
+                for k in range(D):
+                    acc += R[u, k] * Pj[k, rows[w_]]
+                Hb[u, w_] = -acc
+        # each pair adds l^T Hbar l = (2 / sigma^2) e^T Gc e, e = (p_s - p_r) / rho; d e / d u = (I - e e^T) / rho
+        for c in range(npairs):
+            r2, s2 = 2 * pr[c], 2 * ps[c]
+            ux, uy = pos[j, ps[c], 0] - pos[j, pr[c], 0], pos[j, ps[c], 1] - pos[j, pr[c], 1]
+            rho = np.sqrt(ux * ux + uy * uy)
+            ex, ey = ux / rho, uy / rho
+            g00 = Hb[s2, s2] + Hb[r2, r2] - Hb[s2, r2] - Hb[r2, s2]
+            g11 = Hb[s2 + 1, s2 + 1] + Hb[r2 + 1, r2 + 1] - Hb[s2 + 1, r2 + 1] - Hb[r2 + 1, s2 + 1]
+            g01 = Hb[s2, s2 + 1] + Hb[r2, r2 + 1] - Hb[s2, r2 + 1] - Hb[r2, s2 + 1]
+            g10 = Hb[s2 + 1, s2] + Hb[r2 + 1, r2] - Hb[s2 + 1, r2] - Hb[r2 + 1, s2]
+            k2 = scale * scale
+            fx = k2 * (2.0 * g00 * ex + (g01 + g10) * ey)
+            fy = k2 * ((g01 + g10) * ex + 2.0 * g11 * ey)
+            proj = fx * ex + fy * ey
+            bx, by = (fx - proj * ex) / rho, (fy - proj * ey) / rho
+            psum[ps[c], 0] += bx
+            psum[ps[c], 1] += by
+            psum[pr[c], 0] -= bx
+            psum[pr[c], 1] -= by
+        # Ybar = T^T Pbar T = W - E^T Q^T W with W = Pbar - (Pbar Q) E
+        for i in range(D):
+            for u in range(n2):
+                acc = 0.0
+                for k in range(D):
+                    acc += Pbar[i, k] * Q[k, u]
+                G[i, u] = acc
+        Ybar[:, :] = Pbar
+        for i in range(D):
+            for u in range(n2):
+                Ybar[i, rows[u]] -= G[i, u]
+        for u in range(n2):
+            for k in range(D):
+                acc = 0.0
+                for i in range(D):
+                    acc += Q[i, u] * Ybar[i, k]
+                R[u, k] = acc
+        for u in range(n2):
+            for k in range(D):
+                Ybar[rows[u], k] -= R[u, k]
+        for i in range(D):
+            for k in range(i + 1, D):
+                Ybar[i, k] = Ybar[k, i] = 0.5 * (Ybar[i, k] + Ybar[k, i])
+        # Y = A Pprev A^T + S; A = I except A[b, b+2] = -dy, A[b+1, b+2] = dx per robot.
+        # d/dA tr(Ybar^T A Pprev A^T) = 2 Ybar A Pprev, read at those two entries per robot
+        Pprev = Pa[j - 1] if j > 0 else P0
+        for r in range(n):
+            b = 3 * r
+            acc_x = 0.0
+            acc_y = 0.0
+            for k in range(D):
+                kb = 3 * (k // 3)
+                col = Pprev[k, b + 2]  # (A Pprev)[k, b + 2]
+                if k % 3 == 0:
+                    col -= disp[j, k // 3, 1] * Pprev[kb + 2, b + 2]
+                elif k % 3 == 1:
+                    col += disp[j, k // 3, 0] * Pprev[kb + 2, b + 2]
+                acc_x += Ybar[b + 1, k] * col
+                acc_y += Ybar[b, k] * col
+            # displacement adjoint: the shear's, and every ranging from this one on
+            out = (
+                2.0 * acc_x + psum[r, 0],
+                -2.0 * acc_y + psum[r, 1],
+                Ybar[b, b],
+                Ybar[b + 1, b + 1],
+                2.0 * Ybar[b, b + 1],
+                2.0 * Ybar[b, b + 2],
+                2.0 * Ybar[b + 1, b + 2],
+                Ybar[b + 2, b + 2],
+            )
+            gv, gt, gp = 0.0, 0.0, 0.0
+            for row in range(8):
+                gv += out[row] * Jl[j, r, row, 0]
+                gt += out[row] * Jl[j, r, row, 1]
+                gp += out[row] * Jl[j, r, row, 2]
+            gV[j, r] = gv
+            # phi0 of every later segment grows by K_j theta_j
+            gth[j, r] = gt + steps[j] * phisum[r]
+            phisum[r] += gp
+        # Pbar_prev = A^T Ybar A: columns b+2 += -dy col b + dx col b+1, then the same on rows
+        for r in range(n):
+            b = 3 * r
+            dx, dy = disp[j, r, 0], disp[j, r, 1]
+            for i in range(D):
+                Ybar[i, b + 2] += -dy * Ybar[i, b] + dx * Ybar[i, b + 1]
+        for r in range(n):
+            b = 3 * r
+            dx, dy = disp[j, r, 0], disp[j, r, 1]
+            for k in range(D):
+                Ybar[b + 2, k] += -dy * Ybar[b, k] + dx * Ybar[b + 1, k]
+        Pbar[:, :] = Ybar
+        if repair and j == m - 1:
+            # U_last = arc(pose after segment m-1): onto that pose's position and heading
+            for r in range(n):
+                for col in range(3):
+                    g = arcJ[r, 0, col] * gV[j, r] + arcJ[r, 1, col] * dt * gth[j, r]
+                    if col < 2:
+                        psum[r, col] += g
+                    else:
+                        phisum[r] += g
+    for j in range(m - 1 if repair else m):
+        for r in range(n):
+            grad[2 * (j * n + r)] = gV[j, r]
+            grad[2 * (j * n + r) + 1] = dt * gth[j, r]
+    # ------------------------------------------------------------------ positions' Jacobian, forward mode
+    # p_r(j) = p_r(0) + sum_{i<=j} disp_ri(V_ri, theta_ri, phi0_ri), phi0_ri = phi_r + sum_{i'<i} K_i' theta_ri'
+    free = m - 1 if repair else m
+    for r in range(n):
+        for i in range(free):
+            kV, kw = 2 * (i * n + r), 2 * (i * n + r) + 1
+            for c in range(2):
+                turned = 0.0  # sum over i < i2 <= j of d disp_{r i2} / d phi0
+                for j in range(i, free):
+                    if j > i:
+                        turned += Jl[j, r, c, 2]
+                    dpos[j, r, c, kV] = Jl[i, r, c, 0]
+                    dpos[j, r, c, kw] = dt * (Jl[i, r, c, 1] + steps[i] * turned)
+        if repair:
+            # the solved segment: (V, w)_last = arc(p_r(m-2), phi0_last), then its own displacement
+            L = m - 1
+            for k in range(d):
+                if (k // 2) % n != r:
+                    continue
+                i = k // (2 * n)
+                dpx, dpy = dpos[L - 1, r, 0, k], dpos[L - 1, r, 1, k]
+                dphi = steps[i] * dt if k % 2 == 1 else 0.0
+                dVl = arcJ[r, 0, 0] * dpx + arcJ[r, 0, 1] * dpy + arcJ[r, 0, 2] * dphi
+                dwl = arcJ[r, 1, 0] * dpx + arcJ[r, 1, 1] * dpy + arcJ[r, 1, 2] * dphi
+                dlast[2 * r, k], dlast[2 * r + 1, k] = dVl, dwl
+                for c in range(2):
+                    dpos[L, r, c, k] = (
+                        dpos[L - 1, r, c, k] + Jl[L, r, c, 0] * dVl + Jl[L, r, c, 1] * dt * dwl + Jl[L, r, c, 2] * dphi
+                    )
+    return cost, grad, U, pos, dpos, dlast, total, worst

@@ -30,7 +30,7 @@ from .model import (
 )
 from .scenario import Scenario
 
-__all__ = ["BACKENDS", "VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Rollout", "compiled_available"]
+__all__ = ["BACKENDS", "VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Gradient", "Rollout", "compiled_available"]
 
 #: Values of ``CostEvaluator(..., backend=)``.
 BACKENDS = ("auto", "numba", "numpy")
@@ -67,6 +67,38 @@ class Forward(NamedTuple):
     violations: np.ndarray
     worst: np.ndarray
     inputs: np.ndarray
+
+
+class Gradient(NamedTuple):
+    """What :meth:`CostEvaluator.gradient` computes at one point ``x`` of length ``d``.
+
+    Attributes
+    ----------
+    cost : float
+        ``C = ln det P_m`` (``inf`` if degenerate).
+    grad : ndarray, shape (d,)
+        ``dC / dx``.
+    inputs : ndarray, shape (2nm,)
+        The full decision vector (with the solved last segment under repair).
+    positions : ndarray, shape (m, n, 2)
+        Positions at each ranging.
+    positions_jac : ndarray, shape (m, n, 2, d)
+        Their derivatives in ``x``.
+    inputs_jac : ndarray, shape (2nm, d)
+        ``d inputs / dx``: the identity on the free segments, the repair's
+        derivatives on the solved one.
+    violations, worst : ndarray, shape (4,)
+        As :class:`Forward`.
+    """
+
+    cost: float
+    grad: np.ndarray
+    inputs: np.ndarray
+    positions: np.ndarray
+    positions_jac: np.ndarray
+    inputs_jac: np.ndarray
+    violations: np.ndarray
+    worst: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -274,17 +306,48 @@ class CostEvaluator:
         )
 
     def cost_gradient(self, U: np.ndarray) -> tuple[float, np.ndarray]:
-        """``C(U)`` and its exact gradient, shape (2nm,), by complex-step.
+        """``C(U)`` and its exact gradient, shape (2nm,); see :meth:`gradient`."""
+        g = self.gradient(U)
+        return g.cost, g.grad
 
-        The evaluator is analytic in ``U`` (see :mod:`globalcoop.model`), so
-        ``Im C(U + i h e_k) / h`` is the derivative to machine precision for
-        any tiny ``h``: all ``2nm`` directions and the value are one complex batch.
+    def gradient(self, x: np.ndarray, *, repair: bool = False) -> Gradient:
+        """Cost, its exact gradient and the Jacobians of positions and inputs at one point.
+
+        ``backend="numba"``: the adjoint method in the compiled kernel, a
+        forward pass that keeps each segment's state and one backward pass,
+        so the work does not grow with the number of inputs.
+        ``backend="numpy"``: complex step, ``Im f(x + i h e_k) / h`` for all
+        ``d`` directions in one complex batch (the evaluator is analytic in
+        ``x``, see :mod:`globalcoop.model`). Both are exact to rounding.
+
+        Parameters
+        ----------
+        x : array_like, shape (2nm,), or (2n(m-1),) with ``repair``
+        repair : bool
+            ``x`` leaves out the last segment, solved onto the goals.
+
+        Returns
+        -------
+        Gradient
         """
-        U = np.asarray(U, dtype=float)
-        if U.shape != (self.dim,):
-            raise GlobalcoopError(f"U: expected shape ({self.dim},), got {U.shape}")
-        value, grad = complex_step_split(self._forward(complex_step_rows(U))[0])
-        return float(value), grad
+        x = self._check(np.asarray(x, dtype=float)[None], repair)[0][0]
+        if self.backend == "numba":
+            from ._kernel import gradient_row
+
+            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
+            d = x.size
+            jac = np.zeros((U.size, d))
+            jac[np.arange(d), np.arange(d)] = 1.0
+            if repair:
+                jac[d:] = dlast
+            return Gradient(float(cost), grad, U, pos, dpos, jac, total, worst)
+        f = self.forward(complex_step_rows(x), repair=repair)
+        cost, grad = complex_step_split(f.cost)
+        if not np.isfinite(cost):  # no derivative at a degenerate point (as the kernel says it)
+            grad = np.full_like(grad, np.nan)
+        U, jac = complex_step_split(f.inputs)
+        pos, dpos = complex_step_split(f.positions)
+        return Gradient(float(cost), grad, U, pos, dpos, jac, f.violations[-1], f.worst[-1])
 
     # ------------------------------------------------------------- internals
     def _check(self, X, repair: bool | None = None):

@@ -27,7 +27,6 @@ import numpy as np
 from ._checks import number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
-from .model import complex_step_rows, complex_step_split
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
@@ -388,36 +387,57 @@ class TrajectoryProblem(BatchProblem):
         and only one real row is evaluated.
         """
         x = np.asarray(x, dtype=float)
-        Z = complex_step_rows(x) if jac else x[None]
-        repair = self.constraints == "repair"
-        f = self.evaluator.forward(Z, repair=repair)
-        U, pos = f.inputs, f.positions
         sc = self.scenario
-        V, w = sc.inputs(U)
+        repair = self.constraints == "repair"
+        # cost, violation and the strict test come from a real pass, the one that reports results everywhere
+        real = self.evaluator.forward(x[None], repair=repair)
+        cost = float(real.cost[0])
+        violation = float(real.violations[0].sum())
+        feasible = bool(self.feasible_mask(real.worst[0]) and np.isfinite(cost))
         r, s = np.triu_indices(sc.n_robots, k=1)
-        sep = (pos[:, :, r] - pos[:, :, s]) ** 2
-        rows = len(Z)
-        ineq = np.concatenate(
-            [
-                (sc.v_max**2 - V**2).reshape(rows, -1),
-                (V**2 - (sc.r_min * w) ** 2).reshape(rows, -1),
-                (sep.sum(axis=-1) - sc.rho_min**2).reshape(rows, -1),
-            ],
-            axis=1,
-        )
-        eq = (pos[:, -1] - sc.goals).reshape(rows, -1) if self.constraints == "penalty" else np.zeros((rows, 0))
-        # cost, violation and the strict test come from a real pass, the one that reports results: under
-        # repair, a rounding-sized last displacement has a noisy angle, and the complex batch's real row
-        # may repair it to another turn rate than real arithmetic does
-        real = self.evaluator.forward(x[None], repair=repair) if jac else f
-        cost = float(np.real(real.cost[-1]))
-        violation = float(real.violations[-1].sum())
-        feasible = bool(self.feasible_mask(real.worst[-1]) and np.isfinite(cost))
         if not jac:  # values only: empty Jacobians
-            g, h = ineq[0], eq[0]
+            V, w = sc.inputs(real.inputs[0])
+            pos = real.positions[0]
+            g = np.concatenate(
+                [
+                    (sc.v_max**2 - V**2).ravel(),
+                    (V**2 - (sc.r_min * w) ** 2).ravel(),
+                    (((pos[:, r] - pos[:, s]) ** 2).sum(axis=-1) - sc.rho_min**2).ravel(),
+                ]
+            )
+            h = (pos[-1] - sc.goals).ravel() if not repair else np.zeros(0)
             none = np.zeros(0)
             return SmoothConstraints(
                 cost, violation, feasible, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
             )
-        (_, grad), (g, g_jac), (h, h_jac) = (complex_step_split(v) for v in (f.cost, ineq, eq))
+        gr = self.evaluator.gradient(x, repair=repair)
+        d = x.size
+        V, w = sc.inputs(gr.inputs)  # (m, n)
+        dU = gr.inputs_jac.reshape(sc.n_segments, sc.n_robots, 2, d)
+        dV, dw = dU[:, :, 0], dU[:, :, 1]  # (m, n, d)
+        pos, dpos = gr.positions, gr.positions_jac  # (m, n, 2), (m, n, 2, d)
+        diff = pos[:, r] - pos[:, s]  # (m, pairs, 2)
+        ddiff = dpos[:, r] - dpos[:, s]  # (m, pairs, 2, d)
+        g = np.concatenate(
+            [
+                # v_max^2 - V^2
+                (sc.v_max**2 - V**2).ravel(),
+                # V^2 - r_min^2 w^2
+                (V**2 - (sc.r_min * w) ** 2).ravel(),
+                # rho_rs^2 - rho_min^2
+                ((diff**2).sum(axis=-1) - sc.rho_min**2).ravel(),
+            ]
+        )
+        g_jac = np.concatenate(
+            [
+                (-2 * V[..., None] * dV).reshape(-1, d),
+                (2 * V[..., None] * dV - 2 * sc.r_min**2 * w[..., None] * dw).reshape(-1, d),
+                (2 * np.einsum("mpc,mpcd->mpd", diff, ddiff)).reshape(-1, d),
+            ]
+        )
+        if repair:
+            h, h_jac = np.zeros(0), np.zeros((0, d))
+        else:  # the final position minus the goal
+            h, h_jac = (pos[-1] - sc.goals).ravel(), dpos[-1].reshape(-1, d)
+        grad = gr.grad
         return SmoothConstraints(cost, violation, feasible, grad, g, g_jac, h, h_jac)

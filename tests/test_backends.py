@@ -116,3 +116,28 @@ def test_repair_in_the_kernel_agrees_with_the_closed_form(n):
     fa, fb = a.evaluator.forward(X, repair=True), b.evaluator.forward(X, repair=True)
     np.testing.assert_allclose(fb.worst, fa.worst, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fb.inputs, fa.inputs, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize(("n", "mode"), [(3, "repair"), (8, "repair"), (15, "penalty"), (20, "repair")])
+def test_adjoint_gradient_and_jacobians_equal_complex_step(n, mode):
+    # near the straight guess, where the solved segment is well conditioned
+    sc = uneven(n, seed=40 + n)
+    ref, fast = both(sc)
+    rep = mode == "repair"
+    U = sc.initial_guess() + np.random.default_rng(n).normal(0, 0.01, sc.dim)
+    x = U[: 2 * n * (sc.n_segments - 1)] if rep else U
+    a, b = ref.gradient(x, repair=rep), fast.gradient(x, repair=rep)
+    assert b.cost == pytest.approx(a.cost, abs=1e-10)
+    scale = 1 + np.abs(a.grad).max()
+    np.testing.assert_allclose(b.grad, a.grad, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(b.positions_jac, a.positions_jac, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.inputs_jac, a.inputs_jac, rtol=0, atol=1e-9)
+
+
+def test_gradient_of_a_degenerate_point_is_nan_not_an_error():
+    sc = gc.get_scenario("case1")
+    U = sc.initial_guess().copy()
+    U[2] = np.nan
+    for ev in both(sc):
+        g = ev.gradient(U)
+        assert np.isinf(g.cost) and np.isnan(g.grad).all()
