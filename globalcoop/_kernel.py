@@ -28,9 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
-#: LLVM may fuse multiply-adds and reorder sums (rounding-level changes), but never assume away inf or NaN:
-#: degenerate rows are detected by them.
-_FAST = {"contract", "reassoc", "nsz", "arcp"}
+#: No fast-math: plain IEEE arithmetic gives the same bits wherever a function is inlined or compiled (a loky
+#: worker, the gradient's forward pass), which reproducibility rests on; the flags bought about 10%.
+_FAST = False
 
 #: Goal misses below this [m] are rounding, not violation (as in the numpy path).
 GOAL_TOL = 1e-9
@@ -909,3 +909,71 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
                         dpos[L - 1, r, c, k] + Jl[L, r, c, 0] * dVl + Jl[L, r, c, 1] * dt * dwl + Jl[L, r, c, 2] * dphi
                     )
     return cost, grad, U, pos, dpos, dlast, total, worst
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
+def smooth_constraints_row(U, pos, dpos, dlast, cols, params, repair):
+    """The smooth constraints of one point and their Jacobians, filled from each robot's own columns.
+
+    Inequalities ``>= 0``: ``v_max^2 - V^2`` and ``V^2 - r_min^2 w^2`` per segment and robot, then
+    ``rho_rs^2 - rho_min^2`` per ranging and pair; equalities (without ``repair``): the final position minus
+    the goal. Robot ``k``'s inputs and positions depend on its own decision variables ``cols[k]`` alone, so
+    each row of a Jacobian has at most two robots' columns: O(n^2) work, not O(n^3).
+
+    Parameters
+    ----------
+    U : ndarray, shape (2nm,)
+    pos, dpos, dlast
+        As :func:`gradient_row`.
+    cols : ndarray, shape (n, q)
+        Robot ``k``'s decision variables.
+    params : ndarray
+        As :func:`forward_rows` (``v_max``, ``r_min``, ``rho_min`` are used).
+    repair : bool
+
+    Returns
+    -------
+    g : ndarray, shape (2mn + m n(n-1)/2,)
+    g_jac : ndarray, shape (len(g), d)
+    """
+    v_max, r_min, rho_min = params[4], params[5], params[6]
+    m, n = pos.shape[0], pos.shape[1]
+    d = dpos.shape[3]
+    npairs = n * (n - 1) // 2
+    free = m - 1 if repair else m
+    rows = 2 * m * n + m * npairs
+    g = np.empty(rows)
+    J = np.zeros((rows, d))
+    for j in range(m):
+        for k in range(n):
+            V, w = U[2 * (j * n + k)], U[2 * (j * n + k) + 1]
+            a, b = j * n + k, m * n + j * n + k
+            # v_max^2 - V^2 and V^2 - r_min^2 w^2
+            g[a] = v_max * v_max - V * V
+            g[b] = V * V - r_min * r_min * w * w
+            if j < free:  # a free segment: its own two variables
+                cV, cw = 2 * (j * n + k), 2 * (j * n + k) + 1
+                if cV < d:
+                    J[a, cV] = -2.0 * V
+                    J[b, cV] = 2.0 * V
+                    J[b, cw] = -2.0 * r_min * r_min * w
+            else:  # the solved segment: through the repair
+                for q in range(cols.shape[1]):
+                    c = cols[k, q]
+                    dV, dw = dlast[2 * k, c], dlast[2 * k + 1, c]
+                    J[a, c] = -2.0 * V * dV
+                    J[b, c] = 2.0 * V * dV - 2.0 * r_min * r_min * w * dw
+    row = 2 * m * n
+    for j in range(m):
+        for r in range(n):
+            for s in range(r + 1, n):
+                ux, uy = pos[j, r, 0] - pos[j, s, 0], pos[j, r, 1] - pos[j, s, 1]
+                # rho_rs^2 - rho_min^2
+                g[row] = ux * ux + uy * uy - rho_min * rho_min
+                for q in range(cols.shape[1]):
+                    c = cols[r, q]
+                    J[row, c] = 2.0 * (ux * dpos[j, r, 0, c] + uy * dpos[j, r, 1, c])
+                    c = cols[s, q]
+                    J[row, c] = -2.0 * (ux * dpos[j, s, 0, c] + uy * dpos[j, s, 1, c])
+                row += 1
+    return g, J

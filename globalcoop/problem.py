@@ -295,6 +295,10 @@ class TrajectoryProblem(BatchProblem):
         self.upper.setflags(write=False)
         self.lower.setflags(write=False)
         self._free = free  # segments the decision vector holds
+        self._pairs = np.triu_indices(sc.n_robots, k=1)  # unordered pairs, the evaluator's order
+        # robot k's decision variables: (V, w) of each free segment, x[2 (j n + k) + {0, 1}]
+        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
+        self._columns = (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
         #: per-kind tolerances in :data:`VIOLATION_COLUMNS` order
         self.tolerances = np.array([self.ineq_tol] * (len(VIOLATION_COLUMNS) - 1) + [self.eq_tol])
 
@@ -376,46 +380,53 @@ class TrajectoryProblem(BatchProblem):
         return self.evaluator.worst_violations_batch(self.to_full(self._check(X)))
 
     # -------------------------------------------------- for gradient methods
+    def _goal(self, pos: np.ndarray, dpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The goal equalities (2n,), final position minus goal, and their Jacobian (2n, d); none under repair."""
+        d = dpos.shape[-1]
+        if self.constraints == "repair":
+            return np.zeros(0), np.zeros((0, d))
+        return (pos[-1] - self.scenario.goals).ravel(), dpos[-1].reshape(2 * self.scenario.n_robots, d)
+
     def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
-        """Cost, constraints and their exact Jacobians at ``x`` in one complex-step batch.
+        """Cost, constraints and their exact Jacobians at ``x`` (:meth:`CostEvaluator.gradient`).
 
         Inequalities (``>= 0``), each smooth in ``U``: ``v_max^2 - V^2`` and
         ``V^2 - r_min^2 w^2`` per robot and segment, ``rho_rs^2 - rho_min^2``
         per unordered pair and ranging. Equalities: the final position minus
         the goal, per robot and coordinate (``penalty`` mode only; ``repair``
         meets them by construction). Without ``jac`` the Jacobians are empty
-        and only one real row is evaluated.
+        (``(k, 0)``) and only the real pass is made.
         """
         x = np.asarray(x, dtype=float)
         sc = self.scenario
         repair = self.constraints == "repair"
+        if jac and self.evaluator.backend == "numba":
+            # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
+            # and the strict test come from it, as everywhere results are reported
+            from ._kernel import gradient_row, smooth_constraints_row
+
+            arrays = self.evaluator._arrays
+            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *arrays, repair)
+            g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns, arrays[3], repair)
+            h, h_jac = self._goal(pos, dpos)
+            feasible = bool(self.feasible_mask(worst) and np.isfinite(cost))
+            return SmoothConstraints(float(cost), float(total.sum()), feasible, grad, g, g_jac, h, h_jac)
         # cost, violation and the strict test come from a real pass, the one that reports results everywhere
         real = self.evaluator.forward(x[None], repair=repair)
         cost = float(real.cost[0])
         violation = float(real.violations[0].sum())
         feasible = bool(self.feasible_mask(real.worst[0]) and np.isfinite(cost))
-        r, s = np.triu_indices(sc.n_robots, k=1)
-        if not jac:  # values only: empty Jacobians
-            V, w = sc.inputs(real.inputs[0])
-            pos = real.positions[0]
-            g = np.concatenate(
-                [
-                    (sc.v_max**2 - V**2).ravel(),
-                    (V**2 - (sc.r_min * w) ** 2).ravel(),
-                    (((pos[:, r] - pos[:, s]) ** 2).sum(axis=-1) - sc.rho_min**2).ravel(),
-                ]
-            )
-            h = (pos[-1] - sc.goals).ravel() if not repair else np.zeros(0)
-            none = np.zeros(0)
-            return SmoothConstraints(
-                cost, violation, feasible, none, g, none.reshape(g.size, 0), h, none.reshape(h.size, 0)
-            )
-        gr = self.evaluator.gradient(x, repair=repair)
-        d = x.size
-        V, w = sc.inputs(gr.inputs)  # (m, n)
-        dU = gr.inputs_jac.reshape(sc.n_segments, sc.n_robots, 2, d)
+        if jac:
+            gr = self.evaluator.gradient(x, repair=repair)
+            U, dU, pos, dpos, grad = gr.inputs, gr.inputs_jac, gr.positions, gr.positions_jac, gr.grad
+        else:  # derivatives in no direction: the same algebra gives empty Jacobians
+            U, pos, grad = real.inputs[0], real.positions[0], np.zeros(0)
+            dU, dpos = np.zeros((U.size, 0)), np.zeros((*pos.shape, 0))
+        d = dU.shape[1]
+        r, s = self._pairs
+        V, w = sc.inputs(U)  # (m, n)
+        dU = dU.reshape(sc.n_segments, sc.n_robots, 2, d)
         dV, dw = dU[:, :, 0], dU[:, :, 1]  # (m, n, d)
-        pos, dpos = gr.positions, gr.positions_jac  # (m, n, 2), (m, n, 2, d)
         diff = pos[:, r] - pos[:, s]  # (m, pairs, 2)
         ddiff = dpos[:, r] - dpos[:, s]  # (m, pairs, 2, d)
         g = np.concatenate(
@@ -430,14 +441,10 @@ class TrajectoryProblem(BatchProblem):
         )
         g_jac = np.concatenate(
             [
-                (-2 * V[..., None] * dV).reshape(-1, d),
-                (2 * V[..., None] * dV - 2 * sc.r_min**2 * w[..., None] * dw).reshape(-1, d),
-                (2 * np.einsum("mpc,mpcd->mpd", diff, ddiff)).reshape(-1, d),
+                (-2 * V[..., None] * dV).reshape(V.size, d),
+                (2 * V[..., None] * dV - 2 * sc.r_min**2 * w[..., None] * dw).reshape(V.size, d),
+                2 * np.einsum("mpc,mpcd->mpd", diff, ddiff).reshape(diff[..., 0].size, d),
             ]
         )
-        if repair:
-            h, h_jac = np.zeros(0), np.zeros((0, d))
-        else:  # the final position minus the goal
-            h, h_jac = (pos[-1] - sc.goals).ravel(), dpos[-1].reshape(-1, d)
-        grad = gr.grad
+        h, h_jac = self._goal(pos, dpos)
         return SmoothConstraints(cost, violation, feasible, grad, g, g_jac, h, h_jac)

@@ -141,3 +141,19 @@ def test_gradient_of_a_degenerate_point_is_nan_not_an_error():
     for ev in both(sc):
         g = ev.gradient(U)
         assert np.isinf(g.cost) and np.isnan(g.grad).all()
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+def test_gradient_pass_reports_the_evaluators_numbers_bit_for_bit(mode):
+    # smooth_constraints takes cost, violation and the strict test from the adjoint's forward pass
+    sc = uneven(5, seed=2)
+    fast = gc.CostEvaluator(sc, backend="numba")
+    rep = mode == "repair"
+    X = inputs(sc, np.random.default_rng(4), 5)[:, : 2 * 5 * (sc.n_segments - 1) if rep else None]
+    f = fast.forward(X, repair=rep)
+    for i, x in enumerate(X):
+        g = fast.gradient(x, repair=rep)
+        assert g.cost == f.cost[i]
+        np.testing.assert_array_equal(g.violations, f.violations[i])
+        np.testing.assert_array_equal(g.worst, f.worst[i])
+        np.testing.assert_array_equal(g.inputs, f.inputs[i])
