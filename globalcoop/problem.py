@@ -416,6 +416,16 @@ class TrajectoryProblem(BatchProblem):
         cost = float(real.cost[0])
         violation = float(real.violations[0].sum())
         feasible = bool(self.feasible_mask(real.worst[0]) and np.isfinite(cost))
+        if self.evaluator.backend == "numba":  # the values alone, through the same compiled algebra
+            from ._kernel import smooth_constraints_row
+
+            U, pos, n = real.inputs[0], real.positions[0], sc.n_robots
+            g, g_jac = smooth_constraints_row(
+                U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
+                self.evaluator._arrays[3], repair,
+            )  # fmt: skip
+            h, h_jac = self._goal(pos, np.zeros((*pos.shape, 0)))
+            return SmoothConstraints(cost, violation, feasible, np.zeros(0), g, g_jac, h, h_jac)
         if jac:
             gr = self.evaluator.gradient(x, repair=repair)
             U, dU, pos, dpos, grad = gr.inputs, gr.inputs_jac, gr.positions, gr.positions_jac, gr.grad
