@@ -60,10 +60,14 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _methods(args: argparse.Namespace) -> int:
-    from .optimize import method_summary, methods
+    from .optimize import methods
+    from .optimize.core import method_spec
 
     for name in methods():
-        print(f"{name:<18} {method_summary(name)}")
+        spec = method_spec(name)
+        version = spec.version() if spec.available() else None
+        where = f"{spec.library} {version}" if version else f"not installed: {spec.install()}"
+        print(f"{name:<24} {where:<44} {spec.summary}")
     return 0
 
 

@@ -8,9 +8,35 @@ from oracle import oracle_strictly_feasible, oracle_worst_violations
 
 import globalcoop as gc
 from globalcoop.optimize import GRADIENT_COST
+from globalcoop.optimize.core import method_spec
 from globalcoop.problem import TrajectoryProblem
 
 METHODS = gc.methods()
+#: the project's own methods (the peers, "<library>:<name>", are held to the contract, not to these tolerances)
+OWN = tuple(m for m in METHODS if ":" not in m)
+#: peers whose library is installed here (CI installs them all through the test extra)
+PEERS = tuple(
+    pytest.param(m, marks=pytest.mark.skipif(not method_spec(m).available(), reason=f"{m}: library absent"))
+    for m in METHODS
+    if ":" in m
+)
+ALL = OWN + PEERS
+#: methods with no randomness: the same result whatever the seed
+DETERMINISTIC = ("slsqp", "slsqp-fd", "slsqp-multistart", "scipy:direct", "scipy:shgo", "optuna:qmc")
+#: failures of a library that the harness records (README, "Peers"): the method, and what its message says
+KNOWN_FAILURES = {
+    "nevergrad:NGOpt": "0-dimensional arrays",  # nevergrad 1.0.12's meta-model under numpy >= 2.4
+    "scipy:shgo": "triangulation is practical",  # refused above SHGO_MAX_DIM variables
+}
+
+
+def known_failure(method: str, r) -> bool:
+    return r.status == gc.Status.FAILED and KNOWN_FAILURES.get(method, "\0") in r.message
+
+
+def scaled(method: str, budget: int) -> int:
+    """TPE spends milliseconds a trial, more as trials accumulate: a quarter of the budget keeps tests short."""
+    return budget // 4 if method == "optuna:tpe" else budget
 SHIFT = np.linspace(-1, 1, 10) * 0.7
 BOX = (np.full(10, -3.0), np.full(10, 3.0))
 
@@ -24,10 +50,10 @@ def rosenbrock(X):
 
 
 # what each method reaches at 10,000 evaluations from the centre (f = 2 and 9 there), with margin
-SPHERE_TOL = dict.fromkeys(METHODS, 1e-8) | {"sa": 1e-2, "ga": 1e-3}
+SPHERE_TOL = dict.fromkeys(OWN, 1e-8) | {"sa": 1e-2, "ga": 1e-3}
 # with sigma0 = 0.055, seed 0 ends cmaes at 0.254 (still in the curved valley) and cmaes+slsqp in the 10-D
 # local minimum at 3.9866; seeds 1-5 reach 0 with both
-ROSEN_TOL = dict.fromkeys(METHODS, 1e-6) | {"de": 3.0, "ga": 8.95, "sa": 8.5, "cmaes": 0.3, "cmaes+slsqp": 3.99}
+ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {"de": 3.0, "ga": 8.95, "sa": 8.5, "cmaes": 0.3, "cmaes+slsqp": 3.99}
 
 
 def test_registry_lists_the_required_methods(capsys):
@@ -39,7 +65,7 @@ def test_registry_lists_the_required_methods(capsys):
     assert listed == list(METHODS)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", OWN)
 def test_converges_on_shifted_sphere_and_rosenbrock(method):
     r = gc.minimize(sphere, method, budget=10_000, seed=0, bounds=BOX)
     assert r.fun < SPHERE_TOL[method] and r.nfev <= 10_000
@@ -52,7 +78,7 @@ def test_converges_on_shifted_sphere_and_rosenbrock(method):
 
 
 @pytest.mark.parametrize("budget", [1, 7, 333])
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ALL)
 def test_never_exceeds_the_budget(method, budget):
     sc = gc.get_scenario("case1")
     r = gc.minimize(sc, method, budget=budget, seed=1)
@@ -60,28 +86,29 @@ def test_never_exceeds_the_budget(method, budget):
     assert r.njev * GRADIENT_COST <= r.nfev
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ALL)
 def test_same_seed_same_result_with_one_or_two_workers(method):
     sc = gc.get_scenario("case2")
     state = np.random.get_state()[1].copy()  # noqa: NPY002 (checking it is untouched)
-    a = gc.minimize(sc, method, budget=1500, seed=3)
-    b = gc.minimize(sc, method, budget=1500, seed=3, n_jobs=2)
+    a = gc.minimize(sc, method, budget=scaled(method, 1500), seed=3)
+    b = gc.minimize(sc, method, budget=scaled(method, 1500), seed=3, n_jobs=2)
     np.testing.assert_array_equal(np.random.get_state()[1], state)  # noqa: NPY002  # no global random state used
     assert a.fun == b.fun and a.nfev == b.nfev and a.history == b.history
     np.testing.assert_array_equal(a.x, b.x)
     # slsqp and slsqp-fd are deterministic from the guess; on the sphere every multistart start finds the same point
-    if method not in ("slsqp", "slsqp-fd", "slsqp-multistart"):
-        x3 = gc.minimize(sphere, method, budget=600, seed=3, bounds=BOX).x
-        x4 = gc.minimize(sphere, method, budget=600, seed=4, bounds=BOX).x
-        assert not np.array_equal(x3, x4)
+    if method not in DETERMINISTIC:  # from a corner, so that every method moves; an exact optimum may coincide
+        corner = np.full(10, 2.5)
+        r3 = gc.minimize(sphere, method, budget=scaled(method, 600), seed=3, bounds=BOX, x0=corner)
+        r4 = gc.minimize(sphere, method, budget=scaled(method, 600), seed=4, bounds=BOX, x0=corner)
+        assert r3.history != r4.history or not np.array_equal(r3.x, r4.x) or known_failure(method, r3)
 
 
 @pytest.mark.parametrize("mode", ["repair", "penalty"])
 @pytest.mark.parametrize("name", ["case1", "case2"])
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ALL)
 def test_paper_cases_feasible_in_bounds_and_honest(method, name, mode):
     sc = gc.get_scenario(name)
-    r = gc.minimize(sc, method, budget=1200, seed=2, constraints=mode)
+    r = gc.minimize(sc, method, budget=scaled(method, 1200), seed=2, constraints=mode)
     ev = gc.CostEvaluator(sc)
     assert r.x.shape == (sc.dim,) and r.constraints == mode
     assert r.fun == pytest.approx(ev.cost(r.x), abs=1e-12)  # fun is the true, unpenalised cost
@@ -96,7 +123,7 @@ def test_paper_cases_feasible_in_bounds_and_honest(method, name, mode):
     assert r.fun <= ev.cost(sc.initial_guess("straight")) + 1e-12
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ALL)
 def test_a_failing_objective_propagates_unless_caught(method):
     def broken(X):
         raise RuntimeError("boom")
@@ -107,7 +134,7 @@ def test_a_failing_objective_propagates_unless_caught(method):
     assert not r.success and "boom" in r.message and r.status == gc.Status.FAILED and r.error
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", ALL)
 def test_callback_sees_progress_and_stops_the_run(method):
     seen = []
 
@@ -117,12 +144,14 @@ def test_callback_sees_progress_and_stops_the_run(method):
         return info.nfev >= 12
 
     r = gc.minimize(sphere, method, budget=5000, seed=0, bounds=BOX, callback=cb)
+    if known_failure(method, r):
+        return
     assert r.status == gc.Status.STOPPED_BY_CALLBACK and "callback" in r.message
     assert seen and seen[-1][0] >= 12 and r.nfev < 12 + 400  # at most one batch past the request
     assert [n for n, *_ in seen] == sorted(n for n, *_ in seen)
     assert [f for _, f, *_ in seen] == sorted((f for _, f, *_ in seen), reverse=True)
     full = gc.minimize(sphere, method, budget=300, seed=0, bounds=BOX)
-    assert full.status in (gc.Status.BUDGET_EXHAUSTED, gc.Status.CONVERGED)
+    assert full.status in (gc.Status.BUDGET_EXHAUSTED, gc.Status.CONVERGED) or known_failure(method, full)
 
 
 def test_register_method_is_public_and_guards_names():

@@ -4,7 +4,7 @@ Importing this package registers every built-in method, so the registry is
 complete before any lookup.
 """
 
-from . import annealing, evolution, gradient  # noqa: F401  (registration: after the core)
+from . import annealing, evolution, gradient, peers  # noqa: F401  (registration: after the core)
 from .core import (
     GRADIENT_COST,
     BudgetExhausted,

@@ -375,18 +375,62 @@ def _coerce(name: str, v, hint):
 
 
 # ------------------------------------------------------------------ registry
+class MethodFailed(Exception):
+    """Raised by a method when its library fails (not the objective): the run is recorded as failed (status 3)."""
+
+
 @dataclass(frozen=True)
 class MethodSpec:
     name: str
     solve: Callable[..., tuple[int, str]]
     options: type
     summary: str
+    #: the library that does the work, the module to import for it, and the extra that installs it
+    library: str = "globalcoop"
+    module: str | None = None
+    extra: str | None = None
+
+    def available(self) -> bool:
+        """Whether the method's library imports here."""
+        if self.module is None:
+            return True
+        import importlib.util
+
+        return importlib.util.find_spec(self.module) is not None
+
+    def version(self) -> str | None:
+        """The installed version of the method's library, or None if it is absent."""
+        from importlib import metadata
+
+        try:
+            return metadata.version(self.library if self.module else "globalcoop")
+        except metadata.PackageNotFoundError:
+            return None
+
+    def install(self) -> str:
+        return f'pip install "globalcoop[{self.extra}]"' if self.extra else ""
 
 
 _REGISTRY: dict[str, MethodSpec] = {}
+#: prefix -> resolver(name after the prefix) -> MethodSpec or None: every optimizer of a library's own registry
+_PREFIXES: dict[str, Callable[[str], MethodSpec | None]] = {}
 
 
-def register_method(name: str, options: type, summary: str, *, replace: bool = False):
+def register_prefix(prefix: str, resolve: Callable[[str], MethodSpec | None]) -> None:
+    """Resolve ``"<prefix>:<NAME>"`` method names that are not registered one by one (a library's registry)."""
+    _PREFIXES[prefix] = resolve
+
+
+def register_method(
+    name: str,
+    options: type,
+    summary: str,
+    *,
+    replace: bool = False,
+    library: str = "globalcoop",
+    module: str | None = None,
+    extra: str | None = None,
+):
     """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` as method ``name``.
 
     Parameters
@@ -401,6 +445,10 @@ def register_method(name: str, options: type, summary: str, *, replace: bool = F
         One line for ``globalcoop methods``.
     replace : bool
         Registering a name that exists raises unless this is true.
+    library, module, extra : str
+        The library that does the work (a PyPI name, for its version), the
+        module to import for it, and the optional extra that installs it; a
+        method whose module is absent stays listed, with that install command.
 
     Notes
     -----
@@ -434,7 +482,7 @@ def register_method(name: str, options: type, summary: str, *, replace: bool = F
     def deco(fn):
         if name in _REGISTRY and not replace:
             raise GlobalcoopError(f"method {name!r} is already registered (pass replace=True to replace it)")
-        _REGISTRY[name] = MethodSpec(name, fn, options, summary)
+        _REGISTRY[name] = MethodSpec(name, fn, options, summary, library, module, extra)
         return fn
 
     return deco
@@ -454,11 +502,21 @@ def method_summary(name: str) -> str:
     return _spec(name).summary
 
 
+def method_spec(name: str) -> MethodSpec:
+    """The registration of method ``name`` (library, version, availability); unknown names raise."""
+    return _spec(name)
+
+
 def _spec(name: str) -> MethodSpec:
-    try:
+    if isinstance(name, str) and name in _REGISTRY:
         return _REGISTRY[name]
-    except (KeyError, TypeError):
-        raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(_REGISTRY)}") from None
+    if isinstance(name, str) and ":" in name:
+        prefix, rest = name.split(":", 1)
+        if prefix in _PREFIXES:
+            spec = _PREFIXES[prefix](rest)
+            if spec is not None:
+                return spec
+    raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(_REGISTRY)}")
 
 
 def parse_options(method: str, options: dict[str, Any] | None):
@@ -601,7 +659,9 @@ def minimize(
     >>> int(stop.status), stop.nfev < 200
     (2, True)
     """
-    _spec(method)
+    spec = _spec(method)
+    if not spec.available():
+        raise GlobalcoopError(f"method {method!r} needs {spec.library}, which is not installed: {spec.install()}")
     budget = integer(budget, "budget", 1)
     n_jobs = integer(n_jobs, "n_jobs", 1)
     opts = parse_options(method, options)
@@ -639,13 +699,16 @@ def minimize(
             # every method starts by evaluating its start point: no result is worse than the guess
             obj.evaluate(x0[None])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
-                nit, message = _REGISTRY[method].solve(obj, x0, rng, opts)
+                nit, message = spec.solve(obj, x0, rng, opts)
                 if obj.exhausted:
                     status = Status.BUDGET_EXHAUSTED
         except BudgetExhausted:
             message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
             message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
+        except MethodFailed as exc:  # the library failed, not the objective: always recorded
+            ok, status = False, Status.FAILED
+            message = str(exc)
         except catch as exc:  # a failure the caller asked to record
             ok, status = False, Status.FAILED
             message = f"{type(exc).__name__}: {exc}"
