@@ -26,9 +26,9 @@ from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothCons
 
 __all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Options", "Result", "methods", "minimize", "register"]
 
-#: An exact gradient (with the constraint Jacobians) counts as this many cost
-#: evaluations: its wall time over one evaluation, measured by
-#: ``experiments/bench.py`` on the paper cases (3.6 and 3.7 in results/bench.md, rounded up).
+#: An exact gradient (with every constraint's Jacobian) counts as this many cost evaluations: its wall
+#: time over one evaluation of the same point, measured by ``experiments/bench.py`` ("Exact gradients"
+#: in results/bench.md) from 3 to 30 robots with the compiled adjoint, rounded up from the largest.
 GRADIENT_COST = 4
 
 
