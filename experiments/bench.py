@@ -189,7 +189,7 @@ def whole_runs(budget: int, repeat_oracle: int) -> list[dict]:
     U = sc.initial_guess()
     oracle = min(best_time(lambda: oracle_cost(sc, U), 1) for _ in range(repeat_oracle))
     rows = []
-    for method in gc.methods():
+    for method in (m for m in gc.methods() if ":" not in m):  # the project's own; peers are timed by their libraries
         for b in ("numba", "numpy"):
             if b == "numpy" and method not in ("cmaes", "slsqp-multistart"):
                 continue

@@ -27,8 +27,10 @@ from ..problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothCons
 __all__ = ["GRADIENT_COST", "BudgetExhausted", "Objective", "Options", "Result", "methods", "minimize", "register"]
 
 #: An exact gradient (with every constraint's Jacobian) counts as this many cost evaluations: its wall
-#: time over one evaluation of the same point, measured by ``experiments/bench.py`` ("Exact gradients"
-#: in results/bench.md) from 3 to 30 robots with the compiled adjoint, rounded up from the largest.
+#: time over one evaluation of the same point, measured by ``experiments/bench.py`` ("Exact gradients" in
+#: results/bench.md) with the compiled adjoint: 1.4 on the paper cases, 2.8 at 10 robots, 4.0 to 4.2 at 30
+#: (within this machine's run-to-run noise of 4). The numpy backend's complex step is 4 to 5 on the paper
+#: cases but 23 to 37 at 10 robots.
 GRADIENT_COST = 4
 
 
