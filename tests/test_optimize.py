@@ -37,6 +37,8 @@ def known_failure(method: str, r) -> bool:
 def scaled(method: str, budget: int) -> int:
     """TPE spends milliseconds a trial, more as trials accumulate: a quarter of the budget keeps tests short."""
     return budget // 4 if method == "optuna:tpe" else budget
+
+
 SHIFT = np.linspace(-1, 1, 10) * 0.7
 BOX = (np.full(10, -3.0), np.full(10, 3.0))
 
