@@ -34,8 +34,8 @@ from ._io import atomic_write
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .optimize import minimize
+from .optimize.core import method_spec, parse_options
 from .optimize.core import methods as registered_methods
-from .optimize.core import parse_options
 from .problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, TrajectoryProblem
 from .scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
 from .testbed import families
@@ -339,8 +339,12 @@ def load_experiment(path: str | Path) -> Experiment:
     if not isinstance(meths, dict) or not meths:
         raise fail("methods", "expected a list of names or a table of [experiment.methods.NAME] option tables")
     for m, opts in meths.items():
-        if m not in known:
-            raise fail("methods", f"unknown method {m!r} (registered: {', '.join(known)})")
+        try:  # registered, or a name a library's registry resolves ("nevergrad:DE")
+            spec = method_spec(m)
+        except ValueError:
+            raise fail("methods", f"unknown method {m!r} (registered: {', '.join(known)})") from None
+        if not spec.available():
+            raise fail("methods", f"method {m!r} needs {spec.library}, which is not installed: {spec.install()}")
         if not isinstance(opts, dict):
             raise fail("methods", f"options of {m!r} must be a table")
         try:
@@ -429,11 +433,12 @@ def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
 
 
 # --------------------------------------------------------------------- runs
-def _versions(plugins: tuple[Plugin, ...] = ()) -> dict[str, str]:
+def _versions(*extra: str, plugins: tuple[Plugin, ...] = ()) -> dict[str, str]:
+    """Versions of the packages a record depends on; ``extra``: a method's own library (a peer's)."""
     import importlib.metadata as md
 
     out = {f"plugin:{p.name}": p.version for p in plugins}
-    for pkg in ("globalcoop", "numpy", "scipy", "cma", "pymoo", "joblib"):
+    for pkg in dict.fromkeys(("globalcoop", "numpy", "scipy", "numba", "cma", "pymoo", "joblib", *extra)):
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
@@ -499,7 +504,7 @@ def run_one(
         "budget": budget,
         "options": options,
         "initial_cost": _jsonable(CostEvaluator(scenario).cost(U0)),
-        "versions": _versions(),
+        "versions": _versions(method_spec(spec.method).library),
     }
     try:
         with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads

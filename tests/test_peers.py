@@ -84,3 +84,26 @@ def test_listing_names_library_version_or_install_command(capsys):
     for name, line in lines.items():
         spec = method_spec(name)
         assert (spec.library in line) and (spec.version() in line if spec.available() else "pip install" in line)
+
+
+def test_a_method_whose_library_is_absent_is_listed_with_its_install_command(capsys):
+    from dataclasses import dataclass
+
+    from globalcoop.cli import main
+    from globalcoop.optimize import core
+
+    @dataclass(frozen=True)
+    class NoOptions(gc.Options):
+        pass
+
+    name = "absentlib:thing"
+    core.register(name, NoOptions, "a method of a library that is not installed", library="absentlib",
+                  module="absentlib_no_such_module", extra="absentlib")(lambda obj, x0, rng, opts: (0, ""))  # fmt: skip
+    try:
+        assert main(["methods"]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith(name))
+        assert 'not installed: pip install "globalcoop[absentlib]"' in line
+        with pytest.raises(ValueError, match=r"needs absentlib, which is not installed: pip install"):
+            gc.minimize(gc.get_scenario("case1"), name, budget=10, seed=0)
+    finally:
+        del core._REGISTRY[name]
