@@ -367,6 +367,17 @@ def _range_update(P, px, py, sigma_range, ws):
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
+def _matmul(A, B, out):
+    """``out = A B`` for small matrices (``A`` may be a transposed view)."""
+    for i in range(A.shape[0]):
+        for k in range(B.shape[1]):
+            acc = 0.0
+            for u in range(A.shape[1]):
+                acc += A[i, u] * B[u, k]
+            out[i, k] = acc
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _logdet(P, A):
     """``ln det P`` from the pivots of an elimination without pivoting, ``A`` its scratch; NaN unless ``P > 0``."""
     D = P.shape[0]
@@ -796,22 +807,12 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
             psum[pr[c], 0] -= bx
             psum[pr[c], 1] -= by
         # Ybar = T^T Pbar T = W - E^T Q^T W with W = Pbar - (Pbar Q) E
-        for i in range(D):
-            for u in range(n2):
-                acc = 0.0
-                for k in range(D):
-                    acc += Pbar[i, k] * Q[k, u]
-                G[i, u] = acc
+        _matmul(Pbar, Q, G)
         Ybar[:, :] = Pbar
         for i in range(D):
             for u in range(n2):
                 Ybar[i, rows[u]] -= G[i, u]
-        for u in range(n2):
-            for k in range(D):
-                acc = 0.0
-                for i in range(D):
-                    acc += Q[i, u] * Ybar[i, k]
-                R[u, k] = acc
+        _matmul(Q.T, Ybar, R)
         for u in range(n2):
             for k in range(D):
                 Ybar[rows[u], k] -= R[u, k]

@@ -373,11 +373,11 @@ class TrajectoryProblem(BatchProblem):
 
     def violations(self, X: np.ndarray) -> np.ndarray:
         """Per-kind total violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
-        return self.evaluator.violations_batch(self.to_full(self._check(X)))
+        return self.evaluator.forward(self._check(X), repair=self.constraints == "repair").violations
 
     def worst_violations(self, X: np.ndarray) -> np.ndarray:
         """Per-kind largest violations (N, 4) of the full vectors ``X`` stands for (not counted)."""
-        return self.evaluator.worst_violations_batch(self.to_full(self._check(X)))
+        return self.evaluator.forward(self._check(X), repair=self.constraints == "repair").worst
 
     # -------------------------------------------------- for gradient methods
     def _goal(self, pos: np.ndarray, dpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

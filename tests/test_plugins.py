@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from scenario_files import two_robots
 
 from globalcoop.cli import main
 from globalcoop.runner import read_runs
@@ -49,27 +50,7 @@ gc.register_guess("slow-straight", lambda sc: 0.5 * np.asarray(sc.initial_guess(
                   applies=lambda sc: sc.name == "plug-pair")
 '''
 
-SCENARIO = """
-name = "filed"
-dt = 0.1
-segments = 3
-segment_duration = 6.0
-sigma_v = 0.025
-sigma_w = 0.035
-sigma_range = 0.05
-p0_std = [0.1, 0.1, 0.0174]
-v_max = 0.5
-r_min = 0.5
-rho_min = 0.5
-
-[[robots]]
-start = [0.0, 0.0, 1.5707963267948966]
-goal = [0.0, 5.0]
-
-[[robots]]
-start = [2.0, 0.0, 1.5707963267948966]
-goal = [2.0, 5.0]
-"""
+SCENARIO = two_robots(3, 6.0, name="filed")
 
 EXPERIMENT = """
 [experiment]

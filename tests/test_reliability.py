@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scenario_files import two_robots
 
 import globalcoop as gc
 from globalcoop import report, runner
@@ -39,26 +40,7 @@ seeds = 3
 budget = 40
 """
 
-SCENARIO = """
-dt = 0.1
-segments = 2
-segment_duration = 10.0
-sigma_v = 0.025
-sigma_w = 0.035
-sigma_range = 0.05
-p0_std = [0.1, 0.1, 0.0174]
-v_max = 0.5
-r_min = 0.5
-rho_min = 0.5
-
-[[robots]]
-start = [0.0, 0.0, 1.5707963267948966]
-goal = [0.0, 5.0]
-
-[[robots]]
-start = [2.0, 0.0, 1.5707963267948966]
-goal = [2.0, 5.0]
-"""
+SCENARIO = two_robots(2, 10.0)
 
 
 def write(path: Path, text: str) -> Path:

@@ -238,8 +238,8 @@ def _pygmo_run(pg, name, udp, run, cube, obj, x0, rng, opts):
         return 0, "budget below one population"
     seed = _seed(rng)
     pop = _run_pygmo(run, lambda: pg.population(prob, size=opts.pop_size - 1, b=pg.bfe(), seed=seed), name)
-    z0 = cube.to_cube(x0)
-    pop.push_back(z0, [float(_told(cube(z0))[0])])  # the shared start point, one of the population
+    # the shared start point joins the population with the value minimize already counted for it
+    pop.push_back(cube.to_cube(x0), [float(_told(obj.problem.evaluate_rows(x0[None]).objective)[0])])
     nit = 0
     # one generation per call, while a whole one fits in the budget
     while obj.remaining >= opts.pop_size:
