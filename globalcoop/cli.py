@@ -88,10 +88,14 @@ def _run(args: argparse.Namespace) -> int:
         n_jobs=args.n_jobs,
         backend="dask" if args.scheduler else None,
         scheduler=args.scheduler,
+        seeds=args.seeds,
     )
+    subset = ""
+    if args.seeds is not None and args.seeds < len(exp.seeds):
+        subset = f" (its first {args.seeds} of {len(exp.seeds)} seeds; the full grid has {len(exp.grid())})"
     print(
         f"{exp.name}: {stats['ran']} run(s) done now, {stats['done_before']} already recorded, "
-        f"{stats['total']} in the grid -> {Path(args.out) / RUNS_FILE}"
+        f"{stats['total']} in the grid{subset} -> {Path(args.out) / RUNS_FILE}"
     )
     return 0
 
@@ -105,9 +109,10 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from .montecarlo import validate_runs
+    from .montecarlo import FILTERS, validate_runs
 
-    table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs)
+    filters = FILTERS if args.filter == "all" else (args.filter,)
+    table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs, filter=filters)
     print(f"validated {len(table)} trajectory/control pairs -> {args.directory}/validation.csv, validation.md")
     return 0
 
@@ -128,6 +133,9 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="plain log lines instead of a progress bar")
     r.add_argument("--n-jobs", type=count, default=None, help="parallel runs (default: the file's n_jobs)")
     r.add_argument("--scheduler", default=None, help="Dask scheduler address; implies backend dask")
+    r.add_argument(
+        "--seeds", type=count, default=None, help="run only the first K of the experiment's seeds (resumable subset)"
+    )
     r.set_defaults(func=_run)
 
     rep = sub.add_parser("report", help="tables and pictures of a run directory")
@@ -140,6 +148,9 @@ def _build_parser() -> argparse.ArgumentParser:
     v.add_argument("--trials", type=count, default=1000, help="Monte-Carlo trials (at least 3n + 1)")
     v.add_argument("--seed", type=natural, default=0)
     v.add_argument("--n-jobs", type=count, default=1)
+    v.add_argument(
+        "--filter", choices=("ekf", "iekf", "ukf", "all"), default="ekf", help="the filter simulated (default: ekf)"
+    )
     v.set_defaults(func=_validate)
     return p
 

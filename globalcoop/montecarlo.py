@@ -1,13 +1,26 @@
-"""Monte-Carlo validation: does a trajectory planned on noise-free covariances localise better with noise?
+"""Monte-Carlo validation, and the Monte-Carlo objective: what a filter really delivers on a trajectory.
 
 Each trial draws the initial poses from ``P_0``, drives the true robots with
 the inputs corrupted at every step by odometry noise from ``Q``, ranges
-with noise at the end of every segment, and runs a full EKF (state and
-covariance, Jacobians at the estimate, Joseph-form update) on the nominal
-odometry and the noisy ranges.
+every ordered pair with noise at the end of every segment, and runs a full
+filter (state and covariance, Jacobians at the estimate) on the nominal
+odometry and the noisy ranges: the EKF, the iterated EKF or the unscented
+ranging update of :mod:`globalcoop.filters`.
 
-Trials run vectorised in fixed-size chunks, each with its own child of the
-run's ``SeedSequence``, so the figures are the same whatever ``n_jobs``.
+The noise is drawn once as standard normals (:class:`Noise`) and scaled by
+the scenario's standard deviations, so every candidate trajectory of a
+batch sees the same draws (common random numbers): the Monte-Carlo
+objective is deterministic for its seed and ranks candidates on the same
+luck. Validation draws its trials in fixed-size chunks, each with its own
+child of the run's ``SeedSequence``, so its figures do not depend on ``n_jobs``.
+
+Which gap means what (:class:`Validation`): ``predicted_logdet -
+filter_logdet`` is what linearising along the noisy paths, instead of the
+plan, does to the filter's own covariance, and ``empirical_logdet -
+filter_logdet`` is the filter's overconfidence (its trial-averaged ``P``
+against the covariance of its real errors; zero for a consistent filter).
+``filter_logdet - mean_filter_logdet`` is no error at all: it is how much
+``P`` turns from trial to trial (Jensen's gap of ``ln det``).
 """
 
 from __future__ import annotations
@@ -19,151 +32,314 @@ import joblib
 import numpy as np
 from scipy import stats
 
-from ._checks import integer
+from ._checks import choice, integer
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
+from .filters import UPDATES, predict
 from .scenario import Scenario
 
-__all__ = ["CHUNK", "Validation", "validate"]
+__all__ = ["CHUNK", "FILTERS", "MonteCarloObjective", "Noise", "Trials", "Validation", "simulate", "validate"]
 
 #: Trials per chunk (the unit of parallel work and of random streams).
 CHUNK = 250
+#: The filters :func:`simulate` runs (:data:`globalcoop.filters.UPDATES`).
+FILTERS = tuple(UPDATES)
+#: Tracking law gains (longitudinal, lateral, heading) of the Kanayama-style unicycle controller.
+TRACKING_GAINS = (1.0, 2.0, 1.0)
+#: Dimensions the ranges cannot see: the fleet's translation (2) and rotation (1).
+UNOBSERVABLE_DIM = 3
 
 
 @dataclass(frozen=True)
 class Validation:
-    """Monte-Carlo figures of one trajectory.
+    """Monte-Carlo figures of one trajectory, each compared with the like of it.
 
     Attributes
     ----------
     predicted_logdet : float
-        The planning cost ``C(U)`` (noise-free EKF covariance), from the shared evaluator.
+        The planning cost ``C(U) = ln det P_m`` (noise-free EKF covariance), from the shared evaluator.
     empirical_logdet : float
-        ``ln det`` of the sample covariance of the final estimation errors.
+        ``ln det`` of the pooled sample covariance of the final estimation errors.
     empirical_interval : (float, float)
         95% bootstrap interval of ``empirical_logdet`` (resampling trials).
     filter_logdet : float
-        Mean ``ln det`` of the EKF's own final ``P``.
+        ``ln det`` of the trial-averaged final ``P`` of the filter: the
+        comparand of ``empirical_logdet`` (equal for a consistent filter).
+    mean_filter_logdet : float
+        The mean over trials of ``ln det P``; below ``filter_logdet`` by
+        Jensen's gap, however consistent the filter.
     nees_mean : float
-        Mean normalised estimation error squared ``e^T P^{-1} e`` (dimension ``3n`` if consistent).
+        Mean normalised estimation error squared ``e^T P^{-1} e`` (``3n`` if consistent).
     nees_interval : (float, float)
-        The 95% chi-square interval for that mean.
+        The 95% chi-square interval of that mean for a consistent filter.
+    nees_bootstrap : (float, float)
+        95% bootstrap interval of ``nees_mean`` (resampling trials; wider for heavy-tailed errors).
     consistent : bool
         ``nees_mean`` inside ``nees_interval``.
+    nees_observable, nees_unobservable : float
+        The mean NEES split in the filter's whitened coordinates: the part
+        outside the fleet's translation and rotation (``3n - 3`` if
+        consistent) and the part along them (``3``), at each trial's estimate.
+    nees_observable_interval, nees_unobservable_interval : (float, float)
+        Their 95% chi-square intervals.
     rms_position : float
         Root-mean-square final position error over trials and robots [m].
     rms_interval : (float, float)
         95% bootstrap interval of ``rms_position``.
     trials, tracking, seed
+    filter : str
+        One of :data:`FILTERS`.
     """
 
     predicted_logdet: float
     empirical_logdet: float
     empirical_interval: tuple[float, float]
     filter_logdet: float
+    mean_filter_logdet: float
     nees_mean: float
     nees_interval: tuple[float, float]
+    nees_bootstrap: tuple[float, float]
     consistent: bool
+    nees_observable: float
+    nees_observable_interval: tuple[float, float]
+    nees_unobservable: float
+    nees_unobservable_interval: tuple[float, float]
     rms_position: float
     rms_interval: tuple[float, float]
     trials: int
     tracking: bool
     seed: int | None
+    filter: str = "ekf"
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Standard-normal draws for ``trials`` runs of a scenario (scaled by its standard deviations when used).
+
+    Attributes
+    ----------
+    start : ndarray, shape (T, 3n)
+        Initial pose errors, in units of ``p0_std``.
+    odometry : ndarray, shape (T, K, n, 2)
+        Speed and turn-rate noise of every step, in units of ``sigma_v``, ``sigma_w``.
+    ranges : ndarray, shape (T, m, n(n-1))
+        Range noise of every ordered pair at every ranging, in units of ``sigma_range``.
+    """
+
+    start: np.ndarray
+    odometry: np.ndarray
+    ranges: np.ndarray
+
+    @property
+    def trials(self) -> int:
+        return self.start.shape[0]
+
+    @classmethod
+    def draw(cls, scenario: Scenario, trials: int, rng: np.random.Generator) -> Noise:
+        """Draws for ``trials`` runs of ``scenario`` from ``rng``, in a fixed order (start, odometry, ranges)."""
+        n = scenario.n_robots
+        arrays = (
+            rng.standard_normal((trials, 3 * n)),
+            rng.standard_normal((trials, sum(scenario.steps), n, 2)),
+            rng.standard_normal((trials, scenario.n_segments, n * (n - 1))),
+        )
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(*arrays)
+
+
+@dataclass(frozen=True)
+class Trials:
+    """Final figures of simulated runs: leading shape ``(N, T)`` (candidates, trials).
+
+    Attributes
+    ----------
+    errors : ndarray, shape (N, T, 3n)
+        Truth minus estimate (headings wrapped to (-pi, pi]).
+    covariances : ndarray, shape (N, T, 3n, 3n)
+        The filter's final ``P``.
+    estimates : ndarray, shape (N, T, 3n)
+    """
+
+    errors: np.ndarray
+    covariances: np.ndarray
+    estimates: np.ndarray
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def _ekf_chunk(sc: Scenario, U: np.ndarray, trials: int, ss: np.random.SeedSequence, tracking: bool):
-    """Final errors (T, 3n), final filter P (T, 3n, 3n) of ``trials`` Monte-Carlo runs."""
-    rng = np.random.default_rng(ss)
-    n, dt = sc.n_robots, sc.dt
-    V, w = sc.inputs(U)
-    plan = CostEvaluator(sc).rollout(U).poses if tracking else None
+def _euler(x: np.ndarray, V, w, dt: float) -> np.ndarray:
+    """Forward-Euler unicycle step of poses ``x`` (..., n, 3) with inputs (..., n)."""
+    c, s = np.cos(x[..., 2]), np.sin(x[..., 2])
+    return np.stack([x[..., 0] + dt * V * c, x[..., 1] + dt * V * s, x[..., 2] + dt * w], axis=-1)
+
+
+def _track(est: np.ndarray, ref: np.ndarray, V, w, sc: Scenario):
+    """Kanayama-style tracking of the reference poses ``ref`` (N, n, 3) from the estimates (N, T, n, 3)."""
+    k_long, k_lat, k_phi = TRACKING_GAINS
+    ref = ref[:, None]
+    dx, dy = ref[..., 0] - est[..., 0], ref[..., 1] - est[..., 1]
+    c, s = np.cos(est[..., 2]), np.sin(est[..., 2])
+    e_long, e_lat = c * dx + s * dy, -s * dx + c * dy
+    e_phi = _wrap(ref[..., 2] - est[..., 2])
+    V, w = V[:, None], w[:, None]
+    Vc = V * np.cos(e_phi) + k_long * e_long
+    wc = w + V * (k_lat * e_lat + k_phi * np.sin(e_phi))
+    return np.clip(Vc, -sc.v_max, sc.v_max), np.clip(wc, -sc.turn_bound, sc.turn_bound)
+
+
+def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "ekf", tracking: bool = False) -> Trials:
+    """Run a filter on ``T`` noisy realisations of each of ``N`` trajectories, with the same draws for all.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    U : ndarray, shape (N, 2nm)
+        Full decision vectors (finite).
+    noise : Noise
+        The ``T`` trials' draws (:meth:`Noise.draw`); every trajectory sees them all.
+    filter : {"ekf", "iekf", "ukf"}
+    tracking : bool
+        Follow each planned path with a feedback law on the estimated pose
+        instead of replaying its inputs open-loop.
+
+    Returns
+    -------
+    Trials
+        Leading shape ``(N, T)``. A trial whose filter broke down (a range
+        of zero, a covariance no longer positive definite) has NaN errors.
+    """
+    sc = scenario
+    update = UPDATES[filter]
+    U = np.asarray(U, dtype=float)
+    N, n, dt, T = U.shape[0], sc.n_robots, sc.dt, noise.trials
     d = 3 * n
-    P0 = sc.P0
-    x_nom = np.array(sc.starts, dtype=float).reshape(-1)
+    V, w = sc.inputs(U)  # (N, m, n)
+    x0 = np.asarray(sc.starts, dtype=float).reshape(d)
     # truth ~ N(start, P0); the filter starts at the nominal start with P0
-    truth = x_nom + rng.standard_normal((trials, d)) * np.sqrt(np.diag(P0))
-    est = np.tile(x_nom, (trials, 1))
-    P = np.tile(P0, (trials, 1, 1))
-    sq = np.array([sc.sigma_v, sc.sigma_w])
-    Q = np.diag(np.tile(sq**2, n))
-    r_idx, s_idx = np.where(~np.eye(n, dtype=bool))  # ordered pairs
+    truth = np.broadcast_to(x0 + noise.start * np.tile(sc.p0_std, n), (N, T, d)).reshape(N, T, n, 3)
+    est = np.broadcast_to(x0, (N, T, d)).copy()
+    P = np.broadcast_to(sc.P0, (N, T, d, d)).copy()
+    nominal = np.broadcast_to(x0.reshape(n, 3), (N, n, 3))
+    sd = np.array([sc.sigma_v, sc.sigma_w])
+    q = (sc.sigma_v**2, sc.sigma_w**2)
+    r_idx, s_idx = np.where(~np.eye(n, dtype=bool))  # ordered pairs, independent noise
+    broken = np.zeros((N, T), dtype=bool)
     k = 0
-    for j, K in enumerate(sc.steps):
-        for _ in range(K):
-            ex = est.reshape(trials, n, 3)
+    for j, steps in enumerate(sc.steps):
+        Vj, wj = V[:, j], w[:, j]
+        for _ in range(steps):
             if tracking:
-                ref = plan[k]  # (n, 3): where the plan says each robot is at step k
-                dx, dy = ref[:, 0] - ex[..., 0], ref[:, 1] - ex[..., 1]
-                c, s = np.cos(ex[..., 2]), np.sin(ex[..., 2])
-                e_long, e_lat = c * dx + s * dy, -s * dx + c * dy
-                e_phi = _wrap(ref[:, 2] - ex[..., 2])
-                # Kanayama-style unicycle tracking on the estimated pose
-                Vc = V[j] * np.cos(e_phi) + 1.0 * e_long
-                wc = w[j] + V[j] * (2.0 * e_lat + 1.0 * np.sin(e_phi))
-                Vc = np.clip(Vc, -sc.v_max, sc.v_max)
-                wc = np.clip(wc, -sc.turn_bound, sc.turn_bound)
+                Vc, wc = _track(est.reshape(N, T, n, 3), nominal, Vj, wj, sc)
+                nominal = _euler(nominal, Vj, wj, dt)
             else:
-                Vc = np.broadcast_to(V[j], (trials, n))
-                wc = np.broadcast_to(w[j], (trials, n))
+                Vc, wc = Vj[:, None], wj[:, None]
+            e = noise.odometry[:, k] * sd  # (T, n, 2)
             # truth moves with the command corrupted by odometry noise
-            noise = rng.standard_normal((trials, n, 2)) * sq
-            tx = truth.reshape(trials, n, 3)
-            Vt, wt = Vc + noise[..., 0], wc + noise[..., 1]
-            c_t, s_t = np.cos(tx[..., 2]), np.sin(tx[..., 2])
-            tx_new = np.stack([tx[..., 0] + dt * Vt * c_t, tx[..., 1] + dt * Vt * s_t, tx[..., 2] + dt * wt], axis=-1)
-            truth = tx_new.reshape(trials, d)
-            # EKF prediction with the commanded (odometry) inputs, Jacobians at the estimate
-            phi = ex[..., 2]
-            c, s = np.cos(phi), np.sin(phi)
-            est = np.stack([ex[..., 0] + dt * Vc * c, ex[..., 1] + dt * Vc * s, phi + dt * wc], axis=-1).reshape(
-                trials, d
-            )
-            F = np.tile(np.eye(d), (trials, 1, 1))
-            G = np.zeros((trials, d, 2 * n))
-            for r in range(n):
-                # F_k = [[1, 0, -dt V sin phi], [0, 1, dt V cos phi], [0, 0, 1]]
-                F[:, 3 * r, 3 * r + 2] = -dt * Vc[:, r] * s[:, r]
-                F[:, 3 * r + 1, 3 * r + 2] = dt * Vc[:, r] * c[:, r]
-                # G_k = dt [[cos phi, 0], [sin phi, 0], [0, 1]]
-                G[:, 3 * r, 2 * r] = dt * c[:, r]
-                G[:, 3 * r + 1, 2 * r] = dt * s[:, r]
-                G[:, 3 * r + 2, 2 * r + 1] = dt
-            # P <- F P F^T + G Q G^T
-            P = F @ P @ np.swapaxes(F, 1, 2) + G @ Q @ np.swapaxes(G, 1, 2)
+            truth = _euler(truth, Vc + e[..., 0], wc + e[..., 1], dt)
+            est, P = predict(est, P, Vc, wc, dt, q)
             k += 1
-        # ranging: every ordered pair, independent noise
-        tp = truth.reshape(trials, n, 3)[..., :2]
-        ep = est.reshape(trials, n, 3)[..., :2]
-        z = np.linalg.norm(tp[:, s_idx] - tp[:, r_idx], axis=-1) + sc.sigma_range * rng.standard_normal(
-            (trials, len(r_idx))
-        )
-        diff = ep[:, s_idx] - ep[:, r_idx]
-        rho = np.linalg.norm(diff, axis=-1)
-        e = diff / rho[..., None]
-        H = np.zeros((trials, len(r_idx), d))
-        rows = np.arange(len(r_idx))
-        for a in range(2):
-            # d rho_rs / d p_r = -e, d rho_rs / d p_s = +e
-            H[:, rows, 3 * r_idx + a] = -e[..., a]
-            H[:, rows, 3 * s_idx + a] = e[..., a]
-        R = sc.sigma_range**2 * np.eye(len(r_idx))
-        Ht = np.swapaxes(H, 1, 2)
-        # K = P H^T (H P H^T + R)^{-1}
-        S = H @ P @ Ht + R
-        Kg = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)
-        # x <- x + K (z - h(x))
-        est = est + (Kg @ (z - rho)[..., None])[..., 0]
-        # Joseph form: P <- (I - K H) P (I - K H)^T + K R K^T
-        A = np.eye(d) - Kg @ H
-        P = A @ P @ np.swapaxes(A, 1, 2) + Kg @ R @ np.swapaxes(Kg, 1, 2)
-        P = 0.5 * (P + np.swapaxes(P, 1, 2))
-    err = truth - est
-    err[:, 2::3] = _wrap(err[:, 2::3])
-    return err, P
+        tp = truth[..., :2]
+        true = np.sqrt(((tp[..., s_idx, :] - tp[..., r_idx, :]) ** 2).sum(axis=-1))
+        z = true + sc.sigma_range * noise.ranges[:, j]
+        try:
+            est, P = update(est, P, z, r_idx, s_idx, sc.sigma_range**2)
+        except np.linalg.LinAlgError:  # one trial's covariance broke (UKF's factor): the others go on
+            est, P = _update_each(update, est, P, z, r_idx, s_idx, sc.sigma_range**2)
+        bad = ~(np.isfinite(est).all(axis=-1) & np.isfinite(P).all(axis=(-1, -2)))
+        if bad.any():  # keep the arithmetic finite; the trial is reported as broken
+            broken |= bad
+            est[bad], P[bad] = x0, sc.P0
+    err = truth.reshape(N, T, d) - est
+    err[..., 2::3] = _wrap(err[..., 2::3])
+    err[broken] = np.nan
+    return Trials(err, P, est)
+
+
+def _update_each(update, est, P, z, r_idx, s_idx, var):
+    """The update trial by trial, a failing trial's result NaN (the batched call raised for one of them)."""
+    est, P = est.copy(), P.copy()
+    for idx in np.ndindex(est.shape[:-1]):
+        try:
+            est[idx], P[idx] = update(est[idx], P[idx], z[idx], r_idx, s_idx, var)
+        except np.linalg.LinAlgError:
+            est[idx], P[idx] = np.nan, np.nan
+    return est, P
+
+
+def empirical_logdet(errors: np.ndarray) -> np.ndarray:
+    """``ln det`` of the sample covariance of errors ``(..., T, d)`` per leading index; ``inf`` if degenerate."""
+    e = errors - errors.mean(axis=-2, keepdims=True)
+    C = np.swapaxes(e, -1, -2) @ e / (errors.shape[-2] - 1)
+    sign, ld = np.linalg.slogdet(np.where(np.isfinite(C), C, 0.0))
+    ok = (sign > 0) & np.isfinite(C).all(axis=(-1, -2))
+    return np.where(ok, ld, np.inf)
+
+
+class MonteCarloObjective:
+    """The empirical criterion :func:`validate` measures, estimated on fixed draws: ``C_MC(U)``.
+
+    ``C_MC(U) = ln det cov(e_1(U), ..., e_T(U))``, the final errors of the
+    same ``trials`` noise realisations run through ``filter`` on each
+    candidate. Deterministic for its seed.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    trials : int
+        Simulated runs per evaluation, at least ``3n + 1``.
+    filter : {"ekf", "iekf", "ukf"}
+    tracking : bool
+    seed : int
+        Seed of the draws (common to every candidate).
+    """
+
+    def __init__(self, scenario: Scenario, trials: int, filter: str, tracking: bool, seed: int) -> None:
+        need = 3 * scenario.n_robots + 1
+        self.trials = integer(trials, f"trials (at least the state dimension 3n plus one, {need})", need)
+        self.filter = choice(filter, "filter", FILTERS)
+        if not isinstance(tracking, bool):
+            raise GlobalcoopError(f"tracking: expected true or false, got {tracking!r}")
+        self.tracking = tracking
+        self.seed = integer(seed, "seed", 0, 2**63 - 1)
+        self.scenario = scenario
+        self.noise = Noise.draw(scenario, self.trials, np.random.default_rng(np.random.SeedSequence(self.seed)))
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        """``C_MC`` of full decision vectors ``U`` (N, 2nm), shape (N,); ``inf`` for non-finite rows."""
+        U = np.asarray(U, dtype=float)
+        ok = np.isfinite(U).all(axis=1)
+        out = np.full(len(U), np.inf)
+        if ok.any():
+            with np.errstate(all="ignore"):
+                sim = simulate(self.scenario, U[ok], self.noise, filter=self.filter, tracking=self.tracking)
+                out[ok] = empirical_logdet(sim.errors)
+        return out
+
+
+def _chunk(sc: Scenario, U: np.ndarray, trials: int, ss: np.random.SeedSequence, filter: str, tracking: bool):
+    noise = Noise.draw(sc, trials, np.random.default_rng(ss))
+    sim = simulate(sc, U[None], noise, filter=filter, tracking=tracking)
+    return sim.errors[0], sim.covariances[0], sim.estimates[0]
+
+
+def _nees_split(err: np.ndarray, P: np.ndarray, est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per trial, the NEES along the fleet's translation and rotation (whitened) and the rest: (T,), (T,)."""
+    T, d = err.shape
+    n = d // 3
+    L = np.linalg.cholesky(P)
+    y = np.linalg.solve(L, err[..., None])[..., 0]  # whitened: |y|^2 = e^T P^-1 e
+    pos = est.reshape(T, n, 3)
+    N = np.zeros((T, n, 3, UNOBSERVABLE_DIM))
+    N[..., 0, 0] = 1.0  # translation along x
+    N[..., 1, 1] = 1.0  # translation along y
+    # rotation about the origin: (x, y, phi) -> (-y, x, 1)
+    N[..., 0, 2], N[..., 1, 2], N[..., 2, 2] = -pos[..., 1], pos[..., 0], 1.0
+    Q, _ = np.linalg.qr(np.linalg.solve(L, N.reshape(T, d, UNOBSERVABLE_DIM)))
+    unobs = (np.einsum("tdk,td->tk", Q, y) ** 2).sum(axis=-1)
+    return (y**2).sum(axis=-1) - unobs, unobs
 
 
 def validate(
@@ -174,9 +350,10 @@ def validate(
     seed: int | np.random.SeedSequence | None = 0,
     n_jobs: int = 1,
     tracking: bool = False,
+    filter: str = "ekf",
     bootstrap: int = 500,
 ) -> Validation:
-    """Monte-Carlo check of a trajectory with a real EKF.
+    """Monte-Carlo check of a trajectory with a real filter.
 
     Parameters
     ----------
@@ -191,6 +368,8 @@ def validate(
     tracking : bool
         Follow the planned path with a feedback law on the estimated pose
         instead of replaying the inputs open-loop.
+    filter : {"ekf", "iekf", "ukf"}
+        The ranging update (:mod:`globalcoop.filters`); all share the EKF prediction.
     bootstrap : int
         Bootstrap resamples for the intervals.
 
@@ -207,6 +386,8 @@ def validate(
     (-54.1195, 200)
     >>> v.empirical_interval[0] < v.empirical_logdet < v.empirical_interval[1]
     True
+    >>> v.mean_filter_logdet < v.filter_logdet
+    True
     """
     U = np.asarray(U, dtype=float)
     if U.shape != (scenario.dim,):
@@ -217,52 +398,102 @@ def validate(
     need = 3 * scenario.n_robots + 1
     trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need)
     n_jobs = integer(n_jobs, "n_jobs", 1)
+    bootstrap = integer(bootstrap, "bootstrap", 1)
+    filter = choice(filter, "filter", FILTERS)
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     sizes = [CHUNK] * (trials // CHUNK) + ([trials % CHUNK] if trials % CHUNK else [])
     children = ss.spawn(len(sizes) + 1)
-    calls = [(scenario, U, t, c, tracking) for t, c in zip(sizes, children, strict=False)]
+    calls = [(scenario, U, t, c, filter, tracking) for t, c in zip(sizes, children, strict=False)]
     if n_jobs == 1:
-        parts = [_ekf_chunk(*a) for a in calls]
+        parts = [_chunk(*a) for a in calls]
     else:
-        parts = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_ekf_chunk)(*a) for a in calls)
-    err = np.concatenate([p[0] for p in parts])
-    Pf = np.concatenate([p[1] for p in parts])
+        parts = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_chunk)(*a) for a in calls)
+    err, Pf, est = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    if not np.isfinite(err).all():
+        raise GlobalcoopError(
+            f"U: the {filter} broke down in {int((~np.isfinite(err).all(axis=1)).sum())} of {trials} trials "
+            f"(robots met, or the covariance lost definiteness) on scenario '{scenario.name}'"
+        )
     d = err.shape[1]
     n = scenario.n_robots
 
-    def emp_logdet(e):
-        return float(np.linalg.slogdet(np.cov(e, rowvar=False))[1])
-
     nees = np.einsum("ti,ti->t", err, np.linalg.solve(Pf, err[..., None])[..., 0])
+    observable, unobservable = _nees_split(err, Pf, est)
     pos2 = (err.reshape(-1, n, 3)[..., :2] ** 2).sum(axis=-1).mean(axis=1)  # per trial, mean over robots
     brng = np.random.default_rng(children[-1])
     idx = brng.integers(0, trials, (bootstrap, trials))
-    boot_ld = np.array([emp_logdet(err[i]) for i in idx])
+    boot_ld = empirical_logdet(err[idx])
     boot_rms = np.sqrt(pos2[idx].mean(axis=1))
+    boot_nees = nees[idx].mean(axis=1)
     nees_mean = float(nees.mean())
-    lo, hi = stats.chi2.ppf([0.025, 0.975], trials * d) / trials
+
+    def chi2_mean(dof: int) -> tuple[float, float]:
+        lo, hi = stats.chi2.ppf([0.025, 0.975], trials * dof) / trials
+        return float(lo), float(hi)
+
+    def q95(a) -> tuple[float, float]:
+        # few trials resample into singular covariances (ln det inf): the bound is then honestly inf
+        with np.errstate(invalid="ignore"):
+            lo, hi = np.quantile(a, [0.025, 0.975])
+        return float(np.inf if np.isnan(lo) else lo), float(np.inf if np.isnan(hi) else hi)
+
+    lo, hi = chi2_mean(d)
     return Validation(
         predicted_logdet=CostEvaluator(scenario).cost(U),
-        empirical_logdet=emp_logdet(err),
-        empirical_interval=(float(np.quantile(boot_ld, 0.025)), float(np.quantile(boot_ld, 0.975))),
-        filter_logdet=float(np.mean(np.linalg.slogdet(Pf)[1])),
+        empirical_logdet=float(empirical_logdet(err)),
+        empirical_interval=q95(boot_ld),
+        filter_logdet=float(np.linalg.slogdet(Pf.mean(axis=0))[1]),
+        mean_filter_logdet=float(np.mean(np.linalg.slogdet(Pf)[1])),
         nees_mean=nees_mean,
-        nees_interval=(float(lo), float(hi)),
+        nees_interval=(lo, hi),
+        nees_bootstrap=q95(boot_nees),
         consistent=bool(lo <= nees_mean <= hi),
+        nees_observable=float(observable.mean()),
+        nees_observable_interval=chi2_mean(d - UNOBSERVABLE_DIM),
+        nees_unobservable=float(unobservable.mean()),
+        nees_unobservable_interval=chi2_mean(UNOBSERVABLE_DIM),
         rms_position=float(math.sqrt(pos2.mean())),
-        rms_interval=(float(np.quantile(boot_rms, 0.025)), float(np.quantile(boot_rms, 0.975))),
+        rms_interval=q95(boot_rms),
         trials=int(trials),
         tracking=bool(tracking),
         seed=seed if isinstance(seed, (int, np.integer)) else None,
+        filter=filter,
     )
 
 
 # ---------------------------------------------------------------------- CLI
-def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int = 1):
+def validation_row(v: Validation) -> dict:
+    """One flat table row of a :class:`Validation` (the columns of ``validation.csv``)."""
+    return {
+        "filter": v.filter,
+        "control": "tracking" if v.tracking else "open-loop",
+        "predicted_logdet": v.predicted_logdet,
+        "empirical_logdet": v.empirical_logdet,
+        "empirical_lo": v.empirical_interval[0],
+        "empirical_hi": v.empirical_interval[1],
+        "filter_logdet": v.filter_logdet,
+        "mean_filter_logdet": v.mean_filter_logdet,
+        "nees_mean": v.nees_mean,
+        "nees_lo": v.nees_interval[0],
+        "nees_hi": v.nees_interval[1],
+        "nees_boot_lo": v.nees_bootstrap[0],
+        "nees_boot_hi": v.nees_bootstrap[1],
+        "consistent": v.consistent,
+        "nees_observable": v.nees_observable,
+        "nees_unobservable": v.nees_unobservable,
+        "rms_position": v.rms_position,
+        "rms_lo": v.rms_interval[0],
+        "rms_hi": v.rms_interval[1],
+        "trials": v.trials,
+    }
+
+
+def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int = 1, filter="ekf"):
     """Validate the initial guesses and each method's best solution of a run directory.
 
-    Writes ``validation.csv`` and ``validation.md`` into ``directory``;
-    returns the table (one row per trajectory and mode: open-loop and tracking).
+    ``filter``: one of :data:`FILTERS`, or a sequence of them. Writes
+    ``validation.csv`` and ``validation.md`` into ``directory``; returns the
+    table (one row per trajectory, filter and mode: open-loop and tracking).
     """
     from pathlib import Path
 
@@ -273,6 +504,9 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
     from .runner import directory_scenarios
     from .scenario import get_scenario
 
+    filters = (filter,) if isinstance(filter, str) else tuple(filter)
+    for f in filters:
+        choice(f, "filter", FILTERS)
     directory = Path(directory)
     df = load_runs(directory)
     rows = []
@@ -290,29 +524,10 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
             r = g.loc[g["cost"].idxmin()]
             cands.append((method, f"{r['constraints']}, from {r['guess']}, seed {r['seed']}", np.asarray(r["x"])))
         for label, origin, U in cands:
-            for tracking in (False, True):
-                v = validate(sc, U, trials=trials, seed=seed, n_jobs=n_jobs, tracking=tracking)
-                rows.append(
-                    {
-                        "scenario": scen,
-                        "trajectory": label,
-                        "origin": origin,
-                        "control": "tracking" if tracking else "open-loop",
-                        "predicted_logdet": v.predicted_logdet,
-                        "empirical_logdet": v.empirical_logdet,
-                        "empirical_lo": v.empirical_interval[0],
-                        "empirical_hi": v.empirical_interval[1],
-                        "filter_logdet": v.filter_logdet,
-                        "nees_mean": v.nees_mean,
-                        "nees_lo": v.nees_interval[0],
-                        "nees_hi": v.nees_interval[1],
-                        "consistent": v.consistent,
-                        "rms_position": v.rms_position,
-                        "rms_lo": v.rms_interval[0],
-                        "rms_hi": v.rms_interval[1],
-                        "trials": v.trials,
-                    }
-                )
+            for f in filters:
+                for tracking in (False, True):
+                    v = validate(sc, U, trials=trials, seed=seed, n_jobs=n_jobs, tracking=tracking, filter=f)
+                    rows.append({"scenario": scen, "trajectory": label, "origin": origin} | validation_row(v))
     table = pd.DataFrame(rows)
     if table.empty:
         raise GlobalcoopError(f"{directory}: no runs of a scenario it can rebuild to validate")
@@ -321,12 +536,23 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
     return table
 
 
+#: What the columns' gaps mean, for every validation table.
+GAPS = (
+    "*Which gap means what.* `filter` is the ln det of the filter's trial-averaged P: `empirical - filter` is the "
+    "filter's overconfidence (zero for a consistent filter), and `predicted - filter` is what linearising along the "
+    "noisy paths instead of the plan does to P. `mean ln det P` is lower than `filter` by Jensen's gap alone (P "
+    "turns from trial to trial), so it is no comparand for the pooled errors."
+)
+
+
 def validation_markdown(table) -> str:
     """The answer first (predicted vs empirical gain, ranking), then the full table."""
     from scipy.stats import spearmanr
 
+    if "filter" not in table:  # a table from before the filters: all EKF
+        table = table.assign(filter="ekf")
     out = ["# Monte-Carlo validation", ""]
-    for (scen, control), g in table.groupby(["scenario", "control"], sort=True):
+    for (scen, filt, control), g in table.groupby(["scenario", "filter", "control"], sort=True):
         opt = g[~g.trajectory.str.startswith("guess:")]
         if not len(opt):
             continue
@@ -343,20 +569,29 @@ def validation_markdown(table) -> str:
             hi = (g0.empirical_hi - best.empirical_lo) / math.log(10)
             gains.append(f"over {g0.trajectory[7:]}: predicted {pred:.2f}, empirical {emp:.2f} [{lo:.2f}, {hi:.2f}]")
         out.append(
-            f"- **{scen}, {control}**: best planned trajectory ({best.trajectory}), gain in orders of magnitude of "
-            f"det P_m {'; '.join(gains)}. Rank correlation of predicted and empirical ln det: {rho:.2f} over all "
-            f"{len(g)} trajectories, {rho_opt:.2f} among the {len(opt)} optimised ones. EKF consistent (NEES in "
-            f"its 95% interval) for {int(g.consistent.sum())} of {len(g)}."
+            f"- **{scen}, {filt}, {control}**: best planned trajectory ({best.trajectory}), gain in orders of "
+            f"magnitude of det P_m {'; '.join(gains)}. Rank correlation of predicted and empirical ln det: {rho:.2f} "
+            f"over all {len(g)} trajectories, {rho_opt:.2f} among the {len(opt)} optimised ones. Filter consistent "
+            f"(NEES in its 95% chi-square interval) for {int(g.consistent.sum())} of {len(g)}."
         )
     out.append(
         "\nEmpirical intervals: 95% bootstrap over trials; the gain's range combines the two trajectories' intervals."
     )
-    out += ["", "| scenario | trajectory | control | predicted | empirical [95%] | filter | NEES [95%] | rms pos [m] |"]
-    out += ["|---|---|---|---:|---:|---:|---:|---:|"]
+    out += ["", GAPS]
+    has_split = "nees_observable" in table
+    out += [
+        "",
+        "| scenario | trajectory | filter | control | predicted | empirical [95%] | filter | mean ln det P "
+        "| NEES [chi2 95%] | NEES observable / rest | rms pos [m] |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for r in table.itertuples():
+        mean_ld = getattr(r, "mean_filter_logdet", float("nan"))
+        split = f"{r.nees_observable:.2f} / {r.nees_unobservable:.2f}" if has_split else ""
         out.append(
-            f"| {r.scenario} | {r.trajectory} | {r.control} | {r.predicted_logdet:.3f} | {r.empirical_logdet:.3f} "
-            f"[{r.empirical_lo:.2f}, {r.empirical_hi:.2f}] | {r.filter_logdet:.3f} | {r.nees_mean:.2f} "
-            f"[{r.nees_lo:.2f}, {r.nees_hi:.2f}]{'' if r.consistent else ' (inconsistent)'} | {r.rms_position:.3f} |"
+            f"| {r.scenario} | {r.trajectory} | {r.filter} | {r.control} | {r.predicted_logdet:.3f} "
+            f"| {r.empirical_logdet:.3f} [{r.empirical_lo:.2f}, {r.empirical_hi:.2f}] | {r.filter_logdet:.3f} "
+            f"| {mean_ld:.3f} | {r.nees_mean:.2f} [{r.nees_lo:.2f}, {r.nees_hi:.2f}]"
+            f"{'' if r.consistent else ' (inconsistent)'} | {split} | {r.rms_position:.3f} |"
         )
     return "\n".join(out) + "\n"

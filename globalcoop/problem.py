@@ -32,6 +32,8 @@ from .scenario import Scenario
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
+#: What a trajectory problem minimises: the planned ``ln det P_m``, or its Monte-Carlo (filter-run) estimate.
+OBJECTIVES = ("planned", "monte-carlo")
 #: Strict feasibility: largest violation of any inequality, in its own unit (rounding).
 INEQ_TOL = 1e-8
 #: Strict feasibility: largest goal miss [m] (CEC 2006/2017's equality tolerance).
@@ -242,6 +244,27 @@ class TrajectoryProblem(BatchProblem):
         Strict feasibility: the largest goal miss any robot may have [m].
     backend : {"auto", "numba", "numpy"}
         The evaluator's (:class:`CostEvaluator`); the values agree to rounding.
+    objective : {"planned", "monte-carlo"}
+        ``"planned"``: the cost is ``C(U) = ln det P_m`` of the noise-free
+        EKF. ``"monte-carlo"``: the cost is the empirical ``ln det`` of the
+        final errors of ``trials`` simulated runs of ``filter`` on ``U``
+        (:class:`~globalcoop.montecarlo.MonteCarloObjective`, what
+        :func:`~globalcoop.validate` measures), on draws fixed by ``seed``
+        (common random numbers: deterministic, and every candidate sees the
+        same luck). One evaluation runs ``trials`` simulations
+        (:attr:`simulations` counts them). Constraints are handled as for
+        ``"planned"``; there are no exact gradients (gradient methods fall
+        back to finite differences of the penalised objective, and the
+        shared feasibility restoration does not run), so use ``"repair"``.
+    trials : int, optional
+        Monte-Carlo only: runs per evaluation, at least ``3n + 1``; default
+        ``max(64, 2 (3n + 1))``.
+    filter : {"ekf", "iekf", "ukf"}, optional
+        Monte-Carlo only: the filter simulated; default ``"ekf"``.
+    tracking : bool, optional
+        Monte-Carlo only: simulate tracking of the planned path; default False (open-loop).
+    seed : int, optional
+        Monte-Carlo only: seed of the common draws; default 0.
 
     Notes
     -----
@@ -264,8 +287,36 @@ class TrajectoryProblem(BatchProblem):
         ineq_tol: float = INEQ_TOL,
         eq_tol: float = EQ_TOL,
         backend: str = "auto",
+        objective: str = "planned",
+        trials: int | None = None,
+        filter: str | None = None,
+        tracking: bool | None = None,
+        seed: int | None = None,
     ) -> None:
         super().__init__()
+        if objective not in OBJECTIVES:
+            raise GlobalcoopError(f"objective: unknown {objective!r}; choose one of {', '.join(OBJECTIVES)}")
+        mc = {"trials": trials, "filter": filter, "tracking": tracking, "seed": seed}
+        if objective == "planned":
+            given = [k for k, v in mc.items() if v is not None]
+            if given:
+                raise GlobalcoopError(f"{given[0]}: only for objective='monte-carlo', not 'planned'")
+            self.monte_carlo = None
+        else:
+            from .montecarlo import MonteCarloObjective
+
+            n = scenario.n_robots
+            self.monte_carlo = MonteCarloObjective(
+                scenario,
+                max(64, 2 * (3 * n + 1)) if trials is None else trials,
+                "ekf" if filter is None else filter,
+                False if tracking is None else tracking,
+                0 if seed is None else seed,
+            )
+            self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
+        self.objective = objective
+        #: Simulated filter runs spent (``trials`` per evaluation; 0 for the planned objective).
+        self.simulations = 0
         if constraints not in CONSTRAINT_MODES:
             raise GlobalcoopError(
                 f"constraints: unknown mode {constraints!r}; choose one of {', '.join(CONSTRAINT_MODES)}"
@@ -343,7 +394,17 @@ class TrajectoryProblem(BatchProblem):
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         f = self.evaluator.forward(X, repair=self.constraints == "repair")
-        return self.penalised(f.cost, f.violations.sum(axis=1), f.worst)
+        cost = (
+            f.cost
+            if self.monte_carlo is None
+            else self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))
+        )
+        return self.penalised(cost, f.violations.sum(axis=1), f.worst)
+
+    def charge(self, n: int) -> None:
+        super().charge(n)
+        if self.monte_carlo is not None:
+            self.simulations += int(n) * self.monte_carlo.trials
 
     def penalised(self, cost: np.ndarray, violation: np.ndarray, worst: np.ndarray) -> BatchEvaluation:
         """The evaluation the optimiser sees: objective ``cost + penalty_weight * violation``, NaN as inf.

@@ -33,6 +33,7 @@ __all__ = [
     "fixed_target_table",
     "holm",
     "load_runs",
+    "median_difference_interval",
     "reference_costs",
     "runtimes",
     "summary_table",
@@ -197,6 +198,38 @@ def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame) -> tuple[float
     return med, float(stats.mannwhitneyu(x, y, alternative="two-sided").pvalue), "mannwhitney"
 
 
+def median_difference_interval(
+    method: pd.DataFrame, base: pd.DataFrame, *, resamples: int = 2000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the median difference (method - baseline), in nats.
+
+    Paired by seed (resampling the seeds) as :func:`compare_to_baseline`
+    pairs them; otherwise the two samples are resampled independently and
+    the difference of their medians is taken. Infeasible runs count as
+    ``+inf``, so an interval can be unbounded above. Deterministic for ``seed``.
+    """
+    m = method.set_index("seed")["cost"].astype(float)
+    b = base.set_index("seed")["cost"].astype(float)
+    if len(m) == 0 or len(b) == 0:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    common = m.index.intersection(b.index)
+    with np.errstate(invalid="ignore"):  # inf - inf: both infeasible, no difference to speak of
+        if len(common) >= 2 and len(common) == len(m) == len(b):
+            d = m.loc[common].to_numpy() - b.loc[common].to_numpy()
+            d = np.where(np.isnan(d), 0.0, d)
+            med = np.median(d[rng.integers(0, len(d), (resamples, len(d)))], axis=1)
+        else:
+            x, y = m.to_numpy(), b.to_numpy()
+            med = np.median(x[rng.integers(0, len(x), (resamples, len(x)))], axis=1) - np.median(
+                y[rng.integers(0, len(y), (resamples, len(y)))], axis=1
+            )
+            med = np.where(np.isnan(med), 0.0, med)
+    # no interpolation between resamples: an infinite median stays infinite
+    lo, hi = np.quantile(med, [(1 - level) / 2, (1 + level) / 2], method="inverted_cdf")
+    return float(lo), float(hi)
+
+
 def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET_GAP) -> pd.DataFrame:
     """One row per scenario x guess x method x constraint mode.
 
@@ -204,7 +237,8 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
     (of the median over the initial guess), ``median_nfev``,
     ``median_wall_time``, ``gap_to_reference`` (median minus the scenario's
     best-known cost, :func:`reference_costs`), ``success_rate`` (within
-    ``gap`` of it), ``vs_baseline_median_diff``,
+    ``gap`` of it), ``vs_baseline_median_diff`` and its 95% bootstrap
+    interval ``diff_lo``, ``diff_hi`` (:func:`median_difference_interval`),
     ``p_value`` (two-sided), ``test``, ``p_holm`` (Holm across the table),
     ``best_in_scenario``.
     """
@@ -235,8 +269,10 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
         base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
         if method != baseline and len(base):
             row["vs_baseline_median_diff"], row["p_value"], row["test"] = compare_to_baseline(g, base)
+            row["diff_lo"], row["diff_hi"] = median_difference_interval(g, base)
         else:
             row["vs_baseline_median_diff"], row["p_value"], row["test"] = math.nan, math.nan, ""
+            row["diff_lo"], row["diff_hi"] = math.nan, math.nan
         rows.append(row)
     out = pd.DataFrame(rows)
     out["p_holm"] = holm(out["p_value"].to_numpy())
@@ -450,6 +486,7 @@ _SHOW = [
     ("gap_to_reference", "median - best-known", lambda v: _num(v, 3, signed=True)),
     ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
     ("vs_baseline_median_diff", "vs slsqp", lambda v: _num(v, 3, signed=True)),
+    ("diff_interval", "[95%]", lambda v: v),
     ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
 ]
 
@@ -462,8 +499,16 @@ def _num(v: float, digits: int, signed: bool = False) -> str:
     return f"{v:+.{digits}f}" if signed else f"{v:.{digits}f}"
 
 
+def _interval(lo: float, hi: float) -> str:
+    def end(v: float) -> str:
+        return ("+inf" if v > 0 else "-inf") if math.isinf(v) else f"{v:+.2f}"
+
+    return "" if lo != lo else f"[{end(lo)}, {end(hi)}]"
+
+
 def _cells(table: pd.DataFrame) -> list[list[str]]:
     rows = []
+    table = table.assign(diff_interval=[_interval(a, b) for a, b in zip(table["diff_lo"], table["diff_hi"])])
     for _, r in table.iterrows():
         cells = [fmt(r[c]) for c, _, fmt in _SHOW]
         if r["best_in_scenario"]:

@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +70,7 @@ _KEYS = {
     "ineq_tol",
     "eq_tol",
     "plugins",
+    "objective",
 }
 _REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
 
@@ -169,6 +170,8 @@ class Experiment:
     ineq_tol: float = INEQ_TOL
     eq_tol: float = EQ_TOL
     plugins: tuple[Plugin, ...] = ()
+    #: :class:`TrajectoryProblem`'s objective and its Monte-Carlo settings; empty for the planned objective.
+    objective: dict[str, Any] = field(default_factory=dict)
 
     def grid(self) -> list[RunSpec]:
         """Every run, in a stable order; guesses a scenario does not offer are skipped."""
@@ -357,6 +360,8 @@ def load_experiment(path: str | Path) -> Experiment:
         if c not in CONSTRAINT_MODES:
             raise fail("constraints", f"unknown mode {c!r} (choose from {', '.join(CONSTRAINT_MODES)})")
 
+    objective = _objective(e.get("objective", {}), scenarios, fail)
+
     # the scalar fields, one check each (table: _SCALARS); a check's message names its field
     try:
         scalars = {k: check(e[k]) if k in e else default for k, (check, default) in _SCALARS.items()}
@@ -397,6 +402,8 @@ def load_experiment(path: str | Path) -> Experiment:
         identity |= tols
     if plugins:
         identity["plugins"] = [p.name for p in plugins]
+    if objective:  # the planned objective leaves older fingerprints as they were
+        identity["objective"] = objective
     fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
     cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(constraints) * len(seeds)
     if cells > MAX_RUNS:
@@ -416,7 +423,47 @@ def load_experiment(path: str | Path) -> Experiment:
         fingerprint=fingerprint,
         **tols,
         plugins=tuple(plugins),
+        objective=objective,
     )
+
+
+#: The ``[experiment.objective]`` table's keys besides ``kind``, with their checks' names.
+_MC_KEYS = ("trials", "filter", "tracking", "seed")
+
+
+def _objective(table, scenarios: dict[str, Scenario], fail) -> dict[str, Any]:
+    """The checked ``[experiment.objective]`` table: ``{}`` for the planned objective, else its settings."""
+    from .montecarlo import FILTERS
+    from .problem import OBJECTIVES
+
+    if not isinstance(table, dict):
+        raise fail("objective", f"expected a table (kind = 'monte-carlo', trials = ..., ...), got {table!r}")
+    unknown = sorted(set(table) - {"kind", *_MC_KEYS})
+    if unknown:
+        raise fail("objective", f"unknown key {unknown[0]!r} (known: kind, {', '.join(_MC_KEYS)})")
+    kind = table.get("kind", "planned")
+    if kind not in OBJECTIVES:
+        raise fail("objective", f"kind: must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
+    if kind == "planned":
+        if len(table) > ("kind" in table):
+            raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
+        return {}
+    out: dict[str, Any] = {"objective": kind}
+    try:
+        if "trials" in table:  # a covariance of the 3n-dimensional errors: more trials than dimensions
+            need = max(3 * sc.n_robots + 1 for sc in scenarios.values())
+            out["trials"] = integer(table["trials"], f"trials (at least 3n + 1 = {need} for these scenarios)", need)
+        if "filter" in table:
+            out["filter"] = choice(table["filter"], "filter", FILTERS)
+        if "tracking" in table:
+            if not isinstance(table["tracking"], bool):
+                raise GlobalcoopError(f"tracking: expected true or false, got {table['tracking']!r}")
+            out["tracking"] = table["tracking"]
+        if "seed" in table:
+            out["seed"] = integer(table["seed"], "seed", 0, 2**63 - 1)
+    except GlobalcoopError as exc:
+        raise fail("objective", str(exc)) from None
+    return out
 
 
 def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
@@ -484,14 +531,19 @@ def run_one(
     options: dict,
     tolerances: dict[str, float] | None = None,
     fingerprint: str | None = None,
+    objective: dict[str, Any] | None = None,
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
     ``feasible`` in the record is the strict test with ``tolerances``
     (``ineq_tol``, ``eq_tol``; the defaults of :class:`TrajectoryProblem`), and
     ``violations`` holds the largest violation of each constraint kind.
+    ``objective``: :class:`TrajectoryProblem`'s ``objective`` and Monte-Carlo
+    settings (empty: planned). Under the Monte-Carlo objective ``fun`` is its
+    in-sample estimate, and ``simulations`` counts the filter runs spent.
     """
     tolerances = dict(tolerances or {})
+    objective = dict(objective or {})
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
@@ -506,9 +558,15 @@ def run_one(
         "initial_cost": _jsonable(CostEvaluator(scenario).cost(U0)),
         "versions": _versions(method_spec(spec.method).library),
     }
+    if objective:
+        base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in _MC_KEYS}}
     try:
         with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads
-            prob = TrajectoryProblem(scenario, spec.constraints, **tolerances)
+            prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
+            if objective:  # the settings in force, defaults included
+                mc = prob.monte_carlo
+                base["objective_options"] = {k: getattr(mc, k) for k in _MC_KEYS}
+                base["initial_cost"] = _jsonable(float(mc(U0[None])[0]))
             r = minimize(
                 prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
                 catch=(Exception,),
@@ -528,6 +586,9 @@ def run_one(
             "history": [[n, f] for n, f in r.history],
             "error": r.error,
         }
+        if objective:
+            rec["simulations"] = prob.simulations
+            rec["planned_cost"] = _jsonable(CostEvaluator(scenario).cost(r.x))
     except Exception as exc:  # recorded, and the batch carries on
         rec = {
             "fun": None, "feasible": False, "success": False, "message": "", "nfev": 0, "njev": 0, "nit": 0,
@@ -779,8 +840,13 @@ def run_experiment(
     n_jobs: int | None = None,
     backend: str | None = None,
     scheduler: str | None = None,
+    seeds: int | None = None,
 ) -> dict[str, int]:
     """Run (or resume) every run of ``exp`` not yet recorded in ``out/runs.jsonl``.
+
+    ``seeds``: run only the grid's cells for the first ``seeds`` seeds of
+    the experiment (a subset whose records are those of the full grid, so a
+    later run without it completes the grid where the subset left off).
 
     Everything is checked before anything is written or moved: the
     arguments, the scheduler (reached), the manifest and every record. A
@@ -796,6 +862,8 @@ def run_experiment(
     """
     if str(out).strip() == "":
         raise GlobalcoopError("--out: must name a directory, got an empty string")
+    if seeds is not None:
+        seeds = integer(seeds, "--seeds (how many of the experiment's seeds to run)", 1)
     out = Path(out)
     backend = backend or exp.backend
     scheduler = scheduler or exp.scheduler
@@ -829,6 +897,9 @@ def run_experiment(
         _drop_partial_tail(runs)
         done = {record_key(r) for r in read_runs(runs, warn=False)}
         grid = exp.grid()
+        if seeds is not None:
+            first = set(exp.seeds[:seeds])
+            grid = [s for s in grid if s.seed in first]
         todo = [s for s in grid if s.key not in done]
         ran = 0
         best: dict[str, float] = {}
@@ -958,7 +1029,14 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
     tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
     calls = (
         joblib.delayed(run_one)(
-            exp.name, exp.scenarios[s.scenario], s, exp.budget, exp.methods[s.method], tols, exp.fingerprint
+            exp.name,
+            exp.scenarios[s.scenario],
+            s,
+            exp.budget,
+            exp.methods[s.method],
+            tols,
+            exp.fingerprint,
+            exp.objective,
         )
         for s in todo
     )

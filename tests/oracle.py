@@ -96,3 +96,92 @@ def oracle_strictly_feasible(sc, U, ineq_tol=1e-8, eq_tol=1e-4):
     """The strict test of the model: every inequality to ``ineq_tol``, every goal to ``eq_tol``, per constraint."""
     v = oracle_worst_violations(sc, U)
     return bool(np.all(v[:3] <= ineq_tol) and v[3] <= eq_tol)
+
+
+def oracle_filter_trial(sc, U, start, odometry, ranges, filter="ekf", iekf_tol=1e-10, iekf_max_iter=20):
+    """One open-loop Monte-Carlo trial, step by step: (final error (3n,), final P (3n, 3n)).
+
+    ``start`` (3n,), ``odometry`` (K, n, 2), ``ranges`` (m, n(n-1)): the
+    standard-normal draws of the trial. The truth moves by Euler with noisy
+    inputs; the filter predicts with the nominal inputs (explicit ``F_k``,
+    ``G_k``) and updates with every ordered pair's noisy range: the EKF in
+    Joseph form, the iterated EKF (Gauss-Newton on the MAP cost), or the
+    unscented update (alpha 1, beta 2, kappa 0).
+    """
+    n, m, dt = sc.n_robots, sc.n_segments, sc.dt
+    d = 3 * n
+    V, w = unpack(U, n, m)
+    x0 = np.array(sc.starts, dtype=float).reshape(d)
+    p0 = np.tile(np.asarray(sc.p0_std), n)
+    truth = x0 + start * p0
+    est = x0.copy()
+    P = np.diag(p0**2)
+    Q = np.diag(np.tile([sc.sigma_v**2, sc.sigma_w**2], n))
+    R = sc.sigma_range**2 * np.eye(n * (n - 1))
+    pairs = [(r, s) for r in range(n) for s in range(n) if r != s]
+
+    def h(x):
+        return np.array([np.hypot(x[3 * s] - x[3 * r], x[3 * s + 1] - x[3 * r + 1]) for r, s in pairs])
+
+    def jac(x):
+        H = np.zeros((len(pairs), d))
+        for i, (r, s) in enumerate(pairs):
+            rho = np.hypot(x[3 * s] - x[3 * r], x[3 * s + 1] - x[3 * r + 1])
+            for a in range(2):
+                e = (x[3 * s + a] - x[3 * r + a]) / rho
+                H[i, 3 * r + a], H[i, 3 * s + a] = -e, e
+        return H
+
+    def joseph(P, K, H):
+        A = np.eye(d) - K @ H
+        return A @ P @ A.T + K @ R @ K.T
+
+    k = 0
+    for j in range(m):
+        for _ in range(sc.steps[j]):
+            F, G = np.eye(d), np.zeros((d, 2 * n))
+            new_truth, new_est = truth.copy(), est.copy()
+            for r in range(n):
+                phi, tphi = est[3 * r + 2], truth[3 * r + 2]
+                F[3 * r, 3 * r + 2] = -dt * V[j, r] * np.sin(phi)
+                F[3 * r + 1, 3 * r + 2] = dt * V[j, r] * np.cos(phi)
+                G[3 * r, 2 * r], G[3 * r + 1, 2 * r], G[3 * r + 2, 2 * r + 1] = dt * np.cos(phi), dt * np.sin(phi), dt
+                vt = V[j, r] + sc.sigma_v * odometry[k, r, 0]
+                wt = w[j, r] + sc.sigma_w * odometry[k, r, 1]
+                new_truth[3 * r : 3 * r + 3] += dt * np.array([vt * np.cos(tphi), vt * np.sin(tphi), wt])
+                new_est[3 * r : 3 * r + 3] += dt * np.array([V[j, r] * np.cos(phi), V[j, r] * np.sin(phi), w[j, r]])
+            truth, est = new_truth, new_est
+            P = F @ P @ F.T + G @ Q @ G.T
+            k += 1
+        z = h(truth) + sc.sigma_range * ranges[j]
+        if filter == "ekf":
+            H = jac(est)
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            est, P = est + K @ (z - h(est)), joseph(P, K, H)
+        elif filter == "iekf":
+            xi = est.copy()
+            for _ in range(iekf_max_iter):
+                H = jac(xi)
+                K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+                nxt = est + K @ (z - h(xi) - H @ (est - xi))
+                done = np.max(np.abs(nxt - xi)) <= iekf_tol
+                xi = nxt
+                if done:
+                    break
+            H = jac(xi)
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            est, P = xi, joseph(P, K, H)
+        else:  # unscented, alpha = 1, beta = 2, kappa = 0: lambda = 0
+            L = np.linalg.cholesky(P)
+            X = [est] + [est + np.sqrt(d) * L[:, i] for i in range(d)] + [est - np.sqrt(d) * L[:, i] for i in range(d)]
+            wm = [0.0] + [1 / (2 * d)] * (2 * d)
+            wc = [2.0] + [1 / (2 * d)] * (2 * d)
+            Z = [h(x) for x in X]
+            zhat = sum(a * zz for a, zz in zip(wm, Z))
+            Pzz = R + sum(c * np.outer(zz - zhat, zz - zhat) for c, zz in zip(wc, Z))
+            Pxz = sum(c * np.outer(x - est, zz - zhat) for c, x, zz in zip(wc, X, Z))
+            K = Pxz @ np.linalg.inv(Pzz)
+            est, P = est + K @ (z - zhat), P - K @ Pzz @ K.T
+    err = truth - est
+    err[2::3] = (err[2::3] + np.pi) % (2 * np.pi) - np.pi
+    return err, P

@@ -65,6 +65,23 @@ def test_tests_with_known_answers():
     assert same[1] == 1.0 and same[0] == 0.0
 
 
+def test_median_difference_interval_by_hand():
+    seeds = list(range(15))
+    rng = np.random.default_rng(3)
+    base = pd.DataFrame({"seed": seeds, "cost": rng.normal(-55.0, 0.1, 15)})
+    shift = pd.DataFrame({"seed": seeds, "cost": base["cost"] - 2.0 + rng.normal(0, 0.05, 15)})
+    lo, hi = report.median_difference_interval(shift, base)
+    d = shift["cost"].to_numpy() - base["cost"].to_numpy()
+    assert lo <= np.median(d) <= hi and d.min() <= lo and hi <= d.max() and hi < 0
+    assert (lo, hi) == report.median_difference_interval(shift, base)  # deterministic for its seed
+    # a constant difference: the interval collapses onto it
+    same = pd.DataFrame({"seed": seeds, "cost": base["cost"] + 0.5})
+    assert report.median_difference_interval(same, base) == pytest.approx((0.5, 0.5))
+    # infeasible runs count as +inf: more than half of them leave the upper end unbounded
+    bad = shift.assign(cost=np.where(np.arange(15) < 10, np.inf, shift["cost"]))
+    assert report.median_difference_interval(bad, base)[1] == math.inf
+
+
 def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
     monkeypatch.setattr("globalcoop.targets._table", dict)  # no best-known shipped: the best run is the reference
     df = report.load_runs(write_runs(tmp_path, hand_made()))

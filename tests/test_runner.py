@@ -190,6 +190,78 @@ def test_records_equal_across_n_jobs_and_dask(tmp_path):
     assert one == comparable(read_runs(tmp_path / "dask" / "runs.jsonl"))
 
 
+def test_a_seed_subset_is_the_start_of_the_full_grid(tmp_path, capsys):
+    exp = write(tmp_path, SMALL)
+    assert main(["run", str(exp), "--out", str(tmp_path / "part"), "--quiet", "--seeds", "1"]) == 0
+    assert "12 in the grid (its first 1 of 2 seeds; the full grid has 24)" in capsys.readouterr().out
+    part = read_runs(tmp_path / "part" / "runs.jsonl")
+    assert len(part) == 12 and len({r["seed"] for r in part}) == 1
+    # resuming without the limit completes the grid; the records are the full run's
+    assert main(["run", str(exp), "--out", str(tmp_path / "part"), "--quiet"]) == 0
+    assert "12 run(s) done now, 12 already recorded, 24 in the grid" in capsys.readouterr().out
+    run_experiment(load_experiment(exp), tmp_path / "full", quiet=True)
+    assert comparable(read_runs(tmp_path / "part" / "runs.jsonl")) == comparable(
+        read_runs(tmp_path / "full" / "runs.jsonl")
+    )
+    assert main(["run", str(exp), "--out", str(tmp_path / "x"), "--seeds", "0"]) == 2
+
+
+def test_records_equal_on_a_real_dask_cluster(tmp_path):
+    # what the README documents: a `dask scheduler` and two `dask worker` processes, here all on localhost
+    distributed = pytest.importorskip("distributed")
+    exp = load_experiment(write(tmp_path, SMALL))
+    run_experiment(exp, tmp_path / "one", quiet=True, n_jobs=1)
+    sched_file = tmp_path / "scheduler.json"
+    env = os.environ | {"PYTHONWARNINGS": "ignore"}
+    cli = [sys.executable, "-m"]
+    procs = [
+        subprocess.Popen(
+            [*cli, "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", str(sched_file)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+        )
+    ]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        *cli,
+                        "distributed.cli.dask_worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--host",
+                        "127.0.0.1",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    env=env,
+                )
+            )
+        with distributed.Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+            assert len(client.scheduler_info()["workers"]) == 2
+        assert main(["run", str(tmp_path / "exp.toml"), "--out", str(tmp_path / "dask"), "--quiet",
+                     "--scheduler", address]) == 0  # fmt: skip
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert comparable(read_runs(tmp_path / "one" / "runs.jsonl")) == comparable(
+        read_runs(tmp_path / "dask" / "runs.jsonl")
+    )
+
+
 def test_experiments_run_script(tmp_path):
     p = write(tmp_path, SMALL.replace("seeds = 2", "seeds = [7]").replace('"cmaes", "de"', '"de"'))
     script = Path(__file__).parents[1] / "experiments" / "run.py"

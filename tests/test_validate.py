@@ -71,6 +71,6 @@ def test_validate_command(tmp_path, capsys):
     (tmp_path / "runs.jsonl").write_text("".join(json.dumps(x) + "\n" for x in recs))
     assert main(["validate", str(tmp_path), "--trials", "200"]) == 0
     md = (tmp_path / "validation.md").read_text()
-    assert "case1, open-loop" in md and "over straight: predicted" in md and "empirical" in md
+    assert "case1, ekf, open-loop" in md and "over straight: predicted" in md and "empirical" in md
     assert (tmp_path / "validation.csv").read_text().count("\n") == 5  # header + 2 trajectories x 2 controls
     assert main(["validate", str(tmp_path / "nowhere")]) == 2
