@@ -20,6 +20,7 @@ import shutil
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -560,8 +561,12 @@ def run_one(
     }
     if objective:
         base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in _MC_KEYS}}
+    caught: list[warnings.WarningMessage] = []
     try:
-        with threadpool_limits(1):  # runs may be parallel: no nested BLAS threads
+        # a library's warnings belong to its run's record, not to the terminal; "always", so that what a
+        # record holds does not depend on which runs a worker ran before it
+        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:  # runs may be parallel
+            warnings.simplefilter("always")
             prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
             if objective:  # the settings in force, defaults included
                 mc = prob.monte_carlo
@@ -595,7 +600,22 @@ def run_one(
             "max_violation": None, "violations": {}, "wall_time": 0.0, "x": None, "history": [],
             "error": f"{type(exc).__name__}: {exc}",
         }  # fmt: skip
+    if caught:
+        rec["warnings"] = _warning_summary(caught)
     return base | rec
+
+
+#: At most this many distinct warnings are kept in a record, each message cut to :data:`WARNING_CHARS`.
+MAX_WARNINGS, WARNING_CHARS = 5, 160
+
+
+def _warning_summary(caught: list[warnings.WarningMessage]) -> list[dict[str, Any]]:
+    """Distinct warnings of a run, in order of first appearance: category, first message line, count."""
+    seen: dict[tuple[str, str], int] = {}
+    for w in caught:
+        key = (w.category.__name__, str(w.message).strip().split("\n")[0][:WARNING_CHARS])
+        seen[key] = seen.get(key, 0) + 1
+    return [{"category": c, "message": m, "count": n} for (c, m), n in list(seen.items())[:MAX_WARNINGS]]
 
 
 @dataclass(frozen=True)

@@ -190,6 +190,32 @@ def test_records_equal_across_n_jobs_and_dask(tmp_path):
     assert one == comparable(read_runs(tmp_path / "dask" / "runs.jsonl"))
 
 
+def test_a_libraries_warnings_go_to_its_runs_record_not_the_terminal(tmp_path, monkeypatch, capsys):
+    import warnings
+
+    real = runner.minimize
+
+    def noisy(prob, method, **kw):
+        if method == "de":
+            for i in range(3):
+                warnings.warn(f"overflow in exp\narray([{i}])", RuntimeWarning)
+            warnings.warn("deprecated thing", DeprecationWarning)
+        return real(prob, method, **kw)
+
+    monkeypatch.setattr(runner, "minimize", noisy)
+    exp = load_experiment(write(tmp_path, SMALL.replace("seeds = 2", "seeds = 1")))
+    run_experiment(exp, tmp_path / "out", quiet=True)
+    assert "overflow" not in capsys.readouterr().err
+    for r in read_runs(tmp_path / "out" / "runs.jsonl"):
+        if r["method"] == "de":  # every run records all of its own, whatever ran before it in the process
+            assert r["warnings"] == [
+                {"category": "RuntimeWarning", "message": "overflow in exp", "count": 3},
+                {"category": "DeprecationWarning", "message": "deprecated thing", "count": 1},
+            ]
+        else:
+            assert "warnings" not in r and r["error"] is None
+
+
 def test_a_seed_subset_is_the_start_of_the_full_grid(tmp_path, capsys):
     exp = write(tmp_path, SMALL)
     assert main(["run", str(exp), "--out", str(tmp_path / "part"), "--quiet", "--seeds", "1"]) == 0

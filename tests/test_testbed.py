@@ -148,3 +148,30 @@ def test_every_committed_record_marked_feasible_is_strictly_feasible(experiment)
         assert r["fun"] == pytest.approx(oracle_cost(sc, U), abs=1e-8)
         checked += 1
     assert checked >= 0.9 * len(recs)
+
+
+def committed(experiment: str) -> list[dict]:
+    path = RESULTS / experiment / "runs.jsonl"
+    if not path.exists():
+        pytest.skip(f"{path} is not committed")
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_the_paper_grid_has_fifteen_seeds_in_every_cell_every_project_method_and_the_peers():
+    cells: dict[tuple, set] = {}
+    for r in committed("paper"):
+        cells.setdefault((r["scenario"], r["guess"], r["method"], r["constraints"]), set()).add(r["seed"])
+    assert min(len(s) for s in cells.values()) >= 15
+    methods = {k[2] for k in cells}
+    assert {"nevergrad:NGOpt", "nevergrad:CMA", "pygmo:pso", "scipy:dual_annealing"} <= methods
+    assert {m for m in gc.methods() if gc.optimize.core.method_spec(m).library == "globalcoop"} <= methods
+    assert {k[3] for k in cells} == {"repair", "penalty"}
+
+
+def test_the_heldout_experiment_covers_ten_test_instances_with_five_seeds():
+    seeds: dict[tuple, set] = {}
+    for r in committed("heldout"):
+        seeds.setdefault((r["scenario"], r["method"]), set()).add(r["seed"])
+    instances = {k[0] for k in seeds}
+    assert len(instances) >= 10 and all("-test-" in s for s in instances)
+    assert min(len(s) for s in seeds.values()) >= 5
