@@ -32,6 +32,7 @@ __all__ = [
     "evaluations_to_target",
     "fixed_target_table",
     "holm",
+    "instances_table",
     "load_runs",
     "median_difference_interval",
     "reference_costs",
@@ -163,6 +164,57 @@ def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFram
             row[f"aRT_{d:g}"] = spent / ok.sum() if ok.any() else math.inf
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP) -> pd.DataFrame:
+    """Per method and mode, aggregated over every scenario and guess: the view of a family experiment.
+
+    Columns: ``instances`` (scenario-guess pairs), ``runs``,
+    ``feasible_rate``, ``median_gap`` (over all runs, cost minus the
+    scenario's reference of :func:`reference_costs`; ``inf`` for an infeasible
+    run), ``median_instance_gap`` (median over instances of the per-instance
+    median gap), ``within`` (share of runs within ``gap`` of the reference),
+    ``best_on`` (instances where this method and mode has the lowest
+    median, ties shared) and ``median_wall_time``.
+    """
+    ref = reference_costs(df)["reference"]
+    df = df.assign(gap=df["cost"] - df["scenario"].map(ref))
+    medians = df.groupby(["scenario", "guess", "method", "constraints"])["gap"].median()
+    lowest = medians.groupby(level=[0, 1]).transform("min")
+    winners = medians[medians <= lowest + 1e-12].reset_index()
+    rows = []
+    for (method, mode), g in df.groupby(["method", "constraints"], sort=True):
+        per = g.groupby(["scenario", "guess"])["gap"].median()
+        rows.append(
+            {
+                "method": method,
+                "constraints": mode,
+                "instances": len(per),
+                "runs": len(g),
+                "feasible_rate": float(g["ok"].mean()),
+                "median_gap": float(np.median(g["gap"])),
+                "median_instance_gap": float(np.median(per)),
+                "within": float(np.mean(g["gap"] <= gap)),
+                "best_on": int(((winners.method == method) & (winners.constraints == mode)).sum()),
+                "median_wall_time": float(np.median(g["wall_time"])),
+            }
+        )
+    return pd.DataFrame(rows).sort_values(["median_gap", "method"]).reset_index(drop=True)
+
+
+def _instances_markdown(t: pd.DataFrame) -> str:
+    lines = [
+        "| method | mode | instances | runs | feasible | median gap | median of instance medians "
+        f"| within {TARGET_GAP} | lowest median on | time [s] |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in t.itertuples():
+        lines.append(
+            f"| {r.method} | {r.constraints} | {r.instances} | {r.runs} | {r.feasible_rate:.0%} "
+            f"| {_num(r.median_gap, 3)} | {_num(r.median_instance_gap, 3)} | {r.within:.0%} | {r.best_on} "
+            f"| {r.median_wall_time:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _rankable(a: np.ndarray, worst: float) -> np.ndarray:
@@ -620,6 +672,8 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     refs = reference_costs(df)
     per_group = fixed_target_table(df)
     overall = fixed_target_table(df, by=["method", "constraints"])
+    atomic_write(directory / "instances.csv", instances_table(df).to_csv(index=False, float_format="%.17g"))
+    written.append(directory / "instances.csv")
     targets_csv = directory / "targets.csv"
     atomic_write(
         targets_csv,
@@ -657,6 +711,13 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         "",
         *_records_lines(refs),
         "",
+        "## Over all scenarios",
+        "",
+        "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
+        "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
+        "median is the lowest (ties count for each).",
+        "",
+        _instances_markdown(instances_table(df)),
         "## Summary",
         "",
         to_markdown(table),

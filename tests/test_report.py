@@ -82,6 +82,24 @@ def test_median_difference_interval_by_hand():
     assert report.median_difference_interval(bad, base)[1] == math.inf
 
 
+def test_instances_table_by_hand(tmp_path, monkeypatch):
+    monkeypatch.setattr("globalcoop.targets._table", dict)  # references: the best run of each scenario
+    recs = [rec("a", s, f) for s, f in zip((1, 2, 3), (-56.0, -55.0, -54.0), strict=True)]
+    recs += [rec("b", s, f) for s, f in zip((1, 2, 3), (-55.9, -55.8, -55.7), strict=True)]
+    recs += [rec("a", s, f, scenario="case2") for s, f in zip((1, 2, 3), (-50.0, -50.0, -50.0), strict=True)]
+    recs += [rec("b", 1, -51.0, scenario="case2"), rec("b", 2, None, feasible=False, scenario="case2")]
+    t = report.instances_table(report.load_runs(write_runs(tmp_path, recs))).set_index("method")
+    # case1 reference -56.0: gaps a (0, 1, 2), b (0.1, 0.2, 0.3); case2 reference -51.0: a (1, 1, 1), b (0, inf)
+    a, b = t.loc["a"], t.loc["b"]
+    assert a.instances == 2 and a.runs == 6 and b.runs == 5 and b.feasible_rate == pytest.approx(4 / 5)
+    assert a.median_gap == pytest.approx(1.0) and b.median_gap == pytest.approx(0.2)
+    assert a.median_instance_gap == pytest.approx(1.0)  # median of (1, 1)
+    assert b.median_instance_gap == math.inf  # case2: median of (0, inf) is inf
+    assert a.within == pytest.approx(1 / 6) and b.within == pytest.approx(1 / 5)  # gaps 0 only
+    assert a.best_on == 1 and b.best_on == 1  # a on case2 (1 < inf), b on case1 (0.2 < 1)
+    assert list(t.index) == ["b", "a"]  # sorted by median gap
+
+
 def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
     monkeypatch.setattr("globalcoop.targets._table", dict)  # no best-known shipped: the best run is the reference
     df = report.load_runs(write_runs(tmp_path, hand_made()))
