@@ -222,20 +222,37 @@ def _rankable(a: np.ndarray, worst: float) -> np.ndarray:
     return np.where(np.isfinite(a), a, worst)
 
 
+#: Cost differences at most this [nats] are ties (rounding), in the tests and the constant check.
+TIE = 1e-9
+
+
+def _constant(c: np.ndarray) -> bool:
+    finite = np.isfinite(c)
+    return bool(finite.all() and np.ptp(c) <= TIE) or bool((~finite).all())
+
+
 def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame) -> tuple[float, float, str]:
     """Median difference (method - baseline; negative is better) and a two-sided p-value.
 
     Paired by seed (Wilcoxon signed-rank) when both have runs for the same
     seeds, otherwise unpaired (Mann-Whitney U, difference of medians).
+    Differences within :data:`TIE` are ties. When both give the same cost
+    in every run (deterministic methods), the difference is exact and no
+    test applies: p is NaN and the test ``"constant"``.
     """
     m = method.set_index("seed")["cost"]
     b = base.set_index("seed")["cost"]
+    if len(m) and len(b) and _constant(m.to_numpy()) and _constant(b.to_numpy()):
+        # two deterministic methods: seeds replicate nothing, the difference is exact and untestable
+        with np.errstate(invalid="ignore"):
+            return float(np.median(m.to_numpy()) - np.median(b.to_numpy())), math.nan, "constant"
     allv = np.concatenate([m.to_numpy(), b.to_numpy()])
     finite = allv[np.isfinite(allv)]
     worst = (finite.max() + 1.0 + abs(finite.max())) if finite.size else 0.0
     common = m.index.intersection(b.index)
     if len(common) >= 2 and len(common) == len(m) == len(b):
         d = _rankable(m.loc[common].to_numpy(), worst) - _rankable(b.loc[common].to_numpy(), worst)
+        d = np.where(np.abs(d) <= TIE, 0.0, d)  # rounding-level differences are ties, not evidence
         med = float(np.median(m.loc[common].to_numpy() - b.loc[common].to_numpy()))
         if np.all(d == 0):
             return med, 1.0, "wilcoxon"
@@ -701,11 +718,14 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             else ""
         )
         + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
-        "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table; "
-        f"with {int(table['runs'].max())} seeds per cell the smallest attainable Wilcoxon p is "
-        f"{2 / 2 ** int(table['runs'].max()):.4g}, before the correction over {int(table['p_value'].notna().sum())} "
-        f"comparisons. 'within {TARGET_GAP}': share of runs ending within {TARGET_GAP} of the scenario's "
-        "best-known cost (the shipped value of `gc.best_known`, or the best run here where none is shipped).",
+        "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table, "
+        f"differences within {TIE:g} nats counting as ties; none where both methods give one cost in every run "
+        "(deterministic: the difference is exact). '[95%]': percentile bootstrap interval of the median "
+        f"difference, resampling seeds. With {int(table['runs'].max())} seeds per cell the smallest attainable "
+        f"Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction over "
+        f"{int(table['p_value'].notna().sum())} comparisons. 'within {TARGET_GAP}': share of runs ending "
+        f"within {TARGET_GAP} of the scenario's best-known cost "
+        "(the shipped value of `gc.best_known`, or the best run here where none is shipped).",
         "",
         "## Best-known costs",
         "",

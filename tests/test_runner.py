@@ -198,8 +198,8 @@ def test_a_libraries_warnings_go_to_its_runs_record_not_the_terminal(tmp_path, m
     def noisy(prob, method, **kw):
         if method == "de":
             for i in range(3):
-                warnings.warn(f"overflow in exp\narray([{i}])", RuntimeWarning)
-            warnings.warn("deprecated thing", DeprecationWarning)
+                warnings.warn(f"overflow in exp\narray([{i}])", RuntimeWarning, stacklevel=2)
+            warnings.warn("deprecated thing", DeprecationWarning, stacklevel=2)
         return real(prob, method, **kw)
 
     monkeypatch.setattr(runner, "minimize", noisy)
