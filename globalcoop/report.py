@@ -222,30 +222,34 @@ def _rankable(a: np.ndarray, worst: float) -> np.ndarray:
     return np.where(np.isfinite(a), a, worst)
 
 
-#: Cost differences at most this [nats] are ties (rounding), in the tests and the constant check.
+#: Cost differences at most this [nats] are ties (rounding), not evidence.
 TIE = 1e-9
 
 
-def _constant(c: np.ndarray) -> bool:
-    finite = np.isfinite(c)
-    return bool(finite.all() and np.ptp(c) <= TIE) or bool((~finite).all())
+def deterministic(method: str) -> bool:
+    """Whether a method ignores its seed (:class:`MethodSpec`); False for a name not registered here."""
+    from .optimize.core import method_spec
+
+    try:
+        return method_spec(method).deterministic
+    except ValueError:
+        return False
 
 
-def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame) -> tuple[float, float, str]:
+def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame, *, exact: bool = False) -> tuple[float, float, str]:
     """Median difference (method - baseline; negative is better) and a two-sided p-value.
 
     Paired by seed (Wilcoxon signed-rank) when both have runs for the same
     seeds, otherwise unpaired (Mann-Whitney U, difference of medians).
-    Differences within :data:`TIE` are ties. When both give the same cost
-    in every run (deterministic methods), the difference is exact and no
-    test applies: p is NaN and the test ``"constant"``.
+    Differences within :data:`TIE` are ties. With ``exact`` (both methods
+    deterministic: their seeds replicate nothing) the difference is exact
+    and no test applies: p is NaN and the test ``"exact"``.
     """
     m = method.set_index("seed")["cost"]
     b = base.set_index("seed")["cost"]
-    if len(m) and len(b) and _constant(m.to_numpy()) and _constant(b.to_numpy()):
-        # two deterministic methods: seeds replicate nothing, the difference is exact and untestable
-        with np.errstate(invalid="ignore"):
-            return float(np.median(m.to_numpy()) - np.median(b.to_numpy())), math.nan, "constant"
+    if exact and len(m) and len(b):
+        with np.errstate(invalid="ignore"):  # inf - inf: both infeasible
+            return float(np.median(m.to_numpy()) - np.median(b.to_numpy())), math.nan, "exact"
     allv = np.concatenate([m.to_numpy(), b.to_numpy()])
     finite = allv[np.isfinite(allv)]
     worst = (finite.max() + 1.0 + abs(finite.max())) if finite.size else 0.0
@@ -337,7 +341,8 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
         }
         base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
         if method != baseline and len(base):
-            row["vs_baseline_median_diff"], row["p_value"], row["test"] = compare_to_baseline(g, base)
+            exact = deterministic(method) and deterministic(baseline)
+            row["vs_baseline_median_diff"], row["p_value"], row["test"] = compare_to_baseline(g, base, exact=exact)
             row["diff_lo"], row["diff_hi"] = median_difference_interval(g, base)
         else:
             row["vs_baseline_median_diff"], row["p_value"], row["test"] = math.nan, math.nan, ""
@@ -719,7 +724,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         )
         + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
         "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table, "
-        f"differences within {TIE:g} nats counting as ties; none where both methods give one cost in every run "
+        f"differences within {TIE:g} nats counting as ties; none where both methods ignore their seeds "
         "(deterministic: the difference is exact). '[95%]': percentile bootstrap interval of the median "
         f"difference, resampling seeds. With {int(table['runs'].max())} seeds per cell the smallest attainable "
         f"Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction over "

@@ -62,7 +62,10 @@ def test_tests_with_known_answers():
     diff, p, test = report.compare_to_baseline(a, b)
     assert test == "mannwhitney" and p == pytest.approx(2 / 20) and diff == -6.0
     same = report.compare_to_baseline(base, base)
-    assert same == (0.0, pytest.approx(np.nan, nan_ok=True), "constant")  # deterministic: exact, untested
+    assert same[1] == 1.0 and same[0] == 0.0
+    exact = report.compare_to_baseline(better, base, exact=True)  # two deterministic methods: exact, untested
+    assert exact[0] == -3.0 and math.isnan(exact[1]) and exact[2] == "exact"
+    assert report.deterministic("slsqp") and not report.deterministic("cmaes") and not report.deterministic("nope")
     # rounding-level differences are ties, not 5 signed ranks
     noisy = pd.DataFrame({"seed": seeds, "cost": [-2.0, -3.0, -4.0, -5.0, -6.0]})
     tiny = noisy.assign(cost=noisy["cost"] - 1e-13)

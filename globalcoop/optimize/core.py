@@ -391,6 +391,8 @@ class MethodSpec:
     library: str = "globalcoop"
     module: str | None = None
     extra: str | None = None
+    #: the method ignores its seed: runs with different seeds are one run repeated
+    deterministic: bool = False
 
     def available(self) -> bool:
         """Whether the method's library imports here."""
@@ -432,6 +434,7 @@ def register_method(
     library: str = "globalcoop",
     module: str | None = None,
     extra: str | None = None,
+    deterministic: bool = False,
 ):
     """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` as method ``name``.
 
@@ -451,6 +454,9 @@ def register_method(
         The library that does the work (a PyPI name, for its version), the
         module to import for it, and the optional extra that installs it; a
         method whose module is absent stays listed, with that install command.
+    deterministic : bool
+        The method ignores its seed (the report then compares two such
+        methods exactly, without a test: their seeds replicate nothing).
 
     Notes
     -----
@@ -484,7 +490,7 @@ def register_method(
     def deco(fn):
         if name in _REGISTRY and not replace:
             raise GlobalcoopError(f"method {name!r} is already registered (pass replace=True to replace it)")
-        _REGISTRY[name] = MethodSpec(name, fn, options, summary, library, module, extra)
+        _REGISTRY[name] = MethodSpec(name, fn, options, summary, library, module, extra, deterministic)
         return fn
 
     return deco

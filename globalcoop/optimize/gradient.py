@@ -164,12 +164,22 @@ def restore_feasibility(obj: Objective, maxiter: int = 30) -> str:
     return f"restoration found no better strictly feasible point ({tries} tr{'y' if tries == 1 else 'ies'})"
 
 
-@register("slsqp", SLSQPOptions, "SLSQP (scipy) from the initial guess, exact gradients, constraints as constraints")
+@register(
+    "slsqp",
+    SLSQPOptions,
+    "SLSQP (scipy) from the initial guess, exact gradients, constraints as constraints",
+    deterministic=True,
+)
 def _slsqp_exact(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SLSQPOptions):
     return _slsqp(obj, x0, opts, exact=True)
 
 
-@register("slsqp-fd", SLSQPOptions, "SLSQP (scipy) with finite-difference gradients, as fmincon by default")
+@register(
+    "slsqp-fd",
+    SLSQPOptions,
+    "SLSQP (scipy) with finite-difference gradients, as fmincon by default",
+    deterministic=True,
+)
 def _slsqp_fd(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SLSQPOptions):
     return _slsqp(obj, x0, opts, exact=False)
 
