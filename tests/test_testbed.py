@@ -164,7 +164,10 @@ def test_the_paper_grid_has_fifteen_seeds_in_every_cell_every_project_method_and
     assert min(len(s) for s in cells.values()) >= 15
     methods = {k[2] for k in cells}
     assert {"nevergrad:NGOpt", "nevergrad:CMA", "pygmo:pso", "scipy:dual_annealing"} <= methods
-    assert {m for m in gc.methods() if gc.optimize.core.method_spec(m).library == "globalcoop"} <= methods
+    # the project's own methods: registered by its own modules (tests and plugins register others)
+    specs = (gc.optimize.core.method_spec(m) for m in gc.methods())
+    own = {s.name for s in specs if s.library == "globalcoop" and s.solve.__module__.startswith("globalcoop.")}
+    assert len(own) == 9 and own <= methods
     assert {k[3] for k in cells} == {"repair", "penalty"}
 
 
