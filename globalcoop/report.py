@@ -166,7 +166,7 @@ def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFram
     return pd.DataFrame(rows)
 
 
-def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP) -> pd.DataFrame:
+def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str = "slsqp") -> pd.DataFrame:
     """Per method and mode, aggregated over every scenario and guess: the view of a family experiment.
 
     Columns: ``instances`` (scenario-guess pairs), ``runs``,
@@ -183,8 +183,19 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP) -> pd.DataFrame:
     lowest = medians.groupby(level=[0, 1]).transform("min")
     winners = medians[medians <= lowest + 1e-12].reset_index()
     rows = []
+    cost = df.groupby(["method", "constraints", "scenario", "guess"])["cost"].median()
     for (method, mode), g in df.groupby(["method", "constraints"], sort=True):
         per = g.groupby(["scenario", "guess"])["gap"].median()
+        lower, p = 0, math.nan
+        if method != baseline and (baseline, mode) in cost.index.droplevel([2, 3]):
+            mine, base = cost.loc[(method, mode)], cost.loc[(baseline, mode)]
+            shared = mine.index.intersection(base.index)
+            with np.errstate(invalid="ignore"):
+                d = _rankable(mine.loc[shared].to_numpy(), 1e300) - _rankable(base.loc[shared].to_numpy(), 1e300)
+            d = np.where(np.abs(d) <= TIE, 0.0, d)
+            lower = int((d < 0).sum())
+            if len(shared) >= 2:
+                p = 1.0 if np.all(d == 0) else float(stats.wilcoxon(d, alternative="two-sided").pvalue)
         rows.append(
             {
                 "method": method,
@@ -197,22 +208,26 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP) -> pd.DataFrame:
                 "within": float(np.mean(g["gap"] <= gap)),
                 "best_on": int(((winners.method == method) & (winners.constraints == mode)).sum()),
                 "median_wall_time": float(np.median(g["wall_time"])),
+                "lower_than_baseline": lower,
+                "p_instances": p,
             }
         )
     return pd.DataFrame(rows).sort_values(["median_gap", "method"]).reset_index(drop=True)
 
 
-def _instances_markdown(t: pd.DataFrame) -> str:
+def _instances_markdown(t: pd.DataFrame, baseline: str) -> str:
     lines = [
         "| method | mode | instances | runs | feasible | median gap | median of instance medians "
-        f"| within {TARGET_GAP} | lowest median on | time [s] |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| within {TARGET_GAP} | lowest median on | time [s] | lower than {baseline} on | p (over instances) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in t.itertuples():
+        p = "" if r.p_instances != r.p_instances else f"{r.p_instances:.2g}"
+        vs = "" if r.method == baseline else str(r.lower_than_baseline)
         lines.append(
             f"| {r.method} | {r.constraints} | {r.instances} | {r.runs} | {r.feasible_rate:.0%} "
             f"| {_num(r.median_gap, 3)} | {_num(r.median_instance_gap, 3)} | {r.within:.0%} | {r.best_on} "
-            f"| {r.median_wall_time:.1f} |"
+            f"| {r.median_wall_time:.1f} | {vs} | {p} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -694,7 +709,10 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     refs = reference_costs(df)
     per_group = fixed_target_table(df)
     overall = fixed_target_table(df, by=["method", "constraints"])
-    atomic_write(directory / "instances.csv", instances_table(df).to_csv(index=False, float_format="%.17g"))
+    atomic_write(
+        directory / "instances.csv",
+        instances_table(df, baseline=baseline).to_csv(index=False, float_format="%.17g"),
+    )
     written.append(directory / "instances.csv")
     targets_csv = directory / "targets.csv"
     atomic_write(
@@ -740,9 +758,11 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         "",
         "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
         "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
-        "median is the lowest (ties count for each).",
+        f"median is the lowest (ties count for each); against `{baseline}`, paired by instance, the instances "
+        "where its median cost is lower and a two-sided Wilcoxon p over the instances' median costs "
+        "(uncorrected; the smallest attainable with k instances is 2 / 2^k).",
         "",
-        _instances_markdown(instances_table(df)),
+        _instances_markdown(instances_table(df, baseline=baseline), baseline),
         "## Summary",
         "",
         to_markdown(table),

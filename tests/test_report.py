@@ -105,6 +105,11 @@ def test_instances_table_by_hand(tmp_path, monkeypatch):
     assert a.within == pytest.approx(1 / 6) and b.within == pytest.approx(1 / 5)  # gaps 0 only
     assert a.best_on == 1 and b.best_on == 1  # a on case2 (1 < inf), b on case1 (0.2 < 1)
     assert list(t.index) == ["b", "a"]  # sorted by median gap
+    assert a.lower_than_baseline == 0 and math.isnan(a.p_instances)  # no slsqp runs: nothing to compare with
+    vs_b = report.instances_table(report.load_runs(tmp_path), baseline="b").set_index("method")
+    # median costs, a vs b: case1 -55.0 vs -55.8 (higher), case2 -50.0 vs inf (lower): 2 instances, exact p = 1
+    assert vs_b.loc["a"].lower_than_baseline == 1 and vs_b.loc["a"].p_instances == 1.0
+    assert math.isnan(vs_b.loc["b"].p_instances)
 
 
 def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
