@@ -6,7 +6,7 @@ The machine is shared and noisy: every figure that matters is a ratio of
 two timings taken here, now, each the best of several repeats, interleaved
 so that a disturbance hits both sides alike, on one core (BLAS threads pinned
 to 1) unless it is about parallelism. ``--paper COMMIT`` also times the
-whole paper experiment (``experiments/paper.toml``) with the code of this
+whole paper experiment of ``COMMIT`` (its ``experiments/paper.toml``) with the code of this
 tree and of ``COMMIT`` (checked out in a temporary git worktree), one after
 the other in the same run.
 """
@@ -207,7 +207,11 @@ def whole_runs(budget: int, repeat_oracle: int) -> list[dict]:
 
 
 def paper_total(commit: str) -> dict:
-    """Wall time of the whole paper experiment with this tree and with ``commit``, one after the other."""
+    """Wall time of ``commit``'s paper experiment with that commit's code and with this tree's, one after the other.
+
+    Both run the experiment file of ``commit``: the grid grew since (15 seeds and peers), and a speed
+    ratio needs the same runs on both sides.
+    """
     import subprocess
     import tempfile
 
@@ -220,7 +224,7 @@ def paper_total(commit: str) -> dict:
                 t = time.perf_counter()
                 subprocess.run(
                     [sys.executable, "-c", "import sys; from globalcoop.cli import main; sys.exit(main())",
-                     "run", str(tree / "experiments" / "paper.toml"), "--out", str(Path(tmp) / label.replace(" ", "_")),
+                     "run", str(old / "experiments" / "paper.toml"), "--out", str(Path(tmp) / label.replace(" ", "_")),
                      "--quiet"],
                     check=True, cwd=tree, env={**__import__("os").environ, "PYTHONPATH": str(tree)},
                 )  # fmt: skip
