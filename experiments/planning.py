@@ -55,6 +55,7 @@ from threadpoolctl import threadpool_limits
 import globalcoop as gc
 from globalcoop._io import atomic_write
 from globalcoop.montecarlo import FILTERS, validation_row
+from globalcoop.report import bootstrap_medians, percentile_interval
 
 #: (scenario, guess) pairs planned: the paper cases (case2 from both of the paper's guesses) and held-out instances.
 PROBLEMS = (
@@ -135,11 +136,6 @@ def _read_jsonl(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
 
 
-def _bootstrap_median(d: np.ndarray, rng: np.random.Generator, n: int = 2000) -> tuple[float, float]:
-    med = np.median(d[rng.integers(0, len(d), (n, len(d)))], axis=1)
-    return float(np.quantile(med, 0.025)), float(np.quantile(med, 0.975))
-
-
 def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma0: float, args, trials: int) -> str:
     rng = np.random.default_rng(0)
     val = val.copy()
@@ -175,7 +171,7 @@ def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma
             rows.append({"scenario": s, "guess": gu, "seed": seed, "filter": f, "control": c, "diff": d})
         merged += rows
         d = np.array([r["diff"] for r in rows])
-        lo, hi = _bootstrap_median(d, rng)
+        lo, hi = percentile_interval(bootstrap_medians(d, rng))
         p = stats.wilcoxon(d).pvalue if np.any(d != 0) else 1.0
         out.append(f"| {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] | {int((d < 0).sum())} of {len(d)} "
                    f"| {p:.2g} |")  # fmt: skip
@@ -193,7 +189,7 @@ def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma
         if f == "iekf":
             continue
         d = g["diff"].to_numpy()
-        lo, hi = _bootstrap_median(d, rng)
+        lo, hi = percentile_interval(bootstrap_medians(d, rng))
         out.append(f"| {s} / {gu} | {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] "
                    f"| {int((d < 0).sum())} of {len(d)} |")  # fmt: skip
     ekf = val[(val["filter"] == "ekf") & (val["control"] == "open-loop")].set_index("key")

@@ -24,6 +24,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .model import euler_step
+
 __all__ = [
     "IEKF_MAX_ITER",
     "IEKF_TOL",
@@ -35,6 +37,7 @@ __all__ = [
     "iekf_update",
     "predict",
     "range_model",
+    "ranges",
     "ukf_update",
 ]
 
@@ -68,11 +71,7 @@ def predict(x: np.ndarray, P: np.ndarray, V: np.ndarray, w: np.ndarray, dt: floa
     xs = x.reshape(*lead, n, 3)
     phi = xs[..., 2]
     c, s = np.cos(phi), np.sin(phi)
-    out = np.empty_like(xs)
-    # x_{k+1} = x_k + dt V cos(phi_k);  y_{k+1} = y_k + dt V sin(phi_k);  phi_{k+1} = phi_k + dt w
-    out[..., 0] = xs[..., 0] + dt * V * c
-    out[..., 1] = xs[..., 1] + dt * V * s
-    out[..., 2] = phi + dt * w
+    out = euler_step(xs, V, w, dt)
     # F_k = I + [[0, 0, a], [0, 0, b], [0, 0, 0]] per robot, a = -dt V sin(phi), b = dt V cos(phi):
     # F P F^T as two rank-structured row and column operations instead of two dense products
     a, b = -dt * V * s, dt * V * c
@@ -107,10 +106,7 @@ def range_model(x: np.ndarray, r_idx: np.ndarray, s_idx: np.ndarray) -> tuple[np
     H : ndarray, shape (..., M, 3n)
     """
     lead, d = x.shape[:-1], x.shape[-1]
-    p = x.reshape(*lead, d // 3, 3)[..., :2]
-    diff = p[..., s_idx, :] - p[..., r_idx, :]
-    # rho_rs = ||p_s - p_r||
-    rho = np.sqrt((diff**2).sum(axis=-1))
+    rho, diff = _ranges(x.reshape(*lead, d // 3, 3), r_idx, s_idx)
     e = diff / rho[..., None]
     H = np.zeros((*lead, len(r_idx), d))
     rows = np.arange(len(r_idx))
@@ -119,6 +115,17 @@ def range_model(x: np.ndarray, r_idx: np.ndarray, s_idx: np.ndarray) -> tuple[np
         H[..., rows, 3 * r_idx + a] = -e[..., a]
         H[..., rows, 3 * s_idx + a] = e[..., a]
     return rho, H
+
+
+def _ranges(poses: np.ndarray, r_idx: np.ndarray, s_idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    diff = poses[..., s_idx, :2] - poses[..., r_idx, :2]
+    # rho_rs = ||p_s - p_r||
+    return np.sqrt((diff**2).sum(axis=-1)), diff
+
+
+def ranges(poses: np.ndarray, r_idx: np.ndarray, s_idx: np.ndarray) -> np.ndarray:
+    """Distances of the pairs ``(r_idx[i], s_idx[i])`` for poses (..., n, 3): shape (..., M)."""
+    return _ranges(poses, r_idx, s_idx)[0]
 
 
 def _gain(P: np.ndarray, H: np.ndarray, var: float) -> np.ndarray:

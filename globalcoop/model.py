@@ -157,33 +157,45 @@ def arc_inputs(poses: np.ndarray, targets: np.ndarray, K: int, dt: float) -> tup
     return V, theta / dt
 
 
+def euler_step(poses: np.ndarray, V: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
+    """One forward-Euler step of unicycles (docs/model.md, motion): poses (..., n, 3), inputs (..., n)."""
+    x, y, phi = poses[..., 0], poses[..., 1], poses[..., 2]
+    return np.stack(
+        [
+            # x_{k+1} = x_k + dt V cos(phi_k)
+            x + dt * V * np.cos(phi),
+            # y_{k+1} = y_k + dt V sin(phi_k)
+            y + dt * V * np.sin(phi),
+            # phi_{k+1} = phi_k + dt w
+            phi + dt * w,
+        ],
+        axis=-1,
+    )
+
+
 def euler_poses(starts: np.ndarray, V: np.ndarray, w: np.ndarray, steps: tuple[int, ...], dt: float) -> np.ndarray:
     """Noise-free Euler rollout, every step (docs/model.md, motion).
 
     Parameters
     ----------
     starts : ndarray, shape (n, 3)
-    V, w : ndarray, shape (m, n)
+    V, w : ndarray, shape (..., m, n)
+        Inputs of one trajectory, or of a batch of them.
     steps : tuple of int, length m
     dt : float
 
     Returns
     -------
-    ndarray, shape (sum(steps) + 1, n, 3)
+    ndarray, shape (sum(steps) + 1, ..., n, 3)
         Poses at every step, the start included.
     """
-    out = np.empty((sum(steps) + 1, *starts.shape))
+    lead = V.shape[:-2]
+    out = np.empty((sum(steps) + 1, *lead, *starts.shape))
     out[0] = starts
     k = 0
     for j, K in enumerate(steps):
         for _ in range(K):
-            x, y, phi = out[k, :, 0], out[k, :, 1], out[k, :, 2]
-            # x_{k+1} = x_k + dt V cos(phi_k)
-            out[k + 1, :, 0] = x + dt * V[j] * np.cos(phi)
-            # y_{k+1} = y_k + dt V sin(phi_k)
-            out[k + 1, :, 1] = y + dt * V[j] * np.sin(phi)
-            # phi_{k+1} = phi_k + dt w
-            out[k + 1, :, 2] = phi + dt * w[j]
+            out[k + 1] = euler_step(out[k], V[..., j, :], w[..., j, :], dt)
             k += 1
     return out
 

@@ -35,10 +35,21 @@ from scipy import stats
 from ._checks import choice, integer
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
-from .filters import UPDATES, predict
+from .filters import UPDATES, predict, ranges
+from .model import euler_poses, euler_step
 from .scenario import Scenario
 
-__all__ = ["CHUNK", "FILTERS", "MonteCarloObjective", "Noise", "Trials", "Validation", "simulate", "validate"]
+__all__ = [
+    "CHUNK",
+    "FILTERS",
+    "MonteCarloObjective",
+    "Noise",
+    "Trials",
+    "Validation",
+    "check_settings",
+    "simulate",
+    "validate",
+]
 
 #: Trials per chunk (the unit of parallel work and of random streams).
 CHUNK = 250
@@ -170,12 +181,6 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def _euler(x: np.ndarray, V, w, dt: float) -> np.ndarray:
-    """Forward-Euler unicycle step of poses ``x`` (..., n, 3) with inputs (..., n)."""
-    c, s = np.cos(x[..., 2]), np.sin(x[..., 2])
-    return np.stack([x[..., 0] + dt * V * c, x[..., 1] + dt * V * s, x[..., 2] + dt * w], axis=-1)
-
-
 def _track(est: np.ndarray, ref: np.ndarray, V, w, sc: Scenario):
     """Kanayama-style tracking of the reference poses ``ref`` (N, n, 3) from the estimates (N, T, n, 3)."""
     k_long, k_lat, k_phi = TRACKING_GAINS
@@ -222,7 +227,8 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
     truth = np.broadcast_to(x0 + noise.start * np.tile(sc.p0_std, n), (N, T, d)).reshape(N, T, n, 3)
     est = np.broadcast_to(x0, (N, T, d)).copy()
     P = np.broadcast_to(sc.P0, (N, T, d, d)).copy()
-    nominal = np.broadcast_to(x0.reshape(n, 3), (N, n, 3))
+    # the planned poses at every step, (K + 1, N, n, 3): what tracking follows
+    plan = euler_poses(x0.reshape(n, 3), V, w, sc.steps, dt) if tracking else None
     sd = np.array([sc.sigma_v, sc.sigma_w])
     q = (sc.sigma_v**2, sc.sigma_w**2)
     r_idx, s_idx = np.where(~np.eye(n, dtype=bool))  # ordered pairs, independent noise
@@ -232,18 +238,15 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
         Vj, wj = V[:, j], w[:, j]
         for _ in range(steps):
             if tracking:
-                Vc, wc = _track(est.reshape(N, T, n, 3), nominal, Vj, wj, sc)
-                nominal = _euler(nominal, Vj, wj, dt)
+                Vc, wc = _track(est.reshape(N, T, n, 3), plan[k], Vj, wj, sc)
             else:
                 Vc, wc = Vj[:, None], wj[:, None]
             e = noise.odometry[:, k] * sd  # (T, n, 2)
             # truth moves with the command corrupted by odometry noise
-            truth = _euler(truth, Vc + e[..., 0], wc + e[..., 1], dt)
+            truth = euler_step(truth, Vc + e[..., 0], wc + e[..., 1], dt)
             est, P = predict(est, P, Vc, wc, dt, q)
             k += 1
-        tp = truth[..., :2]
-        true = np.sqrt(((tp[..., s_idx, :] - tp[..., r_idx, :]) ** 2).sum(axis=-1))
-        z = true + sc.sigma_range * noise.ranges[:, j]
+        z = ranges(truth, r_idx, s_idx) + sc.sigma_range * noise.ranges[:, j]
         try:
             est, P = update(est, P, z, r_idx, s_idx, sc.sigma_range**2)
         except np.linalg.LinAlgError:  # one trial's covariance broke (UKF's factor): the others go on
@@ -278,6 +281,25 @@ def empirical_logdet(errors: np.ndarray) -> np.ndarray:
     return np.where(ok, ld, np.inf)
 
 
+def check_settings(need: int, trials=None, filter=None, tracking=None, seed=None) -> dict:
+    """The Monte-Carlo objective's settings that are given (not None), checked; ``need`` is ``3n + 1``.
+
+    The one check of these fields, for :class:`MonteCarloObjective` and for experiment files.
+    """
+    out: dict = {}
+    if trials is not None:  # a covariance of the 3n-dimensional errors needs more trials than dimensions
+        out["trials"] = integer(trials, f"trials (at least the state dimension 3n plus one, {need})", need)
+    if filter is not None:
+        out["filter"] = choice(filter, "filter", FILTERS)
+    if tracking is not None:
+        if not isinstance(tracking, bool):
+            raise GlobalcoopError(f"tracking: expected true or false, got {tracking!r}")
+        out["tracking"] = tracking
+    if seed is not None:
+        out["seed"] = integer(seed, "seed", 0, 2**63 - 1)
+    return out
+
+
 class MonteCarloObjective:
     """The empirical criterion :func:`validate` measures, estimated on fixed draws: ``C_MC(U)``.
 
@@ -288,22 +310,23 @@ class MonteCarloObjective:
     Parameters
     ----------
     scenario : Scenario
-    trials : int
-        Simulated runs per evaluation, at least ``3n + 1``.
-    filter : {"ekf", "iekf", "ukf"}
-    tracking : bool
-    seed : int
-        Seed of the draws (common to every candidate).
+    trials : int, optional
+        Simulated runs per evaluation, at least ``3n + 1``; default ``max(64, 2 (3n + 1))``.
+    filter : {"ekf", "iekf", "ukf"}, optional
+        Default ``"ekf"``.
+    tracking : bool, optional
+        Default False (open-loop).
+    seed : int, optional
+        Seed of the draws (common to every candidate); default 0.
     """
 
-    def __init__(self, scenario: Scenario, trials: int, filter: str, tracking: bool, seed: int) -> None:
+    def __init__(self, scenario: Scenario, trials=None, filter=None, tracking=None, seed=None) -> None:
         need = 3 * scenario.n_robots + 1
-        self.trials = integer(trials, f"trials (at least the state dimension 3n plus one, {need})", need)
-        self.filter = choice(filter, "filter", FILTERS)
-        if not isinstance(tracking, bool):
-            raise GlobalcoopError(f"tracking: expected true or false, got {tracking!r}")
-        self.tracking = tracking
-        self.seed = integer(seed, "seed", 0, 2**63 - 1)
+        given = check_settings(need, trials, filter, tracking, seed)
+        self.trials = given.get("trials", max(64, 2 * need))
+        self.filter = given.get("filter", "ekf")
+        self.tracking = given.get("tracking", False)
+        self.seed = given.get("seed", 0)
         self.scenario = scenario
         self.noise = Noise.draw(scenario, self.trials, np.random.default_rng(np.random.SeedSequence(self.seed)))
 

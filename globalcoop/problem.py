@@ -305,14 +305,7 @@ class TrajectoryProblem(BatchProblem):
         else:
             from .montecarlo import MonteCarloObjective
 
-            n = scenario.n_robots
-            self.monte_carlo = MonteCarloObjective(
-                scenario,
-                max(64, 2 * (3 * n + 1)) if trials is None else trials,
-                "ekf" if filter is None else filter,
-                False if tracking is None else tracking,
-                0 if seed is None else seed,
-            )
+            self.monte_carlo = MonteCarloObjective(scenario, trials, filter, tracking, seed)
             self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
         self.objective = objective
         #: Simulated filter runs spent (``trials`` per evaluation; 0 for the planned objective).

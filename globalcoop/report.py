@@ -28,6 +28,7 @@ __all__ = [
     "DELTAS",
     "TARGET_GAP",
     "best_so_far",
+    "bootstrap_medians",
     "compare_to_baseline",
     "evaluations_to_target",
     "fixed_target_table",
@@ -35,6 +36,7 @@ __all__ = [
     "instances_table",
     "load_runs",
     "median_difference_interval",
+    "percentile_interval",
     "reference_costs",
     "runtimes",
     "summary_table",
@@ -251,6 +253,14 @@ def deterministic(method: str) -> bool:
         return False
 
 
+def _pair_by_seed(method: pd.DataFrame, base: pd.DataFrame):
+    """Costs by seed of both, and the seeds they share when every run pairs (at least 2), else None."""
+    m = method.set_index("seed")["cost"]
+    b = base.set_index("seed")["cost"]
+    common = m.index.intersection(b.index)
+    return m, b, (common if len(common) >= 2 and len(common) == len(m) == len(b) else None)
+
+
 def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame, *, exact: bool = False) -> tuple[float, float, str]:
     """Median difference (method - baseline; negative is better) and a two-sided p-value.
 
@@ -260,16 +270,14 @@ def compare_to_baseline(method: pd.DataFrame, base: pd.DataFrame, *, exact: bool
     deterministic: their seeds replicate nothing) the difference is exact
     and no test applies: p is NaN and the test ``"exact"``.
     """
-    m = method.set_index("seed")["cost"]
-    b = base.set_index("seed")["cost"]
+    m, b, common = _pair_by_seed(method, base)
     if exact and len(m) and len(b):
         with np.errstate(invalid="ignore"):  # inf - inf: both infeasible
             return float(np.median(m.to_numpy()) - np.median(b.to_numpy())), math.nan, "exact"
     allv = np.concatenate([m.to_numpy(), b.to_numpy()])
     finite = allv[np.isfinite(allv)]
     worst = (finite.max() + 1.0 + abs(finite.max())) if finite.size else 0.0
-    common = m.index.intersection(b.index)
-    if len(common) >= 2 and len(common) == len(m) == len(b):
+    if common is not None:
         d = _rankable(m.loc[common].to_numpy(), worst) - _rankable(b.loc[common].to_numpy(), worst)
         d = np.where(np.abs(d) <= TIE, 0.0, d)  # rounding-level differences are ties, not evidence
         med = float(np.median(m.loc[common].to_numpy() - b.loc[common].to_numpy()))
@@ -296,25 +304,33 @@ def median_difference_interval(
     the difference of their medians is taken. Infeasible runs count as
     ``+inf``, so an interval can be unbounded above. Deterministic for ``seed``.
     """
-    m = method.set_index("seed")["cost"].astype(float)
-    b = base.set_index("seed")["cost"].astype(float)
+    m, b, common = _pair_by_seed(method, base)
     if len(m) == 0 or len(b) == 0:
         return math.nan, math.nan
     rng = np.random.default_rng(seed)
-    common = m.index.intersection(b.index)
     with np.errstate(invalid="ignore"):  # inf - inf: both infeasible, no difference to speak of
-        if len(common) >= 2 and len(common) == len(m) == len(b):
-            d = m.loc[common].to_numpy() - b.loc[common].to_numpy()
-            d = np.where(np.isnan(d), 0.0, d)
-            med = np.median(d[rng.integers(0, len(d), (resamples, len(d)))], axis=1)
+        if common is not None:
+            d = m.loc[common].to_numpy(dtype=float) - b.loc[common].to_numpy(dtype=float)
+            med = bootstrap_medians(np.where(np.isnan(d), 0.0, d), rng, resamples)
         else:
-            x, y = m.to_numpy(), b.to_numpy()
-            med = np.median(x[rng.integers(0, len(x), (resamples, len(x)))], axis=1) - np.median(
-                y[rng.integers(0, len(y), (resamples, len(y)))], axis=1
+            med = bootstrap_medians(m.to_numpy(dtype=float), rng, resamples) - bootstrap_medians(
+                b.to_numpy(dtype=float), rng, resamples
             )
             med = np.where(np.isnan(med), 0.0, med)
-    # no interpolation between resamples: an infinite median stays infinite
-    lo, hi = np.quantile(med, [(1 - level) / 2, (1 + level) / 2], method="inverted_cdf")
+    return percentile_interval(med, level)
+
+
+def bootstrap_medians(a: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> np.ndarray:
+    """Medians of ``resamples`` bootstrap resamples (with replacement) of ``a`` (k,): shape (resamples,)."""
+    return np.median(a[rng.integers(0, len(a), (resamples, len(a)))], axis=1)
+
+
+def percentile_interval(samples: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """The central ``level`` percentile interval of bootstrap ``samples``, without interpolation.
+
+    Without interpolation between resamples an infinite median stays infinite.
+    """
+    lo, hi = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2], method="inverted_cdf")
     return float(lo), float(hi)
 
 

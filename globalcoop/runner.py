@@ -434,7 +434,7 @@ _MC_KEYS = ("trials", "filter", "tracking", "seed")
 
 def _objective(table, scenarios: dict[str, Scenario], fail) -> dict[str, Any]:
     """The checked ``[experiment.objective]`` table: ``{}`` for the planned objective, else its settings."""
-    from .montecarlo import FILTERS
+    from .montecarlo import check_settings
     from .problem import OBJECTIVES
 
     if not isinstance(table, dict):
@@ -449,22 +449,11 @@ def _objective(table, scenarios: dict[str, Scenario], fail) -> dict[str, Any]:
         if len(table) > ("kind" in table):
             raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
         return {}
-    out: dict[str, Any] = {"objective": kind}
-    try:
-        if "trials" in table:  # a covariance of the 3n-dimensional errors: more trials than dimensions
-            need = max(3 * sc.n_robots + 1 for sc in scenarios.values())
-            out["trials"] = integer(table["trials"], f"trials (at least 3n + 1 = {need} for these scenarios)", need)
-        if "filter" in table:
-            out["filter"] = choice(table["filter"], "filter", FILTERS)
-        if "tracking" in table:
-            if not isinstance(table["tracking"], bool):
-                raise GlobalcoopError(f"tracking: expected true or false, got {table['tracking']!r}")
-            out["tracking"] = table["tracking"]
-        if "seed" in table:
-            out["seed"] = integer(table["seed"], "seed", 0, 2**63 - 1)
+    need = max(3 * sc.n_robots + 1 for sc in scenarios.values())
+    try:  # the trials bound of the largest scenario holds for every one
+        return {"objective": kind} | check_settings(need, **{k: table.get(k) for k in _MC_KEYS})
     except GlobalcoopError as exc:
         raise fail("objective", str(exc)) from None
-    return out
 
 
 def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
