@@ -28,7 +28,7 @@ import joblib  # noqa: E402
 from oracle import oracle_cost  # noqa: E402
 
 import globalcoop as gc  # noqa: E402
-from globalcoop.optimize.core import Objective  # noqa: E402
+from globalcoop.optimize import Objective  # noqa: E402
 from globalcoop.problem import TrajectoryProblem  # noqa: E402
 
 

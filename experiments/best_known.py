@@ -31,7 +31,7 @@ from pathlib import Path
 import joblib
 
 import globalcoop as gc
-from globalcoop.runner import read_runs
+from globalcoop.experiment import read_runs
 from globalcoop.targets import BEST_KNOWN_FILE, best_known_table, check_record
 from globalcoop.testbed import instance_name, parse_instance_name
 

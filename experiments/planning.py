@@ -55,7 +55,7 @@ from threadpoolctl import threadpool_limits
 import globalcoop as gc
 from globalcoop._io import atomic_write
 from globalcoop.montecarlo import FILTERS, validation_row
-from globalcoop.report import bootstrap_medians, percentile_interval
+from globalcoop.report import GAPS, bootstrap_medians, percentile_interval
 
 #: (scenario, guess) pairs planned: the paper cases (case2 from both of the paper's guesses) and held-out instances.
 PROBLEMS = (
@@ -220,7 +220,7 @@ def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma
         out.append(f"| {s0:g} | {g['gain'].median():.2f} |")
     feas = runs["feasible"].all()
     out += ["", f"Every planned trajectory strictly feasible: {'yes' if feas else 'NO'}."]
-    out += ["", gc.montecarlo.GAPS, ""]
+    out += ["", GAPS, ""]
     return "\n".join(out)
 
 

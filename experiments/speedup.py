@@ -18,7 +18,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from globalcoop.runner import load_experiment, read_runs, record_key, run_experiment  # noqa: E402
+from globalcoop.experiment import load_experiment, read_runs, record_key, run_experiment  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -28,12 +28,11 @@ import math
 import numpy as np
 from numba import njit
 
+from .model import GOAL_TOL
+
 #: No fast-math: plain IEEE arithmetic gives the same bits wherever a function is inlined or compiled (a loky
 #: worker, the gradient's forward pass), which reproducibility rests on; the flags bought about 10%.
 _FAST = False
-
-#: Goal misses below this [m] are rounding, not violation (as in the numpy path).
-GOAL_TOL = 1e-9
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)

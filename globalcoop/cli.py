@@ -60,8 +60,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _methods(args: argparse.Namespace) -> int:
-    from .optimize import methods
-    from .optimize.core import method_spec
+    from .optimize import method_spec, methods
 
     for name in methods():
         spec = method_spec(name)
@@ -72,7 +71,7 @@ def _methods(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .runner import RUNS_FILE, check_scheduler_address, load_experiment, run_experiment
+    from .experiment import RUNS_FILE, check_scheduler_address, load_experiment, run_experiment
 
     exp = load_experiment(args.experiment)
     if args.scheduler is not None:
@@ -109,7 +108,8 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from .montecarlo import FILTERS, validate_runs
+    from .montecarlo import FILTERS
+    from .report import validate_runs
 
     filters = FILTERS if args.filter == "all" else (args.filter,)
     table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs, filter=filters)

@@ -1,8 +1,8 @@
-"""The project's one base class for user errors."""
+"""Every user-facing error class of the project: one base, one subclass per kind of input."""
 
 from __future__ import annotations
 
-__all__ = ["GlobalcoopError"]
+__all__ = ["ExperimentError", "GlobalcoopError", "ScenarioError"]
 
 
 class GlobalcoopError(ValueError):
@@ -12,3 +12,11 @@ class GlobalcoopError(ValueError):
     exit status 2. Any other exception is a bug and shows as one. It is a
     ``ValueError``, so ``except ValueError`` keeps working.
     """
+
+
+class ScenarioError(GlobalcoopError):
+    """A scenario that cannot be used; the message names the source and the field."""
+
+
+class ExperimentError(GlobalcoopError):
+    """An experiment file that cannot be run; names the file and the field."""

@@ -14,8 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import GlobalcoopError
+from ._checks import field_error
+from .errors import GlobalcoopError, ScenarioError
 from .model import (
+    GOAL_TOL,
     arc_inputs,
     complex_step_rows,
     complex_step_split,
@@ -30,16 +32,22 @@ from .model import (
 )
 from .scenario import Scenario
 
-__all__ = ["BACKENDS", "VIOLATION_COLUMNS", "CostEvaluator", "Forward", "Gradient", "Rollout", "compiled_available"]
+__all__ = [
+    "BACKENDS",
+    "VIOLATION_COLUMNS",
+    "CostEvaluator",
+    "Forward",
+    "Gradient",
+    "Rollout",
+    "SmoothValues",
+    "compiled_available",
+]
 
 #: Values of ``CostEvaluator(..., backend=)``.
 BACKENDS = ("auto", "numba", "numpy")
 
 #: Columns of :meth:`CostEvaluator.violations_batch`.
 VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
-
-#: Goal misses below this [m] are rounding, not violation.
-GOAL_TOL = 1e-9
 
 
 class Forward(NamedTuple):
@@ -99,6 +107,39 @@ class Gradient(NamedTuple):
     inputs_jac: np.ndarray
     violations: np.ndarray
     worst: np.ndarray
+
+
+class SmoothValues(NamedTuple):
+    """What :meth:`CostEvaluator.smooth_constraints` computes at one point ``x`` of length ``d``.
+
+    Attributes
+    ----------
+    cost : float
+        ``C = ln det P_m``, from the real pass that reports results everywhere.
+    violation : float
+        Total violation (the sum of :attr:`Forward.violations`' row).
+    worst : ndarray, shape (4,)
+        Per kind, the largest single violation (what strict feasibility tests).
+    grad : ndarray, shape (d,), or (0,) without ``jac``
+        ``dC / dx``.
+    ineq : ndarray, shape (k,)
+        The smooth inequalities, each ``>= 0`` where satisfied: ``v_max^2 - V^2``
+        and ``V^2 - r_min^2 w^2`` per segment and robot, ``rho_rs^2 - rho_min^2``
+        per ranging and unordered pair.
+    ineq_jac : ndarray, shape (k, d), or (k, 0) without ``jac``
+    positions : ndarray, shape (m, n, 2)
+        Positions at each ranging.
+    positions_jac : ndarray, shape (m, n, 2, d), or (m, n, 2, 0) without ``jac``
+    """
+
+    cost: float
+    violation: float
+    worst: np.ndarray
+    grad: np.ndarray
+    ineq: np.ndarray
+    ineq_jac: np.ndarray
+    positions: np.ndarray
+    positions_jac: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -182,6 +223,7 @@ class CostEvaluator:
         self._P0 = sc.P0
         # segments grouped by step count: one doubling pass per distinct K
         self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
+        self._check_computable()
 
     # ------------------------------------------------------------ public API
     @property
@@ -349,7 +391,97 @@ class CostEvaluator:
         pos, dpos = complex_step_split(f.positions)
         return Gradient(float(cost), grad, U, pos, dpos, jac, f.violations[-1], f.worst[-1])
 
+    def smooth_constraints(self, x: np.ndarray, *, repair: bool = False, jac: bool = True) -> SmoothValues:
+        """Cost, the smooth inequality constraints and (if ``jac``) their exact Jacobians at one point.
+
+        Parameters
+        ----------
+        x : array_like, shape (2nm,), or (2n(m-1),) with ``repair``
+        repair : bool
+            ``x`` leaves out the last segment, solved onto the goals.
+        jac : bool
+            Without it the Jacobians are empty (``(k, 0)``) and only the real pass is made.
+
+        Returns
+        -------
+        SmoothValues
+        """
+        x = np.asarray(x, dtype=float)
+        sc = self.scenario
+        if jac and self.backend == "numba":
+            # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
+            # and the strict test come from it, as everywhere results are reported
+            from ._kernel import gradient_row, smooth_constraints_row
+
+            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
+            g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns(repair), self._arrays[3], repair)
+            return SmoothValues(float(cost), float(total.sum()), worst, grad, g, g_jac, pos, dpos)
+        # cost, violation and the strict test come from a real pass, the one that reports results everywhere
+        real = self.forward(x[None], repair=repair)
+        cost = float(real.cost[0])
+        violation = float(real.violations[0].sum())
+        worst = real.worst[0]
+        if self.backend == "numba":  # the values alone, through the same compiled algebra
+            from ._kernel import smooth_constraints_row
+
+            U, pos, n = real.inputs[0], real.positions[0], sc.n_robots
+            g, g_jac = smooth_constraints_row(
+                U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
+                self._arrays[3], repair,
+            )  # fmt: skip
+            return SmoothValues(cost, violation, worst, np.zeros(0), g, g_jac, pos, np.zeros((*pos.shape, 0)))
+        if jac:
+            gr = self.gradient(x, repair=repair)
+            U, dU, pos, dpos, grad = gr.inputs, gr.inputs_jac, gr.positions, gr.positions_jac, gr.grad
+        else:  # derivatives in no direction: the same algebra gives empty Jacobians
+            U, pos, grad = real.inputs[0], real.positions[0], np.zeros(0)
+            dU, dpos = np.zeros((U.size, 0)), np.zeros((*pos.shape, 0))
+        d = dU.shape[1]
+        r, s = np.triu_indices(sc.n_robots, k=1)  # unordered pairs, the order of the violations
+        V, w = sc.inputs(U)  # (m, n)
+        dU = dU.reshape(sc.n_segments, sc.n_robots, 2, d)
+        dV, dw = dU[:, :, 0], dU[:, :, 1]  # (m, n, d)
+        diff = pos[:, r] - pos[:, s]  # (m, pairs, 2)
+        ddiff = dpos[:, r] - dpos[:, s]  # (m, pairs, 2, d)
+        g = np.concatenate(
+            [
+                # v_max^2 - V^2
+                (sc.v_max**2 - V**2).ravel(),
+                # V^2 - r_min^2 w^2
+                (V**2 - (sc.r_min * w) ** 2).ravel(),
+                # rho_rs^2 - rho_min^2
+                ((diff**2).sum(axis=-1) - sc.rho_min**2).ravel(),
+            ]
+        )
+        g_jac = np.concatenate(
+            [
+                (-2 * V[..., None] * dV).reshape(V.size, d),
+                (2 * V[..., None] * dV - 2 * sc.r_min**2 * w[..., None] * dw).reshape(V.size, d),
+                2 * np.einsum("mpc,mpcd->mpd", diff, ddiff).reshape(diff[..., 0].size, d),
+            ]
+        )
+        return SmoothValues(cost, violation, worst, grad, g, g_jac, pos, dpos)
+
     # ------------------------------------------------------------- internals
+    def _check_computable(self) -> None:
+        """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
+        sc = self.scenario
+        with np.errstate(all="ignore"):
+            c = self.cost_batch(sc.initial_guess("straight")[None])[0]
+        if not np.isfinite(c):
+            raise field_error(ScenarioError, sc.source)(
+                "sigma_v, sigma_w, sigma_range, p0_std",
+                "these noise levels give no finite ln det P_m even for the straight guess "
+                "(too large or too small to represent)",
+            )
+
+    def _columns(self, repair: bool) -> np.ndarray:
+        """Robot k's decision variables, (n, 2 free): (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
+        sc = self.scenario
+        free = sc.n_segments - (1 if repair else 0)
+        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
+        return (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
+
     def _check(self, X, repair: bool | None = None):
         """``X`` as a float or complex (N, d) array; with ``repair`` given, also the number of free segments."""
         X = np.asarray(X)

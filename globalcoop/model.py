@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
+    "GOAL_TOL",
     "SegmentSums",
     "arc_inputs",
     "complex_step_rows",
@@ -32,6 +33,9 @@ __all__ = [
     "segment_sums",
     "shear_propagate",
 ]
+
+#: Goal misses below this [m] are rounding, not violation (the evaluator's and the kernel's one threshold).
+GOAL_TOL = 1e-9
 
 
 #: Complex-step size: no subtraction is involved, so any tiny step is exact.

@@ -1,224 +1,48 @@
-"""Problems an optimiser can take: dimension, bounds and one batch evaluation.
+"""The robots' problem: a scenario's trajectories as a :class:`~globalcoop.optimize.BatchProblem`.
 
-The contract, as in pymoo: ``evaluate_batch(X (N, d)) -> (objective (N,),
-violation (N,))``, every row counted in ``nfev``; the full
-:class:`BatchEvaluation` also carries the true cost and the per-constraint
-excess ``G (N, k)``, feasible where every ``G <= 0``.
-
-- :class:`FunctionProblem` wraps any vectorised callable with bounds;
-- :class:`TrajectoryProblem` is the robots' problem, with the constraints
-  handled by ``"penalty"`` (objective = cost + weight x violation) or by
-  ``"repair"`` (the last segment solved in closed form so every robot lands
-  on its goal; what the repaired segment still violates is penalised).
+:class:`TrajectoryProblem` handles the constraints by ``"penalty"``
+(objective = cost + weight x violation) or by ``"repair"`` (the last segment
+solved in closed form so every robot lands on its goal; what the repaired
+segment still violates is penalised). It registers itself with
+:func:`~globalcoop.optimize.as_problem`, so a :class:`~globalcoop.Scenario`
+handed to :func:`~globalcoop.minimize` becomes one.
 
 Feasibility is strict and per constraint kind (docs/model.md, "Feasible,
 strictly"): every inequality violated by at most ``ineq_tol`` (1e-8, rounding)
 in its own unit, every goal missed by at most ``eq_tol`` (1e-4 m, the CEC
 2006/2017 equality tolerance). It is never a sum across units.
+
+The generic classes (``BatchProblem``, ``BatchEvaluation``,
+``SmoothConstraints``, ``FunctionProblem``) live in
+:mod:`globalcoop.optimize.problem`; they are importable from here too.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from ._checks import number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
+from .montecarlo import MonteCarloObjective
+from .optimize.problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
+
+
 #: What a trajectory problem minimises: the planned ``ln det P_m``, or its Monte-Carlo (filter-run) estimate.
 OBJECTIVES = ("planned", "monte-carlo")
+
+
 #: Strict feasibility: largest violation of any inequality, in its own unit (rounding).
 INEQ_TOL = 1e-8
+
+
 #: Strict feasibility: largest goal miss [m] (CEC 2006/2017's equality tolerance).
 EQ_TOL = 1e-4
-
-
-@dataclass(frozen=True)
-class BatchEvaluation:
-    """Everything one batch evaluation returns.
-
-    Attributes
-    ----------
-    objective : ndarray, shape (N,)
-        What the optimiser minimises (penalised for trajectory problems).
-    violation : ndarray, shape (N,)
-        Total constraint violation, ``>= 0`` (what a penalty weighs; mixed units).
-    cost : ndarray, shape (N,)
-        The true objective without penalty (``C(U)`` for trajectories).
-    excess : ndarray, shape (N, k)
-        Per constraint kind, the largest violation minus its tolerance
-        (pymoo's ``G``): a row is feasible when every entry is ``<= 0``.
-        ``k = 0`` for an unconstrained problem.
-    """
-
-    objective: np.ndarray
-    violation: np.ndarray
-    cost: np.ndarray
-    excess: np.ndarray
-
-    @property
-    def feasible(self) -> np.ndarray:
-        """Strictly feasible rows with a finite cost, shape (N,) bool."""
-        return np.all(self.excess <= 0.0, axis=1) & np.isfinite(self.cost)
-
-    def pad(self, rows: int) -> BatchEvaluation:
-        """The same evaluation followed by ``rows`` unevaluated rows (objective, cost, violation ``inf``)."""
-        if rows <= 0:
-            return self
-        inf = np.full(rows, np.inf)
-        return BatchEvaluation(
-            *(np.concatenate([a, inf]) for a in (self.objective, self.violation, self.cost)),
-            np.concatenate([self.excess, np.full((rows, self.excess.shape[1]), np.inf)]),
-        )
-
-    @staticmethod
-    def concatenate(parts: list[BatchEvaluation]) -> BatchEvaluation:
-        """Row-wise concatenation of several evaluations of the same problem."""
-        return BatchEvaluation(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost", "excess"))
-        )
-
-
-class BatchProblem:
-    """Base class: a bounded problem evaluated in batches, with exact evaluation counting.
-
-    Subclasses set ``lower``, ``upper`` (shape (d,)) and implement
-    :meth:`_evaluate`. The other methods are hooks that optimisers use and a
-    subclass may override: :meth:`initial_guess`, :meth:`random_starts`,
-    :meth:`to_full`, and, for gradient methods, :meth:`smooth_constraints`
-    (announced by ``has_smooth_constraints``).
-    """
-
-    lower: np.ndarray
-    upper: np.ndarray
-    name: str = "problem"
-    #: Constraint kinds ``k``: the columns of :attr:`BatchEvaluation.excess`.
-    n_constraints: int = 0
-    #: Whether :meth:`smooth_constraints` is implemented (gradient methods and
-    #: the feasibility restoration need it).
-    has_smooth_constraints: bool = False
-
-    def __init__(self) -> None:
-        self.nfev = 0
-
-    @property
-    def n_var(self) -> int:
-        """Dimension ``d`` of a decision vector."""
-        return self.lower.shape[0]
-
-    def evaluate_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Objective (N,) and violation (N,) of ``X`` (N, d); counts ``N`` evaluations."""
-        ev = self.evaluate_full(X)
-        return ev.objective, ev.violation
-
-    def evaluate_full(self, X: np.ndarray) -> BatchEvaluation:
-        """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`; counts ``N``."""
-        ev = self.evaluate_rows(X)
-        self.charge(len(ev.objective))
-        return ev
-
-    def evaluate_rows(self, X: np.ndarray) -> BatchEvaluation:
-        """The :class:`BatchEvaluation` of ``X`` (N, d) without counting it (for parallel workers)."""
-        return self._evaluate(self._check(X))
-
-    def charge(self, n: int) -> None:
-        """Count ``n`` evaluations: :attr:`nfev` is the one counter, and this is where it moves."""
-        self.nfev += int(n)
-
-    def to_full(self, X: np.ndarray) -> np.ndarray:
-        """The full decision vectors that ``X`` stands for (identity unless repaired)."""
-        return np.asarray(X)
-
-    def initial_guess(self) -> np.ndarray:
-        """The default start point, shape (d,): the centre of the bounds."""
-        return 0.5 * (self.lower + self.upper)
-
-    def random_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
-        """``k`` random start points, shape (k, d): uniform in the bounds."""
-        return rng.uniform(self.lower, self.upper, (k, self.n_var))
-
-    def penalised_value(self, cost: np.ndarray, violation: np.ndarray) -> np.ndarray:
-        """The objective an optimiser sees for a true cost and a total violation (N,): here the cost."""
-        return np.asarray(cost, dtype=float)
-
-    def violation_report(self, x: np.ndarray) -> dict[str, float]:
-        """Per constraint kind, the largest violation at one point (not counted); empty without constraints."""
-        return {}
-
-    def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
-        """Cost, smooth constraints and (if ``jac``) their Jacobians at ``x``; see :class:`SmoothConstraints`."""
-        raise NotImplementedError(f"{type(self).__name__} has no smooth constraints")
-
-    def _check(self, X) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
-        if X.ndim != 2 or X.shape[1] != self.n_var:
-            raise GlobalcoopError(f"X: expected shape (N, {self.n_var}), got {X.shape}")
-        return X
-
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-
-class FunctionProblem(BatchProblem):
-    """Any vectorised objective ``f(X (N, d)) -> (N,)`` on a box.
-
-    Parameters
-    ----------
-    f : callable
-        Vectorised objective; NaN is treated as ``inf``.
-    bounds : (lower, upper)
-        Arrays of shape (d,) with ``lower < upper``, all finite.
-    name : str
-    """
-
-    def __init__(self, f: Callable[[np.ndarray], np.ndarray], bounds, name: str | None = None) -> None:
-        super().__init__()
-        if not callable(f):
-            raise GlobalcoopError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
-        try:
-            lower, upper = (np.atleast_1d(np.asarray(b, dtype=float)) for b in bounds)
-        except (TypeError, ValueError):
-            raise GlobalcoopError("bounds: expected (lower, upper) arrays of numbers") from None
-        if lower.shape != upper.shape or lower.ndim != 1 or lower.size == 0:
-            raise GlobalcoopError(f"bounds: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
-            raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
-        self.f = f
-        self.lower, self.upper = lower, upper
-        self.name = name or getattr(f, "__name__", "function")
-
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        y = np.asarray(self.f(X), dtype=float).reshape(-1)
-        if y.shape != (X.shape[0],):
-            raise GlobalcoopError(f"objective returned shape {y.shape} for a batch of {X.shape[0]}")
-        y = np.where(np.isnan(y), np.inf, y)
-        return BatchEvaluation(y, np.zeros_like(y), y, np.zeros((len(y), 0)))
-
-
-@dataclass(frozen=True)
-class SmoothConstraints:
-    """Values and Jacobians of the smooth constraints at one point, for gradient methods.
-
-    ``ineq >= 0`` and ``eq == 0``; ``*_jac`` have shape (k, d). ``violation``
-    is the total violation and ``feasible`` the strict test of the same
-    point, from the same pass.
-    """
-
-    cost: float
-    violation: float
-    feasible: bool
-    grad: np.ndarray
-    ineq: np.ndarray
-    ineq_jac: np.ndarray
-    eq: np.ndarray
-    eq_jac: np.ndarray
 
 
 class TrajectoryProblem(BatchProblem):
@@ -303,8 +127,6 @@ class TrajectoryProblem(BatchProblem):
                 raise GlobalcoopError(f"{given[0]}: only for objective='monte-carlo', not 'planned'")
             self.monte_carlo = None
         else:
-            from .montecarlo import MonteCarloObjective
-
             self.monte_carlo = MonteCarloObjective(scenario, trials, filter, tracking, seed)
             self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
         self.objective = objective
@@ -339,10 +161,6 @@ class TrajectoryProblem(BatchProblem):
         self.upper.setflags(write=False)
         self.lower.setflags(write=False)
         self._free = free  # segments the decision vector holds
-        self._pairs = np.triu_indices(sc.n_robots, k=1)  # unordered pairs, the evaluator's order
-        # robot k's decision variables: (V, w) of each free segment, x[2 (j n + k) + {0, 1}]
-        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
-        self._columns = (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
         #: per-kind tolerances in :data:`VIOLATION_COLUMNS` order
         self.tolerances = np.array([self.ineq_tol] * (len(VIOLATION_COLUMNS) - 1) + [self.eq_tol])
 
@@ -451,64 +269,13 @@ class TrajectoryProblem(BatchProblem):
         meets them by construction). Without ``jac`` the Jacobians are empty
         (``(k, 0)``) and only the real pass is made.
         """
-        x = np.asarray(x, dtype=float)
-        sc = self.scenario
-        repair = self.constraints == "repair"
-        if jac and self.evaluator.backend == "numba":
-            # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
-            # and the strict test come from it, as everywhere results are reported
-            from ._kernel import gradient_row, smooth_constraints_row
+        sm = self.evaluator.smooth_constraints(x, repair=self.constraints == "repair", jac=jac)
+        feasible = bool(self.feasible_mask(sm.worst) and np.isfinite(sm.cost))
+        h, h_jac = self._goal(sm.positions, sm.positions_jac)
+        return SmoothConstraints(sm.cost, sm.violation, feasible, sm.grad, sm.ineq, sm.ineq_jac, h, h_jac)
 
-            arrays = self.evaluator._arrays
-            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *arrays, repair)
-            g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns, arrays[3], repair)
-            h, h_jac = self._goal(pos, dpos)
-            feasible = bool(self.feasible_mask(worst) and np.isfinite(cost))
-            return SmoothConstraints(float(cost), float(total.sum()), feasible, grad, g, g_jac, h, h_jac)
-        # cost, violation and the strict test come from a real pass, the one that reports results everywhere
-        real = self.evaluator.forward(x[None], repair=repair)
-        cost = float(real.cost[0])
-        violation = float(real.violations[0].sum())
-        feasible = bool(self.feasible_mask(real.worst[0]) and np.isfinite(cost))
-        if self.evaluator.backend == "numba":  # the values alone, through the same compiled algebra
-            from ._kernel import smooth_constraints_row
 
-            U, pos, n = real.inputs[0], real.positions[0], sc.n_robots
-            g, g_jac = smooth_constraints_row(
-                U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
-                self.evaluator._arrays[3], repair,
-            )  # fmt: skip
-            h, h_jac = self._goal(pos, np.zeros((*pos.shape, 0)))
-            return SmoothConstraints(cost, violation, feasible, np.zeros(0), g, g_jac, h, h_jac)
-        if jac:
-            gr = self.evaluator.gradient(x, repair=repair)
-            U, dU, pos, dpos, grad = gr.inputs, gr.inputs_jac, gr.positions, gr.positions_jac, gr.grad
-        else:  # derivatives in no direction: the same algebra gives empty Jacobians
-            U, pos, grad = real.inputs[0], real.positions[0], np.zeros(0)
-            dU, dpos = np.zeros((U.size, 0)), np.zeros((*pos.shape, 0))
-        d = dU.shape[1]
-        r, s = self._pairs
-        V, w = sc.inputs(U)  # (m, n)
-        dU = dU.reshape(sc.n_segments, sc.n_robots, 2, d)
-        dV, dw = dU[:, :, 0], dU[:, :, 1]  # (m, n, d)
-        diff = pos[:, r] - pos[:, s]  # (m, pairs, 2)
-        ddiff = dpos[:, r] - dpos[:, s]  # (m, pairs, 2, d)
-        g = np.concatenate(
-            [
-                # v_max^2 - V^2
-                (sc.v_max**2 - V**2).ravel(),
-                # V^2 - r_min^2 w^2
-                (V**2 - (sc.r_min * w) ** 2).ravel(),
-                # rho_rs^2 - rho_min^2
-                ((diff**2).sum(axis=-1) - sc.rho_min**2).ravel(),
-            ]
-        )
-        g_jac = np.concatenate(
-            [
-                (-2 * V[..., None] * dV).reshape(V.size, d),
-                (2 * V[..., None] * dV - 2 * sc.r_min**2 * w[..., None] * dw).reshape(V.size, d),
-                2 * np.einsum("mpc,mpcd->mpd", diff, ddiff).reshape(diff[..., 0].size, d),
-            ]
-        )
-        h, h_jac = self._goal(pos, dpos)
-        return SmoothConstraints(cost, violation, feasible, grad, g, g_jac, h, h_jac)
+@as_problem.register
+def _scenario_problem(problem: Scenario, constraints: str = "repair", *, bounds=None, **options) -> TrajectoryProblem:
+    """A :class:`~globalcoop.Scenario` stands for its :class:`TrajectoryProblem` (``options``: its keywords)."""
+    return TrajectoryProblem(problem, constraints, **options)

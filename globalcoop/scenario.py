@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from ._checks import field_error, integer
-from .errors import GlobalcoopError
+from ._registry import Registry
+from .errors import GlobalcoopError, ScenarioError
 from .model import arc_inputs
 
 __all__ = [
@@ -52,10 +53,6 @@ NOISE_RANGES = {
 #: sigma_range = 1e-5 x the prior's std the cost is off by 1e-5 against the step-by-step oracle, at
 #: 1e-3 x by 1e-9. So sigma_range must be at least this times the larger prior position std.
 MIN_RANGE_TO_PRIOR = 1e-3
-
-
-class ScenarioError(GlobalcoopError):
-    """A scenario that cannot be built; the message names the field and the source."""
 
 
 def _frozen(a: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -190,20 +187,6 @@ class Scenario:
                 f"robot {far + 1}: its goal is {dist[far]:.6g} m away, but at most v_max x horizon = {reach:.6g} m "
                 "can be driven",
             )
-        self._check_computable(fail)
-
-    def _check_computable(self, fail) -> None:
-        """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
-        from .evaluator import CostEvaluator
-
-        with np.errstate(all="ignore"):
-            c = CostEvaluator(self).cost_batch(_guess_straight(self)[None])[0]
-        if not np.isfinite(c):
-            raise fail(
-                "sigma_v, sigma_w, sigma_range, p0_std",
-                "these noise levels give no finite ln det P_m even for the straight guess "
-                "(too large or too small to represent)",
-            )
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -265,7 +248,7 @@ class Scenario:
     # -------------------------------------------------------- initial guesses
     def guess_names(self) -> tuple[str, ...]:
         """Names accepted by :meth:`initial_guess` for this scenario (every registered guess that applies)."""
-        return tuple(name for name, (_, applies) in _GUESSES.items() if applies(self))
+        return tuple(name for name in _GUESSES if _GUESSES.get(name)[1](self))
 
     def initial_guess(self, name: str = "straight") -> np.ndarray:
         """A named initial guess as a full decision vector, shape (2nm,).
@@ -284,17 +267,11 @@ class Scenario:
             raise GlobalcoopError(
                 f"unknown initial guess {name!r} for scenario '{self.name}'; available: {', '.join(self.guess_names())}"
             )
-        U = np.array(_GUESSES[name][0](self), dtype=float)
+        U = np.array(_GUESSES.get(name)[0](self), dtype=float)
         if U.shape != (self.dim,):
             raise GlobalcoopError(f"initial guess {name!r} gave shape {U.shape}, expected ({self.dim},)")
         U.setflags(write=False)
         return U
-
-    def as_problem(self, constraints: str = "repair", **options: Any):
-        """This scenario's :class:`~globalcoop.TrajectoryProblem` (what :func:`~globalcoop.minimize` builds)."""
-        from .problem import TrajectoryProblem
-
-        return TrajectoryProblem(self, constraints, **options)
 
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with some fields changed."""
@@ -407,11 +384,11 @@ def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
 
 # ---------------------------------------------------------------- registries
 #: name -> (maker(scenario) -> U (2nm,), applies(scenario) -> bool)
-_GUESSES: dict[str, tuple[Callable[[Scenario], np.ndarray], Callable[[Scenario], bool]]] = {}
+_GUESSES: Registry[tuple[Callable[[Scenario], np.ndarray], Callable[[Scenario], bool]]] = Registry("initial guess")
 #: exact names -> factory() -> Scenario
-_SCENARIOS: dict[str, Callable[[], Scenario]] = {}
+_SCENARIOS: Registry[Callable[[], Scenario]] = Registry("scenario")
 #: resolvers for patterned names: resolver(name) -> list of Scenario, or None if it does not know the name
-_RESOLVERS: list[Callable[[str], list[Scenario] | None]] = []
+_RESOLVERS: Registry[Callable[[str], list[Scenario] | None]] = Registry("scenario resolver")
 
 
 def register_guess(
@@ -431,12 +408,12 @@ def register_guess(
     >>> "still-doc" in gc.get_scenario("case1").guess_names()
     True
     """
-    _register(_GUESSES, "initial guess", name, (maker, applies or (lambda sc: True)), replace)
+    _GUESSES.add(name, (maker, applies or (lambda sc: True)), replace=replace)
 
 
 def register_scenario(name: str, factory: Callable[[], Scenario], *, replace: bool = False) -> None:
     """Make ``get_scenario(name)`` (and experiment files) return ``factory()``."""
-    _register(_SCENARIOS, "scenario", name, factory, replace)
+    _SCENARIOS.add(name, factory, replace=replace)
 
 
 def register_scenario_resolver(resolver: Callable[[str], list[Scenario] | None]) -> None:
@@ -445,23 +422,15 @@ def register_scenario_resolver(resolver: Callable[[str], list[Scenario] | None])
     ``resolver(name)`` returns the scenarios the name stands for (one, or
     several for a range), or None when it does not know the name.
     """
-    if resolver not in _RESOLVERS:
-        _RESOLVERS.append(resolver)
-
-
-def _register(table: dict, what: str, name: str, value, replace: bool) -> None:
-    if not isinstance(name, str) or not name:
-        raise GlobalcoopError(f"register: the {what} name must be a non-empty string, got {name!r}")
-    if name in table and not replace:
-        raise GlobalcoopError(f"{what} {name!r} is already registered (pass replace=True to replace it)")
-    table[name] = value
+    # keyed by identity: registering the same resolver twice keeps one
+    _RESOLVERS.add(f"{getattr(resolver, '__qualname__', 'resolver')}@{id(resolver):x}", resolver, replace=True)
 
 
 def resolve_scenarios(name: str) -> list[Scenario] | None:
     """The scenarios a registered name or pattern stands for; None if no registry knows it."""
     if name in _SCENARIOS:
-        return [_SCENARIOS[name]()]
-    for resolver in _RESOLVERS:
+        return [_SCENARIOS.get(name)()]
+    for resolver in _RESOLVERS.values():
         found = resolver(name)
         if found is not None:
             return found
@@ -510,7 +479,7 @@ register_scenario("case2", lambda: _paper_case("case2", [(-2.0, 0.0), (0.0, 0.0)
 
 def scenario_names() -> tuple[str, ...]:
     """Names registered with :func:`register_scenario` (the paper's ``case1`` and ``case2``, and any a plugin adds)."""
-    return tuple(_SCENARIOS)
+    return _SCENARIOS.names()
 
 
 def get_scenario(name: str) -> Scenario:

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from .errors import GlobalcoopError
+from .problem import TrajectoryProblem
+from .scenario import get_scenario, scenario_from_dict
 
 __all__ = ["BEST_KNOWN_FILE", "best_known", "best_known_names", "best_known_table", "check_record"]
 
@@ -83,9 +85,6 @@ def best_known(name: str) -> tuple[float, np.ndarray]:
 
 def check_record(name: str, rec: dict[str, Any], scenario=None) -> None:
     """Recompute a best-known record: its cost to 1e-9 and its strict feasibility; raises ``ValueError``."""
-    from .problem import TrajectoryProblem
-    from .scenario import get_scenario, scenario_from_dict
-
     sc = scenario if scenario is not None else get_scenario(name)
     if scenario_from_dict(rec["scenario"], source=name).to_dict() != sc.to_dict():
         raise GlobalcoopError(f"best_known: the record for {name!r} was made for a different scenario definition")

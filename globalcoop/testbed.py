@@ -34,8 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import integer
-from .errors import GlobalcoopError
-from .scenario import PAPER_NUMBERS, Scenario, ScenarioError, register_scenario_resolver
+from .errors import GlobalcoopError, ScenarioError
+from .problem import TrajectoryProblem
+from .scenario import PAPER_NUMBERS, Scenario, register_scenario_resolver
 
 __all__ = ["FAMILIES", "SPLITS", "Family", "families", "instance", "instances", "parse_instance_name"]
 
@@ -229,8 +230,6 @@ def parse_instance_name(name: str) -> list[tuple[str, str, int, int]] | None:
 
 def _draw(fam: Family, rng: np.random.Generator, name: str) -> Scenario | None:
     """One candidate instance, or None if it fails the acceptance rules."""
-    from .problem import TrajectoryProblem
-
     n = int(rng.integers(fam.robots[0], fam.robots[1] + 1))
     m = int(rng.integers(2, 7))
     if rng.random() < 0.5:  # equal segments ...

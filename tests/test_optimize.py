@@ -7,8 +7,7 @@ import pytest
 from oracle import oracle_strictly_feasible, oracle_worst_violations
 
 import globalcoop as gc
-from globalcoop.optimize import GRADIENT_COST
-from globalcoop.optimize.core import method_spec
+from globalcoop.optimize import GRADIENT_COST, method_spec
 from globalcoop.problem import TrajectoryProblem
 
 METHODS = gc.methods()
@@ -176,16 +175,16 @@ def test_register_method_is_public_and_guards_names():
         with pytest.raises(ValueError, match="dataclass"):
             gc.register_method("test-bad", dict, "no")
     finally:
-        from globalcoop.optimize import core
+        from globalcoop.optimize.registry import REGISTRY
 
-        core._REGISTRY.pop("test-centre-only", None)
+        REGISTRY.remove("test-centre-only")
 
 
 def test_the_registry_is_complete_in_a_fresh_interpreter():
     import subprocess
     import sys
 
-    code = "from globalcoop.optimize.core import parse_options; print(parse_options('cmaes', {}).sigma0)"
+    code = "from globalcoop.optimize.registry import parse_options; print(parse_options('cmaes', {}).sigma0)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "0.055"
 
@@ -230,7 +229,7 @@ def test_restoration_makes_a_soft_penalty_run_strictly_feasible(method, mode):
 @pytest.mark.parametrize("mode", ["repair", "penalty"])
 def test_restoration_projects_a_slightly_infeasible_better_point(mode):
     from globalcoop.optimize import Objective
-    from globalcoop.optimize.gradient import restore_feasibility
+    from globalcoop.optimize.restoration import restore_feasibility
 
     sc = gc.get_scenario("case1")
     pr = TrajectoryProblem(sc, mode, penalty_weight=1.0)

@@ -7,7 +7,7 @@ import pytest
 from oracle import oracle_cost, oracle_strictly_feasible
 
 import globalcoop as gc
-from globalcoop.optimize.core import method_spec
+from globalcoop.optimize import method_spec
 
 
 def installed(*names):
@@ -26,7 +26,8 @@ NAMED = installed(
 @pytest.mark.parametrize("method", NAMED)
 def test_named_peers_on_case1(method):
     sc = gc.get_scenario("case1")
-    budget = 500 if method.startswith("optuna:") else 2000
+    # optuna 5.1's CMA-ES sampler first improves case1's guess after about 500 trials (4.x: within 500)
+    budget = {"optuna:tpe": 500, "optuna:cmaes": 1000}.get(method, 2000)
     a = gc.minimize(sc, method, budget=budget, seed=11)
     b = gc.minimize(sc, method, budget=budget, seed=11)
     assert a.nfev <= budget and a.status != gc.Status.FAILED
@@ -90,14 +91,14 @@ def test_a_method_whose_library_is_absent_is_listed_with_its_install_command(cap
     from dataclasses import dataclass
 
     from globalcoop.cli import main
-    from globalcoop.optimize import core
+    from globalcoop.optimize.registry import REGISTRY, register
 
     @dataclass(frozen=True)
     class NoOptions(gc.Options):
         pass
 
     name = "absentlib:thing"
-    core.register(name, NoOptions, "a method of a library that is not installed", library="absentlib",
+    register(name, NoOptions, "a method of a library that is not installed", library="absentlib",
                   module="absentlib_no_such_module", extra="absentlib")(lambda obj, x0, rng, opts: (0, ""))  # fmt: skip
     try:
         assert main(["methods"]) == 0
@@ -106,4 +107,4 @@ def test_a_method_whose_library_is_absent_is_listed_with_its_install_command(cap
         with pytest.raises(ValueError, match=r"needs absentlib, which is not installed: pip install"):
             gc.minimize(gc.get_scenario("case1"), name, budget=10, seed=0)
     finally:
-        del core._REGISTRY[name]
+        REGISTRY.remove(name)

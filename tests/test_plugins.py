@@ -16,7 +16,7 @@ import pytest
 from scenario_files import two_robots
 
 from globalcoop.cli import main
-from globalcoop.runner import read_runs
+from globalcoop.experiment import read_runs
 
 PLUGIN = '''
 """A user's plugin: a method, a scenario and a guess."""

@@ -26,9 +26,9 @@ from hypothesis import strategies as st
 from scenario_files import two_robots
 
 import globalcoop as gc
-from globalcoop import report, runner
+from globalcoop import report
 from globalcoop.cli import main
-from globalcoop.runner import read_runs, scan_runs
+from globalcoop.experiment import execute, read_runs, scan_runs, store
 
 TINY = """
 [experiment]
@@ -89,9 +89,9 @@ def test_archives_never_collide_and_never_replace(tmp_path, capsys, tiny):
     assert len(read_runs(runs)) == 3
     # a free name is found even when the plain one is taken
     (out / "x.jsonl").write_text("a\n")
-    taken = runner._archive_name(out / "x.jsonl")
+    taken = store._archive_name(out / "x.jsonl")
     taken.write_text("keep\n")
-    moved = runner._set_aside(out / "x.jsonl")
+    moved = store.set_aside(out / "x.jsonl")
     assert moved != taken and taken.read_text() == "keep\n" and moved.read_text() == "a\n"
 
 
@@ -113,7 +113,7 @@ def test_a_second_runner_on_the_same_directory_is_refused(tmp_path):
     assert b.returncode == 2 and "another globalcoop run" in b.stderr and str(out) in b.stderr
     assert len(b.stderr.strip().splitlines()) == 1
     recs = [json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()]
-    assert len(recs) == 3 == len({runner.record_key(r) for r in recs})
+    assert len(recs) == 3 == len({store.record_key(r) for r in recs})
 
 
 def test_the_report_counts_a_duplicated_run_once_and_warns(tiny):
@@ -137,7 +137,7 @@ def test_records_of_another_experiment_are_refused_without_a_manifest(tmp_path, 
 
 def test_a_failed_force_moves_nothing(tmp_path, capsys, tiny, monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(execute, "SCHEDULER_TIMEOUT", 1.0)
     _, out = tiny
     before = sorted(p.name for p in out.iterdir())
     changed = write(tmp_path / "tiny.toml", TINY.replace("budget = 40", "budget = 80"))
@@ -236,7 +236,7 @@ def test_a_terminated_or_killed_runner_leaves_no_workers(tmp_path, sig):
     p.wait(timeout=30)
     assert p.returncode == (130 if sig == signal.SIGTERM else -signal.SIGKILL)
     # SIGTERM: the pool is shut down; SIGKILL: a busy worker's watchdog sees it is orphaned within a second,
-    # an idle one exits after loky's idle timeout (runner.LOKY_IDLE_TIMEOUT, 10 s)
+    # an idle one exits after loky's idle timeout (experiment.LOKY_IDLE_TIMEOUT, 10 s)
     deadline = time.time() + 20
     while marked() and time.time() < deadline:
         time.sleep(0.2)
@@ -327,7 +327,7 @@ def test_bad_experiment_fields_are_refused_before_anything_runs(tmp_path, capsys
 
 def test_a_scheduler_that_is_not_dask_times_out(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr(runner, "SCHEDULER_TIMEOUT", 1.0)
+    monkeypatch.setattr(execute, "SCHEDULER_TIMEOUT", 1.0)
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(8)

@@ -201,4 +201,4 @@ def test_fixed_target_aRT_and_records_by_hand(monkeypatch):
     monkeypatch.setattr("globalcoop.targets._table", lambda: {"toy": {"cost": -57.9, "U": [0.0]}})
     refs = report.reference_costs(df)
     assert refs.loc["toy", "reference"] == -57.9 and refs.loc["toy", "record"]
-    assert "new record" in "\n".join(report._records_lines(refs))
+    assert "new record" in "\n".join(report.records_markdown(refs))

@@ -12,9 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from globalcoop import runner
 from globalcoop.cli import main
-from globalcoop.runner import load_experiment, read_runs, run_experiment
+from globalcoop.experiment import execute, load_experiment, read_runs, run_experiment
 
 SMALL = """
 [experiment]
@@ -157,14 +156,14 @@ def test_missing_experiment_file_and_console_script(tmp_path):
 
 
 def test_a_method_that_raises_is_recorded_and_the_batch_goes_on(tmp_path, monkeypatch):
-    real = runner.minimize
+    real = execute.minimize
 
     def flaky(prob, method, **kw):
         if method == "de":
             raise RuntimeError("library exploded")
         return real(prob, method, **kw)
 
-    monkeypatch.setattr(runner, "minimize", flaky)
+    monkeypatch.setattr(execute, "minimize", flaky)
     exp = load_experiment(write(tmp_path, SMALL))
     run_experiment(exp, tmp_path / "out", quiet=True)
     recs = read_runs(tmp_path / "out" / "runs.jsonl")
@@ -193,7 +192,7 @@ def test_records_equal_across_n_jobs_and_dask(tmp_path):
 def test_a_libraries_warnings_go_to_its_runs_record_not_the_terminal(tmp_path, monkeypatch, capsys):
     import warnings
 
-    real = runner.minimize
+    real = execute.minimize
 
     def noisy(prob, method, **kw):
         if method == "de":
@@ -202,7 +201,7 @@ def test_a_libraries_warnings_go_to_its_runs_record_not_the_terminal(tmp_path, m
             warnings.warn("deprecated thing", DeprecationWarning, stacklevel=2)
         return real(prob, method, **kw)
 
-    monkeypatch.setattr(runner, "minimize", noisy)
+    monkeypatch.setattr(execute, "minimize", noisy)
     exp = load_experiment(write(tmp_path, SMALL.replace("seeds = 2", "seeds = 1")))
     run_experiment(exp, tmp_path / "out", quiet=True)
     assert "overflow" not in capsys.readouterr().err

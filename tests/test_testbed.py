@@ -89,7 +89,7 @@ def test_bad_arguments_are_value_errors():
 
 
 def test_experiment_files_name_family_instances(tmp_path):
-    from globalcoop.runner import load_experiment
+    from globalcoop.experiment import load_experiment
 
     f = tmp_path / "fam.toml"
     f.write_text(
@@ -165,7 +165,7 @@ def test_the_paper_grid_has_fifteen_seeds_in_every_cell_every_project_method_and
     methods = {k[2] for k in cells}
     assert {"nevergrad:NGOpt", "nevergrad:CMA", "pygmo:pso", "scipy:dual_annealing"} <= methods
     # the project's own methods: registered by its own modules (tests and plugins register others)
-    specs = (gc.optimize.core.method_spec(m) for m in gc.methods())
+    specs = (gc.optimize.method_spec(m) for m in gc.methods())
     own = {s.name for s in specs if s.library == "globalcoop" and s.solve.__module__.startswith("globalcoop.")}
     assert len(own) == 9 and own <= methods
     assert {k[3] for k in cells} == {"repair", "penalty"}

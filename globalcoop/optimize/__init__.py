@@ -1,36 +1,57 @@
 """Pluggable optimisers on one evaluation budget: ``minimize(problem, method, budget=..., seed=...)``.
 
+The bottom of the optimiser layer: it imports nothing of the robots' domain
+(scenario, evaluator, model, simulation). Its modules:
+
+- :mod:`~globalcoop.optimize.problem`: the problem contract (:class:`BatchProblem`);
+- :mod:`~globalcoop.optimize.base`: the budgeted :class:`Objective`, :class:`Result`, :class:`Options`;
+- :mod:`~globalcoop.optimize.registry`: :func:`register_method`, :func:`methods`;
+- :mod:`~globalcoop.optimize.minimize`: :func:`minimize`;
+- :mod:`~globalcoop.optimize.space`, :mod:`~globalcoop.optimize.restoration`: shared by the methods;
+- the methods: :mod:`~globalcoop.optimize.evolution`, :mod:`~globalcoop.optimize.annealing`,
+  :mod:`~globalcoop.optimize.gradient`, :mod:`~globalcoop.optimize.peers`.
+
 Importing this package registers every built-in method, so the registry is
 complete before any lookup.
 """
 
-from . import annealing, evolution, gradient, peers  # noqa: F401  (registration: after the core)
-from .core import (
+from . import annealing, evolution, gradient, peers  # noqa: F401  (registration)
+from .base import (
     GRADIENT_COST,
     BudgetExhausted,
     IntermediateResult,
+    MethodFailed,
     Objective,
     Options,
     Result,
     Status,
-    method_summary,
-    methods,
-    minimize,
-    register,
-    register_method,
+    StopRun,
 )
+from .minimize import minimize
+from .problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
+from .registry import MethodSpec, method_spec, method_summary, methods, register, register_method, register_prefix
 
 __all__ = [
     "GRADIENT_COST",
+    "BatchEvaluation",
+    "BatchProblem",
     "BudgetExhausted",
+    "FunctionProblem",
     "IntermediateResult",
+    "MethodFailed",
+    "MethodSpec",
     "Objective",
     "Options",
     "Result",
+    "SmoothConstraints",
     "Status",
+    "StopRun",
+    "as_problem",
+    "method_spec",
     "method_summary",
     "methods",
     "minimize",
     "register",
     "register_method",
+    "register_prefix",
 ]

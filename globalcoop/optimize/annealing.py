@@ -16,7 +16,9 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .core import Objective, Options, reflect, register
+from .base import Objective, Options
+from .registry import register
+from .space import UnitCube, reflect
 
 __all__ = ["SAOptions"]
 
@@ -53,13 +55,13 @@ class SAOptions(Options):
 
 @register("sa", SAOptions, "simulated annealing: batched Metropolis chains, geometric cooling")
 def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
-    lo, span = obj.lower, obj.upper - obj.lower
+    cube = UnitCube(obj.lower, obj.upper)
     steps = max(1, obj.remaining // opts.chains - 1)
-    z = np.tile((x0 - lo) / span, (opts.chains, 1))
-    f = np.repeat(obj((x0[None] - lo) / span * span + lo)[0], opts.chains)
+    z = np.tile(cube.to_cube(x0), (opts.chains, 1))
+    f = np.repeat(obj(cube.from_cube(cube.to_cube(x0[None])))[0], opts.chains)
     # probe moves from the start to set the temperature scale
     probe = reflect(z + opts.step0 * rng.standard_normal(z.shape))
-    fp = obj(lo + probe * span)
+    fp = obj(cube.from_cube(probe))
     up = (fp - f)[np.isfinite(fp) & (fp > f)]
     t0 = float(np.median(up)) / np.log(2.0) if up.size else 1.0
     better = np.isfinite(fp) & (fp < f)
@@ -73,7 +75,7 @@ def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOption
         temp = t0 * opts.t_ratio**frac
         step = opts.step0 * (opts.step1 / opts.step0) ** frac
         prop = reflect(z + step * rng.standard_normal(z.shape))
-        fp = obj(lo + prop * span)
+        fp = obj(cube.from_cube(prop))
         u = rng.random(opts.chains)
         with np.errstate(over="ignore", invalid="ignore"):
             accept = (fp <= f) | (u < np.exp(-(fp - f) / temp))

@@ -13,19 +13,11 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .core import BudgetExhausted, Objective, Options, register
+from .base import BudgetExhausted, Objective, Options
+from .registry import register
+from .space import UnitCube, finite
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
-
-
-def _finite(f: np.ndarray) -> np.ndarray:
-    """Libraries rank candidates; ``inf`` rows (degenerate, or past the budget) rank last."""
-    f = np.asarray(f, dtype=float)
-    bad = ~np.isfinite(f)
-    if bad.any():
-        top = np.max(f[~bad]) if (~bad).any() else 0.0
-        f = np.where(bad, top + 1e6 * (1 + abs(top)), f)
-    return f
 
 
 # ------------------------------------------------------------------- CMA-ES
@@ -60,9 +52,9 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     """CMA-ES with IPOP restarts until ``obj``'s budget is spent."""
     import cma
 
-    lo, span = obj.lower, obj.upper - obj.lower
-    d = len(lo)
-    z0 = (x0 - lo) / span
+    cube = UnitCube(obj.lower, obj.upper)
+    d = cube.d
+    z0 = cube.to_cube(x0)
     popsize = opts.popsize or 4 + int(3 * np.log(d))
     nit, runs = 0, 0
     while not obj.exhausted:
@@ -88,8 +80,8 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         )
         while not es.stop() and not obj.exhausted:
             Z = np.array(es.ask())
-            f = obj(lo + Z * span)
-            es.tell(list(Z), _finite(f).tolist())
+            f = obj(cube.from_cube(Z))
+            es.tell(list(Z), finite(f).tolist())
             nit += 1
         if opts.restarts == "none":
             break
@@ -134,8 +126,8 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
     if native is None:
         native = getattr(obj.problem, "constraints", "penalty") != "penalty"
     native = native and obj.problem.n_constraints > 0
-    lo, span = obj.lower, obj.upper - obj.lower
-    d = len(lo)
+    cube = UnitCube(obj.lower, obj.upper)
+    d = cube.d
 
     class _Wrapped(Problem):
         def __init__(self):
@@ -145,15 +137,15 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
         def _evaluate(self, Z, out, *args, **kwargs):
             if obj.exhausted:
                 raise BudgetExhausted
-            ev = obj.evaluate(lo + Z * span)
+            ev = obj.evaluate(cube.from_cube(Z))
             if native:
-                out["F"] = _finite(ev.cost)
+                out["F"] = finite(ev.cost)
                 # per kind, the worst violation over its strict tolerance: pymoo's G <= 0 is feasible
                 out["G"] = np.where(np.isfinite(ev.excess), ev.excess, 1e12)
             else:
-                out["F"] = _finite(ev.objective)
+                out["F"] = finite(ev.objective)
 
-    start = np.vstack([(x0 - lo) / span, rng.uniform(0.0, 1.0, (opts.pop_size - 1, d))])
+    start = np.vstack([cube.to_cube(x0), rng.uniform(0.0, 1.0, (opts.pop_size - 1, d))])
     algo = GA(
         pop_size=opts.pop_size,
         sampling=start,
@@ -198,11 +190,11 @@ class DEOptions(Options):
 def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOptions):
     from scipy.optimize import differential_evolution
 
-    lo, span = obj.lower, obj.upper - obj.lower
-    d = len(lo)
+    cube = UnitCube(obj.lower, obj.upper)
+    d = cube.d
 
     def f(ZT):  # scipy passes (d, S) when vectorized
-        return _finite(obj(lo + ZT.T * span))
+        return finite(obj(cube.from_cube(ZT.T)))
 
     res = differential_evolution(
         f,
@@ -216,7 +208,7 @@ def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOption
         atol=0.0,
         polish=False,
         init="latinhypercube",
-        x0=(x0 - lo) / span,
+        x0=cube.to_cube(x0),
         rng=rng,
         vectorized=True,
         updating="deferred",

@@ -17,13 +17,12 @@ from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
 from ..errors import GlobalcoopError
-from ..problem import SmoothConstraints
-from .core import BudgetExhausted, Objective, Options, reflect, register
+from .base import Objective, Options
+from .registry import register
+from .restoration import SmoothView
+from .space import LARGE, UnitCube, finite, reflect
 
 __all__ = ["SLSQPOptions"]
-
-#: What SLSQP sees for a degenerate point (inf cost): large, finite, so it backs off.
-_BIG = 1e10
 
 
 @dataclass(frozen=True)
@@ -45,57 +44,12 @@ class SLSQPOptions(Options):
     _open: ClassVar[frozenset] = frozenset({"ftol"})
 
 
-class _SmoothView:
-    """Cached values and Jacobians at the points SLSQP asks for, each charged once to the budget.
-
-    SLSQP asks for the objective, the constraints and their Jacobians at the
-    same point in separate calls; one complex-step batch answers them all.
-    For a problem without smooth constraints only objective values are known.
-    """
-
-    def __init__(self, obj: Objective) -> None:
-        self.obj = obj
-        self.smooth = obj.problem.has_smooth_constraints
-        self._cache: dict[bytes, tuple[SmoothConstraints, bool]] = {}
-
-    def at(self, x: np.ndarray, jac: bool) -> SmoothConstraints:
-        x = np.array(x, dtype=float)
-        key = x.tobytes()
-        hit = self._cache.get(key)
-        if hit is not None and (hit[1] or not jac):
-            return hit[0]
-        if self.smooth:
-            sm = self.obj.smooth(x, jac=jac)
-        else:
-            f = self.obj(x[None])[0]
-            empty = np.zeros(0)
-            d = len(x)
-            sm = SmoothConstraints(float(f), 0.0, True, empty, empty, np.zeros((0, d)), empty, np.zeros((0, d)))
-        self._cache[key] = (sm, jac)
-        return sm
-
-    def constraints(self, x0: np.ndarray, exact: bool, margin: float = 0.0) -> list[dict]:
-        """scipy's constraint dicts: ``ineq >= margin`` and ``eq == 0``, with exact Jacobians if ``exact``."""
-        if not self.smooth:
-            return []
-        n_eq = self.at(x0, exact).eq.size
-        cons = [{"type": "ineq", "fun": lambda x: self.at(x, False).ineq - margin}]
-        if n_eq:
-            cons.append({"type": "eq", "fun": lambda x: self.at(x, False).eq})
-        if exact:
-            cons[0]["jac"] = lambda x: self.at(x, True).ineq_jac
-            if n_eq:
-                cons[1]["jac"] = lambda x: self.at(x, True).eq_jac
-        return cons
-
-
 def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> tuple[int, str]:
-    view = _SmoothView(obj)
+    view = SmoothView(obj)
     exact = exact and view.smooth
 
-    def fun(x):
-        c = view.at(x, False).cost
-        return c if np.isfinite(c) else _BIG
+    def fun(x):  # a degenerate point (inf cost) is large and finite to SLSQP, so it backs off
+        return float(finite(np.array([view.at(x, False).cost]), LARGE)[0])
 
     res = scipy_minimize(
         fun,
@@ -107,61 +61,6 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
         options={"maxiter": opts.maxiter, "ftol": opts.ftol},
     )
     return int(res.nit), str(res.message)
-
-
-#: Margins on the smooth inequalities that the restoration tries in turn (their units: m^2/s^2 and m^2).
-RESTORATION_MARGINS = (0.0, 1e-10, 1e-8)
-
-
-def restore_feasibility(obj: Objective, maxiter: int = 30) -> str:
-    """Project the lowest-objective point onto the strictly feasible set, within the remaining budget.
-
-    The shared last step of every method (see :func:`~globalcoop.minimize`).
-    It acts only when the point with the lowest penalised objective is not
-    strictly feasible and either no feasible point is known or that point's
-    cost is lower than the best feasible one's. SLSQP then minimises the
-    scaled distance ``||(x - x_c) / (upper - lower)||^2 / 2`` to it, subject
-    to the smooth constraints with exact Jacobians, first as they are and
-    then tightened by each of :data:`RESTORATION_MARGINS` until the result
-    passes the strict test. Every point it evaluates goes through the
-    budgeted objective, so a restored point that is better than the best
-    feasible one becomes the result.
-
-    Returns
-    -------
-    str
-        A note for the result's message ("" when nothing was done).
-    """
-    cand, best = obj.best_objective, obj.best
-    if cand is None or not obj.problem.has_smooth_constraints:
-        return ""
-    _, xc, cost_c = cand
-    if best is not None and best[3] and (best[1] <= cost_c or np.array_equal(best[0], xc)):
-        return ""  # the best feasible point is at least as good: nothing to restore
-    view = _SmoothView(obj)
-    scale = obj.upper - obj.lower
-    before = best[1] if best is not None and best[3] else np.inf
-    tries = 0
-    try:
-        for margin in RESTORATION_MARGINS:
-            tries += 1
-            res = scipy_minimize(
-                lambda x: 0.5 * float(np.sum(((x - xc) / scale) ** 2)),
-                xc,
-                method="SLSQP",
-                jac=lambda x: (x - xc) / scale**2,
-                bounds=Bounds(obj.lower, obj.upper),
-                constraints=view.constraints(xc, True, margin),
-                options={"maxiter": maxiter, "ftol": 1e-16},
-            )
-            if view.at(res.x, False).feasible:
-                break
-    except BudgetExhausted:
-        pass
-    after = obj.best
-    if after is not None and after[3] and after[1] < before:
-        return f"restored to a strictly feasible point ({tries} tr{'y' if tries == 1 else 'ies'})"
-    return f"restoration found no better strictly feasible point ({tries} tr{'y' if tries == 1 else 'ies'})"
 
 
 @register(
@@ -271,7 +170,7 @@ def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np
     "monotonic basin hopping: SLSQP (exact gradients) from Gaussian hops off the current local minimum",
 )
 def _mbh(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: BasinHoppingOptions):
-    lo, span = obj.lower, obj.upper - obj.lower
+    cube = UnitCube(obj.lower, obj.upper)
     sopts = SLSQPOptions(maxiter=opts.maxiter)
 
     def local(x: np.ndarray) -> tuple[tuple[np.ndarray, float], int]:
@@ -290,8 +189,8 @@ def _mbh(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: BasinHo
             nit += it
             fails = 0
             continue
-        z = reflect((cur - lo) / span + opts.step * rng.standard_normal(len(lo)))
-        (x, f), it = local(lo + z * span)
+        z = reflect(cube.to_cube(cur) + opts.step * rng.standard_normal(cube.d))
+        (x, f), it = local(cube.from_cube(z))
         nit += it
         hops += 1
         if f < fcur - 1e-12:

@@ -27,17 +27,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from .core import BudgetExhausted, MethodFailed, MethodSpec, Objective, Options, StopRun, register, register_prefix
+from .base import BudgetExhausted, MethodFailed, Objective, Options, StopRun
 from .evolution import CMAOptions
+from .registry import MethodSpec, register, register_prefix
+from .restoration import SmoothView
+from .space import LARGE, UnitCube, finite
 
 __all__ = ["NevergradOptions", "OptunaOptions", "PygmoOptions", "ScipyGlobalOptions"]
-
-#: What an optimiser is told for a degenerate (inf) point: large and finite, so that rankings stay defined.
-_BIG = 1e10
-
-
-def _told(f: np.ndarray) -> np.ndarray:
-    return np.where(np.isfinite(f), f, _BIG)
 
 
 def _seed(rng: np.random.Generator) -> int:
@@ -45,19 +41,23 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(2**31 - 1))
 
 
-class _Cube:
-    """The objective on the unit cube: ``z -> lower + z (upper - lower)``."""
+def _told(f: np.ndarray) -> np.ndarray:
+    """What a library is told for a batch's values: :data:`~globalcoop.optimize.space.LARGE` for a degenerate point."""
+    return finite(f, LARGE)
+
+
+class _Cube(UnitCube):
+    """The run's objective on the unit cube, each point clipped into it first (libraries may step outside)."""
 
     def __init__(self, obj: Objective) -> None:
+        super().__init__(obj.lower, obj.upper)
         self.obj = obj
-        self.lo, self.span = obj.lower, obj.upper - obj.lower
-        self.d = len(self.lo)
 
     def to_cube(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((x - self.lo) / self.span, 0.0, 1.0)
+        return np.clip(super().to_cube(x), 0.0, 1.0)
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
-        return self.obj(self.lo + np.clip(np.atleast_2d(Z), 0.0, 1.0) * self.span)
+        return self.obj(self.from_cube(np.clip(np.atleast_2d(Z), 0.0, 1.0)))
 
 
 def _library_call(what: str, fn, *args, **kwargs):
@@ -363,16 +363,14 @@ def _scipy(name: str):
                                    f"{SHGO_MAX_DIM}")  # fmt: skip
             res = _library_call(name, so.shgo, f, box, sampling_method="sobol", options={"maxfev": budget})
         else:  # basinhopping with SLSQP as the local step: exact gradients where the problem has them
-            from .gradient import _SmoothView
-
-            view = _SmoothView(obj) if obj.problem.has_smooth_constraints else None
+            view = SmoothView(obj) if obj.problem.has_smooth_constraints else None
             local = {"method": "SLSQP", "bounds": box}
             if view is not None:
-                lo, span = cube.lo, cube.span
+                lo, span = cube.lower, cube.span
 
                 def fun(z):
                     sm = view.at(lo + np.clip(z, 0, 1) * span, True)
-                    return (sm.cost if np.isfinite(sm.cost) else _BIG), sm.grad * span
+                    return float(_told(np.array([sm.cost]))[0]), sm.grad * span
 
                 cons = [{"type": "ineq", "fun": lambda z: view.at(lo + z * span, False).ineq,
                          "jac": lambda z: view.at(lo + z * span, True).ineq_jac * span}]  # fmt: skip

@@ -1,0 +1,63 @@
+"""The one registry of names: methods, scenarios, guesses and scenario resolvers all keep theirs in one."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Generic, TypeVar
+
+from .errors import GlobalcoopError
+
+__all__ = ["Registry"]
+
+T = TypeVar("T")
+
+
+class Registry(Generic[T]):
+    """Names mapped to values, in registration order; a name is registered once unless replaced.
+
+    Parameters
+    ----------
+    what : str
+        What a value is ("method", "scenario", ...), for the messages.
+
+    Notes
+    -----
+    Registering a name twice raises unless ``replace=True``.
+    """
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self._items: dict[str, T] = {}
+
+    def add(self, name: str, value: T, *, replace: bool = False) -> T:
+        """Register ``value`` as ``name``; returns ``value``."""
+        if not isinstance(name, str) or not name:
+            raise GlobalcoopError(f"register: the {self.what} name must be a non-empty string, got {name!r}")
+        if name in self._items and not replace:
+            raise GlobalcoopError(f"{self.what} {name!r} is already registered (pass replace=True to replace it)")
+        self._items[name] = value
+        return value
+
+    def get(self, name: str) -> T | None:
+        """The value registered as ``name``, or None."""
+        return self._items.get(name) if isinstance(name, str) else None
+
+    def names(self) -> tuple[str, ...]:
+        """The registered names, in registration order."""
+        return tuple(self._items)
+
+    def values(self) -> tuple[T, ...]:
+        return tuple(self._items.values())
+
+    def remove(self, name: str) -> None:
+        """Forget ``name`` (tests and plugins that clean up after themselves)."""
+        self._items.pop(name, None)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)

@@ -1,0 +1,427 @@
+"""Running an experiment: one run as a record, the grid in a run directory, and the backends (loky, Dask).
+
+``globalcoop run EXPERIMENT.toml --out DIR`` appends one JSON line per
+finished run to ``DIR/runs.jsonl``. Only the coordinating process writes;
+each line is flushed and fsynced, so a killed run leaves at most a partial
+last line, which the next run drops and redoes. Running the same file again
+resumes; a changed file is refused unless ``--force`` (the old runs are then
+kept aside as ``runs.jsonl.<timestamp>``, never deleted).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import shutil
+import sys
+import threading
+import time
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import joblib
+from threadpoolctl import threadpool_limits
+
+from .._checks import integer
+from .._io import atomic_write
+from ..errors import GlobalcoopError
+from ..evaluator import CostEvaluator
+from ..optimize import minimize
+from ..optimize.registry import method_spec
+from ..problem import TrajectoryProblem
+from ..scenario import Scenario
+from .plugins import Plugin, import_plugins
+from .spec import MC_KEYS, Experiment, RunSpec, check_scheduler_address
+from .store import (
+    MANIFEST,
+    RUNS_FILE,
+    DirectoryLock,
+    drop_partial_tail,
+    failed_record,
+    jsonable,
+    keep_rejected_aside,
+    read_manifest,
+    read_runs,
+    record_key,
+    run_record,
+    scan_runs,
+    set_aside,
+    warning_summary,
+)
+
+__all__ = ["LOKY_IDLE_TIMEOUT", "SCHEDULER_TIMEOUT", "run_experiment", "run_one"]
+
+#: Seconds an idle loky worker waits for work before it exits (loky's default is 300).
+LOKY_IDLE_TIMEOUT = 10
+
+
+#: Seconds to reach a Dask scheduler before giving up.
+SCHEDULER_TIMEOUT = 10.0
+
+
+# --------------------------------------------------------------------- runs
+def _versions(*extra: str, plugins: tuple[Plugin, ...] = ()) -> dict[str, str]:
+    """Versions of the packages a record depends on; ``extra``: a method's own library (a peer's)."""
+    import importlib.metadata as md
+
+    out = {f"plugin:{p.name}": p.version for p in plugins}
+    for pkg in dict.fromkeys(("globalcoop", "numpy", "scipy", "numba", "cma", "pymoo", "joblib", *extra)):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _worker_init(coordinator: int, plugins: tuple[Plugin, ...]) -> None:
+    """loky's worker initializer: watch the coordinator, then import the experiment's plugins."""
+    _watch_coordinator(coordinator)
+    import_plugins(plugins)
+
+
+def _watch_coordinator(coordinator: int) -> None:
+    """loky's worker initializer: exit as soon as the coordinator that started the worker is gone.
+
+    A worker's parent is the coordinator; when the coordinator dies (SIGKILL
+    included) the worker is re-parented, which a daemon thread notices
+    within half a second. A worker that finishes starting up after its
+    coordinator died exits at once. Without this, workers would go on with
+    every run already dispatched to them.
+    """
+    if os.getppid() != coordinator:
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == coordinator:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="globalcoop-watchdog", daemon=True).start()
+
+
+def run_one(
+    exp_name: str,
+    scenario: Scenario,
+    spec: RunSpec,
+    budget: int,
+    options: dict,
+    tolerances: dict[str, float] | None = None,
+    fingerprint: str | None = None,
+    objective: dict[str, Any] | None = None,
+) -> dict:
+    """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
+
+    ``feasible`` in the record is the strict test with ``tolerances``
+    (``ineq_tol``, ``eq_tol``; the defaults of :class:`TrajectoryProblem`), and
+    ``violations`` holds the largest violation of each constraint kind.
+    ``objective``: :class:`TrajectoryProblem`'s ``objective`` and Monte-Carlo
+    settings (empty: planned). Under the Monte-Carlo objective ``fun`` is its
+    in-sample estimate, and ``simulations`` counts the filter runs spent.
+    """
+    tolerances = dict(tolerances or {})
+    objective = dict(objective or {})
+    U0 = scenario.initial_guess(spec.guess)
+    base = {
+        "experiment": exp_name,
+        "fingerprint": fingerprint,
+        "scenario": spec.scenario,
+        "guess": spec.guess,
+        "method": spec.method,
+        "constraints": spec.constraints,
+        "seed": spec.seed,
+        "budget": budget,
+        "options": options,
+        "initial_cost": jsonable(CostEvaluator(scenario).cost(U0)),
+        "versions": _versions(method_spec(spec.method).library),
+    }
+    if objective:
+        base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in MC_KEYS}}
+    caught: list[warnings.WarningMessage] = []
+    try:
+        # a library's warnings belong to its run's record, not to the terminal; "always", so that what a
+        # record holds does not depend on which runs a worker ran before it
+        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:  # runs may be parallel
+            warnings.simplefilter("always")
+            prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
+            if objective:  # the settings in force, defaults included
+                mc = prob.monte_carlo
+                base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
+                base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
+            r = minimize(
+                prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
+                catch=(Exception,),
+            )  # fmt: skip
+        rec = run_record(r)
+        if objective:
+            rec["simulations"] = prob.simulations
+            rec["planned_cost"] = jsonable(CostEvaluator(scenario).cost(r.x))
+    except Exception as exc:  # recorded, and the batch carries on
+        rec = failed_record(exc)
+    if caught:
+        rec["warnings"] = warning_summary(caught)
+    return base | rec
+
+
+def _foreign(exp: Experiment, records: list[dict]) -> list[dict]:
+    """Records that belong to another experiment than ``exp``."""
+    grid = {s.key for s in exp.grid()}
+    out = []
+    for r in records:
+        fp = r.get("fingerprint")
+        if fp is not None:
+            same = fp == exp.fingerprint
+        else:  # records written before fingerprints: compare what they say of their experiment
+            same = (
+                r.get("experiment") == exp.name
+                and r.get("budget") == exp.budget
+                and r.get("options") == exp.methods.get(r["method"])
+            )
+        if not same or record_key(r) not in grid:
+            out.append(r)
+    return out
+
+
+@contextlib.contextmanager
+def _dask_backend(scheduler: str, plugins: tuple[Plugin, ...] = ()):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise GlobalcoopError('backend "dask" needs the optional extra: pip install "globalcoop[dask]"') from None
+    scheduler = check_scheduler_address(scheduler)
+    box: dict = {}
+
+    def connect():  # in a thread: a server that accepts but never answers must not hang the runner
+        try:
+            box["client"] = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT:g}s")
+        except Exception as exc:  # any failure to connect is reported as unreachable, below
+            box["error"] = exc
+
+    t = threading.Thread(target=connect, daemon=True)
+    t.start()
+    t.join(SCHEDULER_TIMEOUT + 5.0)
+    if "client" not in box:
+        why = box.get("error") or f"no answer in {SCHEDULER_TIMEOUT + 5:g} s (is a Dask scheduler listening there?)"
+        raise GlobalcoopError(f"scheduler {scheduler!r} is unreachable: {why}")
+    client = box["client"]
+    try:
+        for p in plugins:  # ship file plugins, then import every plugin on every worker
+            if p.path and Path(p.path).name != "__init__.py":
+                client.upload_file(p.path)
+        if plugins:
+            client.run(import_plugins, tuple(Plugin(p.name, None, p.version) for p in plugins))
+        with joblib.parallel_backend("dask"):
+            yield client
+    finally:
+        client.close()
+
+
+def run_experiment(
+    exp: Experiment,
+    out: str | Path,
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    n_jobs: int | None = None,
+    backend: str | None = None,
+    scheduler: str | None = None,
+    seeds: int | None = None,
+) -> dict[str, int]:
+    """Run (or resume) every run of ``exp`` not yet recorded in ``out/runs.jsonl``.
+
+    ``seeds``: run only the grid's cells for the first ``seeds`` seeds of
+    the experiment (a subset whose records are those of the full grid, so a
+    later run without it completes the grid where the subset left off).
+
+    Everything is checked before anything is written or moved: the
+    arguments, the scheduler (reached), the manifest and every record. A
+    directory holding another experiment's runs (by its manifest or by the
+    records themselves) is refused, or with ``force`` its runs file is set
+    aside under a name no file has. While running, a lock on the directory
+    keeps a second runner out. Lines of the runs file that are not records
+    are moved to ``runs.jsonl.rejected`` before the run resumes.
+
+    Returns
+    -------
+    dict with ``total``, ``done_before`` and ``ran``.
+    """
+    if str(out).strip() == "":
+        raise GlobalcoopError("--out: must name a directory, got an empty string")
+    if seeds is not None:
+        seeds = integer(seeds, "--seeds (how many of the experiment's seeds to run)", 1)
+    out = Path(out)
+    backend = backend or exp.backend
+    scheduler = scheduler or exp.scheduler
+    n_jobs = n_jobs or exp.n_jobs
+    if backend == "dask" and not scheduler:
+        raise GlobalcoopError(
+            f"{exp.source}: field 'scheduler': backend 'dask' needs a scheduler address (or --scheduler)"
+        )
+    if out.exists() and not out.is_dir():
+        raise GlobalcoopError(f"--out: {out} exists and is not a directory")
+    manifest = out / MANIFEST
+    runs = out / RUNS_FILE
+    created = not out.exists()
+    with contextlib.ExitStack() as stack:
+        if backend == "dask":  # reached before anything is written or moved
+            stack.enter_context(_dask_backend(scheduler, exp.plugins))
+        out.mkdir(parents=True, exist_ok=True)
+        try:
+            stack.enter_context(DirectoryLock(out))
+            plan = _plan(exp, out, manifest, runs, force)
+        except ValueError:
+            if created:
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        # checked: now (and only now) write
+        if plan["set_aside"]:
+            set_aside(runs)
+        elif plan["rejected"]:
+            keep_rejected_aside(runs, plan["rejected"])
+        atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
+        drop_partial_tail(runs)
+        done = {record_key(r) for r in read_runs(runs, warn=False)}
+        grid = exp.grid()
+        if seeds is not None:
+            first = set(exp.seeds[:seeds])
+            grid = [s for s in grid if s.seed in first]
+        todo = [s for s in grid if s.key not in done]
+        ran = 0
+        best: dict[str, float] = {}
+        bar = _Progress(len(grid), len(grid) - len(todo), quiet)
+        with open(runs, "a", encoding="utf-8") as fh, _terminate_cleanly(backend, n_jobs):
+            for rec in _execute(exp, todo, n_jobs, backend):
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                ran += 1
+                if rec["feasible"] and rec["fun"] is not None:
+                    best[rec["scenario"]] = min(best.get(rec["scenario"], math.inf), rec["fun"])
+                bar.update(rec, best)
+        bar.close()
+    return {"total": len(grid), "done_before": len(grid) - len(todo), "ran": ran}
+
+
+def _manifest(exp: Experiment) -> dict:
+    """What a run directory keeps of its experiment: enough to report and validate it without the file."""
+    return {
+        "fingerprint": exp.fingerprint,
+        "source": exp.source,
+        "name": exp.name,
+        "scenarios": {k: sc.to_dict() for k, sc in exp.scenarios.items()},
+        "plugins": [dataclasses.asdict(p) for p in exp.plugins],
+    }
+
+
+def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -> dict:
+    """Check the directory against the experiment; what must be moved before the run (nothing is moved here)."""
+    old = None
+    try:
+        old = read_manifest(manifest)
+    except ValueError:
+        if not force:
+            raise
+    scan = scan_runs(runs)
+    foreign = _foreign(exp, scan.records)
+    other = (old is not None and old.get("fingerprint") != exp.fingerprint) or bool(foreign)
+    if other and not force:
+        what = (
+            f"holds runs of a different experiment ({old.get('source')})"
+            if old is not None and old.get("fingerprint") != exp.fingerprint
+            else f"holds {len(foreign)} run record(s) that do not belong to this experiment "
+            f"(e.g. {foreign[0].get('experiment')!r}, budget {foreign[0].get('budget')})"
+        )
+        raise GlobalcoopError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
+    return {"set_aside": bool(force and (other or (old is None and scan.records)) and runs.exists()),
+            "rejected": scan.rejected}  # fmt: skip
+
+
+@contextlib.contextmanager
+def _terminate_cleanly(backend: str, n_jobs: int):
+    """SIGTERM ends the run like Ctrl-C, and loky's workers are shut down however the run ends.
+
+    loky keeps idle workers for reuse for 300 s; a finished or interrupted
+    runner has no use for them, so they are killed rather than left holding
+    the caller's terminal.
+    """
+    import signal
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _raise) if threading.current_thread() is threading.main_thread() else None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        if backend == "loky" and n_jobs > 1:
+            from joblib.externals.loky import get_reusable_executor
+
+            get_reusable_executor().shutdown(wait=False, kill_workers=True)
+
+
+def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) -> Iterator[dict]:
+    tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
+    calls = (
+        joblib.delayed(run_one)(
+            exp.name,
+            exp.scenarios[s.scenario],
+            s,
+            exp.budget,
+            exp.methods[s.method],
+            tols,
+            exp.fingerprint,
+            exp.objective,
+        )
+        for s in todo
+    )
+    if not todo:
+        return iter(())
+    if backend == "loky" and n_jobs == 1:
+        return (fn(*a, **k) for fn, a, k in calls)
+    kw = {"n_jobs": n_jobs if backend == "loky" else -1, "return_as": "generator_unordered"}
+    if backend == "loky":
+        # idle workers exit after this; it bounds how long they outlive a coordinator killed by SIGKILL
+        # and each worker watches its coordinator from the start, so that a SIGKILL of it ends them too
+        kw |= {
+            "backend": "loky",
+            "idle_worker_timeout": LOKY_IDLE_TIMEOUT,
+            "initializer": _worker_init,
+            "initargs": (os.getpid(), exp.plugins),
+        }
+    return joblib.Parallel(**kw)(calls)
+
+
+class _Progress:
+    """tqdm over runs with the best cost so far per scenario; plain log lines with ``quiet``."""
+
+    def __init__(self, total: int, initial: int, quiet: bool) -> None:
+        self.quiet = quiet
+        self.n, self.total = initial, total
+        if not quiet:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True)
+
+    def update(self, rec: dict, best: dict[str, float]) -> None:
+        self.n += 1
+        if self.quiet:
+            fun = "failed" if rec["fun"] is None else f"{rec['fun']:.6f}"
+            print(
+                f"[{self.n}/{self.total}] {rec['scenario']} {rec['guess']} {rec['method']} {rec['constraints']} "
+                f"seed={rec['seed']}: {fun}{'' if rec['feasible'] else ' (infeasible)'}",
+                file=sys.stderr,
+                flush=True,
+            )
+        else:
+            self.bar.set_postfix_str(" ".join(f"{k}={v:.4f}" for k, v in sorted(best.items())))
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if not self.quiet:
+            self.bar.close()

@@ -1,0 +1,392 @@
+"""The experiment file: its fields, one check each, and the validated :class:`Experiment` with its grid.
+
+An experiment is scenario x initial guess x method x constraint mode x seed
+(the README's "Experiment files"). :func:`load_experiment` reads the
+``[experiment]`` table through :data:`FIELDS`, a table of one checker per
+field, in the order in which a field may rely on an earlier one (plugins
+first: they register the methods and scenarios named after them). What the
+runs depend on, and nothing of how they are executed, makes the
+:attr:`Experiment.fingerprint` that a run directory is checked against.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._checks import choice, field_error, integer, number
+from ..errors import ExperimentError, GlobalcoopError
+from ..evaluator import CostEvaluator
+from ..montecarlo import check_settings
+from ..optimize.registry import method_spec, parse_options
+from ..optimize.registry import methods as registered_methods
+from ..problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES
+from ..scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
+from ..testbed import families
+from .plugins import Plugin, load_plugin
+from .store import RUN_KEY
+
+__all__ = ["FIELDS", "Experiment", "ExperimentError", "RunSpec", "check_scheduler_address", "load_experiment"]
+
+_KEYS = {
+    "name",
+    "scenarios",
+    "guesses",
+    "methods",
+    "constraints",
+    "seeds",
+    "seed",
+    "budget",
+    "n_jobs",
+    "backend",
+    "scheduler",
+    "ineq_tol",
+    "eq_tol",
+    "plugins",
+    "objective",
+}
+
+_REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
+
+
+#: Limits of one experiment file: past them a grid or its records would not fit a machine.
+MAX_SEEDS = 10_000
+
+
+MAX_RUNS = 1_000_000
+
+
+MAX_BUDGET = 10**9
+
+
+def _name(v) -> str:
+    if not isinstance(v, str) or not v:
+        raise GlobalcoopError(f"'name': must be a non-empty string, got {v!r}")
+    return v
+
+
+def _scheduler(v) -> str:
+    try:
+        return check_scheduler_address(v)
+    except GlobalcoopError as exc:
+        raise GlobalcoopError(f"'scheduler': {exc}") from None
+
+
+#: The experiment file's scalar fields: field -> (check(value) -> value, default when absent).
+_SCALARS: dict[str, tuple] = {
+    "name": (_name, None),
+    "budget": (lambda v: integer(v, "'budget'", 1, MAX_BUDGET), None),
+    "seed": (lambda v: integer(v, "'seed'", 0, 2**63 - 1), 0),
+    "n_jobs": (lambda v: integer(v, "'n_jobs'", 1, 1024), 1),
+    "backend": (lambda v: choice(v, "'backend'", ("loky", "dask")), "loky"),
+    "scheduler": (_scheduler, None),
+    "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), INEQ_TOL),
+    "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), EQ_TOL),
+}
+
+
+def check_scheduler_address(address) -> str:
+    """A Dask scheduler address ``tcp://host:port`` (or ``host:port``), checked for form only."""
+    from urllib.parse import urlsplit
+
+    if not isinstance(address, str) or not address.strip():
+        raise GlobalcoopError(f"expected an address string like 'tcp://host:8786', got {address!r}")
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme not in ("tcp", "tls", "inproc", "ws", "wss") or not parts.hostname or port is None:
+        raise GlobalcoopError(f"expected an address like 'tcp://host:8786' with a host and a port, got {address!r}")
+    return address
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One cell of the grid."""
+
+    scenario: str
+    guess: str
+    method: str
+    constraints: str
+    seed: int
+
+    @property
+    def key(self) -> tuple:
+        return tuple(getattr(self, f) for f in RUN_KEY)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment file."""
+
+    name: str
+    scenarios: dict[str, Scenario]
+    guesses: dict[str, tuple[str, ...]]
+    methods: dict[str, dict[str, Any]]
+    constraints: tuple[str, ...]
+    seeds: tuple[int, ...]
+    budget: int
+    n_jobs: int
+    backend: str
+    scheduler: str | None
+    source: str
+    fingerprint: str
+    ineq_tol: float = INEQ_TOL
+    eq_tol: float = EQ_TOL
+    plugins: tuple[Plugin, ...] = ()
+    #: :class:`TrajectoryProblem`'s objective and its Monte-Carlo settings; empty for the planned objective.
+    objective: dict[str, Any] = field(default_factory=dict)
+
+    def grid(self) -> list[RunSpec]:
+        """Every run, in a stable order; guesses a scenario does not offer are skipped."""
+        return [
+            RunSpec(s, g, m, c, seed)
+            for s, sc in self.scenarios.items()
+            for g in self.guesses[s]
+            if g in sc.guess_names()
+            for m in self.methods
+            for c in self.constraints
+            for seed in self.seeds
+        ]
+
+
+@dataclass
+class _Reading:
+    """One experiment file while its fields are checked: the raw table and the fields checked so far."""
+
+    path: Path
+    table: dict[str, Any]
+    fail: Callable[[str, str], ExperimentError]
+    checked: dict[str, Any] = field(default_factory=dict)
+
+    def names(self, field: str, value) -> list[str]:
+        """A non-empty list of names (one name alone counts as a list of one)."""
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise self.fail(field, f"expected a non-empty list of names, got {value!r}")
+        return value
+
+
+def _plugins(r: _Reading) -> list[Plugin]:
+    plugins = []
+    for name in r.names("plugins", r.table["plugins"]) if "plugins" in r.table else []:
+        try:
+            plugins.append(load_plugin(name, r.path.parent))
+        except GlobalcoopError as exc:
+            raise r.fail("plugins", str(exc)) from None
+    return plugins
+
+
+def _scenarios(r: _Reading) -> dict[str, Scenario]:
+    scenarios: dict[str, Scenario] = {}
+    for s in r.names("scenarios", r.table["scenarios"]):
+        try:
+            found = _resolve_scenarios(s, r.path.parent)
+            for sc in found:
+                CostEvaluator(sc)  # computable: a finite cost at the straight guess (raises ScenarioError)
+        except ValueError as exc:
+            raise r.fail("scenarios", str(exc)) from None
+        for sc in found:
+            if sc.name in scenarios:
+                raise r.fail("scenarios", f"two scenarios named {sc.name!r}")
+            scenarios[sc.name] = sc
+    return scenarios
+
+
+def _guesses(r: _Reading) -> dict[str, tuple[str, ...]]:
+    scenarios = r.checked["scenarios"]
+    raw = r.table.get("guesses", ["straight"])
+    if isinstance(raw, dict):  # per scenario: [experiment.guesses] case2 = ["straight", ...]
+        extra = sorted(set(raw) - set(scenarios))
+        if extra:
+            raise r.fail("guesses", f"names no scenario of this experiment: {extra[0]!r}")
+        guesses = {s: tuple(r.names("guesses", raw.get(s, ["straight"]))) for s in scenarios}
+    else:
+        guesses = dict.fromkeys(scenarios, tuple(r.names("guesses", raw)))
+    for s, gs in guesses.items():
+        for g in gs:
+            if g not in scenarios[s].guess_names():
+                if isinstance(raw, dict) or not any(g in sc.guess_names() for sc in scenarios.values()):
+                    raise r.fail(
+                        "guesses",
+                        f"scenario {s!r} offers no initial guess {g!r} ({', '.join(scenarios[s].guess_names())})",
+                    )
+    return guesses
+
+
+def _methods(r: _Reading) -> dict[str, dict[str, Any]]:
+    meths = r.table["methods"]
+    if isinstance(meths, list) and all(isinstance(m, str) for m in meths) and meths:
+        meths = {m: {} for m in meths}
+    if not isinstance(meths, dict) or not meths:
+        raise r.fail("methods", "expected a list of names or a table of [experiment.methods.NAME] option tables")
+    for m, opts in meths.items():
+        try:  # registered, or a name a library's registry resolves ("nevergrad:DE")
+            spec = method_spec(m)
+        except ValueError:
+            raise r.fail("methods", f"unknown method {m!r} (registered: {', '.join(registered_methods())})") from None
+        if not spec.available():
+            raise r.fail("methods", f"method {m!r} needs {spec.library}, which is not installed: {spec.install()}")
+        if not isinstance(opts, dict):
+            raise r.fail("methods", f"options of {m!r} must be a table")
+        try:
+            parse_options(m, opts)
+        except ValueError as exc:
+            raise r.fail("methods", str(exc)) from None
+    return meths
+
+
+def _constraints(r: _Reading) -> list[str]:
+    constraints = r.names("constraints", r.table["constraints"])
+    for c in constraints:
+        if c not in CONSTRAINT_MODES:
+            raise r.fail("constraints", f"unknown mode {c!r} (choose from {', '.join(CONSTRAINT_MODES)})")
+    return constraints
+
+
+#: The ``[experiment.objective]`` table's keys besides ``kind``, with their checks' names.
+MC_KEYS = ("trials", "filter", "tracking", "seed")
+
+
+def _objective(r: _Reading) -> dict[str, Any]:
+    """The checked ``[experiment.objective]`` table: ``{}`` for the planned objective, else its settings."""
+    table, fail = r.table.get("objective", {}), r.fail
+    if not isinstance(table, dict):
+        raise fail("objective", f"expected a table (kind = 'monte-carlo', trials = ..., ...), got {table!r}")
+    unknown = sorted(set(table) - {"kind", *MC_KEYS})
+    if unknown:
+        raise fail("objective", f"unknown key {unknown[0]!r} (known: kind, {', '.join(MC_KEYS)})")
+    kind = table.get("kind", "planned")
+    if kind not in OBJECTIVES:
+        raise fail("objective", f"kind: must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
+    if kind == "planned":
+        if len(table) > ("kind" in table):
+            raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
+        return {}
+    need = max(3 * sc.n_robots + 1 for sc in r.checked["scenarios"].values())
+    try:  # the trials bound of the largest scenario holds for every one
+        return {"objective": kind} | check_settings(need, **{k: table.get(k) for k in MC_KEYS})
+    except GlobalcoopError as exc:
+        raise fail("objective", str(exc)) from None
+
+
+def _scalars(r: _Reading) -> dict[str, Any]:
+    """The scalar fields, one check each (table: ``_SCALARS``); a check's message names its field."""
+    try:
+        return {k: check(r.table[k]) if k in r.table else default for k, (check, default) in _SCALARS.items()}
+    except GlobalcoopError as exc:
+        raise ExperimentError(f"{r.path}: field {exc}") from None
+
+
+def _seeds(r: _Reading) -> list[int]:
+    seeds = r.table["seeds"]
+    if isinstance(seeds, list):
+        if not 0 < len(seeds) <= MAX_SEEDS:
+            raise r.fail("seeds", f"expected a count up to {MAX_SEEDS} or a non-empty list of seeds, got {seeds!r}")
+        try:
+            seeds = [integer(s, "'seeds'", 0, 2**63 - 1) for s in seeds]
+        except GlobalcoopError as exc:
+            raise ExperimentError(f"{r.path}: field {exc}") from None
+    else:  # a count: independent seeds derived from the root seed
+        try:
+            count = integer(seeds, "'seeds'", 1, MAX_SEEDS)
+        except GlobalcoopError as exc:
+            raise ExperimentError(f"{r.path}: field {exc} (a count, or a list of seeds)") from None
+        seeds = [int(s) for s in np.random.SeedSequence(r.checked["scalars"]["seed"]).generate_state(count)]
+    if len(set(seeds)) != len(seeds):
+        raise r.fail("seeds", "repeated seeds")
+    return seeds
+
+
+#: The experiment file's checks, in order: each reads its fields from the raw table and may use the
+#: results of the checks before it (``plugins`` first: they register what the later fields name).
+FIELDS: tuple[tuple[str, Callable[[_Reading], Any]], ...] = (
+    ("plugins", _plugins),
+    ("scenarios", _scenarios),
+    ("guesses", _guesses),
+    ("methods", _methods),
+    ("constraints", _constraints),
+    ("objective", _objective),
+    ("scalars", _scalars),
+    ("seeds", _seeds),
+)
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file (format in the README); raises :class:`ExperimentError`."""
+    path = Path(path)
+    src = str(path)
+    data = read_toml(path, "experiment", ExperimentError)
+    if set(data) != {"experiment"} or not isinstance(data["experiment"], dict):
+        raise ExperimentError(f"{src}: expected a single [experiment] table")
+    r = _Reading(path, data["experiment"], field_error(ExperimentError, src))
+    unknown = sorted(set(r.table) - _KEYS)  # first: a misspelt key is also a missing one
+    if unknown:
+        raise r.fail(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
+    missing = [k for k in _REQUIRED if k not in r.table]
+    if missing:
+        raise r.fail(missing[0], "missing")
+    for name, check in FIELDS:
+        r.checked[name] = check(r)
+    c, scalars = r.checked, r.checked["scalars"]
+    name = scalars["name"] or path.stem
+    tols = {"ineq_tol": scalars["ineq_tol"], "eq_tol": scalars["eq_tol"]}
+    scenarios, guesses, meths, plugins = c["scenarios"], c["guesses"], c["methods"], c["plugins"]
+    # what the runs depend on (not how they are executed): a changed one refuses to resume
+    identity = {
+        "name": name,
+        "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
+        "guesses": guesses,
+        "methods": meths,
+        "constraints": c["constraints"],
+        "seeds": c["seeds"],
+        "budget": scalars["budget"],
+    }
+    if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
+        identity |= tols
+    if plugins:
+        identity["plugins"] = [p.name for p in plugins]
+    if c["objective"]:  # the planned objective leaves older fingerprints as they were
+        identity["objective"] = c["objective"]
+    fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
+    cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(c["constraints"]) * len(c["seeds"])
+    if cells > MAX_RUNS:
+        raise r.fail("seeds", f"the grid has {cells} runs; at most {MAX_RUNS} in one experiment")
+    return Experiment(
+        name=name,
+        scenarios=scenarios,
+        guesses=guesses,
+        methods={m: dict(o) for m, o in meths.items()},
+        constraints=tuple(c["constraints"]),
+        seeds=tuple(c["seeds"]),
+        budget=scalars["budget"],
+        n_jobs=scalars["n_jobs"],
+        backend=scalars["backend"],
+        scheduler=scalars["scheduler"],
+        source=src,
+        fingerprint=fingerprint,
+        **tols,
+        plugins=tuple(plugins),
+        objective=c["objective"],
+    )
+
+
+def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
+    """The scenarios one ``scenarios`` entry names: a built-in, a family instance or range, or a TOML file."""
+    found = resolve_scenarios(entry)
+    if found is not None:
+        return found
+    if entry.endswith(".toml"):
+        return [load_scenario((folder / entry).resolve())]
+    raise GlobalcoopError(
+        f"unknown scenario {entry!r} (built-in: {', '.join(scenario_names())}; a family instance such as "
+        f"'crossing-test-0' or range 'crossing-test-0..4', families: {', '.join(families())}; or a .toml path)"
+    )

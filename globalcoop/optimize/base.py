@@ -1,0 +1,388 @@
+"""What every method works with: the budgeted :class:`Objective`, the :class:`Result`, options and stop signals.
+
+Every method sees the problem only through :class:`Objective`: it is the
+single function where batches are evaluated during a run, so the budget is
+enforced and the evaluations are counted in one place, whatever the method.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import enum
+import typing
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import joblib
+import numpy as np
+
+from .._checks import choice, integer, number
+from ..errors import GlobalcoopError
+from .problem import BatchEvaluation, BatchProblem, SmoothConstraints
+
+__all__ = [
+    "GRADIENT_COST",
+    "BudgetExhausted",
+    "IntermediateResult",
+    "MethodFailed",
+    "Objective",
+    "Options",
+    "Result",
+    "Status",
+    "StopRun",
+]
+
+#: An exact gradient (with every constraint's Jacobian) counts as this many cost evaluations: its wall
+#: time over one evaluation of the same point, measured by ``experiments/bench.py`` ("Exact gradients" in
+#: results/bench.md) with the compiled adjoint: 1.4 on the paper cases, 2.8 at 10 robots, 4.0 to 4.2 at 30
+#: (within this machine's run-to-run noise of 4). The numpy backend's complex step is 4 to 5 on the paper
+#: cases but 23 to 37 at 10 robots.
+GRADIENT_COST = 4
+
+
+class BudgetExhausted(Exception):
+    """Raised inside a method when the evaluation budget is spent; ends the run normally."""
+
+
+class Status(enum.IntEnum):
+    """Why a run ended: :attr:`Result.status`, an integer code as in scipy."""
+
+    #: the method ended by its own stopping rule, within the budget
+    CONVERGED = 0
+    #: the evaluation budget was spent
+    BUDGET_EXHAUSTED = 1
+    #: the callback returned True
+    STOPPED_BY_CALLBACK = 2
+    #: the method or the objective raised an exception listed in ``catch``
+    FAILED = 3
+
+
+class StopRun(Exception):
+    """Raised inside a method when the callback asks to stop; ends the run normally."""
+
+
+class MethodFailed(Exception):
+    """Raised by a method when its library fails (not the objective): the run is recorded as failed (status 3)."""
+
+
+@dataclass(frozen=True)
+class IntermediateResult:
+    """What :func:`minimize`'s ``callback`` receives after each batch, as scipy's ``intermediate_result``.
+
+    Attributes
+    ----------
+    x : ndarray, shape (d,)
+        The best point so far, in the problem's decision space.
+    fun : float
+        Its true objective.
+    nfev : int
+        Evaluations spent so far.
+    nit : int
+        Batches evaluated so far (generations for population methods).
+    feasible : bool
+        Whether ``x`` is strictly feasible.
+    """
+
+    x: np.ndarray
+    fun: float
+    nfev: int
+    nit: int
+    feasible: bool
+
+
+@dataclass(frozen=True)
+class Result:
+    """The outcome of one optimisation run (scipy's names first).
+
+    Attributes
+    ----------
+    x : ndarray, shape (d_full,)
+        Best feasible point found (the least violating one if none is
+        feasible). For trajectory problems the full decision vector, with the
+        solved last segment under repair.
+    fun : float
+        Its true objective: ``C(x)`` without penalty for trajectories.
+    nfev, njev : int
+        Cost evaluations and exact-gradient evaluations spent; ``nfev``
+        includes ``GRADIENT_COST`` per gradient, so ``nfev <= budget``.
+    nit : int
+        Iterations (generations, SQP iterations) of the method.
+    success : bool
+        A strictly feasible point was found and the method ended without error.
+    feasible : bool
+        ``x`` is strictly feasible: every inequality violated by at most
+        ``ineq_tol``, every goal missed by at most ``eq_tol`` (per constraint).
+    message : str
+    max_violation : float
+        Largest single constraint violation at ``x`` (any kind, in its own unit).
+    history : tuple of (int, float)
+        ``(nfev, best feasible fun)`` each time the best changed, and at the end.
+    method, seed, wall_time, constraints
+    error : str or None
+        The exception a method raised inside its library, if any (``success`` is then False).
+    violations : dict of str to float
+        Per constraint kind (speed, turning, separation, goal), the largest
+        violation at ``x``; empty for unconstrained problems.
+    status : int
+        A :class:`Status` code: 0 converged, 1 budget exhausted, 2 stopped by
+        the callback, 3 failed.
+    """
+
+    x: np.ndarray
+    fun: float
+    nfev: int
+    nit: int
+    success: bool
+    message: str
+    njev: int
+    feasible: bool
+    max_violation: float
+    history: tuple[tuple[int, float], ...]
+    method: str
+    seed: int | None
+    wall_time: float
+    constraints: str | None = None
+    error: str | None = None
+    violations: dict[str, float] = dataclasses.field(default_factory=dict)
+    status: int = Status.CONVERGED
+
+    def __repr__(self) -> str:
+        return (
+            f"Result(method={self.method!r}, fun={self.fun:.8g}, feasible={self.feasible}, nfev={self.nfev}, "
+            f"nit={self.nit}, success={self.success}, message={self.message!r})"
+        )
+
+
+class Objective:
+    """The budgeted, counting, parallel view of a problem that a method evaluates.
+
+    Parameters
+    ----------
+    problem : BatchProblem
+    budget : int
+        Evaluations the run may spend; rows past it are not evaluated (their
+        objective is ``inf``) and the next call raises :class:`BudgetExhausted`.
+    parallel : joblib.Parallel or None
+        Splits each batch into ``n_jobs`` chunks when given.
+
+    Notes
+    -----
+    It keeps two points: :attr:`best`, the best strictly feasible point (the
+    least violating one while none is feasible), which is what a run
+    returns; and :attr:`best_objective`, the lowest penalised objective seen,
+    from which the shared feasibility restoration starts.
+    """
+
+    def __init__(self, problem: BatchProblem, budget: int, parallel: joblib.Parallel | None = None) -> None:
+        self.problem = problem
+        self.budget = budget
+        self.parallel = parallel
+        self._nfev0 = problem.nfev  # the problem's counter is the one counter; this run's share is the rise
+        self.njev = 0
+        self.lower = problem.lower
+        self.upper = problem.upper
+        self._best: tuple | None = None  # (key, x, cost, violation, feasible)
+        self._best_objective: tuple[float, np.ndarray, float] | None = None  # (objective, x, cost)
+        self.history: list[tuple[int, float]] = []
+        self._trackers: list[_Tracker] = []
+        self.callback: Callable[[IntermediateResult], Any] | None = None
+        self.batches = 0
+
+    @property
+    def nfev(self) -> int:
+        """Evaluations this run has spent (its share of the problem's :attr:`~BatchProblem.nfev`)."""
+        return self.problem.nfev - self._nfev0
+
+    @property
+    def remaining(self) -> int:
+        return self.budget - self.nfev
+
+    @property
+    def exhausted(self) -> bool:
+        return self.remaining <= 0
+
+    @contextlib.contextmanager
+    def limit(self, budget: int):
+        """Within the block, the run may spend at most ``budget`` evaluations in all (never more than before)."""
+        saved = self.budget
+        self.budget = min(saved, int(budget))
+        try:
+            yield self
+        finally:
+            self.budget = saved
+
+    @contextlib.contextmanager
+    def tracking(self):
+        """Within the block, ``tracker.best`` is ``(x, cost)`` of the best strictly feasible point evaluated in it.
+
+        ``None`` while the block has evaluated no feasible point. Local steps
+        of multistart methods use it to find what their step reached.
+        """
+        tracker = _Tracker()
+        self._trackers.append(tracker)
+        try:
+            yield tracker
+        finally:
+            self._trackers.remove(tracker)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Objective (N,) of a batch (penalised for trajectories)."""
+        return self.evaluate(X).objective
+
+    def evaluate(self, X: np.ndarray) -> BatchEvaluation:
+        """Objective, violation, true cost and constraint excess of a batch, within the budget."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X[None]
+        if len(X) == 0:  # nothing to evaluate, nothing to count
+            return self.problem.evaluate_rows(X)
+        if self.exhausted:
+            raise BudgetExhausted
+        take = min(len(X), self.remaining)
+        ev = self._evaluate(X[:take])
+        self.problem.charge(take)
+        self._record(X[:take], ev.objective, ev.cost, ev.violation, ev.feasible)
+        self._after_batch()
+        return ev.pad(len(X) - take)
+
+    def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
+        """Cost and smooth constraints at ``x`` (with exact Jacobians if ``jac``), charged to the budget."""
+        if not self.problem.has_smooth_constraints:
+            raise TypeError(
+                f"exact gradients need a problem with smooth constraints, not {type(self.problem).__name__}"
+            )
+        charge = GRADIENT_COST if jac else 1
+        if self.remaining < charge:
+            raise BudgetExhausted
+        sm = self.problem.smooth_constraints(x, jac=jac)
+        self.problem.charge(charge)
+        self.njev += int(jac)
+        cost = np.array([sm.cost])
+        objective = self.problem.penalised_value(cost, np.array([sm.violation]))
+        self._record(x[None], objective, cost, np.array([sm.violation]), np.array([sm.feasible]))
+        self._after_batch()
+        return sm
+
+    def _after_batch(self) -> None:
+        self.batches += 1
+        if self.callback is not None and self._best is not None:
+            _, x, cost, _, feasible = self._best
+            info = IntermediateResult(x.copy(), cost, self.nfev, self.batches, feasible)
+            if self.callback(info) is True:
+                raise StopRun
+
+    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
+        if self.parallel is None or len(X) < 2 * self.parallel.n_jobs:
+            return self.problem.evaluate_rows(X)
+        chunks = np.array_split(X, self.parallel.n_jobs)
+        parts = self.parallel(joblib.delayed(self.problem.evaluate_rows)(c) for c in chunks)
+        return BatchEvaluation.concatenate(parts)
+
+    def _record(self, X, objective, cost, violation, feasible) -> None:
+        # the lowest penalised objective, whatever its feasibility (the restoration's start)
+        j = int(np.argmin(objective))
+        if np.isfinite(objective[j]) and (self._best_objective is None or objective[j] < self._best_objective[0]):
+            self._best_objective = (float(objective[j]), X[j].copy(), float(cost[j]))
+        # feasible first, then the lower true cost; while none is feasible, the lower violation
+        feasible_cost = np.where(feasible, cost, np.inf)
+        i = int(np.argmin(feasible_cost))
+        if feasible[i]:
+            cand = (0.0, float(cost[i]))
+            for t in self._trackers:
+                t.offer(X[i], float(cost[i]))
+        else:
+            i = int(np.argmin(violation))
+            cand = (1.0, float(violation[i]))
+        if not np.isfinite(cand[1]) and self._best is not None:
+            return
+        if self._best is None or cand < self._best[0]:
+            self._best = (cand, X[i].copy(), float(cost[i]), float(violation[i]), bool(feasible[i]))
+            if feasible[i]:
+                self.history.append((self.nfev, float(cost[i])))
+
+    @property
+    def best(self) -> tuple[np.ndarray, float, float, bool] | None:
+        """``(x, cost, violation, feasible)`` of the best point so far (strict feasibility first)."""
+        return None if self._best is None else self._best[1:]
+
+    @property
+    def best_objective(self) -> tuple[float, np.ndarray, float] | None:
+        """``(objective, x, cost)`` of the lowest penalised objective so far."""
+        return self._best_objective
+
+
+class _Tracker:
+    """The best strictly feasible point offered to it (see :meth:`Objective.tracking`)."""
+
+    def __init__(self) -> None:
+        self.best: tuple[np.ndarray, float] | None = None
+
+    def offer(self, x: np.ndarray, cost: float) -> None:
+        if np.isfinite(cost) and (self.best is None or cost < self.best[1]):
+            self.best = (x.copy(), cost)
+
+
+# ------------------------------------------------------------------ options
+class Options:
+    """Base of every method's options: a frozen dataclass whose fields are checked on construction.
+
+    Each field is checked against its type hint (``int``, ``float``, ``bool``,
+    ``str``, ``X | None``, ``tuple[float, ...]``; an ``int`` is accepted for a
+    ``float`` and a list for a tuple), then against the class's ``_ranges``
+    (``field: (low, high)``, inclusive, ``None`` for no upper bound; the
+    fields in ``_open`` exclude their lower bound) and ``_choices``
+    (``field: allowed values``). A subclass adds cross-field rules in
+    ``_check``.
+    """
+
+    _ranges: ClassVar[dict[str, tuple]] = {}
+    _open: ClassVar[frozenset[str]] = frozenset()  # fields whose lower bound is exclusive
+    _choices: ClassVar[dict[str, tuple]] = {}
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            v = _coerce(f.name, getattr(self, f.name), hints[f.name])
+            object.__setattr__(self, f.name, v)
+            if v is None:
+                continue
+            if f.name in self._choices:
+                choice(v, f.name, self._choices[f.name])
+            if f.name in self._ranges:
+                lo, hi = self._ranges[f.name]
+                for x in v if isinstance(v, tuple) else (v,):
+                    number(x, f.name, lo, hi, above=f.name in self._open)
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules of a subclass."""
+
+
+def _coerce(name: str, v, hint):
+    """``v`` as the type ``hint`` names (checked by :mod:`globalcoop._checks`), or an error naming the field."""
+    args = typing.get_args(hint)
+    if type(None) in args:  # X | None
+        if v is None:
+            return None
+        hint = next(a for a in args if a is not type(None))
+        args = typing.get_args(hint)
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(v, (tuple, list)) or (args[-1] is not Ellipsis and len(v) != len(args)):
+            raise GlobalcoopError(f"{name} must be a sequence of {len(args)} numbers, got {v!r}")
+        return tuple(_coerce(name, x, args[0]) for x in v)
+    if hint is bool:
+        if not isinstance(v, (bool, np.bool_)):
+            raise GlobalcoopError(f"{name} must be true or false, got {v!r}")
+        return bool(v)
+    if hint is int:
+        return integer(v, name)
+    if hint is float:
+        return number(v, name)
+    if hint is str:
+        if not isinstance(v, str):
+            raise GlobalcoopError(f"{name} must be a string, got {v!r}")
+        return v
+    return v

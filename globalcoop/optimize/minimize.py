@@ -1,0 +1,202 @@
+"""``minimize``: one method, one problem, one budget, one seed; a :class:`~globalcoop.optimize.Result`."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import joblib
+import numpy as np
+
+from .._checks import integer
+from ..errors import GlobalcoopError
+from .base import BudgetExhausted, IntermediateResult, MethodFailed, Objective, Result, Status, StopRun
+from .problem import as_problem
+from .registry import method_spec, parse_options
+from .restoration import restoration_reserve, restore_feasibility
+
+__all__ = ["minimize"]
+
+
+def _seed_sequence(seed) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
+
+
+def minimize(
+    problem,
+    method: str,
+    *,
+    budget: int,
+    seed: int | np.random.SeedSequence | None,
+    constraints: str = "repair",
+    n_jobs: int = 1,
+    x0: np.ndarray | None = None,
+    bounds=None,
+    options: dict[str, Any] | None = None,
+    ineq_tol: float | None = None,
+    eq_tol: float | None = None,
+    restore: bool = True,
+    callback: Callable[[IntermediateResult], Any] | None = None,
+    catch: tuple[type[BaseException], ...] = (),
+) -> Result:
+    """Minimise a problem with a registered method within an evaluation budget.
+
+    Parameters
+    ----------
+    problem : BatchProblem, Scenario or callable
+        A problem object; anything with ``as_problem(constraints, **tolerances)``
+        (a :class:`~globalcoop.Scenario` builds its
+        :class:`~globalcoop.TrajectoryProblem`); or a vectorised
+        ``f(X (N, d)) -> (N,)`` together with ``bounds``.
+    method : str
+        One of :func:`methods`.
+    budget : int
+        Maximum cost evaluations (exact gradients count ``GRADIENT_COST``).
+    seed : int or SeedSequence
+        The only source of randomness; same seed, same result, whatever ``n_jobs``.
+    constraints : str
+        Passed to ``as_problem`` (for scenarios: ``"repair"`` or ``"penalty"``).
+    n_jobs : int
+        Workers evaluating each batch (joblib); 1 evaluates in process.
+    x0 : ndarray, optional
+        Start point in the problem's decision space; default: the problem's
+        :meth:`~BatchProblem.initial_guess` (a scenario's ``straight`` guess,
+        or the centre of the bounds). It is the first point evaluated,
+        whatever the method.
+    bounds : (lower, upper), optional
+        For a plain callable.
+    options : mapping, optional
+        Method options (see each method's options class); unknown names raise.
+    ineq_tol, eq_tol : float, optional
+        Strict-feasibility tolerances, passed to ``as_problem`` (for a
+        scenario, defaults 1e-8 and 1e-4 m, see ``TrajectoryProblem``).
+    restore : bool
+        Run the shared feasibility restoration after the method (for
+        problems with smooth constraints): :func:`restoration_reserve`
+        evaluations are kept back from the method for it, and it projects
+        the lowest-objective point onto the strictly feasible set when that
+        point is infeasible and better than the best feasible one.
+    callback : callable, optional
+        ``callback(intermediate)`` after every batch the method evaluates (a
+        generation of a population method; a point or a gradient of SLSQP),
+        with an :class:`IntermediateResult`. Returning ``True`` stops the run
+        cleanly (status 2); the restoration still runs.
+    catch : tuple of exception types
+        Exceptions raised by the method or the objective that become a
+        recorded, failed result (status 3) instead of propagating, as in
+        optuna. By default, ``()``, they propagate: a bug in a user's objective
+        shows as a bug. The experiment runner passes ``(Exception,)``.
+
+    Returns
+    -------
+    Result
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> r = gc.minimize(gc.get_scenario("case1"), "cmaes", budget=2000, seed=1)
+    >>> r.feasible, r.nfev <= 2000, r.fun < -56.0
+    (True, True, True)
+    >>> stop = gc.minimize(gc.get_scenario("case1"), "cmaes", budget=2000, seed=1, callback=lambda i: i.nfev >= 100)
+    >>> int(stop.status), stop.nfev < 200
+    (2, True)
+    """
+    spec = method_spec(method)
+    if not spec.available():
+        raise GlobalcoopError(f"method {method!r} needs {spec.library}, which is not installed: {spec.install()}")
+    budget = integer(budget, "budget", 1)
+    n_jobs = integer(n_jobs, "n_jobs", 1)
+    opts = parse_options(method, options)
+    tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
+    prob = as_problem(problem, constraints, bounds=bounds, **tolerances)
+    if x0 is None:
+        x0 = prob.initial_guess()
+    try:
+        x0 = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise GlobalcoopError(f"x0: expected an array of {prob.n_var} numbers") from None
+    if x0.shape != (prob.n_var,):
+        raise GlobalcoopError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise GlobalcoopError("x0: must be finite in every coordinate")
+    x0 = np.clip(x0, prob.lower, prob.upper)
+    ss = _seed_sequence(seed)
+    rng = np.random.default_rng(ss)
+    seed_out = seed if isinstance(seed, (int, np.integer)) else None
+
+    t0 = time.perf_counter()
+    parallel = joblib.Parallel(n_jobs=n_jobs, backend="loky") if n_jobs > 1 else None
+    obj = Objective(prob, int(budget), parallel)
+    restore = restore and prob.has_smooth_constraints
+    if callback is not None and not callable(callback):
+        raise GlobalcoopError(f"callback: expected a callable, got {callback!r}")
+    if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
+        raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
+    obj.callback = callback
+    nit, message, ok, status = 0, "", True, Status.CONVERGED
+    try:
+        if parallel is not None:
+            parallel.__enter__()
+        try:
+            # every method starts by evaluating its start point: no result is worse than the guess
+            obj.evaluate(x0[None])
+            with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
+                nit, message = spec.solve(obj, x0, rng, opts)
+                if obj.exhausted:
+                    status = Status.BUDGET_EXHAUSTED
+        except BudgetExhausted:
+            message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
+        except StopRun:
+            message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
+        except MethodFailed as exc:  # the library failed, not the objective: always recorded
+            ok, status = False, Status.FAILED
+            message = str(exc)
+        except catch as exc:  # a failure the caller asked to record
+            ok, status = False, Status.FAILED
+            message = f"{type(exc).__name__}: {exc}"
+        obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
+        if restore and ok:
+            note = restore_feasibility(obj)
+            if note:
+                message = f"{message or 'done'}; {note}"
+    finally:
+        if parallel is not None:
+            parallel.__exit__(None, None, None)
+    return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
+
+
+def _result(obj, prob, method, seed, nit, message, ok, wall, x0, status) -> Result:
+    if obj.best is None:  # nothing was evaluated: report the start point unevaluated
+        xb, cost, viol, feasible = x0, math.inf, math.inf, False
+    else:
+        xb, cost, viol, feasible = obj.best
+    x = np.array(prob.to_full(xb[None])[0], dtype=float)
+    report = prob.violation_report(x)
+    maxv = max(report.values()) if report else float(viol)
+    hist = list(obj.history)
+    if feasible and (not hist or hist[-1][0] != obj.nfev):
+        hist.append((obj.nfev, cost))
+    x.setflags(write=False)
+    return Result(
+        x=x,
+        fun=float(cost),
+        nfev=int(obj.nfev),
+        nit=int(nit),
+        success=bool(ok and feasible),
+        message=message or "done",
+        njev=int(obj.njev),
+        feasible=bool(feasible),
+        max_violation=float(maxv),
+        history=tuple((int(n), float(f)) for n, f in hist),
+        method=method,
+        seed=seed,
+        wall_time=float(wall),
+        constraints=getattr(prob, "constraints", None),
+        error=None if ok else message,
+        violations=report,
+        status=int(status),
+    )

@@ -1,0 +1,181 @@
+"""The method registry: ``register_method``, ``methods``, ``method_spec`` and the typed options of a method."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .._registry import Registry
+from ..errors import GlobalcoopError
+
+__all__ = ["MethodSpec", "method_spec", "method_summary", "methods", "parse_options", "register", "register_method",
+           "register_prefix"]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    name: str
+    solve: Callable[..., tuple[int, str]]
+    options: type
+    summary: str
+    #: the library that does the work, the module to import for it, and the extra that installs it
+    library: str = "globalcoop"
+    module: str | None = None
+    extra: str | None = None
+    #: the method ignores its seed: runs with different seeds are one run repeated
+    deterministic: bool = False
+
+    def available(self) -> bool:
+        """Whether the method's library imports here."""
+        if self.module is None:
+            return True
+        import importlib.util
+
+        return importlib.util.find_spec(self.module) is not None
+
+    def version(self) -> str | None:
+        """The installed version of the method's library, or None if it is absent."""
+        from importlib import metadata
+
+        try:
+            return metadata.version(self.library if self.module else "globalcoop")
+        except metadata.PackageNotFoundError:
+            return None
+
+    def install(self) -> str:
+        return f'pip install "globalcoop[{self.extra}]"' if self.extra else ""
+
+
+#: Every registered method, by name.
+REGISTRY: Registry[MethodSpec] = Registry("method")
+#: prefix -> resolver(name after the prefix) -> MethodSpec or None: every optimizer of a library's own registry
+_PREFIXES: dict[str, Callable[[str], MethodSpec | None]] = {}
+
+
+def register_prefix(prefix: str, resolve: Callable[[str], MethodSpec | None]) -> None:
+    """Resolve ``"<prefix>:<NAME>"`` method names that are not registered one by one (a library's registry)."""
+    _PREFIXES[prefix] = resolve
+
+
+def register_method(
+    name: str,
+    options: type,
+    summary: str,
+    *,
+    replace: bool = False,
+    library: str = "globalcoop",
+    module: str | None = None,
+    extra: str | None = None,
+    deterministic: bool = False,
+):
+    """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` as method ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The name :func:`minimize` and experiment files use.
+    options : type
+        A frozen dataclass of the method's options (subclass
+        :class:`Options` to get every field checked); :func:`minimize`
+        builds it from the ``options`` mapping.
+    summary : str
+        One line for ``globalcoop methods``.
+    replace : bool
+        Registering a name that exists raises unless this is true.
+    library, module, extra : str
+        The library that does the work (a PyPI name, for its version), the
+        module to import for it, and the optional extra that installs it; a
+        method whose module is absent stays listed, with that install command.
+    deterministic : bool
+        The method ignores its seed (the report then compares two such
+        methods exactly, without a test: their seeds replicate nothing).
+
+    Notes
+    -----
+    ``solve`` sees the problem only through its :class:`Objective`: ``objective(X)``
+    evaluates a batch ``X (N, d)`` within the budget, ``objective.lower`` and
+    ``.upper`` are the bounds, and :class:`BudgetExhausted` ends the run normally.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class RandomOptions(gc.Options):
+    ...     batch: int = 32
+    >>> @gc.register_method("random-search-doc", RandomOptions, "uniform random search")
+    ... def random_search(obj, x0, rng, opts):
+    ...     while not obj.exhausted:
+    ...         obj(rng.uniform(obj.lower, obj.upper, (opts.batch, len(x0))))
+    ...     return 0, "budget spent"
+    >>> r = gc.minimize(lambda X: (X**2).sum(axis=1), "random-search-doc", budget=500, seed=0,
+    ...                 bounds=([-1.0] * 2, [1.0] * 2))
+    >>> r.nfev, r.fun < 0.05
+    (500, True)
+    """
+    if not isinstance(name, str) or not name:
+        raise GlobalcoopError(f"register_method: name must be a non-empty string, got {name!r}")
+    if not (isinstance(options, type) and dataclasses.is_dataclass(options)):
+        raise GlobalcoopError(f"register_method: options for {name!r} must be a dataclass type, got {options!r}")
+
+    def deco(fn):
+        REGISTRY.add(
+            name, MethodSpec(name, fn, options, summary, library, module, extra, deterministic), replace=replace
+        )
+        return fn
+
+    return deco
+
+
+#: The internal spelling of :func:`register_method`.
+register = register_method
+
+
+def methods() -> tuple[str, ...]:
+    """Names of the registered methods (complete on import of :mod:`globalcoop`)."""
+    return REGISTRY.names()
+
+
+def method_summary(name: str) -> str:
+    """The one-line summary of a registered method."""
+    return _spec(name).summary
+
+
+def method_spec(name: str) -> MethodSpec:
+    """The registration of method ``name`` (library, version, availability); unknown names raise."""
+    return _spec(name)
+
+
+def _spec(name: str) -> MethodSpec:
+    spec = REGISTRY.get(name)
+    if spec is not None:
+        return spec
+    if isinstance(name, str) and ":" in name:
+        prefix, rest = name.split(":", 1)
+        if prefix in _PREFIXES:
+            spec = _PREFIXES[prefix](rest)
+            if spec is not None:
+                return spec
+    raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(REGISTRY)}")
+
+
+def parse_options(method: str, options: dict[str, Any] | None):
+    """Method options from a mapping into the method's typed, frozen options class."""
+    spec = _spec(method)
+    if options is not None and not isinstance(options, dict):
+        raise GlobalcoopError(f"options for method {method!r}: expected a mapping of option names, got {options!r}")
+    options = dict(options or {})
+    fields = {f.name: f for f in dataclasses.fields(spec.options)}
+    unknown = sorted(set(options) - set(fields))
+    if unknown:
+        known = ", ".join(fields) or "none"
+        raise GlobalcoopError(
+            f"options: unknown option(s) {', '.join(map(repr, unknown))} for method {method!r} (known: {known})"
+        )
+    try:
+        return spec.options(**options)
+    except (TypeError, ValueError) as exc:
+        raise GlobalcoopError(f"options for method {method!r}: {exc}") from None

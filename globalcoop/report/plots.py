@@ -1,0 +1,178 @@
+"""The pictures of a report: convergence, runtime ECDF, trajectories with their covariance ellipses."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .._io import atomic_path
+from ..evaluator import CostEvaluator
+from .stats import DELTAS, best_so_far, reference_costs, runtimes
+
+__all__ = ["plot_convergence", "plot_ecdf", "plot_trajectories"]
+
+
+def _bands(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median and quartiles across runs at each grid point, NaN where no run is feasible yet."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: before the first feasible point
+        q = np.nanquantile(curves, [0.5, 0.25, 0.75], axis=0)
+    return q[0], q[1], q[2]
+
+
+def _label(method: str, mode: str) -> str:
+    return f"{method} ({mode})"
+
+
+def _styles(df: pd.DataFrame) -> dict:
+    import matplotlib.pyplot as plt
+
+    methods = sorted(df["method"].unique())
+    colours = plt.get_cmap("tab10")
+    return {m: colours(i % 10) for i, m in enumerate(methods)}
+
+
+def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
+    """Best feasible cost against evaluations and against wall time: median and quartile band."""
+    import matplotlib.pyplot as plt
+
+    sub = df[df.scenario == scenario]
+    guesses = sorted(sub["guess"].unique())
+    colour = _styles(df)
+    budget = max(int(sub["nfev"].max()), 2)
+    grid = np.unique(np.geomspace(1, budget, 200).astype(int))
+    fig, axes = plt.subplots(len(guesses), 2, figsize=(12, 4.2 * len(guesses)), squeeze=False)
+    for row, guess in zip(axes, guesses, strict=True):
+        for (method, mode), g in sub[sub.guess == guess].groupby(["method", "constraints"]):
+            curves = np.array([best_so_far(h, grid) for h in g["history"]])
+            med, lo, hi = _bands(curves)
+            ls = "-" if mode == "repair" else "--"
+            # wall time at an evaluation count: the run's wall time, spread evenly over its evaluations
+            rate = float(np.median(g["wall_time"] / g["nfev"].clip(lower=1)))
+            # failed runs spend no time: their curves have no place on a log time axis
+            axes_xs = [(row[0], grid)] + ([(row[1], grid * rate)] if rate > 0 else [])
+            for ax, xs in axes_xs:
+                ax.plot(xs, med, ls, color=colour[method], label=_label(method, mode))
+                ax.fill_between(xs, lo, hi, color=colour[method], alpha=0.12)
+        c0 = float(sub[sub.guess == guess]["initial_cost"].iloc[0])
+        for ax, xl in ((row[0], "cost evaluations"), (row[1], "wall time [s]")):
+            ax.axhline(c0, color="grey", lw=0.8, ls=":", label=f"initial guess ({guess})")
+            ax.set_xscale("log")
+            ax.set_xlabel(xl)
+            ax.set_ylabel("best feasible ln det P_m")
+            ax.set_title(f"{scenario}, from {guess}")
+            ax.grid(alpha=0.3)
+        # fixed ranges: a panel whose runs all failed has no data for a log axis to scale to
+        row[0].set_xlim(1, budget)
+        times = sub[sub.guess == guess]["wall_time"]
+        row[1].set_xlim(1e-4, max(float(times.max()), 1e-3))
+        row[0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    _save(fig, path)
+    return path
+
+
+def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
+    """COCO-style runtime ECDF: the fraction of (run, target) pairs reached against evaluations.
+
+    Targets are each scenario's reference cost (its best-known,
+    :func:`reference_costs`) plus every ``delta`` in ``deltas`` nats. One panel
+    aggregates every scenario and guess; with at most four (scenario, guess)
+    pairs each also gets its own panel.
+    """
+    import matplotlib.pyplot as plt
+
+    colour = _styles(df)
+    ref = reference_costs(df)["reference"]
+    budget = max(int(df["nfev"].max()), 2)
+    grid = np.unique(np.geomspace(1, budget, 200).astype(int))
+    pairs = sorted(df.groupby(["scenario", "guess"]).groups)
+    panels = [("all scenarios", df)] + (
+        [(f"{s}, from {g}", df[(df.scenario == s) & (df.guess == g)]) for s, g in pairs] if len(pairs) <= 4 else []
+    )
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (title, sub) in zip(axes[0], panels, strict=True):
+        for (method, mode), g in sub.groupby(["method", "constraints"]):
+            pairs = runtimes(g, ref, deltas).ravel()  # every (run, target) pair
+            frac = (pairs[:, None] <= grid[None, :]).mean(axis=0)
+            ax.plot(grid, frac, "-" if mode == "repair" else "--", color=colour[method], label=_label(method, mode))
+        ax.set_xscale("log")
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("cost evaluations")
+        ax.set_ylabel("fraction of (run, target) pairs")
+        ax.set_title(f"{title}: targets best-known + {', '.join(f'{d:g}' for d in deltas)}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    _save(fig, path)
+    return path
+
+
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+
+
+def _ellipse(ax, mean, cov, colour):
+    from matplotlib.patches import Ellipse
+
+    vals, vecs = np.linalg.eigh(cov)
+    ang = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
+    ax.add_patch(
+        Ellipse(mean, 2 * math.sqrt(vals[1]), 2 * math.sqrt(vals[0]), angle=ang, fill=False, color=colour, lw=0.9)
+    )
+
+
+def plot_trajectories(df: pd.DataFrame, scenario, path: Path) -> Path:
+    """The paper's Fig. 3/4 view: the initial guess beside each method's best solution.
+
+    Each robot's path, its 1-sigma position ellipse (the x-y block of ``P``)
+    after every ranging, and its goal.
+    """
+    import matplotlib.pyplot as plt
+
+    sc = scenario
+    sub = df[(df.scenario == sc.name) & np.isfinite(df["cost"])]
+    ev = CostEvaluator(sc)
+    # a guess a plugin registered is drawn only where that plugin is importable
+    panels = [
+        (f"initial guess: {g}", sc.initial_guess(g))
+        for g in sorted(df[df.scenario == sc.name]["guess"].unique())
+        if g in sc.guess_names()
+    ]
+    for method, g in sub.groupby("method"):
+        r = g.loc[g["cost"].idxmin()]
+        panels.append((f"{method} ({r['constraints']}, from {r['guess']})", np.asarray(r["x"], dtype=float)))
+    cols = min(4, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 4.6 * rows), squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for ax in axes.ravel()[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (title, U) in zip(axes.ravel(), panels, strict=False):
+        ro = ev.rollout(U)
+        for r in range(sc.n_robots):
+            col = colours(r % 10)
+            ax.plot(ro.poses[:, r, 0], ro.poses[:, r, 1], color=col, lw=1.2)
+            for j, k in enumerate(ro.ranging_steps):
+                P = ro.covariances[j][3 * r : 3 * r + 2, 3 * r : 3 * r + 2]
+                _ellipse(ax, ro.poses[k, r, :2], P, col)
+                ax.plot(*ro.poses[k, r, :2], ".", color=col, ms=3)
+            ax.plot(*sc.goals[r], "x", color="k", ms=7)
+            ax.plot(*sc.starts[r, :2], "o", color=col, ms=4)
+        ax.set_title(f"{title}\nln det P_m = {ro.cost:.3f}", fontsize=8)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{sc.name}: paths, 1-sigma position ellipses after each ranging, goals (x)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return path

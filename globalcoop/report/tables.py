@@ -1,0 +1,374 @@
+"""A run directory's runs as a table, and the tables of a report: summary, instances, targets, headline.
+
+The functions take the runs as a pandas DataFrame (:func:`load_runs`), so
+they serve any collection of records.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from ..errors import GlobalcoopError
+from ..experiment.store import RUNS_FILE, read_runs
+from .stats import (
+    DELTAS,
+    GROUP,
+    LN10,
+    TARGET_GAP,
+    TIE,
+    compare_to_baseline,
+    deterministic,
+    holm,
+    median_difference_interval,
+    quartiles,
+    rankable,
+    reference_costs,
+    runtimes,
+)
+
+__all__ = [
+    "fixed_target_table",
+    "headline",
+    "instances_markdown",
+    "instances_table",
+    "load_runs",
+    "records_markdown",
+    "runs_frame",
+    "summary_table",
+    "targets_markdown",
+    "to_latex",
+    "to_markdown",
+]
+
+
+def load_runs(directory: str | Path) -> pd.DataFrame:
+    """The runs of ``directory/runs.jsonl`` as a DataFrame, with ``cost`` (``inf`` if failed or infeasible).
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or holds no complete record.
+    """
+    path = Path(directory) / RUNS_FILE
+    if not path.exists():
+        raise GlobalcoopError(f"{path}: no runs file (run an experiment into {directory} first)")
+    recs = read_runs(path)
+    if not recs:
+        raise GlobalcoopError(f"{path}: no complete runs recorded")
+    return runs_frame(recs)
+
+
+def runs_frame(records: list[dict]) -> pd.DataFrame:
+    """Records to a DataFrame with the derived ``cost`` column."""
+    df = pd.DataFrame.from_records(records)
+    if "guess" not in df:
+        df["guess"] = "straight"
+    fun = pd.to_numeric(df["fun"], errors="coerce").astype(float)
+    ok = df["feasible"].fillna(False).astype(bool) & df["error"].isna() & np.isfinite(fun)
+    df["cost"] = np.where(ok, fun, np.inf)
+    df["ok"] = ok
+    return df
+
+
+def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFrame:
+    """COCO's fixed-target view: per group and target ``reference + delta``, successes and aRT.
+
+    aRT (average running time) is the evaluations spent by all runs, each up
+    to its success or, if unsuccessful, in full, divided by the number of
+    successful runs (``inf`` when none succeeds). Grouping by ``["method",
+    "constraints"]`` aggregates over scenarios and guesses.
+    """
+    ref = reference_costs(df)["reference"]
+    rows = []
+    for key, g in df.groupby(list(by), sort=True):
+        row = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
+        row["runs"] = len(g)
+        spans = runtimes(g, ref, deltas)
+        for d, hits in zip(deltas, spans.T, strict=True):
+            ok = np.isfinite(hits)
+            spent = np.where(ok, hits, g["nfev"].to_numpy(dtype=float)).sum()
+            row[f"succ_{d:g}"] = int(ok.sum())
+            row[f"aRT_{d:g}"] = spent / ok.sum() if ok.any() else math.inf
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str = "slsqp") -> pd.DataFrame:
+    """Per method and mode, aggregated over every scenario and guess: the view of a family experiment.
+
+    Columns: ``instances`` (scenario-guess pairs), ``runs``,
+    ``feasible_rate``, ``median_gap`` (over all runs, cost minus the
+    scenario's reference of :func:`reference_costs`; ``inf`` for an infeasible
+    run), ``median_instance_gap`` (median over instances of the per-instance
+    median gap), ``within`` (share of runs within ``gap`` of the reference),
+    ``best_on`` (instances where this method and mode has the lowest
+    median, ties shared) and ``median_wall_time``.
+    """
+    ref = reference_costs(df)["reference"]
+    df = df.assign(gap=df["cost"] - df["scenario"].map(ref))
+    medians = df.groupby(["scenario", "guess", "method", "constraints"])["gap"].median()
+    lowest = medians.groupby(level=[0, 1]).transform("min")
+    winners = medians[medians <= lowest + 1e-12].reset_index()
+    rows = []
+    cost = df.groupby(["method", "constraints", "scenario", "guess"])["cost"].median()
+    for (method, mode), g in df.groupby(["method", "constraints"], sort=True):
+        per = g.groupby(["scenario", "guess"])["gap"].median()
+        lower, p = 0, math.nan
+        if method != baseline and (baseline, mode) in cost.index.droplevel([2, 3]):
+            mine, base = cost.loc[(method, mode)], cost.loc[(baseline, mode)]
+            shared = mine.index.intersection(base.index)
+            with np.errstate(invalid="ignore"):
+                d = rankable(mine.loc[shared].to_numpy(), 1e300) - rankable(base.loc[shared].to_numpy(), 1e300)
+            d = np.where(np.abs(d) <= TIE, 0.0, d)
+            lower = int((d < 0).sum())
+            if len(shared) >= 2:
+                p = 1.0 if np.all(d == 0) else float(stats.wilcoxon(d, alternative="two-sided").pvalue)
+        rows.append(
+            {
+                "method": method,
+                "constraints": mode,
+                "instances": len(per),
+                "runs": len(g),
+                "feasible_rate": float(g["ok"].mean()),
+                "median_gap": float(np.median(g["gap"])),
+                "median_instance_gap": float(np.median(per)),
+                "within": float(np.mean(g["gap"] <= gap)),
+                "best_on": int(((winners.method == method) & (winners.constraints == mode)).sum()),
+                "median_wall_time": float(np.median(g["wall_time"])),
+                "lower_than_baseline": lower,
+                "p_instances": p,
+            }
+        )
+    return pd.DataFrame(rows).sort_values(["median_gap", "method"]).reset_index(drop=True)
+
+
+def instances_markdown(t: pd.DataFrame, baseline: str) -> str:
+    """:func:`instances_table` as Markdown."""
+    lines = [
+        "| method | mode | instances | runs | feasible | median gap | median of instance medians "
+        f"| within {TARGET_GAP} | lowest median on | time [s] | lower than {baseline} on | p (over instances) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in t.itertuples():
+        p = "" if r.p_instances != r.p_instances else f"{r.p_instances:.2g}"
+        vs = "" if r.method == baseline else str(r.lower_than_baseline)
+        lines.append(
+            f"| {r.method} | {r.constraints} | {r.instances} | {r.runs} | {r.feasible_rate:.0%} "
+            f"| {_num(r.median_gap, 3)} | {_num(r.median_instance_gap, 3)} | {r.within:.0%} | {r.best_on} "
+            f"| {r.median_wall_time:.1f} | {vs} | {p} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET_GAP) -> pd.DataFrame:
+    """One row per scenario x guess x method x constraint mode.
+
+    Columns: ``runs, feasible_rate, best, median, iqr, improvement_om``
+    (of the median over the initial guess), ``median_nfev``,
+    ``median_wall_time``, ``gap_to_reference`` (median minus the scenario's
+    best-known cost, :func:`reference_costs`), ``success_rate`` (within
+    ``gap`` of it), ``vs_baseline_median_diff`` and its 95% bootstrap
+    interval ``diff_lo``, ``diff_hi`` (:func:`median_difference_interval`),
+    ``p_value`` (two-sided), ``test``, ``p_holm`` (Holm across the table),
+    ``best_in_scenario``.
+    """
+    ref = reference_costs(df)["reference"]
+    rows = []
+    for key, g in df.groupby(GROUP, sort=True):
+        scen, guess, method, mode = key
+        c = g["cost"].to_numpy()
+        q1, med, q3 = quartiles(c)
+        c0 = float(pd.to_numeric(g["initial_cost"]).iloc[0])
+        row = {
+            "scenario": scen,
+            "guess": guess,
+            "method": method,
+            "constraints": mode,
+            "runs": len(g),
+            "feasible_rate": float(g["ok"].mean()),
+            "best": float(c.min()),
+            "median": float(med),
+            "iqr": float(q3 - q1) if np.isfinite(q3) else math.inf,
+            "initial_cost": c0,
+            "improvement_om": (c0 - med) / LN10 if np.isfinite(med) else -math.inf,
+            "median_nfev": float(np.median(g["nfev"])),
+            "median_wall_time": float(np.median(g["wall_time"])),
+            "gap_to_reference": float(med - ref[scen]) if np.isfinite(med) else math.inf,
+            "success_rate": float(np.mean(c <= ref[scen] + gap)),
+        }
+        base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
+        if method != baseline and len(base):
+            exact = deterministic(method) and deterministic(baseline)
+            row["vs_baseline_median_diff"], row["p_value"], row["test"] = compare_to_baseline(g, base, exact=exact)
+            row["diff_lo"], row["diff_hi"] = median_difference_interval(g, base)
+        else:
+            row["vs_baseline_median_diff"], row["p_value"], row["test"] = math.nan, math.nan, ""
+            row["diff_lo"], row["diff_hi"] = math.nan, math.nan
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out["p_holm"] = holm(out["p_value"].to_numpy())
+    out["best_in_scenario"] = False
+    for _, g in out.groupby("scenario"):
+        finite = g[np.isfinite(g["median"])]
+        if len(finite):
+            out.loc[finite["median"].idxmin(), "best_in_scenario"] = True
+    return out
+
+
+# ------------------------------------------------------------------ tables
+_SHOW = [
+    ("scenario", "scenario", str),
+    ("guess", "guess", str),
+    ("method", "method", str),
+    ("constraints", "mode", str),
+    ("runs", "runs", lambda v: f"{v:d}"),
+    ("feasible_rate", "feasible", lambda v: f"{v:.0%}"),
+    ("best", "best", lambda v: _num(v, 4)),
+    ("median", "median", lambda v: _num(v, 4)),
+    ("iqr", "IQR", lambda v: _num(v, 3)),
+    ("improvement_om", "gain [OoM]", lambda v: _num(v, 2)),
+    ("median_nfev", "evals", lambda v: f"{v:.0f}"),
+    ("median_wall_time", "time [s]", lambda v: f"{v:.1f}"),
+    ("gap_to_reference", "median - best-known", lambda v: _num(v, 3, signed=True)),
+    ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
+    ("vs_baseline_median_diff", "vs slsqp", lambda v: _num(v, 3, signed=True)),
+    ("diff_interval", "[95%]", lambda v: v),
+    ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
+]
+
+
+def _num(v: float, digits: int, signed: bool = False) -> str:
+    """A table cell: empty for NaN, ``infeasible`` for ``+inf``, else ``digits`` decimals."""
+    if v != v:
+        return ""
+    if math.isinf(v):
+        return "infeasible" if v > 0 else "-inf"
+    return f"{v:+.{digits}f}" if signed else f"{v:.{digits}f}"
+
+
+def _interval(lo: float, hi: float) -> str:
+    def end(v: float) -> str:
+        return ("+inf" if v > 0 else "-inf") if math.isinf(v) else f"{v:+.2f}"
+
+    return "" if lo != lo else f"[{end(lo)}, {end(hi)}]"
+
+
+def _cells(table: pd.DataFrame) -> list[list[str]]:
+    rows = []
+    table = table.assign(diff_interval=[_interval(a, b) for a, b in zip(table["diff_lo"], table["diff_hi"])])
+    for _, r in table.iterrows():
+        cells = [fmt(r[c]) for c, _, fmt in _SHOW]
+        if r["best_in_scenario"]:
+            cells[2] = f"**{cells[2]}** (best)"
+        rows.append(cells)
+    return rows
+
+
+def to_markdown(table: pd.DataFrame) -> str:
+    """:func:`summary_table` as Markdown."""
+    head = [h for _, h, _ in _SHOW]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---:" if i > 3 else "---" for i in range(len(head))) + "|"]
+    lines += ["| " + " | ".join(c) + " |" for c in _cells(table)]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(table: pd.DataFrame) -> str:
+    """:func:`summary_table` as a LaTeX tabular."""
+
+    def esc(s: str) -> str:
+        return s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
+
+    head = [esc(h) for _, h, _ in _SHOW]
+    out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\hline", " & ".join(head) + r" \\", r"\hline"]
+    for c in _cells(table):
+        c = [esc(x.replace("**", "")) for x in c]
+        out.append(" & ".join(c) + r" \\")
+    out += [r"\hline", r"\end{tabular}"]
+    return "\n".join(out) + "\n"
+
+
+def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
+    """Per scenario and guess: the best method, the baseline, who beats it; then a table of gains.
+
+    Gains are the median (and best) improvement over the initial guess in
+    orders of magnitude of ``det P_m``; "beats" compares medians in the same
+    constraint mode, with the Holm-corrected p-value.
+    """
+    lines = []
+    global_ = [m for m in table["method"].unique() if not m.startswith(baseline)]
+    for (scen, guess), g in table.groupby(["scenario", "guess"], sort=True):
+        c0 = g["initial_cost"].iloc[0]
+        top = g.loc[g["median"].idxmin()]
+        base = g[g.method == baseline].set_index("constraints")
+        beats = []
+        for r in g[g.method.isin(global_)].sort_values("median").itertuples():
+            if r.constraints in base.index and r.median < base.loc[r.constraints, "median"]:
+                p = "" if r.p_holm != r.p_holm else f", p(Holm) = {r.p_holm:.2g}"
+                beats.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}{p})")
+        base_txt = ", ".join(f"{_num(v, 2)} ({mode})" for mode, v in base["improvement_om"].items())
+        if not np.isfinite(top["median"]):
+            head = f"### {scen}, from `{guess}` (C0 = {c0:.4f})"
+            lines += [head, "", "No method has a strictly feasible median.", ""]
+            continue
+        lines += [
+            f"### {scen}, from `{guess}` (C0 = {c0:.4f})",
+            "",
+            f"Best median: **{top.method}/{top.constraints}**, {_num(top.improvement_om, 2)} orders of magnitude "
+            f"of det P_m (best run {_num((c0 - top.best) / LN10, 2)}). Gradient baseline `{baseline}`: {base_txt}. "
+            + (
+                "Global methods with a lower median than the baseline in the same mode: " + "; ".join(beats) + "."
+                if beats
+                else "No global method has a lower median than the baseline in the same mode."
+            ),
+            "",
+            "| method | gain, repair: median (best) | gain, penalty: median (best) |",
+            "|---|---:|---:|",
+        ]
+        for method, mg in g.groupby("method", sort=False):
+            cells = []
+            for mode in ("repair", "penalty"):
+                row = mg[mg.constraints == mode]
+                if len(row):
+                    r = row.iloc[0]
+                    cells.append(f"{_num(r.improvement_om, 2)} ({_num((c0 - r.best) / LN10, 2)})")
+                else:
+                    cells.append("")
+            lines.append(f"| {method} | {cells[0]} | {cells[1]} |")
+        lines.append("")
+    return lines
+
+
+def records_markdown(refs: pd.DataFrame) -> list[str]:
+    """Lines of the best-known table: each scenario's best-known cost against its best run (:func:`reference_costs`)."""
+    lines = ["| scenario | best-known | best run here | |", "|---|---:|---:|---|"]
+    for scen, r in refs.iterrows():
+        if r.best_known != r.best_known:
+            note = "no best-known value shipped: targets relative to the best run here"
+        elif r.record:
+            note = f"**new record**: {r.best_run - r.best_known:+.4f} below the best-known"
+        else:
+            note = f"best run {r.best_run - r.best_known:+.4f} above the best-known"
+        lines.append(f"| {scen} | {_num(r.best_known, 4)} | {_num(r.best_run, 4)} | {note} |")
+    return lines
+
+
+def targets_markdown(t: pd.DataFrame, keys: list[str]) -> str:
+    """:func:`fixed_target_table` as Markdown: aRT and successes per target."""
+    deltas = [c[len("aRT_") :] for c in t.columns if c.startswith("aRT_")]
+    head = [*keys, *(f"aRT, +{d}" for d in deltas)]
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join("---" if i < len(keys) else "---:" for i in range(len(head))) + "|",
+    ]
+    for _, r in t.iterrows():
+        cells = [str(r[k]) for k in keys]
+        for d in deltas:
+            a = r[f"aRT_{d}"]
+            cells.append(f"{'-' if math.isinf(a) else f'{a:.0f}'} ({r[f'succ_{d}']}/{r['runs']})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,133 @@
+"""``globalcoop report DIR``: every table and picture of a run directory, written into it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from .._io import atomic_write
+from ..errors import GlobalcoopError
+from ..experiment.store import RUNS_FILE, directory_scenarios
+from ..scenario import get_scenario
+from .plots import plot_convergence, plot_ecdf, plot_trajectories
+from .stats import TARGET_GAP, TIE, reference_costs
+from .tables import (
+    fixed_target_table,
+    headline,
+    instances_markdown,
+    instances_table,
+    load_runs,
+    records_markdown,
+    summary_table,
+    targets_markdown,
+    to_latex,
+    to_markdown,
+)
+
+__all__ = ["write_report"]
+
+
+def write_report(directory: str | Path, baseline: str | None = None) -> list[Path]:
+    """Write every table and picture of ``directory``'s runs into it; returns the paths written.
+
+    ``baseline`` is the method the others are compared with; by default
+    ``slsqp`` (the fmincon counterpart). A baseline named explicitly must
+    have runs in the directory; the default is only used where it has.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+    directory = Path(directory)
+    df = load_runs(directory)
+    explicit = baseline is not None
+    baseline = baseline or "slsqp"
+    if explicit and baseline not in set(df["method"]):
+        raise GlobalcoopError(
+            f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
+            f"(methods there: {', '.join(sorted(df['method'].unique()))})"
+        )
+    table = summary_table(df, baseline=baseline)
+    written = []
+    csv = directory / "summary.csv"
+    atomic_write(csv, table.to_csv(index=False, float_format="%.17g"))
+    atomic_write(directory / "summary.md", to_markdown(table))
+    atomic_write(directory / "summary.tex", to_latex(table))
+    written += [csv, directory / "summary.md", directory / "summary.tex"]
+    refs = reference_costs(df)
+    per_group = fixed_target_table(df)
+    overall = fixed_target_table(df, by=["method", "constraints"])
+    atomic_write(
+        directory / "instances.csv",
+        instances_table(df, baseline=baseline).to_csv(index=False, float_format="%.17g"),
+    )
+    written.append(directory / "instances.csv")
+    targets_csv = directory / "targets.csv"
+    atomic_write(
+        targets_csv,
+        pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(index=False, float_format="%.17g"),
+    )
+    written.append(targets_csv)
+    pics = []
+    defined = directory_scenarios(directory)
+    for scen in sorted(df["scenario"].unique()):
+        pics.append(plot_convergence(df, scen, directory / f"convergence_{scen}.png"))
+        try:
+            sc = defined[scen] if scen in defined else get_scenario(scen)
+        except GlobalcoopError:  # no definition in the manifest and no registered name: nothing to draw
+            continue
+        pics.append(plot_trajectories(df, sc, directory / f"trajectories_{scen}.png"))
+    pics.append(plot_ecdf(df, directory / "ecdf.png"))
+    written += pics
+    failed = df[~df["ok"]]
+    md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline)]
+    md += [
+        f"{len(df)} runs; {len(failed)} failed or infeasible"
+        + (
+            f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})"
+            if len(failed)
+            else ""
+        )
+        + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
+        "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table, "
+        f"differences within {TIE:g} nats counting as ties; none where both methods ignore their seeds "
+        "(deterministic: the difference is exact). '[95%]': percentile bootstrap interval of the median "
+        f"difference, resampling seeds. With {int(table['runs'].max())} seeds per cell the smallest attainable "
+        f"Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction over "
+        f"{int(table['p_value'].notna().sum())} comparisons. 'within {TARGET_GAP}': share of runs ending "
+        f"within {TARGET_GAP} of the scenario's best-known cost "
+        "(the shipped value of `gc.best_known`, or the best run here where none is shipped).",
+        "",
+        "## Best-known costs",
+        "",
+        *records_markdown(refs),
+        "",
+        "## Over all scenarios",
+        "",
+        "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
+        "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
+        f"median is the lowest (ties count for each); against `{baseline}`, paired by instance, the instances "
+        "where its median cost is lower and a two-sided Wilcoxon p over the instances' median costs "
+        "(uncorrected; the smallest attainable with k instances is 2 / 2^k).",
+        "",
+        instances_markdown(instances_table(df, baseline=baseline), baseline),
+        "## Summary",
+        "",
+        to_markdown(table),
+        "## Fixed targets",
+        "",
+        "Expected running time (aRT, COCO's definition: evaluations of all runs, each up to its success or in "
+        "full, over the number of successes) to reach best-known + delta nats, with successes/runs. "
+        "Over all scenarios and guesses:",
+        "",
+        targets_markdown(overall, ["method", "constraints"]),
+        "Per scenario and guess: `targets.csv`.",
+        "",
+        "## Pictures",
+        "",
+    ]
+    md += [f"![{p.stem}]({p.name})" for p in pics]
+    atomic_write(directory / "report.md", "\n".join(md) + "\n")
+    written.append(directory / "report.md")
+    return written
