@@ -1,73 +1,108 @@
-"""globalcoop: global optimisation of trajectories for cooperative localisation."""
+"""globalcoop: global optimisation of trajectories for cooperative localisation, and a batched black-box toolkit.
+
+The public names below are loaded on first use (PEP 562), by layer:
+``import globalcoop.optimize`` (or ``gc.minimize`` on a function of your
+own) loads the optimiser alone, and the first robot name (``gc.Scenario``,
+``gc.get_scenario``, ...) loads the whole domain, with its registrations
+(the families' instance names, a scenario as a problem). See
+docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from .errors import ExperimentError, GlobalcoopError, ScenarioError
-from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available
-from .montecarlo import Validation, validate
-from .optimize import (
-    BatchEvaluation,
-    BatchProblem,
-    BudgetExhausted,
-    FunctionProblem,
-    IntermediateResult,
-    Objective,
-    Options,
-    Result,
-    SmoothConstraints,
-    Status,
-    as_problem,
-    methods,
-    minimize,
-    register_method,
-)
-from .problem import TrajectoryProblem
-from .scenario import (
-    Scenario,
-    get_scenario,
-    load_scenario,
-    make_formation,
-    register_guess,
-    register_scenario,
-    scenario_names,
-)
-from .targets import best_known
-from .testbed import families, instances
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "VIOLATION_COLUMNS",
+#: The optimiser's public names: loading them loads :mod:`globalcoop.optimize` only.
+_OPTIMIZE = (
     "BatchEvaluation",
     "BatchProblem",
     "BudgetExhausted",
-    "CostEvaluator",
-    "ExperimentError",
     "FunctionProblem",
-    "GlobalcoopError",
-    "Gradient",
     "IntermediateResult",
     "Objective",
     "Options",
     "Result",
-    "Rollout",
-    "Scenario",
-    "ScenarioError",
     "SmoothConstraints",
     "Status",
-    "TrajectoryProblem",
-    "Validation",
     "as_problem",
-    "best_known",
-    "compiled_available",
-    "families",
-    "get_scenario",
-    "instances",
-    "load_scenario",
-    "make_formation",
     "methods",
     "minimize",
-    "register_guess",
     "register_method",
-    "register_scenario",
-    "scenario_names",
-    "validate",
-]
+)
+#: The domain's public names, by module: the first of them loads every module listed here.
+_DOMAIN = {
+    "evaluator": ("VIOLATION_COLUMNS", "CostEvaluator", "Gradient", "Rollout", "compiled_available"),
+    "montecarlo": ("Validation", "validate"),
+    "problem": ("TrajectoryProblem",),
+    "scenario": (
+        "Scenario",
+        "get_scenario",
+        "load_scenario",
+        "make_formation",
+        "register_guess",
+        "register_scenario",
+        "scenario_names",
+    ),
+    "targets": ("best_known",),
+    "testbed": ("families", "instances"),
+}
+_HOME = {name: "optimize" for name in _OPTIMIZE} | {n: mod for mod, names in _DOMAIN.items() for n in names}
+
+__all__ = sorted(["ExperimentError", "GlobalcoopError", "ScenarioError", *_HOME])
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        try:  # a subpackage or module by attribute: gc.report, gc.montecarlo
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError:
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    if home != "optimize":
+        for module in _DOMAIN:  # the domain as a whole: its modules register into one another
+            importlib.import_module(f"{__name__}.{module}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
+    from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
+    from .montecarlo import Validation, validate  # noqa: F401
+    from .optimize import (  # noqa: F401
+        BatchEvaluation,
+        BatchProblem,
+        BudgetExhausted,
+        FunctionProblem,
+        IntermediateResult,
+        Objective,
+        Options,
+        Result,
+        SmoothConstraints,
+        Status,
+        as_problem,
+        methods,
+        minimize,
+        register_method,
+    )
+    from .problem import TrajectoryProblem  # noqa: F401
+    from .scenario import (  # noqa: F401
+        Scenario,
+        get_scenario,
+        load_scenario,
+        make_formation,
+        register_guess,
+        register_scenario,
+        scenario_names,
+    )
+    from .targets import best_known  # noqa: F401
+    from .testbed import families, instances  # noqa: F401

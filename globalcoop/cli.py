@@ -45,6 +45,7 @@ class _Parser(argparse.ArgumentParser):
 def _demo(args: argparse.Namespace) -> int:
     from .evaluator import CostEvaluator
     from .scenario import get_scenario, load_scenario
+    from .testbed import families  # noqa: F401  (registers the families' instance names)
 
     scenarios = (
         [load_scenario(p) for p in args.scenario] if args.scenario else [get_scenario(n) for n in ("case1", "case2")]

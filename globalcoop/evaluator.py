@@ -208,24 +208,21 @@ class CostEvaluator:
     ((2,), [[0.0, 0.0, 0.0, 0.0]])
     """
 
-    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
-        if backend not in BACKENDS:
-            raise GlobalcoopError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-        if backend == "auto":
-            backend = "numba" if compiled_available() else "numpy"
-        self.backend = backend
-        self.scenario = scenario
-        sc = scenario
-        if backend == "numba":
-            from . import _kernel
+    def __new__(cls, scenario: Scenario | None = None, backend: str = "auto"):
+        # the one place the backend is chosen: each backend is a subclass that overrides the computing methods
+        if cls is CostEvaluator:
+            if backend not in BACKENDS:
+                raise GlobalcoopError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+            if backend == "auto":
+                backend = "numba" if compiled_available() else "numpy"
+            cls = _CompiledEvaluator if backend == "numba" else _ReferenceEvaluator
+        return super().__new__(cls)
 
-            self._arrays = _kernel.scenario_arrays(sc)
-        self._P0 = sc.P0
-        # segments grouped by step count: one doubling pass per distinct K
-        self._groups = [(K, np.flatnonzero(np.array(sc.steps) == K)) for K in sorted(set(sc.steps))]
+    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
+        self.backend = self._BACKEND
+        self.scenario = scenario
         self._check_computable()
 
-    # ------------------------------------------------------------ public API
     @property
     def dim(self) -> int:
         """Length of a decision vector, ``2 n m``."""
@@ -282,13 +279,7 @@ class CostEvaluator:
         -------
         Forward
         """
-        if self.backend == "numba":
-            return Forward(*self._compiled(self._check(X, repair)[0], repair=repair))
-        U = self.repair(X) if repair else self._check(X)
-        cost, pos, _ = self._forward(U)
-        # violations are real quantities: under complex step, of the real point
-        total, worst = self._violations(np.real(U), np.real(pos))
-        return Forward(cost, pos, total, worst, U)
+        return self._forward_checked(X, repair)
 
     def repair(self, X: np.ndarray) -> np.ndarray:
         """Full decision vectors (N, 2nm) whose last segment is solved onto the goals (docs/model.md, repair).
@@ -299,23 +290,7 @@ class CostEvaluator:
             All segments but the last; complex input carries complex-step derivatives through.
         """
         X, n_free = self._check(X, repair=True)
-        if self.backend == "numba":
-            return self._compiled(X, repair=True)[4]
-        sc = self.scenario
-        n = sc.n_robots
-        Vf, wf = (a.reshape((*X.shape[:-1], n_free, n)) for a in (X[..., 0::2], X[..., 1::2]))
-        theta = sc.dt * wf
-        c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
-        # heading at each free segment's start, and where the last segment starts
-        heads, phi_last = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps[:-1])
-        ch, sh = np.cos(heads), np.sin(heads)
-        # displacement of a segment = dt V sum_k (cos, sin)(phi0_j + k theta)
-        dx = sc.dt * Vf * (ch * c - sh * s)
-        dy = sc.dt * Vf * (sh * c + ch * s)
-        pose = np.stack([sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi_last], axis=-1)
-        V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
-        last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
-        return np.concatenate([X, last], axis=-1)
+        return self._repair_checked(X, n_free)
 
     def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cost and violations of a batch in one pass.
@@ -372,24 +347,7 @@ class CostEvaluator:
         -------
         Gradient
         """
-        x = self._check(np.asarray(x, dtype=float)[None], repair)[0][0]
-        if self.backend == "numba":
-            from ._kernel import gradient_row
-
-            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
-            d = x.size
-            jac = np.zeros((U.size, d))
-            jac[np.arange(d), np.arange(d)] = 1.0
-            if repair:
-                jac[d:] = dlast
-            return Gradient(float(cost), grad, U, pos, dpos, jac, total, worst)
-        f = self.forward(complex_step_rows(x), repair=repair)
-        cost, grad = complex_step_split(f.cost)
-        if not np.isfinite(cost):  # no derivative at a degenerate point (as the kernel says it)
-            grad = np.full_like(grad, np.nan)
-        U, jac = complex_step_split(f.inputs)
-        pos, dpos = complex_step_split(f.positions)
-        return Gradient(float(cost), grad, U, pos, dpos, jac, f.violations[-1], f.worst[-1])
+        return self._gradient_checked(self._check(np.asarray(x, dtype=float)[None], repair)[0][0], repair)
 
     def smooth_constraints(self, x: np.ndarray, *, repair: bool = False, jac: bool = True) -> SmoothValues:
         """Cost, the smooth inequality constraints and (if ``jac``) their exact Jacobians at one point.
@@ -406,30 +364,177 @@ class CostEvaluator:
         -------
         SmoothValues
         """
-        x = np.asarray(x, dtype=float)
+        return self._smooth_checked(np.asarray(x, dtype=float), repair, jac)
+
+    # ------------------------------------------------------------- internals
+    def _check_computable(self) -> None:
+        """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
         sc = self.scenario
-        if jac and self.backend == "numba":
+        with np.errstate(all="ignore"):
+            c = self.cost_batch(sc.initial_guess("straight")[None])[0]
+        if not np.isfinite(c):
+            raise field_error(ScenarioError, sc.source)(
+                "sigma_v, sigma_w, sigma_range, p0_std",
+                "these noise levels give no finite ln det P_m even for the straight guess "
+                "(too large or too small to represent)",
+            )
+
+    def _check(self, X, repair: bool | None = None):
+        """``X`` as a float or complex (N, d) array; with ``repair`` given, also the number of free segments."""
+        X = np.asarray(X)
+        # complex input passes through (complex-step derivatives); anything else becomes float
+        X = X.astype(complex if np.iscomplexobj(X) else float, copy=False)
+        sc = self.scenario
+        free = sc.n_segments - (1 if repair else 0)
+        if repair and (sc.n_segments < 2 or sc.steps[-1] < 2):
+            raise GlobalcoopError(f"repair: needs 2 segments and 2 steps in the last; scenario '{sc.name}' has not")
+        if X.ndim != 2 or X.shape[1] != 2 * sc.n_robots * free:
+            raise GlobalcoopError(
+                f"X: expected shape (N, {2 * sc.n_robots * free}) for scenario '{sc.name}', got {X.shape}"
+            )
+        return X if repair is None else (X, free)
+
+    # ------------------------------------------------------- what a backend computes
+    _BACKEND = ""
+
+    def _forward_checked(self, X, repair: bool) -> Forward:  # pragma: no cover - each backend's own
+        raise NotImplementedError
+
+    def _repair_checked(self, X: np.ndarray, n_free: int) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:  # pragma: no cover
+        raise NotImplementedError
+
+    def _smooth_checked(self, x: np.ndarray, repair: bool, jac: bool) -> SmoothValues:  # pragma: no cover
+        raise NotImplementedError
+
+    def _forward(self, X: np.ndarray, keep: bool = False):  # pragma: no cover
+        """Cost (N,), ranging positions (N, m, n, 2) and, if ``keep``, all posterior covariances."""
+        raise NotImplementedError
+
+
+class _CompiledEvaluator(CostEvaluator):
+    """The compiled kernel (:mod:`globalcoop._kernel`): one row at a time in scalar loops."""
+
+    _BACKEND = "numba"
+
+    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
+        from . import _kernel
+
+        self._arrays = _kernel.scenario_arrays(scenario)
+        super().__init__(scenario, backend)
+
+    def _forward_checked(self, X, repair: bool) -> Forward:
+        return Forward(*self._compiled(self._check(X, repair)[0], repair=repair))
+
+    def _repair_checked(self, X: np.ndarray, n_free: int) -> np.ndarray:
+        return self._compiled(X, repair=True)[4]
+
+    def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:
+        from ._kernel import gradient_row
+
+        cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
+        d = x.size
+        jac = np.zeros((U.size, d))
+        jac[np.arange(d), np.arange(d)] = 1.0
+        if repair:
+            jac[d:] = dlast
+        return Gradient(float(cost), grad, U, pos, dpos, jac, total, worst)
+
+    def _smooth_checked(self, x: np.ndarray, repair: bool, jac: bool) -> SmoothValues:
+        from ._kernel import gradient_row, smooth_constraints_row
+
+        if jac:
             # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
             # and the strict test come from it, as everywhere results are reported
-            from ._kernel import gradient_row, smooth_constraints_row
-
             cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
             g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns(repair), self._arrays[3], repair)
             return SmoothValues(float(cost), float(total.sum()), worst, grad, g, g_jac, pos, dpos)
+        # the values alone, from the real pass, through the same compiled algebra
+        real = self.forward(x[None], repair=repair)
+        U, pos, n = real.inputs[0], real.positions[0], self.scenario.n_robots
+        g, g_jac = smooth_constraints_row(
+            U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
+            self._arrays[3], repair,
+        )  # fmt: skip
+        cost, violation = float(real.cost[0]), float(real.violations[0].sum())
+        return SmoothValues(cost, violation, real.worst[0], np.zeros(0), g, g_jac, pos, np.zeros((*pos.shape, 0)))
+
+    def _forward(self, X: np.ndarray, keep: bool = False):
+        cost, pos, _, _, _, covs = self._compiled(X, keep=True) if keep else (*self._compiled(X), None)
+        return cost, pos, (np.moveaxis(covs, 1, 0) if keep else None)
+
+    def _columns(self, repair: bool) -> np.ndarray:
+        """Robot k's decision variables, (n, 2 free): (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
+        sc = self.scenario
+        free = sc.n_segments - (1 if repair else 0)
+        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
+        return (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
+
+    def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):
+        """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""
+        X = np.ascontiguousarray(X)
+        D = 3 * self.scenario.n_robots
+        shape = (X.shape[0], self.scenario.n_segments, D, D) if keep else (0, 0, 0, 0)
+        covs = np.zeros(shape, dtype=X.dtype)
+        from ._kernel import forward_rows  # looked up here: a dispatcher kept on self would be pickled to workers
+
+        out = forward_rows(X, *self._arrays, covs, np.iscomplexobj(X), repair)
+        return (*out, covs) if keep else out
+
+
+class _ReferenceEvaluator(CostEvaluator):
+    """The reference: whole batches as array operations over the functions of :mod:`globalcoop.model`."""
+
+    _BACKEND = "numpy"
+
+    def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
+        self._P0 = scenario.P0
+        # segments grouped by step count: one doubling pass per distinct K
+        self._groups = [(K, np.flatnonzero(np.array(scenario.steps) == K)) for K in sorted(set(scenario.steps))]
+        super().__init__(scenario, backend)
+
+    def _forward_checked(self, X, repair: bool) -> Forward:
+        U = self.repair(X) if repair else self._check(X)
+        cost, pos, _ = self._forward(U)
+        # violations are real quantities: under complex step, of the real point
+        total, worst = self._violations(np.real(U), np.real(pos))
+        return Forward(cost, pos, total, worst, U)
+
+    def _repair_checked(self, X: np.ndarray, n_free: int) -> np.ndarray:
+        sc = self.scenario
+        n = sc.n_robots
+        Vf, wf = (a.reshape((*X.shape[:-1], n_free, n)) for a in (X[..., 0::2], X[..., 1::2]))
+        theta = sc.dt * wf
+        c, s = heading_sums(theta, np.array(sc.steps[:-1], dtype=float)[:, None])
+        # heading at each free segment's start, and where the last segment starts
+        heads, phi_last = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps[:-1])
+        ch, sh = np.cos(heads), np.sin(heads)
+        # displacement of a segment = dt V sum_k (cos, sin)(phi0_j + k theta)
+        dx = sc.dt * Vf * (ch * c - sh * s)
+        dy = sc.dt * Vf * (sh * c + ch * s)
+        pose = np.stack([sc.starts[:, 0] + dx.sum(axis=-2), sc.starts[:, 1] + dy.sum(axis=-2), phi_last], axis=-1)
+        V, w = arc_inputs(pose, np.asarray(sc.goals), sc.steps[-1], sc.dt)
+        last = np.stack([V, w], axis=-1).reshape((*X.shape[:-1], 2 * n))
+        return np.concatenate([X, last], axis=-1)
+
+    def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:
+        f = self.forward(complex_step_rows(x), repair=repair)
+        cost, grad = complex_step_split(f.cost)
+        if not np.isfinite(cost):  # no derivative at a degenerate point (as the kernel says it)
+            grad = np.full_like(grad, np.nan)
+        U, jac = complex_step_split(f.inputs)
+        pos, dpos = complex_step_split(f.positions)
+        return Gradient(float(cost), grad, U, pos, dpos, jac, f.violations[-1], f.worst[-1])
+
+    def _smooth_checked(self, x: np.ndarray, repair: bool, jac: bool) -> SmoothValues:
+        sc = self.scenario
         # cost, violation and the strict test come from a real pass, the one that reports results everywhere
         real = self.forward(x[None], repair=repair)
         cost = float(real.cost[0])
         violation = float(real.violations[0].sum())
         worst = real.worst[0]
-        if self.backend == "numba":  # the values alone, through the same compiled algebra
-            from ._kernel import smooth_constraints_row
-
-            U, pos, n = real.inputs[0], real.positions[0], sc.n_robots
-            g, g_jac = smooth_constraints_row(
-                U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
-                self._arrays[3], repair,
-            )  # fmt: skip
-            return SmoothValues(cost, violation, worst, np.zeros(0), g, g_jac, pos, np.zeros((*pos.shape, 0)))
         if jac:
             gr = self.gradient(x, repair=repair)
             U, dU, pos, dpos, grad = gr.inputs, gr.inputs_jac, gr.positions, gr.positions_jac, gr.grad
@@ -462,74 +567,7 @@ class CostEvaluator:
         )
         return SmoothValues(cost, violation, worst, grad, g, g_jac, pos, dpos)
 
-    # ------------------------------------------------------------- internals
-    def _check_computable(self) -> None:
-        """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
-        sc = self.scenario
-        with np.errstate(all="ignore"):
-            c = self.cost_batch(sc.initial_guess("straight")[None])[0]
-        if not np.isfinite(c):
-            raise field_error(ScenarioError, sc.source)(
-                "sigma_v, sigma_w, sigma_range, p0_std",
-                "these noise levels give no finite ln det P_m even for the straight guess "
-                "(too large or too small to represent)",
-            )
-
-    def _columns(self, repair: bool) -> np.ndarray:
-        """Robot k's decision variables, (n, 2 free): (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
-        sc = self.scenario
-        free = sc.n_segments - (1 if repair else 0)
-        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
-        return (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
-
-    def _check(self, X, repair: bool | None = None):
-        """``X`` as a float or complex (N, d) array; with ``repair`` given, also the number of free segments."""
-        X = np.asarray(X)
-        # complex input passes through (complex-step derivatives); anything else becomes float
-        X = X.astype(complex if np.iscomplexobj(X) else float, copy=False)
-        sc = self.scenario
-        free = sc.n_segments - (1 if repair else 0)
-        if repair and (sc.n_segments < 2 or sc.steps[-1] < 2):
-            raise GlobalcoopError(f"repair: needs 2 segments and 2 steps in the last; scenario '{sc.name}' has not")
-        if X.ndim != 2 or X.shape[1] != 2 * sc.n_robots * free:
-            raise GlobalcoopError(
-                f"X: expected shape (N, {2 * sc.n_robots * free}) for scenario '{sc.name}', got {X.shape}"
-            )
-        return X if repair is None else (X, free)
-
-    def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):
-        """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""
-        X = np.ascontiguousarray(X)
-        D = 3 * self.scenario.n_robots
-        shape = (X.shape[0], self.scenario.n_segments, D, D) if keep else (0, 0, 0, 0)
-        covs = np.zeros(shape, dtype=X.dtype)
-        from ._kernel import forward_rows  # looked up here: a dispatcher kept on self would be pickled to workers
-
-        out = forward_rows(X, *self._arrays, covs, np.iscomplexobj(X), repair)
-        return (*out, covs) if keep else out
-
-    def _positions(self, V, w):
-        """Positions after each segment (N, m, n, 2), displacements (N, m, n) and noise (N, m, n, 3, 3)."""
-        sc = self.scenario
-        theta = sc.dt * w  # (N, m, n)
-        phi0, _ = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps)
-        dtype = np.result_type(V, float)  # complex under complex-step
-        dx = np.empty(V.shape, dtype=dtype)
-        dy = np.empty(V.shape, dtype=dtype)
-        S = np.empty((*V.shape, 3, 3), dtype=dtype)
-        for K, seg in self._groups:
-            sums = segment_sums(theta[:, seg], K)
-            dx[:, seg], dy[:, seg], S[:, seg] = segment_noise(
-                sums, V[:, seg], phi0[:, seg], K, sc.dt, sc.sigma_v, sc.sigma_w
-            )
-        pos = np.stack([np.cumsum(dx, axis=1), np.cumsum(dy, axis=1)], axis=-1) + np.asarray(sc.starts[:, :2])
-        return pos, dx, dy, S
-
     def _forward(self, X: np.ndarray, keep: bool = False):
-        """Cost (N,), ranging positions (N, m, n, 2) and, if ``keep``, all posterior covariances."""
-        if self.backend == "numba":
-            cost, pos, _, _, _, covs = self._compiled(X, keep=True) if keep else (*self._compiled(X), None)
-            return cost, pos, (np.moveaxis(covs, 1, 0) if keep else None)
         sc = self.scenario
         n = sc.n_robots
         N = X.shape[0]
@@ -568,6 +606,23 @@ class CostEvaluator:
         bad |= ~np.isfinite(cost) | (np.real(sign) <= 0)
         cost = np.where(bad, np.inf, cost)
         return cost, pos, (np.stack(covs) if keep else None)
+
+    def _positions(self, V, w):
+        """Positions after each segment (N, m, n, 2), displacements (N, m, n) and noise (N, m, n, 3, 3)."""
+        sc = self.scenario
+        theta = sc.dt * w  # (N, m, n)
+        phi0, _ = segment_headings(np.asarray(sc.starts[:, 2]), theta, sc.steps)
+        dtype = np.result_type(V, float)  # complex under complex-step
+        dx = np.empty(V.shape, dtype=dtype)
+        dy = np.empty(V.shape, dtype=dtype)
+        S = np.empty((*V.shape, 3, 3), dtype=dtype)
+        for K, seg in self._groups:
+            sums = segment_sums(theta[:, seg], K)
+            dx[:, seg], dy[:, seg], S[:, seg] = segment_noise(
+                sums, V[:, seg], phi0[:, seg], K, sc.dt, sc.sigma_v, sc.sigma_w
+            )
+        pos = np.stack([np.cumsum(dx, axis=1), np.cumsum(dy, axis=1)], axis=-1) + np.asarray(sc.starts[:, :2])
+        return pos, dx, dy, S
 
     def _violations(self, X: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-kind sums (N, 4) and maxima (N, 4) of the positive parts of every constraint."""

@@ -21,6 +21,7 @@ import numpy as np
 from .errors import GlobalcoopError
 from .problem import TrajectoryProblem
 from .scenario import get_scenario, scenario_from_dict
+from .testbed import families  # noqa: F401  (registers the families' instance names)
 
 __all__ = ["BEST_KNOWN_FILE", "best_known", "best_known_names", "best_known_table", "check_record"]
 

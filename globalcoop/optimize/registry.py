@@ -51,12 +51,12 @@ class MethodSpec:
 #: Every registered method, by name.
 REGISTRY: Registry[MethodSpec] = Registry("method")
 #: prefix -> resolver(name after the prefix) -> MethodSpec or None: every optimizer of a library's own registry
-_PREFIXES: dict[str, Callable[[str], MethodSpec | None]] = {}
+PREFIXES: Registry[Callable[[str], MethodSpec | None]] = Registry("method prefix")
 
 
 def register_prefix(prefix: str, resolve: Callable[[str], MethodSpec | None]) -> None:
     """Resolve ``"<prefix>:<NAME>"`` method names that are not registered one by one (a library's registry)."""
-    _PREFIXES[prefix] = resolve
+    PREFIXES.add(prefix, resolve, replace=True)
 
 
 def register_method(
@@ -155,8 +155,8 @@ def _spec(name: str) -> MethodSpec:
         return spec
     if isinstance(name, str) and ":" in name:
         prefix, rest = name.split(":", 1)
-        if prefix in _PREFIXES:
-            spec = _PREFIXES[prefix](rest)
+        if prefix in PREFIXES:
+            spec = PREFIXES.get(prefix)(rest)
             if spec is not None:
                 return spec
     raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(REGISTRY)}")
