@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from .errors import ExperimentError, GlobalcoopError, ScenarioError
+from .errors import ExperimentError, GlobalcoopError, ScenarioError  # noqa: F401  (in __all__)
 
 __version__ = "0.1.0"
 

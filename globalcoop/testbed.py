@@ -248,7 +248,10 @@ def _draw(fam: Family, rng: np.random.Generator, name: str) -> Scenario | None:
     gap = np.hypot(*(goals[:, None] - goals[None]).transpose(2, 0, 1))
     if np.min(gap + np.diag(np.full(n, np.inf))) < 1.0:
         return None
-    heading = np.arctan2(d[:, 1], d[:, 0])  # every robot faces its goal: the straight guess lands on it
+    # every robot faces its goal: the straight guess lands on it. math.atan2 (the C library's, correctly
+    # rounded), not np.arctan2: numpy dispatches that to SIMD code by CPU (AVX-512 or not), which can differ
+    # in the last bit, and an instance must be the same scenario on every machine
+    heading = np.array([math.atan2(y, x) for x, y in d])
     try:
         sc = Scenario(
             **PAPER_NUMBERS,

@@ -106,7 +106,7 @@ def test_the_import_graph_has_no_cycle():
         stack.append(m)
         for t in sorted(graph[m]):
             if state.get(t) == 1:
-                cycle = stack[stack.index(t) :] + [t]
+                cycle = [*stack[stack.index(t) :], t]
                 pytest.fail("import cycle: " + " -> ".join(cycle))
             if t not in state:
                 visit(t)
@@ -177,6 +177,9 @@ def test_importing_the_optimiser_loads_no_domain_module():
 
 
 def test_a_robot_name_loads_the_domain_with_its_registrations():
-    code = "import globalcoop as gc; print(gc.get_scenario('crossing-test-0').name, type(gc.as_problem(gc.get_scenario('case1'))).__name__)"
+    code = (
+        "import globalcoop as gc; "
+        "print(gc.get_scenario('crossing-test-0').name, type(gc.as_problem(gc.get_scenario('case1'))).__name__)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["crossing-test-0", "TrajectoryProblem"]

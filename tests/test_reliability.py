@@ -283,12 +283,14 @@ def test_any_number_in_any_field_loads_or_gives_a_scenario_error(tmp_path, field
     toml = toml or json.dumps(value)
     text = "\n".join(f"{field} = {toml}" if line.startswith(f"{field} =") else line for line in SCENARIO.splitlines())
     f = write(tmp_path / "h.toml", text)
+    # the numbers are checked by load_scenario; whether they give a finite cost, by the evaluator that computes it
     try:
         sc = gc.load_scenario(f)
+        ev = gc.CostEvaluator(sc)
     except gc.ScenarioError as exc:
         assert str(f) in str(exc)
         return
-    assert np.isfinite(gc.CostEvaluator(sc).cost(sc.initial_guess("straight")))
+    assert np.isfinite(ev.cost(sc.initial_guess("straight")))
 
 
 def test_deeply_nested_toml_is_one_line(tmp_path, capsys):

@@ -11,6 +11,7 @@ runs depend on, and nothing of how they are executed, makes the
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from collections.abc import Callable
@@ -32,7 +33,15 @@ from ..testbed import families
 from .plugins import Plugin, load_plugin
 from .store import RUN_KEY
 
-__all__ = ["FIELDS", "Experiment", "ExperimentError", "RunSpec", "check_scheduler_address", "load_experiment"]
+__all__ = [
+    "FIELDS",
+    "Experiment",
+    "ExperimentError",
+    "RunSpec",
+    "check_scheduler_address",
+    "fingerprint",
+    "load_experiment",
+]
 
 _KEYS = {
     "name",
@@ -143,6 +152,30 @@ class Experiment:
     plugins: tuple[Plugin, ...] = ()
     #: :class:`TrajectoryProblem`'s objective and its Monte-Carlo settings; empty for the planned objective.
     objective: dict[str, Any] = field(default_factory=dict)
+
+    def identity(self, scenarios: dict[str, dict] | None = None) -> dict[str, Any]:
+        """What the runs depend on, not how they are executed: a changed one refuses to resume.
+
+        ``scenarios``: scenario definitions to use instead of this experiment's
+        own (as a run directory's manifest holds them).
+        """
+        identity = {
+            "name": self.name,
+            "scenarios": scenarios if scenarios is not None else {k: v.to_dict() for k, v in self.scenarios.items()},
+            "guesses": self.guesses,
+            "methods": self.methods,
+            "constraints": list(self.constraints),
+            "seeds": list(self.seeds),
+            "budget": self.budget,
+        }
+        tols = {"ineq_tol": self.ineq_tol, "eq_tol": self.eq_tol}
+        if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
+            identity |= tols
+        if self.plugins:
+            identity["plugins"] = [p.name for p in self.plugins]
+        if self.objective:  # the planned objective leaves older fingerprints as they were
+            identity["objective"] = self.objective
+        return identity
 
     def grid(self) -> list[RunSpec]:
         """Every run, in a stable order; guesses a scenario does not offer are skipped."""
@@ -340,27 +373,10 @@ def load_experiment(path: str | Path) -> Experiment:
     name = scalars["name"] or path.stem
     tols = {"ineq_tol": scalars["ineq_tol"], "eq_tol": scalars["eq_tol"]}
     scenarios, guesses, meths, plugins = c["scenarios"], c["guesses"], c["methods"], c["plugins"]
-    # what the runs depend on (not how they are executed): a changed one refuses to resume
-    identity = {
-        "name": name,
-        "scenarios": {k: v.to_dict() for k, v in scenarios.items()},
-        "guesses": guesses,
-        "methods": meths,
-        "constraints": c["constraints"],
-        "seeds": c["seeds"],
-        "budget": scalars["budget"],
-    }
-    if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
-        identity |= tols
-    if plugins:
-        identity["plugins"] = [p.name for p in plugins]
-    if c["objective"]:  # the planned objective leaves older fingerprints as they were
-        identity["objective"] = c["objective"]
-    fingerprint = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
     cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(c["constraints"]) * len(c["seeds"])
     if cells > MAX_RUNS:
         raise r.fail("seeds", f"the grid has {cells} runs; at most {MAX_RUNS} in one experiment")
-    return Experiment(
+    exp = Experiment(
         name=name,
         scenarios=scenarios,
         guesses=guesses,
@@ -372,11 +388,17 @@ def load_experiment(path: str | Path) -> Experiment:
         backend=scalars["backend"],
         scheduler=scalars["scheduler"],
         source=src,
-        fingerprint=fingerprint,
+        fingerprint="",
         **tols,
         plugins=tuple(plugins),
         objective=c["objective"],
     )
+    return dataclasses.replace(exp, fingerprint=fingerprint(exp.identity()))
+
+
+def fingerprint(identity: dict[str, Any]) -> str:
+    """The 16 hex digits that name an experiment's :meth:`~Experiment.identity`."""
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
