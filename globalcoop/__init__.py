@@ -30,12 +30,15 @@ _OPTIMIZE = (
     "SmoothConstraints",
     "Status",
     "as_problem",
+    "from_pymoo",
     "methods",
     "minimize",
     "register_method",
+    "to_pymoo",
 )
 #: The domain's public names, by module: the first of them loads every module listed here.
 _DOMAIN = {
+    "catalogue": ("get_problem", "problem_names", "register_problem"),
     "evaluator": ("VIOLATION_COLUMNS", "CostEvaluator", "Gradient", "Rollout", "compiled_available"),
     "montecarlo": ("Validation", "validate"),
     "problem": ("TrajectoryProblem",),
@@ -76,6 +79,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
+    from .catalogue import get_problem, problem_names, register_problem  # noqa: F401
     from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
     from .montecarlo import Validation, validate  # noqa: F401
     from .optimize import (  # noqa: F401
@@ -90,9 +94,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
         SmoothConstraints,
         Status,
         as_problem,
+        from_pymoo,
         methods,
         minimize,
         register_method,
+        to_pymoo,
     )
     from .problem import TrajectoryProblem  # noqa: F401
     from .scenario import (  # noqa: F401

@@ -25,7 +25,16 @@ from ._checks import number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator
 from .montecarlo import MonteCarloObjective
-from .optimize.problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
+from .optimize.base import GRADIENT_COST
+from .optimize.problem import (
+    EQ_TOL,
+    INEQ_TOL,
+    BatchEvaluation,
+    BatchProblem,
+    FunctionProblem,
+    SmoothConstraints,
+    as_problem,
+)
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
@@ -35,14 +44,6 @@ CONSTRAINT_MODES = ("repair", "penalty")
 
 #: What a trajectory problem minimises: the planned ``ln det P_m``, or its Monte-Carlo (filter-run) estimate.
 OBJECTIVES = ("planned", "monte-carlo")
-
-
-#: Strict feasibility: largest violation of any inequality, in its own unit (rounding).
-INEQ_TOL = 1e-8
-
-
-#: Strict feasibility: largest goal miss [m] (CEC 2006/2017's equality tolerance).
-EQ_TOL = 1e-4
 
 
 class TrajectoryProblem(BatchProblem):
@@ -100,7 +101,9 @@ class TrajectoryProblem(BatchProblem):
     """
 
     has_smooth_constraints = True
-    n_constraints = len(VIOLATION_COLUMNS)
+    #: the excess columns are per kind: speed, turning and separation (inequalities), the goal (equality)
+    n_ieq = len(VIOLATION_COLUMNS) - 1
+    n_eq = 1
 
     def __init__(
         self,
@@ -181,6 +184,14 @@ class TrajectoryProblem(BatchProblem):
     def initial_guess(self, name: str = "straight") -> np.ndarray:
         """A scenario guess (see :meth:`Scenario.initial_guess`) as a decision vector of this problem."""
         return self.from_full(self.scenario.initial_guess(name))
+
+    def start(self, rng: np.random.Generator) -> np.ndarray:
+        """A run's start given no ``x0``: the scenario's ``straight`` guess (``rng`` is not used)."""
+        return self.initial_guess()
+
+    def smooth_charge(self, jac: bool) -> int:
+        """An exact gradient with every Jacobian counts :data:`~globalcoop.optimize.GRADIENT_COST` evaluations."""
+        return GRADIENT_COST if jac else 1
 
     def random_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """``k`` random start points, feasible in speed and turning by construction where the model allows.
@@ -272,10 +283,16 @@ class TrajectoryProblem(BatchProblem):
         sm = self.evaluator.smooth_constraints(x, repair=self.constraints == "repair", jac=jac)
         feasible = bool(self.feasible_mask(sm.worst) and np.isfinite(sm.cost))
         h, h_jac = self._goal(sm.positions, sm.positions_jac)
-        return SmoothConstraints(sm.cost, sm.violation, feasible, sm.grad, sm.ineq, sm.ineq_jac, h, h_jac)
+        # the evaluator's inequalities are in scipy's sign (>= 0); the contract's G is their negation (exact)
+        return SmoothConstraints(sm.cost, sm.violation, feasible, sm.grad, -sm.ineq, -sm.ineq_jac, h, h_jac)
 
 
 @as_problem.register
-def _scenario_problem(problem: Scenario, constraints: str = "repair", *, bounds=None, **options) -> TrajectoryProblem:
+def _scenario_problem(
+    problem: Scenario, constraints: str | None = None, *, bounds=None, ineq=None, eq=None, **options
+) -> TrajectoryProblem:
     """A :class:`~globalcoop.Scenario` stands for its :class:`TrajectoryProblem` (``options``: its keywords)."""
-    return TrajectoryProblem(problem, constraints, **options)
+    given = [k for k, v in (("bounds", bounds), ("ineq", ineq), ("eq", eq)) if v is not None]
+    if given:
+        raise GlobalcoopError(f"{given[0]}: a scenario has its own bounds and constraints; choose constraints= mode")
+    return TrajectoryProblem(problem, "repair" if constraints is None else constraints, **options)

@@ -8,6 +8,8 @@ The bottom of the optimiser layer: it imports nothing of the robots' domain
 - :mod:`~globalcoop.optimize.registry`: :func:`register_method`, :func:`methods`;
 - :mod:`~globalcoop.optimize.minimize`: :func:`minimize`;
 - :mod:`~globalcoop.optimize.space`, :mod:`~globalcoop.optimize.restoration`: shared by the methods;
+- :mod:`~globalcoop.optimize.constraints`: scipy's constraint forms;
+- :mod:`~globalcoop.optimize.ecosystem`: pymoo's and COCO's problems in, any problem out to pymoo;
 - the methods: :mod:`~globalcoop.optimize.evolution`, :mod:`~globalcoop.optimize.annealing`,
   :mod:`~globalcoop.optimize.gradient`, :mod:`~globalcoop.optimize.peers`.
 
@@ -27,12 +29,15 @@ from .base import (
     Status,
     StopRun,
 )
+from .ecosystem import coco_problem, from_pymoo, to_pymoo
 from .minimize import minimize
-from .problem import BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
+from .problem import EQ_TOL, INEQ_TOL, BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
 from .registry import MethodSpec, method_spec, method_summary, methods, register, register_method, register_prefix
 
 __all__ = [
+    "EQ_TOL",
     "GRADIENT_COST",
+    "INEQ_TOL",
     "BatchEvaluation",
     "BatchProblem",
     "BudgetExhausted",
@@ -47,6 +52,8 @@ __all__ = [
     "Status",
     "StopRun",
     "as_problem",
+    "coco_problem",
+    "from_pymoo",
     "method_spec",
     "method_summary",
     "methods",
@@ -54,4 +61,5 @@ __all__ = [
     "register",
     "register_method",
     "register_prefix",
+    "to_pymoo",
 ]

@@ -253,7 +253,7 @@ class Objective:
             raise TypeError(
                 f"exact gradients need a problem with smooth constraints, not {type(self.problem).__name__}"
             )
-        charge = GRADIENT_COST if jac else 1
+        charge = self.problem.smooth_charge(jac)
         if self.remaining < charge:
             raise BudgetExhausted
         sm = self.problem.smooth_constraints(x, jac=jac)

@@ -26,16 +26,35 @@ def _seed_sequence(seed) -> np.random.SeedSequence:
     return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
 
 
+def _start(prob, how: str | None, ss: np.random.SeedSequence) -> np.ndarray:
+    """The start point when none is given (``None``) or one is named (``"centre"``, ``"random"``).
+
+    A random start draws from its own stream of the run's seed (a child of
+    ``ss`` that ``ss`` itself never spawns), so the method's stream is what it
+    would be with the start given.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, 2**31)))
+    if how is None:
+        return prob.start(rng)
+    if how in ("centre", "center"):
+        return 0.5 * (prob.lower + prob.upper)
+    if how == "random":
+        return rng.uniform(prob.lower, prob.upper)
+    raise GlobalcoopError(f"x0: expected a point of {prob.n_var} numbers, 'centre' or 'random', got {how!r}")
+
+
 def minimize(
     problem,
     method: str,
     *,
     budget: int,
     seed: int | np.random.SeedSequence | None,
-    constraints: str = "repair",
+    constraints=None,
     n_jobs: int = 1,
-    x0: np.ndarray | None = None,
+    x0: np.ndarray | str | None = None,
     bounds=None,
+    ineq: Callable[[np.ndarray], np.ndarray] | None = None,
+    eq: Callable[[np.ndarray], np.ndarray] | None = None,
     options: dict[str, Any] | None = None,
     ineq_tol: float | None = None,
     eq_tol: float | None = None,
@@ -48,27 +67,37 @@ def minimize(
     Parameters
     ----------
     problem : BatchProblem, Scenario or callable
-        A problem object; anything with ``as_problem(constraints, **tolerances)``
-        (a :class:`~globalcoop.Scenario` builds its
-        :class:`~globalcoop.TrajectoryProblem`); or a vectorised
-        ``f(X (N, d)) -> (N,)`` together with ``bounds``.
+        A problem object (:class:`BatchProblem`); a description that
+        :func:`as_problem` turns into one (a :class:`~globalcoop.Scenario`
+        builds its :class:`~globalcoop.TrajectoryProblem`); or a vectorised
+        ``f(X (N, d)) -> (N,)`` together with ``bounds`` (and optionally
+        ``ineq``, ``eq`` or ``constraints``).
     method : str
         One of :func:`methods`.
     budget : int
         Maximum cost evaluations (exact gradients count ``GRADIENT_COST``).
     seed : int or SeedSequence
         The only source of randomness; same seed, same result, whatever ``n_jobs``.
-    constraints : str
-        Passed to ``as_problem`` (for scenarios: ``"repair"`` or ``"penalty"``).
+    constraints : str, or scipy's constraints, optional
+        For a scenario, the constraint mode: ``"repair"`` (default) or
+        ``"penalty"``. For a callable, constraints in any of scipy's forms:
+        dicts ``{"type": "ineq", "fun": g}`` (``g(x) >= 0``) and
+        ``{"type": "eq", ...}``, ``NonlinearConstraint``, ``LinearConstraint``,
+        or a list of them.
     n_jobs : int
         Workers evaluating each batch (joblib); 1 evaluates in process.
-    x0 : ndarray, optional
-        Start point in the problem's decision space; default: the problem's
-        :meth:`~BatchProblem.initial_guess` (a scenario's ``straight`` guess,
-        or the centre of the bounds). It is the first point evaluated,
+    x0 : ndarray, "centre" or "random", optional
+        Start point in the problem's decision space. By default the
+        problem's :meth:`~BatchProblem.start`: a scenario's ``straight``
+        guess, a problem's own ``x0``, else a uniformly random point of the
+        box drawn from ``seed`` (``"random"`` asks for that one; ``"centre"``
+        for the centre of the box). It is the first point evaluated,
         whatever the method.
     bounds : (lower, upper), optional
         For a plain callable.
+    ineq, eq : callable, optional
+        For a plain callable: vectorised ``ineq(X) -> (N, k)``, satisfied
+        where ``<= 0``, and ``eq(X) -> (N, l)``, satisfied where ``= 0``.
     options : mapping, optional
         Method options (see each method's options class); unknown names raise.
     ineq_tol, eq_tol : float, optional
@@ -112,9 +141,10 @@ def minimize(
     n_jobs = integer(n_jobs, "n_jobs", 1)
     opts = parse_options(method, options)
     tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
-    prob = as_problem(problem, constraints, bounds=bounds, **tolerances)
-    if x0 is None:
-        x0 = prob.initial_guess()
+    prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
+    ss = _seed_sequence(seed)
+    if x0 is None or isinstance(x0, str):
+        x0 = _start(prob, x0, ss)
     try:
         x0 = np.asarray(x0, dtype=float)
     except (TypeError, ValueError):
@@ -124,7 +154,6 @@ def minimize(
     if not np.all(np.isfinite(x0)):
         raise GlobalcoopError("x0: must be finite in every coordinate")
     x0 = np.clip(x0, prob.lower, prob.upper)
-    ss = _seed_sequence(seed)
     rng = np.random.default_rng(ss)
     seed_out = seed if isinstance(seed, (int, np.integer)) else None
 

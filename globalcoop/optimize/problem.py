@@ -1,12 +1,23 @@
-"""The generic problem contract every method sees: dimension, bounds and one batch evaluation.
+"""The problem contract every method sees: bounds, one batch evaluation, constraints in pymoo's signs.
 
-The contract, as in pymoo: ``evaluate_batch(X (N, d)) -> (objective (N,),
-violation (N,))``, every row counted in ``nfev``; the full
-:class:`BatchEvaluation` also carries the true cost and the per-constraint
-excess ``G (N, k)``, feasible where every ``G <= 0``.
+A problem is a box ``lower <= x <= upper`` (shape (d,)) and, for a batch
+``X`` (N, d), its functions (:meth:`BatchProblem.functions`):
 
-- :class:`BatchProblem` is the base class;
-- :class:`FunctionProblem` wraps any vectorised callable with bounds;
+- the objective ``F (N,)``, minimised;
+- the inequalities ``G (N, k) <= 0`` (pymoo's sign: a row satisfies one where it is at most 0);
+- the equalities ``H (N, l) = 0``.
+
+A point is strictly feasible when every inequality holds to ``ineq_tol``
+(``G <= ineq_tol``, default 1e-8: rounding) and every equality to ``eq_tol``
+(``|H| <= eq_tol``, default 1e-4, CEC 2006/2017's), one constraint at a time.
+Every evaluation goes through :meth:`BatchProblem.evaluate_full`, which
+counts it; what a method sees is the :class:`BatchEvaluation`: the objective
+it minimises (``F + penalty_weight * violation`` when there are
+constraints), the true cost ``F``, the total violation and the per-constraint
+excess over the tolerances.
+
+- :class:`BatchProblem` is the base class (subclass it and implement :meth:`~BatchProblem.functions`);
+- :class:`FunctionProblem` wraps vectorised callables ``f``, ``ineq``, ``eq`` on a box;
 - :func:`as_problem` turns what a user hands to :func:`~globalcoop.minimize`
   into a problem; a domain registers its own descriptions with it (a
   :class:`~globalcoop.Scenario` becomes a :class:`~globalcoop.TrajectoryProblem`).
@@ -22,9 +33,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._checks import number
 from ..errors import GlobalcoopError
+from .constraints import from_scipy
 
-__all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "as_problem"]
+__all__ = [
+    "EQ_TOL",
+    "INEQ_TOL",
+    "PENALTY_WEIGHT",
+    "BatchEvaluation",
+    "BatchProblem",
+    "FunctionProblem",
+    "SmoothConstraints",
+    "as_problem",
+]
+
+#: Strict feasibility: the largest violation of any inequality, in its own unit (rounding).
+INEQ_TOL = 1e-8
+#: Strict feasibility: the largest violation of any equality (CEC 2006/2017's equality tolerance).
+EQ_TOL = 1e-4
+#: The penalty's weight on the total violation: an exact (non-squared) penalty, whose minimisers are
+#: feasible once the weight exceeds the constraints' Lagrange multipliers. Not tuned.
+PENALTY_WEIGHT = 100.0
 
 
 @dataclass(frozen=True)
@@ -39,10 +69,11 @@ class BatchEvaluation:
         Total constraint violation, ``>= 0`` (what a penalty weighs; mixed units).
     cost : ndarray, shape (N,)
         The true objective without penalty (``C(U)`` for trajectories).
-    excess : ndarray, shape (N, k)
-        Per constraint kind, the largest violation minus its tolerance
-        (pymoo's ``G``): a row is feasible when every entry is ``<= 0``.
-        ``k = 0`` for an unconstrained problem.
+    excess : ndarray, shape (N, c)
+        Per constraint (per constraint kind for trajectory problems), the
+        violation minus its tolerance: ``G - ineq_tol`` for the
+        inequalities, ``|H| - eq_tol`` for the equalities. A row is feasible
+        when every entry is ``<= 0``; ``c = 0`` for an unconstrained problem.
     """
 
     objective: np.ndarray
@@ -76,21 +107,55 @@ class BatchEvaluation:
 class BatchProblem:
     """Base class: a bounded problem evaluated in batches, with exact evaluation counting.
 
-    Subclasses set ``lower``, ``upper`` (shape (d,)) and implement
-    :meth:`_evaluate`. The other methods are hooks that optimisers use and a
-    subclass may override: :meth:`initial_guess`, :meth:`random_starts`,
-    :meth:`to_full`, and, for gradient methods, :meth:`smooth_constraints`
-    (announced by ``has_smooth_constraints``).
+    A subclass sets ``lower`` and ``upper`` (shape (d,)), calls
+    ``super().__init__()``, declares its constraints in ``n_ieq`` and
+    ``n_eq``, and implements :meth:`functions`. The other methods are hooks
+    that optimisers use and a subclass may override: :meth:`start`,
+    :meth:`random_starts`, :meth:`to_full`, and, for exact gradients,
+    :meth:`smooth_constraints` with :meth:`smooth_charge`.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (d,)
+    name : str
+    n_ieq, n_eq : int
+        How many inequalities (columns of ``G``) and equalities (of ``H``).
+    ineq_tol, eq_tol : float
+        Strict feasibility: ``G <= ineq_tol`` and ``|H| <= eq_tol``, each constraint.
+    penalty_weight : float
+        The objective a method minimises is ``F + penalty_weight * violation``.
+    x0 : ndarray of shape (d,), or None
+        The problem's own start point, if it has one.
+    nfev : int
+        Evaluations counted so far (every row of every batch).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> class Disc(gc.BatchProblem):
+    ...     n_ieq = 1
+    ...     def __init__(self):
+    ...         super().__init__()
+    ...         self.lower, self.upper = np.full(2, -2.0), np.full(2, 2.0)
+    ...     def functions(self, X):
+    ...         F = (X[:, 0] - 1) ** 2 + (X[:, 1] - 1) ** 2
+    ...         G = (X**2).sum(axis=1, keepdims=True) - 1  # inside the unit disc: G <= 0
+    ...         return F, G
+    >>> r = gc.minimize(Disc(), "cmaes", budget=2000, seed=0)
+    >>> r.feasible, bool(np.allclose(r.x, np.sqrt(0.5), atol=1e-3))
+    (True, True)
     """
 
     lower: np.ndarray
     upper: np.ndarray
     name: str = "problem"
-    #: Constraint kinds ``k``: the columns of :attr:`BatchEvaluation.excess`.
-    n_constraints: int = 0
-    #: Whether :meth:`smooth_constraints` is implemented (gradient methods and
-    #: the feasibility restoration need it).
-    has_smooth_constraints: bool = False
+    n_ieq: int = 0
+    n_eq: int = 0
+    ineq_tol: float = INEQ_TOL
+    eq_tol: float = EQ_TOL
+    penalty_weight: float = PENALTY_WEIGHT
+    x0: np.ndarray | None = None
 
     def __init__(self) -> None:
         self.nfev = 0
@@ -99,6 +164,29 @@ class BatchProblem:
     def n_var(self) -> int:
         """Dimension ``d`` of a decision vector."""
         return self.lower.shape[0]
+
+    @property
+    def n_constraints(self) -> int:
+        """Columns of :attr:`BatchEvaluation.excess`: ``n_ieq + n_eq``."""
+        return self.n_ieq + self.n_eq
+
+    @property
+    def has_smooth_constraints(self) -> bool:
+        """Whether :meth:`smooth_constraints` serves gradient methods and the restoration: any constrained problem.
+
+        The base class differentiates by forward differences (:meth:`smooth_charge` counts them).
+        """
+        return self.n_constraints > 0
+
+    # ------------------------------------------------------------------ the contract
+    def functions(self, X: np.ndarray):
+        """The problem's functions at a batch ``X`` (N, d): ``F``, or ``(F, G)``, or ``(F, G, H)``.
+
+        ``F`` has shape (N,); ``G`` (N, n_ieq), feasible where ``<= 0``;
+        ``H`` (N, n_eq), feasible where ``= 0``. NaN counts as ``inf``
+        (the worst value, never feasible).
+        """
+        raise NotImplementedError(f"{type(self).__name__} must implement functions(X) -> (F, G, H)")
 
     def evaluate_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Objective (N,) and violation (N,) of ``X`` (N, d); counts ``N`` evaluations."""
@@ -124,24 +212,98 @@ class BatchProblem:
         return np.asarray(X)
 
     def initial_guess(self) -> np.ndarray:
-        """The default start point, shape (d,): the centre of the bounds."""
+        """The centre of the bounds, shape (d,) (``x0="centre"`` of :func:`~globalcoop.minimize`)."""
         return 0.5 * (self.lower + self.upper)
+
+    def start(self, rng: np.random.Generator) -> np.ndarray:
+        """The start point of a run given no ``x0``, shape (d,): the problem's own :attr:`x0`, else uniform in the box.
+
+        A random start, rather than the centre, keeps a problem whose optimum
+        is the centre of its box (a sphere or Rastrigin at 0) from being
+        "solved" by its first evaluation. ``rng`` is the run's own stream
+        for it, drawn from the run's seed.
+        """
+        if self.x0 is not None:
+            return np.asarray(self.x0, dtype=float)
+        return rng.uniform(self.lower, self.upper)
 
     def random_starts(self, rng: np.random.Generator, k: int) -> np.ndarray:
         """``k`` random start points, shape (k, d): uniform in the bounds."""
         return rng.uniform(self.lower, self.upper, (k, self.n_var))
 
     def penalised_value(self, cost: np.ndarray, violation: np.ndarray) -> np.ndarray:
-        """The objective an optimiser sees for a true cost and a total violation (N,): here the cost."""
-        return np.asarray(cost, dtype=float)
+        """The objective a method sees, (N,): ``cost + penalty_weight * violation`` (the cost if unconstrained)."""
+        if self.n_constraints == 0:
+            return np.asarray(cost, dtype=float)
+        violation = np.where(np.isnan(violation), np.inf, violation)
+        with np.errstate(invalid="ignore"):
+            objective = np.asarray(cost, dtype=float) + self.penalty_weight * violation
+        return np.where(np.isnan(objective), np.inf, objective)
 
     def violation_report(self, x: np.ndarray) -> dict[str, float]:
-        """Per constraint kind, the largest violation at one point (not counted); empty without constraints."""
-        return {}
+        """Per constraint, its violation at one point (not counted): ``g1..gk`` and ``h1..hl``; empty if none."""
+        if self.n_constraints == 0:
+            return {}
+        _, G, H = self._functions(self._check(np.asarray(x, dtype=float)[None]))
+        viol = np.concatenate([np.maximum(G[0], 0.0), np.abs(H[0])])
+        viol = np.where(np.isnan(viol), np.inf, viol)  # NaN is never satisfied
+        names = [f"g{i + 1}" for i in range(self.n_ieq)] + [f"h{i + 1}" for i in range(self.n_eq)]
+        return dict(zip(names, map(float, viol), strict=True))
 
     def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
-        """Cost, smooth constraints and (if ``jac``) their Jacobians at ``x``; see :class:`SmoothConstraints`."""
-        raise NotImplementedError(f"{type(self).__name__} has no smooth constraints")
+        """Cost, constraints and (if ``jac``) their Jacobians at ``x``; see :class:`SmoothConstraints`.
+
+        The base class differentiates by forward differences, one batch of
+        ``d + 1`` points (steps into the box), which :meth:`smooth_charge`
+        counts; a subclass with exact derivatives overrides both.
+        """
+        x = np.asarray(x, dtype=float)
+        d = x.size
+        if jac:
+            h = np.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
+            h = np.where(x + h <= self.upper, h, -h)  # forward steps that stay in the box
+            X = np.vstack([x, x + np.diag(h)])
+        else:
+            X = x[None]
+        F, G, H = self._functions(X)
+        ev = self.evaluation(F, G, H)
+        empty = np.zeros((0, d if jac else 0))
+        if jac:
+            grad = (F[1:] - F[0]) / h
+            G_jac = ((G[1:] - G[0]) / h[:, None]).T if self.n_ieq else empty
+            H_jac = ((H[1:] - H[0]) / h[:, None]).T if self.n_eq else empty
+        else:
+            grad, G_jac, H_jac = np.zeros(0), np.zeros((self.n_ieq, 0)), np.zeros((self.n_eq, 0))
+        return SmoothConstraints(
+            float(F[0]), float(ev.violation[0]), bool(ev.feasible[0]), grad, G[0], G_jac, H[0], H_jac
+        )
+
+    def smooth_charge(self, jac: bool) -> int:
+        """Evaluations one :meth:`smooth_constraints` call costs: ``d + 1`` with forward-difference Jacobians."""
+        return self.n_var + 1 if jac else 1
+
+    # ------------------------------------------------------------------ internals
+    def evaluation(self, F: np.ndarray, G: np.ndarray, H: np.ndarray) -> BatchEvaluation:
+        """The :class:`BatchEvaluation` of checked functions ``F`` (N,), ``G`` (N, k), ``H`` (N, l)."""
+        cost = np.where(np.isnan(F), np.inf, F)
+        G = np.where(np.isnan(G), np.inf, G)
+        absH = np.where(np.isnan(H), np.inf, np.abs(H))
+        violation = np.maximum(G, 0.0).sum(axis=1) + absH.sum(axis=1)
+        excess = np.concatenate([G - self.ineq_tol, absH - self.eq_tol], axis=1)
+        return BatchEvaluation(self.penalised_value(cost, violation), violation, cost, excess)
+
+    def _functions(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`functions` of ``X`` (N, d), checked: ``F`` (N,), ``G`` (N, n_ieq), ``H`` (N, n_eq), floats."""
+        out = self.functions(X)
+        parts = list(out) if isinstance(out, tuple) else [out]
+        if not 1 <= len(parts) <= 3:
+            raise GlobalcoopError(f"{self.name}: functions(X) must return F, (F, G) or (F, G, H), got {len(parts)}")
+        parts += [None] * (3 - len(parts))
+        N = X.shape[0]
+        F = _as_rows(parts[0], (N,), "objective f(X)", self.name)
+        G = _as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
+        H = _as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
+        return F, G, H
 
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)
@@ -149,23 +311,78 @@ class BatchProblem:
             raise GlobalcoopError(f"X: expected shape (N, {self.n_var}), got {X.shape}")
         return X
 
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
+        return self.evaluation(*self._functions(X))
+
+
+def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
+    """``a`` as a float array of ``shape`` ((N,) for F, (N, k) for G and H; None is no constraint)."""
+    if a is None:
+        if len(shape) == 2 and shape[1] > 0:
+            raise GlobalcoopError(f"{name}: {what} missing: the problem declares {shape[1]}")
+        return np.zeros(shape)
+    try:
+        a = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise GlobalcoopError(f"{name}: {what} must return numbers, got {type(a).__name__}") from None
+    if len(shape) == 1 and a.shape in ((shape[0], 1),):
+        a = a[:, 0]
+    if len(shape) == 2 and a.ndim == 1 and shape[1] == 1 and a.shape == (shape[0],):
+        a = a[:, None]
+    if a.shape != shape:
+        raise GlobalcoopError(f"{name}: {what} returned shape {a.shape} for a batch of {shape[0]}, expected {shape}")
+    return a
 
 
 class FunctionProblem(BatchProblem):
-    """Any vectorised objective ``f(X (N, d)) -> (N,)`` on a box.
+    """Vectorised callables on a box: ``f(X (N, d)) -> (N,)``, with optional constraints.
 
     Parameters
     ----------
     f : callable
-        Vectorised objective; NaN is treated as ``inf``.
+        The objective, vectorised: ``f(X (N, d)) -> (N,)``; NaN counts as ``inf``.
     bounds : (lower, upper)
         Arrays of shape (d,) with ``lower < upper``, all finite.
-    name : str
+    ineq : callable, optional
+        ``ineq(X (N, d)) -> (N, k)``: inequalities, satisfied where ``<= 0``.
+    eq : callable, optional
+        ``eq(X (N, d)) -> (N, l)``: equalities, satisfied where ``= 0``.
+    x0 : array_like of shape (d,), optional
+        The problem's start point; without one a run starts at a uniformly
+        random point of the box, drawn from its seed.
+    name : str, optional
+    ineq_tol, eq_tol, penalty_weight : float, optional
+        As :class:`BatchProblem` (1e-8, 1e-4, 100).
+
+    Notes
+    -----
+    ``k`` and ``l`` are read off one call of ``ineq`` and ``eq`` at the centre
+    of the box when the problem is made (not counted as an evaluation).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import globalcoop as gc
+    >>> prob = gc.FunctionProblem(lambda X: ((X - 1) ** 2).sum(axis=1), ([-2.0] * 3, [2.0] * 3),
+    ...                           ineq=lambda X: X.sum(axis=1, keepdims=True) - 1)
+    >>> r = gc.minimize(prob, "de", budget=4000, seed=0)
+    >>> r.feasible, bool(r.x.sum() <= 1 + 1e-8), round(r.fun, 3)
+    (True, True, 1.333)
     """
 
-    def __init__(self, f: Callable[[np.ndarray], np.ndarray], bounds, name: str | None = None) -> None:
+    def __init__(
+        self,
+        f: Callable[[np.ndarray], np.ndarray],
+        bounds,
+        *,
+        ineq: Callable[[np.ndarray], np.ndarray] | None = None,
+        eq: Callable[[np.ndarray], np.ndarray] | None = None,
+        x0=None,
+        name: str | None = None,
+        ineq_tol: float | None = None,
+        eq_tol: float | None = None,
+        penalty_weight: float | None = None,
+    ) -> None:
         super().__init__()
         if not callable(f):
             raise GlobalcoopError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
@@ -180,36 +397,99 @@ class FunctionProblem(BatchProblem):
         self.f = f
         self.lower, self.upper = lower, upper
         self.name = name or getattr(f, "__name__", "function")
+        for what, g in (("ineq", ineq), ("eq", eq)):
+            if g is not None and not callable(g):
+                raise GlobalcoopError(f"{what}: expected a vectorised callable {what}(X) -> (N, k), got {g!r}")
+        self.ineq, self.eq = ineq, eq
+        centre = 0.5 * (lower + upper)[None]
+        self.n_ieq = _width(ineq, centre, "ineq") if ineq is not None else 0
+        self.n_eq = _width(eq, centre, "eq") if eq is not None else 0
+        for attr, v, low in (
+            ("ineq_tol", ineq_tol, 0.0),
+            ("eq_tol", eq_tol, 0.0),
+            ("penalty_weight", penalty_weight, 0.0),
+        ):
+            if v is not None:
+                setattr(self, attr, number(v, attr, low, above=attr == "penalty_weight"))
+        if x0 is not None:
+            try:
+                x0 = np.asarray(x0, dtype=float)
+            except (TypeError, ValueError):
+                raise GlobalcoopError(f"x0: expected {lower.size} numbers") from None
+            if x0.shape != lower.shape or not np.all(np.isfinite(x0)):
+                raise GlobalcoopError(f"x0: expected {lower.size} finite numbers, got shape {x0.shape}")
+            self.x0 = np.clip(x0, lower, upper)
 
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        y = np.asarray(self.f(X), dtype=float).reshape(-1)
-        if y.shape != (X.shape[0],):
-            raise GlobalcoopError(f"objective returned shape {y.shape} for a batch of {X.shape[0]}")
-        y = np.where(np.isnan(y), np.inf, y)
-        return BatchEvaluation(y, np.zeros_like(y), y, np.zeros((len(y), 0)))
+    def functions(self, X: np.ndarray):
+        F = self.f(X)
+        G = self.ineq(X) if self.ineq is not None else None
+        H = self.eq(X) if self.eq is not None else None
+        return F, G, H
+
+
+def _width(g: Callable, X: np.ndarray, what: str) -> int:
+    """The number of constraints ``g`` returns for a batch ``X`` of one row."""
+    try:
+        out = np.asarray(g(X), dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GlobalcoopError(f"{what}: {what}(X) must return numbers, shape (N, k): {exc}") from None
+    if out.ndim == 1 and out.shape == (1,):
+        return 1
+    if out.ndim != 2 or out.shape[0] != 1:
+        raise GlobalcoopError(f"{what}: {what}(X) returned shape {out.shape} for a batch of 1, expected (1, k)")
+    return out.shape[1]
 
 
 @dataclass(frozen=True)
 class SmoothConstraints:
-    """Values and Jacobians of the smooth constraints at one point, for gradient methods.
+    """Values and Jacobians of the constraints at one point, for gradient methods (pymoo's signs).
 
-    ``ineq >= 0`` and ``eq == 0``; ``*_jac`` have shape (k, d). ``violation``
-    is the total violation and ``feasible`` the strict test of the same
-    point, from the same pass.
+    Attributes
+    ----------
+    cost : float
+    violation : float
+        The total violation, from the same pass.
+    feasible : bool
+        The strict test of the same point.
+    grad : ndarray, shape (d,), or (0,) without Jacobians
+    G : ndarray, shape (k,)
+        Inequalities, satisfied where ``<= 0``.
+    G_jac : ndarray, shape (k, d), or (k, 0) without Jacobians
+    H : ndarray, shape (l,)
+        Equalities, satisfied where ``= 0``.
+    H_jac : ndarray, shape (l, d), or (l, 0)
     """
 
     cost: float
     violation: float
     feasible: bool
     grad: np.ndarray
-    ineq: np.ndarray
-    ineq_jac: np.ndarray
-    eq: np.ndarray
-    eq_jac: np.ndarray
+    G: np.ndarray
+    G_jac: np.ndarray
+    H: np.ndarray
+    H_jac: np.ndarray
+
+    @property
+    def ineq(self) -> np.ndarray:
+        """The inequalities in scipy's sign, ``-G >= 0``."""
+        return -self.G
+
+    @property
+    def ineq_jac(self) -> np.ndarray:
+        return -self.G_jac
+
+    @property
+    def eq(self) -> np.ndarray:
+        """The equalities, ``H = 0`` (the same in both conventions)."""
+        return self.H
+
+    @property
+    def eq_jac(self) -> np.ndarray:
+        return self.H_jac
 
 
 @functools.singledispatch
-def as_problem(problem, constraints: str = "repair", *, bounds=None, **tolerances: float) -> BatchProblem:
+def as_problem(problem, constraints=None, *, bounds=None, ineq=None, eq=None, **options) -> BatchProblem:
     """The :class:`BatchProblem` that ``problem`` stands for.
 
     Parameters
@@ -217,34 +497,53 @@ def as_problem(problem, constraints: str = "repair", *, bounds=None, **tolerance
     problem : BatchProblem, problem description or callable
         A problem is returned as it is; a description registered with
         ``as_problem.register(type)`` (a :class:`~globalcoop.Scenario`), or any
-        object with an ``as_problem(constraints, **tolerances)`` method,
-        builds its problem; a vectorised ``f(X (N, d)) -> (N,)`` is wrapped
-        in a :class:`FunctionProblem` on ``bounds``.
-    constraints : str
-        The constraint mode, for descriptions that have modes.
+        object with an ``as_problem(constraints, **options)`` method,
+        builds its problem; a vectorised ``f(X (N, d)) -> (N,)`` becomes a
+        :class:`FunctionProblem` on ``bounds``.
+    constraints : optional
+        For a description: its constraint mode (a scenario's ``"repair"`` or
+        ``"penalty"``). For a callable: scipy's constraint forms
+        (:mod:`globalcoop.optimize.constraints`); a mode string is refused.
     bounds : (lower, upper), optional
-        For a plain callable.
-    **tolerances : float
-        ``ineq_tol``, ``eq_tol``: for descriptions that build their problem.
+        For a callable.
+    ineq, eq : callable, optional
+        For a callable: vectorised ``ineq(X) -> (N, k)`` (``<= 0``) and ``eq(X) -> (N, l)`` (``= 0``).
+    **options
+        For a description: its keywords (``ineq_tol``, ``eq_tol``); for a
+        callable: :class:`FunctionProblem`'s (``x0``, ``name``, ``ineq_tol``, ``eq_tol``, ``penalty_weight``).
 
     Raises
     ------
     GlobalcoopError
-        For anything else, or tolerances given with a ready problem.
+        For anything else, naming the argument.
     """
     if hasattr(problem, "as_problem"):  # a problem description that builds its problem
-        return problem.as_problem(constraints, **tolerances)
-    if tolerances:
-        raise GlobalcoopError(
-            f"{', '.join(tolerances)}: set the tolerances on the problem object, not in minimize, for a "
-            f"{type(problem).__name__}"
-        )
+        return problem.as_problem(constraints, **options)
     if isinstance(problem, BatchProblem):
+        given = [
+            k
+            for k, v in (("constraints", constraints), ("bounds", bounds), ("ineq", ineq), ("eq", eq))
+            if v is not None
+        ]
+        if options or given:
+            names = ", ".join([*given, *options])
+            raise GlobalcoopError(
+                f"{names}: set these on the problem object, not in minimize, for a {type(problem).__name__}"
+            )
         return problem
     if callable(problem):
         if bounds is None:
             raise GlobalcoopError("bounds: a plain callable needs bounds=(lower, upper)")
-        return FunctionProblem(problem, bounds)
+        if isinstance(constraints, str):
+            raise GlobalcoopError(
+                f"constraints: {constraints!r} is a scenario's constraint mode; a function's constraints are "
+                "ineq=, eq= (vectorised, <= 0 and = 0) or scipy's forms (dicts, NonlinearConstraint, LinearConstraint)"
+            )
+        if constraints is not None:
+            if ineq is not None or eq is not None:
+                raise GlobalcoopError("constraints: give either scipy's constraints= or ineq=/eq=, not both")
+            ineq, eq = from_scipy(constraints)
+        return FunctionProblem(problem, bounds, ineq=ineq, eq=eq, **options)
     raise GlobalcoopError(
         f"problem: expected a BatchProblem, a problem description such as a Scenario, or a vectorised "
         f"callable, got {type(problem).__name__}"

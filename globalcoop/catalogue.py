@@ -1,0 +1,116 @@
+"""The one catalogue of problems by name: scenarios, family instances, COCO, pymoo, and a user's own.
+
+``get_problem(name)`` knows:
+
+- a registered scenario (``"case1"``), a family instance (``"crossing-test-3"``)
+  or a scenario file (``"my.toml"``), as its :class:`~globalcoop.TrajectoryProblem`
+  in the constraint mode asked for (``constraints="repair"`` by default, or ``"penalty"``);
+- ``"coco:<id>"``: a COCO problem by its id (``"coco:bbob_f008_i01_d10"``,
+  ``"coco:bbob-constrained_f010_i02_d05"``; the extra ``globalcoop[coco]``);
+- ``"pymoo:<name>"``: a single-objective problem of pymoo's ``get_problem`` (``"pymoo:g1"``);
+- a name registered with :func:`register_problem`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from ._registry import Registry
+from .errors import GlobalcoopError
+from .optimize.ecosystem import coco_problem, from_pymoo
+from .optimize.problem import BatchProblem
+from .problem import TrajectoryProblem
+from .scenario import load_scenario, resolve_scenarios, scenario_names
+from .testbed import families
+
+__all__ = ["PREFIXES", "get_problem", "problem_names", "register_problem"]
+
+#: Name prefixes that stand for a library's own catalogue.
+PREFIXES = ("coco:", "pymoo:")
+
+_PROBLEMS: Registry[Callable[[], BatchProblem]] = Registry("problem")
+
+
+def register_problem(name: str, factory: Callable[[], BatchProblem], *, replace: bool = False) -> None:
+    """Make ``get_problem(name)`` (and experiment files) return ``factory()``, a :class:`~globalcoop.BatchProblem`.
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> sphere = lambda: gc.FunctionProblem(lambda X: (X**2).sum(axis=1), ([-1.0] * 2, [1.0] * 2))
+    >>> gc.register_problem("sphere-doc", sphere)
+    >>> gc.get_problem("sphere-doc").n_var
+    2
+    """
+    if not callable(factory):
+        raise GlobalcoopError(f"register_problem: factory for {name!r} must be callable, got {factory!r}")
+    if isinstance(name, str) and name.startswith(PREFIXES):
+        raise GlobalcoopError(f"register_problem: {name!r} starts with a library's prefix ({', '.join(PREFIXES)})")
+    _PROBLEMS.add(name, factory, replace=replace)
+
+
+def problem_names() -> tuple[str, ...]:
+    """Registered problems and scenarios (:func:`get_problem` knows families, ``coco:``, ``pymoo:`` by pattern)."""
+    return _PROBLEMS.names() + scenario_names()
+
+
+def get_problem(name: str, constraints: str | None = None) -> BatchProblem:
+    """The problem a name stands for (see the module's list).
+
+    Parameters
+    ----------
+    name : str
+    constraints : {"repair", "penalty"}, optional
+        For a scenario: the constraint mode (default ``"repair"``); refused for the others.
+
+    Raises
+    ------
+    GlobalcoopError
+        For a name nothing knows, naming what is known.
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> gc.get_problem("case1", constraints="penalty").n_var
+    24
+    >>> gc.get_problem("pymoo:g1").n_ieq
+    9
+    """
+    if not isinstance(name, str) or not name:
+        raise GlobalcoopError(f"problem: expected a name, got {name!r}")
+    factory = _PROBLEMS.get(name)
+    scenario = None
+    if factory is None and not name.startswith(PREFIXES):
+        found = resolve_scenarios(name)
+        if found is not None and len(found) == 1:
+            scenario = found[0]
+        elif name.endswith(".toml"):
+            scenario = load_scenario(Path(name))
+    if scenario is not None:
+        return TrajectoryProblem(scenario, "repair" if constraints is None else constraints)
+    if constraints is not None:
+        raise GlobalcoopError(f"constraints: a constraint mode is for scenarios, not for problem {name!r}")
+    if factory is not None:
+        prob = factory()
+        if not isinstance(prob, BatchProblem):
+            raise GlobalcoopError(f"problem {name!r}: its factory returned {type(prob).__name__}, not a BatchProblem")
+        return prob
+    if name.startswith("coco:"):
+        return coco_problem(name[len("coco:") :])
+    if name.startswith("pymoo:"):
+        return _pymoo(name[len("pymoo:") :])
+    raise GlobalcoopError(
+        f"problem: unknown {name!r}; known: {', '.join(problem_names())}, a family instance such as "
+        f"'crossing-test-0' (families: {', '.join(families())}), a scenario .toml file, 'coco:<id>' or 'pymoo:<name>'"
+    )
+
+
+def _pymoo(name: str) -> BatchProblem:
+    from pymoo.problems import get_problem as pymoo_get
+
+    try:
+        problem = pymoo_get(name)
+    except Exception as exc:  # pymoo raises its own error for an unknown name
+        raise GlobalcoopError(f"pymoo:{name}: pymoo has no such problem ({type(exc).__name__}: {exc})") from None
+    return from_pymoo(problem, name=f"pymoo:{name}")

@@ -1,0 +1,244 @@
+"""Any user's problem, constraints included: the contract, scipy's forms, pymoo and COCO problems, the start rule.
+
+Oracles: the closed-form constrained optimum of a small quadratic (Lagrange
+conditions), the libraries' own evaluation of ``x`` (pymoo's ``evaluate``,
+cocoex's problem and ``constraint``), and each constraint recomputed by hand
+from ``x``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import LinearConstraint, NonlinearConstraint
+
+import globalcoop as gc
+from globalcoop.optimize import method_spec
+
+BOX = ([-2.0] * 3, [2.0] * 3)
+ONE = np.ones(3)
+
+
+def f(X):
+    return ((X - 1.0) ** 2).sum(axis=1)
+
+
+def ineq(X):  # sum(x) <= 1
+    return X.sum(axis=1, keepdims=True) - 1.0
+
+
+def eq(X):  # x0 - x2 = 0.5
+    return X[:, :1] - X[:, 2:] - 0.5
+
+
+#: argmin |x - 1|^2 s.t. sum(x) <= 1, x0 - x2 = 0.5: x = 1 - (2/3)(1, 1, 1) + (1/4)(1, 0, -1), both active
+OPTIMUM = np.array([7 / 12, 1 / 3, 1 / 12])
+F_OPT = 210 / 144
+
+
+def test_the_closed_form_optimum_is_one():
+    assert f(OPTIMUM[None])[0] == pytest.approx(F_OPT)
+    assert ineq(OPTIMUM[None])[0, 0] == pytest.approx(0.0, abs=1e-15) and eq(OPTIMUM[None])[0, 0] == pytest.approx(0.0)
+
+
+def available(names):
+    return [
+        pytest.param(m, marks=pytest.mark.skipif(not method_spec(m).available(), reason=f"{m}: library absent"))
+        for m in names
+    ]
+
+
+def strictly_feasible(x, tol_ineq=1e-8, tol_eq=1e-4):
+    return bool(ineq(x[None])[0, 0] <= tol_ineq and abs(eq(x[None])[0, 0]) <= tol_eq)
+
+
+def budget_of(method):
+    return 400 if method.startswith("optuna:") else 1000
+
+
+@pytest.mark.parametrize("method", available(gc.methods()))
+def test_every_method_ends_strictly_feasible_on_a_constrained_problem(method):
+    prob = gc.FunctionProblem(f, BOX, ineq=ineq, eq=eq)
+    r = gc.minimize(prob, method, budget=budget_of(method), seed=3)
+    assert r.nfev <= budget_of(method)
+    if method == "nevergrad:NGOpt" and r.status == gc.Status.FAILED:  # its numpy-2.4 bug (tests/test_peers.py)
+        assert "0-dimensional" in r.message
+        return
+    assert r.status != gc.Status.FAILED, r.message
+    assert r.feasible and strictly_feasible(r.x), (r.x, r.violations)
+    assert r.fun == f(r.x[None])[0]  # the true objective at x, not a penalised value
+    assert set(r.violations) == {"g1", "h1"} and r.max_violation == max(r.violations.values())
+    assert r.fun >= F_OPT - 1e-4 * 2  # no feasible point is below the optimum (eq_tol lets it dip a little)
+
+
+@pytest.mark.parametrize("method", available(gc.methods()))
+def test_the_issues_example_is_strictly_feasible_for_every_method(method):
+    r = gc.minimize(
+        f,
+        method,
+        bounds=BOX,
+        budget=budget_of(method),
+        seed=0,
+        constraints=[{"type": "ineq", "fun": lambda x: 1 - x.sum()}],
+    )
+    if method == "nevergrad:NGOpt" and r.status == gc.Status.FAILED:
+        return
+    assert r.feasible and r.x.sum() <= 1 + 1e-8, (method, r.x)
+    assert r.fun == f(r.x[None])[0]
+
+
+FORMS = {
+    "vectorised": {"ineq": ineq, "eq": eq},
+    "dicts": {
+        "constraints": [
+            {"type": "ineq", "fun": lambda x: 1 - x.sum()},
+            {"type": "eq", "fun": lambda x: x[0] - x[2] - 0.5},
+        ]
+    },
+    "nonlinear": {
+        "constraints": [
+            NonlinearConstraint(lambda x: x.sum(), -np.inf, 1.0),
+            NonlinearConstraint(lambda x: x[0] - x[2], 0.5, 0.5),
+        ]
+    },
+    "linear": {"constraints": LinearConstraint([[1, 1, 1], [1, 0, -1]], [-np.inf, 0.5], [1.0, 0.5])},
+}
+
+
+@pytest.mark.parametrize("method", ["cmaes", "de", "slsqp"])
+def test_every_form_of_the_constraints_gives_the_same_run(method):
+    runs = {k: gc.minimize(f, method, bounds=BOX, budget=1500, seed=5, **kw) for k, kw in FORMS.items()}
+    runs["problem"] = gc.minimize(gc.FunctionProblem(f, BOX, ineq=ineq, eq=eq), method, budget=1500, seed=5)
+    first = runs["problem"]
+    for k, r in runs.items():
+        assert r.feasible, k
+        np.testing.assert_allclose(r.x, first.x, rtol=0, atol=1e-12, err_msg=k)
+        assert r.nfev == first.nfev, k
+
+
+def test_a_centred_sphere_does_not_start_at_its_optimum():
+    r = gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0)
+    assert r.history[0][1] > 0.5  # the first evaluation is a random point of the box, not the centre
+    again = gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0)
+    assert again.history == r.history  # drawn from the seed
+    centre = gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0,
+                         x0="centre")  # fmt: skip
+    assert centre.history[0] == (1, 0.0)
+    given = gc.FunctionProblem(lambda X: (X**2).sum(axis=1), ([-5.0] * 4, [5.0] * 4), x0=[1.0, 1.0, 1.0, 1.0])
+    assert gc.minimize(given, "sa", budget=50, seed=0).history[0] == (1, 4.0)
+
+
+def test_a_scenario_keeps_its_straight_start():
+    sc = gc.get_scenario("case1")
+    r = gc.minimize(sc, "sa", budget=50, seed=0)
+    assert r.history[0][0] == 1
+    assert r.history[0][1] == pytest.approx(gc.CostEvaluator(sc).cost(sc.initial_guess()), abs=1e-12)
+
+
+# ------------------------------------------------------------------ ecosystem
+#: the project's own methods (the peers are in the registry too, under "library:name")
+PROJECT = [m for m in gc.methods() if ":" not in m]
+
+
+def test_a_pymoo_problem_runs_with_every_project_method_and_pymoo_agrees():
+    from pymoo.problems import get_problem
+
+    lib = get_problem("g6")  # 2 variables, 2 inequalities, optimum -6961.81
+    for method in PROJECT:
+        prob = gc.get_problem("pymoo:g6")
+        r = gc.minimize(prob, method, budget=1500, seed=1)
+        out = lib.evaluate(r.x[None], return_as_dictionary=True)
+        assert r.feasible and np.all(out["G"] <= 1e-8), method
+        assert r.fun == pytest.approx(float(out["F"][0, 0]), rel=1e-12)
+        assert r.fun >= prob.target - 1e-6 * abs(prob.target)
+
+
+def test_a_coco_constrained_problem_runs_with_every_project_method_and_cocoex_agrees():
+    pytest.importorskip("cocoex")
+    for method in PROJECT:
+        prob = gc.get_problem("coco:bbob-constrained_f010_i02_d05")
+        assert prob.n_ieq == 12 and prob.n_var == 5
+        r = gc.minimize(prob, method, budget=1500, seed=2)
+        assert r.history[0][0] == 1 and r.feasible, method
+        assert r.fun == prob.coco(r.x)  # cocoex's own value
+        assert np.max(prob.coco.constraint(r.x)) <= 1e-8
+
+
+def test_coco_starts_at_its_initial_solution():
+    pytest.importorskip("cocoex")
+    prob = gc.get_problem("coco:bbob_f008_i01_d10")
+    r = gc.minimize(prob, "sa", budget=30, seed=0)
+    assert r.history[0][1] == prob.coco(prob.coco.initial_solution)
+
+
+def test_a_trajectory_problem_goes_out_to_pymoos_ga_and_comes_back_strictly_feasible():
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.optimize import minimize as pymoo_minimize
+
+    prob = gc.TrajectoryProblem(gc.get_scenario("case1"), "repair")
+    start = np.vstack([prob.initial_guess(), prob.random_starts(np.random.default_rng(0), 19)])
+    res = pymoo_minimize(gc.to_pymoo(prob), GA(pop_size=20, sampling=start), ("n_eval", 400), seed=1)
+    assert res.X is not None and prob.nfev == 400
+    ev = prob.evaluate_rows(res.X[None])
+    assert ev.feasible[0] and float(ev.cost[0]) == pytest.approx(float(res.F[0]))
+
+
+def test_register_problem_and_the_catalogue():
+    gc.register_problem("test-quadratic", lambda: gc.FunctionProblem(f, BOX, ineq=ineq))
+    try:
+        assert "test-quadratic" in gc.problem_names() and "case1" in gc.problem_names()
+        assert gc.get_problem("test-quadratic").n_ieq == 1
+        assert gc.get_problem("crossing-test-0").scenario.name == "crossing-test-0"
+        assert gc.get_problem("case2", constraints="penalty").constraints == "penalty"
+    finally:
+        from globalcoop.catalogue import _PROBLEMS
+
+        _PROBLEMS.remove("test-quadratic")
+
+
+# ------------------------------------------------------------------ bad input
+BAD = [
+    (lambda: gc.minimize(lambda X: X[:, :2], "cmaes", bounds=BOX, budget=10, seed=0), "objective f"),
+    (lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, ineq=lambda X: X[0]), "ineq"),
+    (
+        lambda: (
+            gc.FunctionProblem(f, BOX, eq=lambda X: np.zeros((len(X), 2))).evaluate_rows(np.zeros((3, 3)))
+            if False
+            else gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, eq=lambda X: np.zeros(5))
+        ),
+        "eq",
+    ),
+    (lambda: gc.minimize(f, "cmaes", bounds=([-1.0] * 3, [1.0] * 2), budget=10, seed=0), "bounds"),
+    (lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, constraints="repair"), "constraints"),
+    (
+        lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, constraints=[{"type": "lt", "fun": len}]),
+        "constraints\\[0\\]",
+    ),
+    (lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, constraints=[object()]), "constraints\\[0\\]"),
+    (lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, x0="middle"), "x0"),
+    (lambda: gc.get_problem("coco:bbob_f999_i01_d02"), "coco:"),
+    (lambda: gc.get_problem("coco:nosuite_f001_i01_d02"), "coco:"),
+    (lambda: gc.get_problem("pymoo:nosuchproblem"), "pymoo:"),
+    (lambda: gc.get_problem("nothing-by-this-name"), "unknown"),
+    (lambda: gc.get_problem("pymoo:g1", constraints="penalty"), "constraints"),
+    (lambda: gc.minimize(gc.get_problem("pymoo:g1"), "cmaes", budget=10, seed=0, bounds=BOX), "bounds"),
+    (lambda: gc.minimize(gc.get_scenario("case1"), "cmaes", budget=10, seed=0, ineq=ineq), "ineq"),
+]
+
+
+@pytest.mark.parametrize(("call", "names"), BAD)
+def test_bad_input_is_one_clear_error_naming_the_argument(call, names):
+    with pytest.raises(gc.GlobalcoopError, match=names):
+        call()
+
+
+def test_nan_constraints_are_never_feasible():
+    r = gc.minimize(f, "cmaes", bounds=BOX, budget=200, seed=0, ineq=lambda X: np.full((len(X), 1), np.nan))
+    assert not r.feasible and r.max_violation == np.inf
+
+
+def test_a_multi_objective_pymoo_problem_is_refused():
+    from pymoo.problems import get_problem
+
+    with pytest.raises(gc.GlobalcoopError, match="2 objectives"):
+        gc.from_pymoo(get_problem("zdt1"))
