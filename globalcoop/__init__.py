@@ -54,7 +54,13 @@ _DOMAIN = {
     "targets": ("best_known",),
     "testbed": ("families", "instances"),
 }
-_HOME = {name: "optimize" for name in _OPTIMIZE} | {n: mod for mod, names in _DOMAIN.items() for n in names}
+#: The experiment's public names (the layer above the domain).
+_EXPERIMENT = ("Experiment", "load_experiment", "run_experiment")
+_HOME = (
+    {name: "optimize" for name in _OPTIMIZE}
+    | {n: mod for mod, names in _DOMAIN.items() for n in names}
+    | dict.fromkeys(_EXPERIMENT, "experiment")
+)
 
 __all__ = sorted(["ExperimentError", "GlobalcoopError", "ScenarioError", *_HOME])
 
@@ -81,6 +87,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
     from .catalogue import get_problem, problem_names, register_problem  # noqa: F401
     from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
+    from .experiment import Experiment, load_experiment, run_experiment  # noqa: F401
     from .montecarlo import Validation, validate  # noqa: F401
     from .optimize import (  # noqa: F401
         BatchEvaluation,

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from .problem import TrajectoryProblem
 from .scenario import load_scenario, resolve_scenarios, scenario_names
 from .testbed import families
 
-__all__ = ["PREFIXES", "get_problem", "problem_names", "register_problem"]
+__all__ = ["PREFIXES", "expand_problem_names", "get_problem", "problem_names", "register_problem"]
 
 #: Name prefixes that stand for a library's own catalogue.
 PREFIXES = ("coco:", "pymoo:")
@@ -114,3 +115,37 @@ def _pymoo(name: str) -> BatchProblem:
     except Exception as exc:  # pymoo raises its own error for an unknown name
         raise GlobalcoopError(f"pymoo:{name}: pymoo has no such problem ({type(exc).__name__}: {exc})") from None
     return from_pymoo(problem, name=f"pymoo:{name}")
+
+
+#: A COCO range: ``coco:<suite>_f<F>_i<I>_d<D>``, each of F, I, D a number, a range ``a-b`` or a list ``a,b,c``.
+_COCO_RANGE = re.compile(r"^coco:(?P<suite>[a-z-]+)_f(?P<f>[\d,-]+)_i(?P<i>[\d,-]+)_d(?P<d>[\d,-]+)$")
+
+
+def expand_problem_names(name: str) -> list[str]:
+    """The names one catalogue entry stands for: a COCO range expanded, any other name as itself.
+
+    ``"coco:bbob_f001-024_i01-03_d05,10"`` is the 24 bbob functions, instances
+    1 to 3, in dimensions 5 and 10 (144 ids, in that order: dimension, then
+    function, then instance, as COCO lists them).
+
+    Examples
+    --------
+    >>> from globalcoop.catalogue import expand_problem_names
+    >>> expand_problem_names("coco:bbob_f001-002_i01_d02,05")
+    ['coco:bbob_f001_i01_d02', 'coco:bbob_f002_i01_d02', 'coco:bbob_f001_i01_d05', 'coco:bbob_f002_i01_d05']
+    """
+    m = _COCO_RANGE.match(name) if isinstance(name, str) else None
+    if m is None or not any(c in name for c in ",-" if c in m.group("f") + m.group("i") + m.group("d")):
+        return [name]
+    f, i, d = (_numbers(m.group(k), name) for k in ("f", "i", "d"))
+    return [f"coco:{m.group('suite')}_f{a:03d}_i{b:02d}_d{c:02d}" for c in d for a in f for b in i]
+
+
+def _numbers(spec: str, name: str) -> list[int]:
+    out: list[int] = []
+    for part in spec.split(","):
+        lo, _, hi = part.partition("-")
+        if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
+            raise GlobalcoopError(f"problem {name!r}: {part!r} is not a number or a range a-b with a <= b")
+        out += list(range(int(lo), int(hi or lo) + 1))
+    return out

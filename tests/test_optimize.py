@@ -68,10 +68,10 @@ def test_registry_lists_the_required_methods(capsys):
 
 @pytest.mark.parametrize("method", OWN)
 def test_converges_on_shifted_sphere_and_rosenbrock(method):
-    r = gc.minimize(sphere, method, budget=10_000, seed=0, bounds=BOX)
+    r = gc.minimize(sphere, method, budget=10_000, seed=0, bounds=BOX, x0="centre")
     assert r.fun < SPHERE_TOL[method] and r.nfev <= 10_000
     assert r.fun == pytest.approx(sphere(r.x[None])[0], rel=1e-12, abs=1e-300)
-    r = gc.minimize(rosenbrock, method, budget=10_000, seed=0, bounds=BOX)
+    r = gc.minimize(rosenbrock, method, budget=10_000, seed=0, bounds=BOX, x0="centre")
     assert r.fun < ROSEN_TOL[method] and r.nfev <= 10_000
     assert np.all(r.x >= BOX[0]) and np.all(r.x <= BOX[1])
     assert r.history and all(b[0] <= 10_000 for b in r.history)
@@ -275,7 +275,9 @@ def test_strict_tolerances_are_settable_and_checked():
     for bad in (-1.0, float("nan"), "x"):
         with pytest.raises(ValueError, match="ineq_tol"):
             TrajectoryProblem(sc, ineq_tol=bad)
-    with pytest.raises(ValueError, match="eq_tol"):
-        gc.minimize(sphere, "cmaes", budget=10, seed=0, bounds=BOX, eq_tol=1e-3)
+    with pytest.raises(ValueError, match="eq_tol"):  # a callable's tolerances are its FunctionProblem's, checked
+        gc.minimize(sphere, "cmaes", budget=10, seed=0, bounds=BOX, eq_tol=-1e-3)
+    with pytest.raises(ValueError, match="eq_tol"):  # a problem object keeps its own
+        gc.minimize(gc.FunctionProblem(sphere, BOX), "cmaes", budget=10, seed=0, eq_tol=1e-3)
     r = gc.minimize(sc, "slsqp", budget=300, seed=0, eq_tol=1e-3, ineq_tol=1e-6)
     assert r.feasible

@@ -29,9 +29,10 @@ from threadpoolctl import threadpool_limits
 
 from .._checks import integer
 from .._io import atomic_write
+from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..evaluator import CostEvaluator
-from ..optimize import minimize
+from ..optimize import minimize, start_point
 from ..optimize.registry import method_spec
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
@@ -106,7 +107,7 @@ def _watch_coordinator(coordinator: int) -> None:
 
 def run_one(
     exp_name: str,
-    scenario: Scenario,
+    scenario: Scenario | str,
     spec: RunSpec,
     budget: int,
     options: dict,
@@ -122,9 +123,15 @@ def run_one(
     ``objective``: :class:`TrajectoryProblem`'s ``objective`` and Monte-Carlo
     settings (empty: planned). Under the Monte-Carlo objective ``fun`` is its
     in-sample estimate, and ``simulations`` counts the filter runs spent.
+
+    ``scenario`` may instead be a problem's catalogue name
+    (:func:`~globalcoop.get_problem`): the run then uses the problem's own
+    constraints and start (``spec.constraints == "own"``, ``spec.guess == "start"``).
     """
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
+    if isinstance(scenario, str):
+        return _run_problem(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
@@ -160,6 +167,41 @@ def run_one(
         if objective:
             rec["simulations"] = prob.simulations
             rec["planned_cost"] = jsonable(CostEvaluator(scenario).cost(r.x))
+    except Exception as exc:  # recorded, and the batch carries on
+        rec = failed_record(exc)
+    if caught:
+        rec["warnings"] = warning_summary(caught)
+    return base | rec
+
+
+def _run_problem(exp_name, name, spec, budget, options, tolerances, fingerprint) -> dict:
+    """:func:`run_one` for a problem of the catalogue that is not a trajectory problem."""
+    base = {
+        "experiment": exp_name,
+        "fingerprint": fingerprint,
+        "scenario": spec.scenario,
+        "guess": spec.guess,
+        "method": spec.method,
+        "constraints": spec.constraints,
+        "seed": spec.seed,
+        "budget": budget,
+        "options": options,
+        "initial_cost": None,
+        "versions": _versions(method_spec(spec.method).library),
+    }
+    caught: list[warnings.WarningMessage] = []
+    try:
+        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            prob = get_problem(name)
+            for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
+                setattr(prob, k, v)
+            x0 = start_point(prob, spec.seed)
+            base["initial_cost"] = jsonable(float(prob.evaluate_rows(x0[None]).cost[0]))
+            r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options, catch=(Exception,))
+            rec = run_record(r)
+            if getattr(prob, "target", None) is not None:
+                rec["target"] = prob.target
     except Exception as exc:  # recorded, and the batch carries on
         rec = failed_record(exc)
     if caught:
@@ -313,6 +355,7 @@ def _manifest(exp: Experiment) -> dict:
         "source": exp.source,
         "name": exp.name,
         "scenarios": {k: sc.to_dict() for k, sc in exp.scenarios.items()},
+        "problems": list(exp.problems),
         "plugins": [dataclasses.asdict(p) for p in exp.plugins],
     }
 
@@ -370,7 +413,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
     calls = (
         joblib.delayed(run_one)(
             exp.name,
-            exp.scenarios[s.scenario],
+            exp.scenarios.get(s.scenario, s.scenario),
             s,
             exp.budget,
             exp.methods[s.method],

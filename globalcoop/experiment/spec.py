@@ -11,7 +11,6 @@ runs depend on, and nothing of how they are executed, makes the
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 from collections.abc import Callable
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import choice, field_error, integer, number
+from ..catalogue import expand_problem_names, get_problem
 from ..errors import ExperimentError, GlobalcoopError
 from ..evaluator import CostEvaluator
 from ..montecarlo import check_settings
@@ -35,6 +35,8 @@ from .store import RUN_KEY
 
 __all__ = [
     "FIELDS",
+    "OWN",
+    "START",
     "Experiment",
     "ExperimentError",
     "RunSpec",
@@ -46,6 +48,7 @@ __all__ = [
 _KEYS = {
     "name",
     "scenarios",
+    "problems",
     "guesses",
     "methods",
     "constraints",
@@ -61,7 +64,11 @@ _KEYS = {
     "objective",
 }
 
-_REQUIRED = ("scenarios", "methods", "constraints", "seeds", "budget")
+_REQUIRED = ("methods", "seeds", "budget")
+#: The mode of a problem that is not a trajectory problem: its own constraints, as it declares them.
+OWN = "own"
+#: The start of a problem that is not a trajectory problem: its own, else a random point from the seed.
+START = "start"
 
 
 #: Limits of one experiment file: past them a grid or its records would not fit a machine.
@@ -131,9 +138,50 @@ class RunSpec:
         return tuple(getattr(self, f) for f in RUN_KEY)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Experiment:
-    """A validated experiment file."""
+    """An experiment: problems x guesses x methods x constraint modes x seeds, checked as it is made.
+
+    Build one in Python with the file's fields as keywords, or read a file
+    with :func:`load_experiment`; a file and the equal ``Experiment`` have the
+    same :attr:`fingerprint` and give the same records. Every field is
+    checked at construction, as the file's are (:data:`FIELDS`); a bad one
+    raises :class:`ExperimentError` naming it.
+
+    Parameters
+    ----------
+    name : str
+    methods : list of str, or dict of str to dict
+        Method names, or names mapped to their options.
+    budget : int
+        Evaluations a run.
+    seeds : int or list of int
+        A count (seeds derived from ``seed``) or the seeds themselves.
+    problems, scenarios : list of str, optional
+        Catalogue names (:func:`~globalcoop.get_problem`): scenarios, family
+        instances and ranges, scenario files, ``coco:`` ids and ranges,
+        ``pymoo:`` names, registered problems; ``scenarios`` takes trajectory
+        problems only. At least one of the two.
+    guesses : list of str, or dict of str to list, optional
+        Initial guesses of the trajectory problems (default ``["straight"]``).
+    constraints : list of str, optional
+        Modes of the trajectory problems (default ``["repair"]``); the others
+        run with their own constraints (mode ``"own"``).
+    seed, n_jobs, backend, scheduler, ineq_tol, eq_tol, plugins, objective
+        As in the file (the README's "Files").
+    source : str
+        Where it was read from, for messages (``"<python>"`` when built here).
+    folder : path, optional
+        Where relative scenario files and plugins are looked for (default: the current directory).
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> exp = gc.Experiment(name="taste", problems=["case1", "pymoo:ackley"], methods=["cmaes", "de"], seeds=2,
+    ...                     budget=300)
+    >>> len(exp.grid()), exp.problems, exp.fingerprint == gc.Experiment(**exp.fields()).fingerprint
+    (8, ('pymoo:ackley',), True)
+    """
 
     name: str
     scenarios: dict[str, Scenario]
@@ -152,6 +200,58 @@ class Experiment:
     plugins: tuple[Plugin, ...] = ()
     #: :class:`TrajectoryProblem`'s objective and its Monte-Carlo settings; empty for the planned objective.
     objective: dict[str, Any] = field(default_factory=dict)
+    #: Problems that are not trajectory problems, by their catalogue names (:func:`~globalcoop.get_problem`):
+    #: each runs with its own constraints (mode ``"own"``) from its own start (guess ``"start"``).
+    problems: tuple[str, ...] = ()
+
+    def __init__(self, *, source: str = "<python>", folder: str | Path | None = None, **fields: Any) -> None:
+        unknown = sorted(set(fields) - _KEYS)
+        fail = field_error(ExperimentError, source)
+        if unknown:
+            raise fail(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
+        table = {k: v for k, v in fields.items() if v is not None}
+        missing = [k for k in _REQUIRED if k not in table]
+        if missing:
+            raise fail(missing[0], "missing")
+        r = _Reading(source, Path.cwd() if folder is None else Path(folder), table, fail)
+        for key, check in FIELDS:
+            r.checked[key] = check(r)
+        c, scalars = r.checked, r.checked["scalars"]
+        if scalars["name"] is None:
+            raise fail("name", "missing")
+        cells = (
+            (sum(len(c["guesses"][s]) for s in c["scenarios"]) * len(c["constraints"]) + len(c["problems"]))
+            * len(c["methods"])
+            * len(c["seeds"])
+        )
+        if cells > MAX_RUNS:
+            raise fail("seeds", f"the grid has {cells} runs; at most {MAX_RUNS} in one experiment")
+        values = {
+            "name": scalars["name"],
+            "scenarios": c["scenarios"],
+            "guesses": c["guesses"],
+            "methods": {m: dict(o) for m, o in c["methods"].items()},
+            "constraints": tuple(c["constraints"]),
+            "seeds": tuple(c["seeds"]),
+            "budget": scalars["budget"],
+            "n_jobs": scalars["n_jobs"],
+            "backend": scalars["backend"],
+            "scheduler": scalars["scheduler"],
+            "source": source,
+            "ineq_tol": scalars["ineq_tol"],
+            "eq_tol": scalars["eq_tol"],
+            "plugins": tuple(c["plugins"]),
+            "objective": c["objective"],
+            "problems": c["problems"],
+        }
+        for k, v in values.items():
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "_fields", dict(table))
+        object.__setattr__(self, "fingerprint", fingerprint(self.identity()))
+
+    def fields(self) -> dict[str, Any]:
+        """The fields this experiment was made from (as keywords of :class:`Experiment`)."""
+        return dict(self._fields)
 
     def identity(self, scenarios: dict[str, dict] | None = None) -> dict[str, Any]:
         """What the runs depend on, not how they are executed: a changed one refuses to resume.
@@ -175,6 +275,8 @@ class Experiment:
             identity["plugins"] = [p.name for p in self.plugins]
         if self.objective:  # the planned objective leaves older fingerprints as they were
             identity["objective"] = self.objective
+        if self.problems:  # scenarios alone leave older fingerprints as they were
+            identity["problems"] = list(self.problems)
         return identity
 
     def grid(self) -> list[RunSpec]:
@@ -187,22 +289,25 @@ class Experiment:
             for m in self.methods
             for c in self.constraints
             for seed in self.seeds
-        ]
+        ] + [RunSpec(p, START, m, OWN, seed) for p in self.problems for m in self.methods for seed in self.seeds]
 
 
 @dataclass
 class _Reading:
     """One experiment file while its fields are checked: the raw table and the fields checked so far."""
 
-    path: Path
+    source: str
+    folder: Path
     table: dict[str, Any]
     fail: Callable[[str, str], ExperimentError]
     checked: dict[str, Any] = field(default_factory=dict)
 
     def names(self, field: str, value) -> list[str]:
-        """A non-empty list of names (one name alone counts as a list of one)."""
+        """A non-empty list of names (one name alone counts as a list of one, a tuple as a list)."""
         if isinstance(value, str):
             value = [value]
+        if isinstance(value, tuple):
+            value = list(value)
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
             raise self.fail(field, f"expected a non-empty list of names, got {value!r}")
         return value
@@ -212,25 +317,35 @@ def _plugins(r: _Reading) -> list[Plugin]:
     plugins = []
     for name in r.names("plugins", r.table["plugins"]) if "plugins" in r.table else []:
         try:
-            plugins.append(load_plugin(name, r.path.parent))
+            plugins.append(load_plugin(name, r.folder))
         except GlobalcoopError as exc:
             raise r.fail("plugins", str(exc)) from None
     return plugins
 
 
 def _scenarios(r: _Reading) -> dict[str, Scenario]:
+    if "scenarios" not in r.table and "problems" not in r.table:
+        raise r.fail("problems", "missing (or 'scenarios')")
     scenarios: dict[str, Scenario] = {}
-    for s in r.names("scenarios", r.table["scenarios"]):
-        try:
-            found = _resolve_scenarios(s, r.path.parent)
+    problems: list[str] = []
+    for key in ("scenarios", "problems"):
+        for s in r.names(key, r.table[key]) if key in r.table else []:
+            try:
+                found = _resolve_scenarios(s, r.folder, problems=key == "problems")
+                for sc in found:
+                    if isinstance(sc, Scenario):
+                        CostEvaluator(sc)  # computable: a finite cost at the straight guess (raises ScenarioError)
+            except ValueError as exc:
+                raise r.fail(key, str(exc)) from None
             for sc in found:
-                CostEvaluator(sc)  # computable: a finite cost at the straight guess (raises ScenarioError)
-        except ValueError as exc:
-            raise r.fail("scenarios", str(exc)) from None
-        for sc in found:
-            if sc.name in scenarios:
-                raise r.fail("scenarios", f"two scenarios named {sc.name!r}")
-            scenarios[sc.name] = sc
+                name = sc.name if isinstance(sc, Scenario) else sc
+                if name in scenarios or name in problems:
+                    raise r.fail(key, f"two problems named {name!r}")
+                if isinstance(sc, Scenario):
+                    scenarios[name] = sc
+                else:
+                    problems.append(name)
+    r.checked["problems"] = tuple(problems)
     return scenarios
 
 
@@ -278,7 +393,7 @@ def _methods(r: _Reading) -> dict[str, dict[str, Any]]:
 
 
 def _constraints(r: _Reading) -> list[str]:
-    constraints = r.names("constraints", r.table["constraints"])
+    constraints = r.names("constraints", r.table.get("constraints", ["repair"]))
     for c in constraints:
         if c not in CONSTRAINT_MODES:
             raise r.fail("constraints", f"unknown mode {c!r} (choose from {', '.join(CONSTRAINT_MODES)})")
@@ -304,6 +419,8 @@ def _objective(r: _Reading) -> dict[str, Any]:
         if len(table) > ("kind" in table):
             raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
         return {}
+    if r.checked["problems"] or not r.checked["scenarios"]:
+        raise fail("objective", "kind = 'monte-carlo' is for trajectory problems only (scenarios)")
     need = max(3 * sc.n_robots + 1 for sc in r.checked["scenarios"].values())
     try:  # the trials bound of the largest scenario holds for every one
         return {"objective": kind} | check_settings(need, **{k: table.get(k) for k in MC_KEYS})
@@ -316,7 +433,7 @@ def _scalars(r: _Reading) -> dict[str, Any]:
     try:
         return {k: check(r.table[k]) if k in r.table else default for k, (check, default) in _SCALARS.items()}
     except GlobalcoopError as exc:
-        raise ExperimentError(f"{r.path}: field {exc}") from None
+        raise ExperimentError(f"{r.source}: field {exc}") from None
 
 
 def _seeds(r: _Reading) -> list[int]:
@@ -327,12 +444,12 @@ def _seeds(r: _Reading) -> list[int]:
         try:
             seeds = [integer(s, "'seeds'", 0, 2**63 - 1) for s in seeds]
         except GlobalcoopError as exc:
-            raise ExperimentError(f"{r.path}: field {exc}") from None
+            raise ExperimentError(f"{r.source}: field {exc}") from None
     else:  # a count: independent seeds derived from the root seed
         try:
             count = integer(seeds, "'seeds'", 1, MAX_SEEDS)
         except GlobalcoopError as exc:
-            raise ExperimentError(f"{r.path}: field {exc} (a count, or a list of seeds)") from None
+            raise ExperimentError(f"{r.source}: field {exc} (a count, or a list of seeds)") from None
         seeds = [int(s) for s in np.random.SeedSequence(r.checked["scalars"]["seed"]).generate_state(count)]
     if len(set(seeds)) != len(seeds):
         raise r.fail("seeds", "repeated seeds")
@@ -354,46 +471,25 @@ FIELDS: tuple[tuple[str, Callable[[_Reading], Any]], ...] = (
 
 
 def load_experiment(path: str | Path) -> Experiment:
-    """Read and validate an experiment file (format in the README); raises :class:`ExperimentError`."""
+    """Read and check an experiment file (format in the README): the :class:`Experiment` it defines.
+
+    Raises
+    ------
+    ExperimentError
+        Naming the file and the field.
+    """
     path = Path(path)
     src = str(path)
     data = read_toml(path, "experiment", ExperimentError)
     if set(data) != {"experiment"} or not isinstance(data["experiment"], dict):
         raise ExperimentError(f"{src}: expected a single [experiment] table")
-    r = _Reading(path, data["experiment"], field_error(ExperimentError, src))
-    unknown = sorted(set(r.table) - _KEYS)  # first: a misspelt key is also a missing one
+    table = dict(data["experiment"])
+    unknown = sorted(set(table) - _KEYS)  # first: a misspelt key is also a missing one
     if unknown:
-        raise r.fail(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
-    missing = [k for k in _REQUIRED if k not in r.table]
-    if missing:
-        raise r.fail(missing[0], "missing")
-    for name, check in FIELDS:
-        r.checked[name] = check(r)
-    c, scalars = r.checked, r.checked["scalars"]
-    name = scalars["name"] or path.stem
-    tols = {"ineq_tol": scalars["ineq_tol"], "eq_tol": scalars["eq_tol"]}
-    scenarios, guesses, meths, plugins = c["scenarios"], c["guesses"], c["methods"], c["plugins"]
-    cells = sum(len(guesses[s]) for s in scenarios) * len(meths) * len(c["constraints"]) * len(c["seeds"])
-    if cells > MAX_RUNS:
-        raise r.fail("seeds", f"the grid has {cells} runs; at most {MAX_RUNS} in one experiment")
-    exp = Experiment(
-        name=name,
-        scenarios=scenarios,
-        guesses=guesses,
-        methods={m: dict(o) for m, o in meths.items()},
-        constraints=tuple(c["constraints"]),
-        seeds=tuple(c["seeds"]),
-        budget=scalars["budget"],
-        n_jobs=scalars["n_jobs"],
-        backend=scalars["backend"],
-        scheduler=scalars["scheduler"],
-        source=src,
-        fingerprint="",
-        **tols,
-        plugins=tuple(plugins),
-        objective=c["objective"],
-    )
-    return dataclasses.replace(exp, fingerprint=fingerprint(exp.identity()))
+        raise field_error(ExperimentError, src)(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
+    if "name" not in table:
+        table["name"] = path.stem
+    return Experiment(source=src, folder=path.parent, **table)
 
 
 def fingerprint(identity: dict[str, Any]) -> str:
@@ -401,13 +497,24 @@ def fingerprint(identity: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _resolve_scenarios(entry: str, folder: Path) -> list[Scenario]:
-    """The scenarios one ``scenarios`` entry names: a built-in, a family instance or range, or a TOML file."""
+def _resolve_scenarios(entry: str, folder: Path, problems: bool = False) -> list[Scenario | str]:
+    """What one ``scenarios`` (or ``problems``) entry names: scenarios, or (for ``problems``) catalogue names.
+
+    A built-in scenario, a family instance or range, or a TOML file are
+    scenarios; under ``problems``, any other name :func:`~globalcoop.get_problem`
+    knows (``coco:`` ids and ranges, ``pymoo:`` names, registered problems)
+    stands for itself, checked by building the problem once.
+    """
     found = resolve_scenarios(entry)
     if found is not None:
         return found
     if entry.endswith(".toml"):
         return [load_scenario((folder / entry).resolve())]
+    if problems:
+        names = expand_problem_names(entry)
+        for name in names:
+            get_problem(name)
+        return names
     raise GlobalcoopError(
         f"unknown scenario {entry!r} (built-in: {', '.join(scenario_names())}; a family instance such as "
         f"'crossing-test-0' or range 'crossing-test-0..4', families: {', '.join(families())}; or a .toml path)"

@@ -30,7 +30,7 @@ from .base import (
     StopRun,
 )
 from .ecosystem import coco_problem, from_pymoo, to_pymoo
-from .minimize import minimize
+from .minimize import minimize, start_point
 from .problem import EQ_TOL, INEQ_TOL, BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
 from .registry import MethodSpec, method_spec, method_summary, methods, register, register_method, register_prefix
 
@@ -61,5 +61,6 @@ __all__ = [
     "register",
     "register_method",
     "register_prefix",
+    "start_point",
     "to_pymoo",
 ]

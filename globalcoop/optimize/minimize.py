@@ -17,13 +17,21 @@ from .problem import as_problem
 from .registry import method_spec, parse_options
 from .restoration import restoration_reserve, restore_feasibility
 
-__all__ = ["minimize"]
+__all__ = ["minimize", "start_point"]
 
 
 def _seed_sequence(seed) -> np.random.SeedSequence:
     if isinstance(seed, np.random.SeedSequence):
         return seed
     return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
+
+
+def start_point(problem, seed: int | np.random.SeedSequence | None, how: str | None = None) -> np.ndarray:
+    """The point a run of ``problem`` with ``seed`` starts from when given no ``x0`` (or ``x0=how``), shape (d,).
+
+    The same point :func:`minimize` evaluates first; see its ``x0``.
+    """
+    return _start(problem, how, _seed_sequence(seed))
 
 
 def _start(prob, how: str | None, ss: np.random.SeedSequence) -> np.ndarray:

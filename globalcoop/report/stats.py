@@ -69,25 +69,34 @@ def holm(p: np.ndarray) -> np.ndarray:
 
 
 def reference_costs(df: pd.DataFrame) -> pd.DataFrame:
-    """Per scenario: the shipped best-known cost, the best run here, and the reference the targets use.
+    """Per problem: its known optimum or shipped best-known cost, the best run here, and the targets' reference.
 
-    Columns ``best_known`` (NaN when none is shipped), ``best_run``,
-    ``reference`` (the best-known cost, or the best run where none is
-    shipped), ``record`` (a run here beats the shipped best-known).
+    Columns ``best_known`` (the problem's known optimum where its records
+    carry one, ``target``, as COCO's and pymoo's problems do; else the shipped
+    best-known cost; NaN when neither), ``best_run``, ``reference`` (the
+    best-known cost, or the best run where there is none), ``source``
+    (``"optimum"``, ``"best-known"`` or ``"best run"``) and ``record`` (a run
+    here beats the shipped best-known).
     """
     rows = []
     for scen, g in df.groupby("scenario", sort=True):
         best_run = float(g["cost"].min())
-        try:
-            bk = best_known(scen)[0]
-        except ValueError:
-            bk = math.nan
+        targets = pd.to_numeric(g["target"], errors="coerce").dropna() if "target" in g else pd.Series(dtype=float)
+        source = "optimum" if len(targets) else "best-known"
+        if len(targets):
+            bk = float(targets.min())
+        else:
+            try:
+                bk = best_known(scen)[0]
+            except ValueError:
+                bk, source = math.nan, "best run"
         rows.append(
             {
                 "scenario": scen,
                 "best_known": bk,
                 "best_run": best_run,
                 "reference": bk if bk == bk else best_run,
+                "source": source,
                 "record": bool(bk == bk and best_run < bk - 1e-9),
             }
         )

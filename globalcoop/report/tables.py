@@ -98,7 +98,7 @@ def fixed_target_table(df: pd.DataFrame, deltas=DELTAS, by=GROUP) -> pd.DataFram
     return pd.DataFrame(rows)
 
 
-def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str = "slsqp") -> pd.DataFrame:
+def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str | None = "slsqp") -> pd.DataFrame:
     """Per method and mode, aggregated over every scenario and guess: the view of a family experiment.
 
     Columns: ``instances`` (scenario-guess pairs), ``runs``,
@@ -119,7 +119,7 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str = "
     for (method, mode), g in df.groupby(["method", "constraints"], sort=True):
         per = g.groupby(["scenario", "guess"])["gap"].median()
         lower, p = 0, math.nan
-        if method != baseline and (baseline, mode) in cost.index.droplevel([2, 3]):
+        if baseline is not None and method != baseline and (baseline, mode) in cost.index.droplevel([2, 3]):
             mine, base = cost.loc[(method, mode)], cost.loc[(baseline, mode)]
             shared = mine.index.intersection(base.index)
             with np.errstate(invalid="ignore"):
@@ -147,12 +147,13 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str = "
     return pd.DataFrame(rows).sort_values(["median_gap", "method"]).reset_index(drop=True)
 
 
-def instances_markdown(t: pd.DataFrame, baseline: str) -> str:
-    """:func:`instances_table` as Markdown."""
+def instances_markdown(t: pd.DataFrame, baseline: str | None) -> str:
+    """:func:`instances_table` as Markdown (without a baseline, without its two columns)."""
+    vs_head = "" if baseline is None else f" lower than {baseline} on | p (over instances) |"
     lines = [
         "| method | mode | instances | runs | feasible | median gap | median of instance medians "
-        f"| within {TARGET_GAP} | lowest median on | time [s] | lower than {baseline} on | p (over instances) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| within {TARGET_GAP} | lowest median on | time [s] |{vs_head}",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|---:|" if baseline is not None else ""),
     ]
     for r in t.itertuples():
         p = "" if r.p_instances != r.p_instances else f"{r.p_instances:.2g}"
@@ -160,12 +161,12 @@ def instances_markdown(t: pd.DataFrame, baseline: str) -> str:
         lines.append(
             f"| {r.method} | {r.constraints} | {r.instances} | {r.runs} | {r.feasible_rate:.0%} "
             f"| {_num(r.median_gap, 3)} | {_num(r.median_instance_gap, 3)} | {r.within:.0%} | {r.best_on} "
-            f"| {r.median_wall_time:.1f} | {vs} | {p} |"
+            f"| {r.median_wall_time:.1f} |" + ("" if baseline is None else f" {vs} | {p} |")
         )
     return "\n".join(lines) + "\n"
 
 
-def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET_GAP) -> pd.DataFrame:
+def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float = TARGET_GAP) -> pd.DataFrame:
     """One row per scenario x guess x method x constraint mode.
 
     Columns: ``runs, feasible_rate, best, median, iqr, improvement_om``
@@ -211,6 +212,7 @@ def summary_table(df: pd.DataFrame, baseline: str = "slsqp", gap: float = TARGET
             row["diff_lo"], row["diff_hi"] = math.nan, math.nan
         rows.append(row)
     out = pd.DataFrame(rows)
+    out.attrs["baseline"] = baseline  # the tables' headings name it
     out["p_holm"] = holm(out["p_value"].to_numpy())
     out["best_in_scenario"] = False
     for _, g in out.groupby("scenario"):
@@ -236,7 +238,7 @@ _SHOW = [
     ("median_wall_time", "time [s]", lambda v: f"{v:.1f}"),
     ("gap_to_reference", "median - best-known", lambda v: _num(v, 3, signed=True)),
     ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
-    ("vs_baseline_median_diff", "vs slsqp", lambda v: _num(v, 3, signed=True)),
+    ("vs_baseline_median_diff", "vs {baseline}", lambda v: _num(v, 3, signed=True)),
     ("diff_interval", "[95%]", lambda v: v),
     ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
 ]
@@ -258,7 +260,9 @@ def _interval(lo: float, hi: float) -> str:
     return "" if lo != lo else f"[{end(lo)}, {end(hi)}]"
 
 
-def _cells(table: pd.DataFrame) -> list[list[str]]:
+def _cells(table: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """The header and the rows of a summary table; a column that is empty in every row is left out."""
+    baseline = table.attrs.get("baseline", "slsqp")
     rows = []
     table = table.assign(diff_interval=[_interval(a, b) for a, b in zip(table["diff_lo"], table["diff_hi"])])
     for _, r in table.iterrows():
@@ -266,14 +270,16 @@ def _cells(table: pd.DataFrame) -> list[list[str]]:
         if r["best_in_scenario"]:
             cells[2] = f"**{cells[2]}** (best)"
         rows.append(cells)
-    return rows
+    keep = [i for i in range(len(_SHOW)) if i < 4 or any(row[i] for row in rows)]
+    head = [_SHOW[i][1].format(baseline=baseline) for i in keep]
+    return head, [[row[i] for i in keep] for row in rows]
 
 
 def to_markdown(table: pd.DataFrame) -> str:
-    """:func:`summary_table` as Markdown."""
-    head = [h for _, h, _ in _SHOW]
+    """:func:`summary_table` as Markdown (columns empty in every row left out)."""
+    head, rows = _cells(table)
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---:" if i > 3 else "---" for i in range(len(head))) + "|"]
-    lines += ["| " + " | ".join(c) + " |" for c in _cells(table)]
+    lines += ["| " + " | ".join(c) + " |" for c in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -283,25 +289,29 @@ def to_latex(table: pd.DataFrame) -> str:
     def esc(s: str) -> str:
         return s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
 
-    head = [esc(h) for _, h, _ in _SHOW]
+    head, rows = _cells(table)
+    head = [esc(h) for h in head]
     out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\hline", " & ".join(head) + r" \\", r"\hline"]
-    for c in _cells(table):
+    for c in rows:
         c = [esc(x.replace("**", "")) for x in c]
         out.append(" & ".join(c) + r" \\")
     out += [r"\hline", r"\end{tabular}"]
     return "\n".join(out) + "\n"
 
 
-def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
+def headline(table: pd.DataFrame, baseline: str | None = "slsqp") -> list[str]:
     """Per scenario and guess: the best method, the baseline, who beats it; then a table of gains.
 
     Gains are the median (and best) improvement over the initial guess in
     orders of magnitude of ``det P_m``; "beats" compares medians in the same
-    constraint mode, with the Holm-corrected p-value.
+    constraint mode, with the Holm-corrected p-value. Without a baseline
+    (None) nothing is said of one; the gains table has a column per mode run.
     """
     lines = []
-    global_ = [m for m in table["method"].unique() if not m.startswith(baseline)]
+    global_ = [m for m in table["method"].unique() if baseline is None or not m.startswith(baseline)]
     for (scen, guess), g in table.groupby(["scenario", "guess"], sort=True):
+        modes = [m for m in ("repair", "penalty", "own") if m in set(g["constraints"])]
+        own = modes == ["own"]  # not a trajectory problem: values, not orders of magnitude of det P_m
         c0 = g["initial_cost"].iloc[0]
         top = g.loc[g["median"].idxmin()]
         base = g[g.method == baseline].set_index("constraints")
@@ -315,30 +325,45 @@ def headline(table: pd.DataFrame, baseline: str = "slsqp") -> list[str]:
             head = f"### {scen}, from `{guess}` (C0 = {c0:.4f})"
             lines += [head, "", "No method has a strictly feasible median.", ""]
             continue
-        lines += [
-            f"### {scen}, from `{guess}` (C0 = {c0:.4f})",
-            "",
-            f"Best median: **{top.method}/{top.constraints}**, {_num(top.improvement_om, 2)} orders of magnitude "
-            f"of det P_m (best run {_num((c0 - top.best) / LN10, 2)}). Gradient baseline `{baseline}`: {base_txt}. "
-            + (
-                "Global methods with a lower median than the baseline in the same mode: " + "; ".join(beats) + "."
+        if baseline is None:
+            verdict = ""
+        elif len(base) == 0:
+            verdict = f" Baseline `{baseline}`: no runs here."
+        else:
+            verdict = f" Baseline `{baseline}`: {base_txt}. " + (
+                f"Methods with a lower median than `{baseline}` in the same mode: " + "; ".join(beats) + "."
                 if beats
-                else "No global method has a lower median than the baseline in the same mode."
-            ),
+                else f"No method has a lower median than `{baseline}` in the same mode."
+            )
+        gain = (
+            f"median {top['median']:.6g} (best run {top.best:.6g}), from {c0:.6g} at the start"
+            if own
+            else f"{_num(top.improvement_om, 2)} orders of magnitude of det P_m (best run "
+            f"{_num((c0 - top.best) / LN10, 2)}) below the start"
+        )
+        lines += [
+            f"### {scen}, from `{guess}` (C0 = {c0:.6g})",
             "",
-            "| method | gain, repair: median (best) | gain, penalty: median (best) |",
-            "|---|---:|---:|",
+            f"Best median: **{top.method}/{top.constraints}**, {gain}.{verdict}",
+            "",
+            "| method | "
+            + " | ".join("median (best)" if own else f"gain, {mode}: median (best) [OoM]" for mode in modes)
+            + " |",
+            "|---|" + "---:|" * len(modes),
         ]
         for method, mg in g.groupby("method", sort=False):
             cells = []
-            for mode in ("repair", "penalty"):
+            for mode in modes:
                 row = mg[mg.constraints == mode]
-                if len(row):
+                if len(row) and own:
+                    r = row.iloc[0]
+                    cells.append(f"{r['median']:.6g} ({r.best:.6g})")
+                elif len(row):
                     r = row.iloc[0]
                     cells.append(f"{_num(r.improvement_om, 2)} ({_num((c0 - r.best) / LN10, 2)})")
                 else:
                     cells.append("")
-            lines.append(f"| {method} | {cells[0]} | {cells[1]} |")
+            lines.append(f"| {method} | " + " | ".join(cells) + " |")
         lines.append("")
     return lines
 
@@ -348,7 +373,9 @@ def records_markdown(refs: pd.DataFrame) -> list[str]:
     lines = ["| scenario | best-known | best run here | |", "|---|---:|---:|---|"]
     for scen, r in refs.iterrows():
         if r.best_known != r.best_known:
-            note = "no best-known value shipped: targets relative to the best run here"
+            note = "no known optimum or best-known value: targets relative to the best run here"
+        elif getattr(r, "source", "best-known") == "optimum":
+            note = f"the problem's known optimum; best run {r.best_run - r.best_known:+.4g} above it"
         elif r.record:
             note = f"**new record**: {r.best_run - r.best_known:+.4f} below the best-known"
         else:

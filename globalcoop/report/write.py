@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pandas as pd
 
 from .._io import atomic_write
 from ..errors import GlobalcoopError
+from ..experiment.spec import OWN
 from ..experiment.store import RUNS_FILE, directory_scenarios
 from ..scenario import get_scenario
 from .plots import plot_convergence, plot_ecdf, plot_trajectories
@@ -25,15 +27,21 @@ from .tables import (
     to_markdown,
 )
 
-__all__ = ["write_report"]
+__all__ = ["file_part", "write_report"]
+
+
+def file_part(name: str) -> str:
+    """A problem's name as part of a file name: letters, digits, ``.``, ``_`` and ``-`` kept, the rest ``_``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 
 def write_report(directory: str | Path, baseline: str | None = None) -> list[Path]:
     """Write every table and picture of ``directory``'s runs into it; returns the paths written.
 
     ``baseline`` is the method the others are compared with; by default
-    ``slsqp`` (the fmincon counterpart). A baseline named explicitly must
-    have runs in the directory; the default is only used where it has.
+    ``slsqp`` (the fmincon counterpart) where the directory has runs of it,
+    else none (the report then compares no method with a baseline and says
+    nothing of one). A baseline named explicitly must have runs in the directory.
     """
     import matplotlib
 
@@ -42,7 +50,8 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     directory = Path(directory)
     df = load_runs(directory)
     explicit = baseline is not None
-    baseline = baseline or "slsqp"
+    if not explicit:
+        baseline = "slsqp" if "slsqp" in set(df["method"]) else None
     if explicit and baseline not in set(df["method"]):
         raise GlobalcoopError(
             f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
@@ -72,12 +81,14 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     pics = []
     defined = directory_scenarios(directory)
     for scen in sorted(df["scenario"].unique()):
-        pics.append(plot_convergence(df, scen, directory / f"convergence_{scen}.png"))
+        pics.append(plot_convergence(df, scen, directory / f"convergence_{file_part(scen)}.png"))
+        if set(df.loc[df.scenario == scen, "constraints"]) == {OWN}:
+            continue  # not a trajectory problem: no paths to draw
         try:
             sc = defined[scen] if scen in defined else get_scenario(scen)
         except GlobalcoopError:  # no definition in the manifest and no registered name: nothing to draw
             continue
-        pics.append(plot_trajectories(df, sc, directory / f"trajectories_{scen}.png"))
+        pics.append(plot_trajectories(df, sc, directory / f"trajectories_{file_part(scen)}.png"))
     pics.append(plot_ecdf(df, directory / "ecdf.png"))
     written += pics
     failed = df[~df["ok"]]
@@ -89,13 +100,19 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             if len(failed)
             else ""
         )
-        + f". Baseline: `{baseline}` (SLSQP from the initial guess, exact gradients). p-values: two-sided "
-        "Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), Holm-corrected across the table, "
-        f"differences within {TIE:g} nats counting as ties; none where both methods ignore their seeds "
-        "(deterministic: the difference is exact). '[95%]': percentile bootstrap interval of the median "
-        f"difference, resampling seeds. With {int(table['runs'].max())} seeds per cell the smallest attainable "
-        f"Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction over "
-        f"{int(table['p_value'].notna().sum())} comparisons. 'within {TARGET_GAP}': share of runs ending "
+        + (
+            ". No baseline: no method is compared with another by a test (name one with --baseline)."
+            if baseline is None
+            else f". Baseline: `{baseline}`"
+            + (" (SLSQP from the initial guess, exact gradients)" if baseline == "slsqp" else "")
+            + ". p-values: two-sided Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), "
+            f"Holm-corrected across the table, differences within {TIE:g} nats counting as ties; none where both "
+            "methods ignore their seeds (deterministic: the difference is exact). '[95%]': percentile bootstrap "
+            f"interval of the median difference, resampling seeds. With {int(table['runs'].max())} seeds per cell "
+            f"the smallest attainable Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction "
+            f"over {int(table['p_value'].notna().sum())} comparisons."
+        )
+        + f" 'within {TARGET_GAP}': share of runs ending "
         f"within {TARGET_GAP} of the scenario's best-known cost "
         "(the shipped value of `gc.best_known`, or the best run here where none is shipped).",
         "",
@@ -107,9 +124,14 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         "",
         "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
         "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
-        f"median is the lowest (ties count for each); against `{baseline}`, paired by instance, the instances "
-        "where its median cost is lower and a two-sided Wilcoxon p over the instances' median costs "
-        "(uncorrected; the smallest attainable with k instances is 2 / 2^k).",
+        "median is the lowest (ties count for each)"
+        + (
+            "."
+            if baseline is None
+            else f"; against `{baseline}`, paired by instance, the instances where its median cost is lower and a "
+            "two-sided Wilcoxon p over the instances' median costs (uncorrected; the smallest attainable with k "
+            "instances is 2 / 2^k)."
+        ),
         "",
         instances_markdown(instances_table(df, baseline=baseline), baseline),
         "## Summary",
@@ -128,6 +150,12 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         "",
     ]
     md += [f"![{p.stem}]({p.name})" for p in pics]
+    md += [
+        "",
+        "Convergence: the median over seeds of the best strictly feasible value found against evaluations (left) "
+        "and wall time (right); the shaded band spans the quartiles over seeds. ECDF: the share of (run, target) "
+        "pairs reached against evaluations, targets the reference + each delta.",
+    ]
     atomic_write(directory / "report.md", "\n".join(md) + "\n")
     written.append(directory / "report.md")
     return written
