@@ -129,7 +129,7 @@ def test_the_report_counts_a_duplicated_run_once_and_warns(tiny):
 def test_records_of_another_experiment_are_refused_without_a_manifest(tmp_path, capsys, tiny):
     _, out = tiny
     (out / "experiment.json").unlink()
-    changed = write(tmp_path / "tiny.toml", TINY.replace("budget = 40", "budget = 80"))
+    changed = write(tmp_path / "tiny.toml", TINY.replace('name = "tiny"', 'name = "huge"'))
     one_line_exit_2(["run", changed, "--out", out], capsys, "do not belong to this experiment")
     assert len(read_runs(out / "runs.jsonl")) == 3  # kept as they were
     assert not (out / "experiment.json").exists()

@@ -96,25 +96,34 @@ def test_resume_after_sigkill_runs_everything_exactly_once(tmp_path):
     assert sorted(keys(recs)) == sorted(s.key for s in load_experiment(exp_path).grid())
 
 
-def test_changed_experiment_is_refused_unless_forced(tmp_path, capsys):
+def test_a_changed_experiment_reruns_its_changed_cells_and_another_is_refused_unless_forced(tmp_path, capsys):
     p = write(tmp_path, SMALL)
     out = tmp_path / "out"
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
     first = (out / "runs.jsonl").read_text()
-    p.write_text(SMALL.replace("budget = 300", "budget = 301"))
+    p.write_text(SMALL.replace("budget = 300", "budget = 301"))  # every cell changes: set aside, run again
     capsys.readouterr()
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    assert "24 recorded run(s) whose cell changed set aside" in capsys.readouterr().err
+    kept = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.changed-")]
+    assert len(kept) == 1 and kept[0].read_text() == first  # nothing recorded is lost
+    assert all(r["budget"] == 301 for r in read_runs(out / "runs.jsonl"))
+    second = (out / "runs.jsonl").read_text()
+    # another experiment (another name) is refused, unless forced
+    p.write_text(SMALL.replace('name = "small"', 'name = "other"'))
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "--force" in err and len(err.strip().splitlines()) == 1
-    assert (out / "runs.jsonl").read_text() == first
+    assert (out / "runs.jsonl").read_text() == second
     # the execution settings are not part of the experiment's identity
-    p.write_text(SMALL.replace("n_jobs = 1", "n_jobs = 2"))
+    p.write_text(SMALL.replace("budget = 300", "budget = 301").replace("n_jobs = 1", "n_jobs = 2"))
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    p.write_text(SMALL.replace("budget = 300", "budget = 301"))
+    assert (out / "runs.jsonl").read_text() == second
+    p.write_text(SMALL.replace('name = "small"', 'name = "other"'))
     assert main(["run", str(p), "--out", str(out), "--quiet", "--force"]) == 0
-    kept = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.")]
-    assert len(kept) == 1 and kept[0].read_text() == first  # nothing recorded is lost
-    assert all(r["budget"] == 301 for r in read_runs(out / "runs.jsonl"))
+    kept = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.") and "changed" not in f.name]
+    assert len(kept) == 1 and kept[0].read_text() == second
+    assert all(r["experiment"] == "other" for r in read_runs(out / "runs.jsonl"))
 
 
 BAD = [
@@ -297,3 +306,56 @@ def test_experiments_run_script(tmp_path):
     recs = read_runs(tmp_path / "o" / "runs.jsonl")
     assert len(recs) == 6 and {r["seed"] for r in recs} == {7}
     assert json.loads((tmp_path / "o" / "experiment.json").read_text())["name"] == "small"
+
+
+GROW = """
+[experiment]
+name = "grow"
+scenarios = ["case1"]
+methods = ["sa", "de"]
+constraints = ["repair", "penalty"]
+seeds = 2
+budget = 2000
+"""
+
+
+def test_a_grown_experiment_runs_only_its_new_and_changed_cells_even_when_killed(tmp_path, capsys):
+    """Seeds 2 -> 3, a method added, one method's option changed: the unchanged cells stay bit for bit, the
+    changed ones are set aside and rerun, and a SIGKILL in the middle of the grown run loses nothing."""
+    p = write(tmp_path, GROW)
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    first = {tuple(r[k] for k in KEYS): r for r in read_runs(out / "runs.jsonl")}
+    assert len(first) == 8
+    grown = GROW.replace("seeds = 2", "seeds = 3").replace('methods = ["sa", "de"]', 'methods = ["sa", "de", "cmaes"]')
+    grown += "\n[experiment.methods.sa]\nchains = 8\n[experiment.methods.de]\n[experiment.methods.cmaes]\n"
+    grown = grown.replace('methods = ["sa", "de", "cmaes"]\n', "")
+    p.write_text(grown)
+    exp = load_experiment(p)
+    assert len(exp.grid()) == 18 and exp.methods["sa"] == {"chains": 8}
+    # the grown run, killed once it has written a few of its runs
+    cmd = [sys.executable, "-m", "globalcoop.cli", "run", str(p), "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    runs = out / "runs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # the 4 unchanged de cells are kept; wait for 3 new runs after them
+        if runs.exists() and runs.read_text().count("\n") >= 7:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert 7 <= len(read_runs(runs)) < 18  # killed in the middle
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    recs = read_runs(runs)
+    assert sorted(keys(recs)) == sorted(s.key for s in exp.grid())  # every cell once
+    now = {tuple(r[k] for k in KEYS): r for r in recs}
+    for key, old in first.items():
+        if key[2] == "de":  # unchanged: the very record, bit for bit
+            assert now[key] == old
+        else:  # sa's option changed: run again with chains = 8
+            assert now[key]["options"] == {"chains": 8} and now[key]["nfev"] <= 2000
+    changed = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.changed-")]
+    aside = [json.loads(line) for f in changed for line in f.read_text().splitlines()]
+    assert sorted(tuple(r[k] for k in KEYS) for r in aside) == sorted(k for k in first if k[2] == "sa")
+    # and nothing more to do
+    assert run_experiment(load_experiment(p), out, quiet=True)["ran"] == 0

@@ -33,11 +33,12 @@ from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..evaluator import CostEvaluator
 from ..optimize import minimize, start_point
+from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
 from .plugins import Plugin, import_plugins
-from .spec import MC_KEYS, Experiment, RunSpec, check_scheduler_address
+from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint
 from .store import (
     MANIFEST,
     RUNS_FILE,
@@ -52,6 +53,7 @@ from .store import (
     run_record,
     scan_runs,
     set_aside,
+    set_lines_aside,
     warning_summary,
 )
 
@@ -114,6 +116,7 @@ def run_one(
     tolerances: dict[str, float] | None = None,
     fingerprint: str | None = None,
     objective: dict[str, Any] | None = None,
+    cell: str | None = None,
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
@@ -131,7 +134,8 @@ def run_one(
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
     if isinstance(scenario, str):
-        return _run_problem(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
+        rec = _run_problem(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
+        return rec | ({"cell": cell} if cell else {})
     U0 = scenario.initial_guess(spec.guess)
     base = {
         "experiment": exp_name,
@@ -171,7 +175,7 @@ def run_one(
         rec = failed_record(exc)
     if caught:
         rec["warnings"] = warning_summary(caught)
-    return base | rec
+    return base | rec | ({"cell": cell} if cell else {})
 
 
 def _run_problem(exp_name, name, spec, budget, options, tolerances, fingerprint) -> dict:
@@ -207,25 +211,6 @@ def _run_problem(exp_name, name, spec, budget, options, tolerances, fingerprint)
     if caught:
         rec["warnings"] = warning_summary(caught)
     return base | rec
-
-
-def _foreign(exp: Experiment, records: list[dict]) -> list[dict]:
-    """Records that belong to another experiment than ``exp``."""
-    grid = {s.key for s in exp.grid()}
-    out = []
-    for r in records:
-        fp = r.get("fingerprint")
-        if fp is not None:
-            same = fp == exp.fingerprint
-        else:  # records written before fingerprints: compare what they say of their experiment
-            same = (
-                r.get("experiment") == exp.name
-                and r.get("budget") == exp.budget
-                and r.get("options") == exp.methods.get(r["method"])
-            )
-        if not same or record_key(r) not in grid:
-            out.append(r)
-    return out
 
 
 @contextlib.contextmanager
@@ -322,8 +307,17 @@ def run_experiment(
         # checked: now (and only now) write
         if plan["set_aside"]:
             set_aside(runs)
-        elif plan["rejected"]:
-            keep_rejected_aside(runs, plan["rejected"])
+        else:
+            if plan["rejected"]:
+                keep_rejected_aside(runs, plan["rejected"])
+                plan = _plan(exp, out, manifest, runs, force)  # the line numbers of the changed records moved
+            if plan["changed"]:
+                kept = set_lines_aside(runs, plan["changed"])
+                print(
+                    f"{exp.name}: {len(plan['changed'])} recorded run(s) whose cell changed set aside in "
+                    f"{kept.name}; they run again",
+                    file=sys.stderr,
+                )
         atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
         drop_partial_tail(runs)
         done = {record_key(r) for r in read_runs(runs, warn=False)}
@@ -361,7 +355,14 @@ def _manifest(exp: Experiment) -> dict:
 
 
 def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -> dict:
-    """Check the directory against the experiment; what must be moved before the run (nothing is moved here)."""
+    """Check the directory against the experiment; what must be moved before the run (nothing is moved here).
+
+    A directory of another experiment (another name in its manifest or its
+    records) is refused unless ``force``. Within the same experiment, a
+    record whose cell is in the grid with the same definition is kept; one
+    whose cell is in the grid with another definition (its budget, options,
+    seed list, problem or tolerances changed) is set aside to be run again.
+    """
     old = None
     try:
         old = read_manifest(manifest)
@@ -369,18 +370,69 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
         if not force:
             raise
     scan = scan_runs(runs)
-    foreign = _foreign(exp, scan.records)
-    other = (old is not None and old.get("fingerprint") != exp.fingerprint) or bool(foreign)
+    foreign = [r for r in scan.records if r.get("experiment") != exp.name]
+    other = (old is not None and old.get("name", exp.name) != exp.name) or bool(foreign)
     if other and not force:
         what = (
             f"holds runs of a different experiment ({old.get('source')})"
-            if old is not None and old.get("fingerprint") != exp.fingerprint
+            if old is not None and old.get("name", exp.name) != exp.name
             else f"holds {len(foreign)} run record(s) that do not belong to this experiment "
             f"(e.g. {foreign[0].get('experiment')!r}, budget {foreign[0].get('budget')})"
         )
         raise GlobalcoopError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
-    return {"set_aside": bool(force and (other or (old is None and scan.records)) and runs.exists()),
-            "rejected": scan.rejected}  # fmt: skip
+    set_all = bool(force and (other or (old is None and scan.records) or (old or {}).get("fingerprint")
+                              != exp.fingerprint) and runs.exists())  # fmt: skip
+    changed = []
+    if not set_all:
+        cells = {s.key: cell_id(exp, s) for s in exp.grid()}
+        defined = (old or {}).get("scenarios") or {}
+        for no, r in zip(scan.lines, scan.records, strict=True):
+            key = record_key(r)
+            if key in cells and record_cell(r, defined) != cells[key]:
+                changed.append(no)
+    return {"set_aside": set_all, "rejected": scan.rejected, "changed": changed}
+
+
+def cell_id(exp: Experiment, spec: RunSpec) -> str:
+    """The identity of one cell of ``exp``'s grid: everything its run depends on, as 16 hex digits.
+
+    Problem (a scenario's definition, or a catalogue name), guess, method and
+    its options, mode, seed, budget, tolerances and objective. A record keeps
+    it (``cell``); a resumed run reuses a record only if its cell is the same.
+    """
+    sc = exp.scenarios.get(spec.scenario)
+    return _cell(
+        sc.to_dict() if sc is not None else spec.scenario,
+        spec, exp.methods[spec.method], exp.budget, {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}, exp.objective,
+    )  # fmt: skip
+
+
+def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
+    """A record's cell: its own ``cell``, or for a record written before cells, rebuilt from what it says.
+
+    ``scenarios``: the run directory's scenario definitions (its manifest's).
+    Such an older record was made with the default tolerances.
+    """
+    if "cell" in record:
+        return record["cell"]
+    problem = scenarios.get(record["scenario"], record["scenario"] if record.get("constraints") == OWN else None)
+    if problem is None:
+        return None
+    objective = {"objective": record["objective"]} | (record.get("objective_options") or {}) if record.get(
+        "objective") else {}  # fmt: skip
+    spec = RunSpec(record["scenario"], record["guess"], record["method"], record["constraints"], record["seed"])
+    return _cell(problem, spec, record.get("options") or {}, record.get("budget"),
+                 {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}, objective)  # fmt: skip
+
+
+def _cell(problem, spec: RunSpec, options: dict, budget, tolerances: dict, objective: dict) -> str:
+    d = {"problem": problem, "guess": spec.guess, "method": spec.method, "options": options,
+         "constraints": spec.constraints, "seed": spec.seed, "budget": budget}  # fmt: skip
+    if tolerances != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:
+        d |= tolerances
+    if objective:
+        d["objective"] = objective
+    return fingerprint(d)
 
 
 @contextlib.contextmanager
@@ -420,6 +472,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
             tols,
             exp.fingerprint,
             exp.objective,
+            cell_id(exp, s),
         )
         for s in todo
     )

@@ -16,7 +16,7 @@ import math
 import os
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,7 @@ __all__ = [
     "run_record",
     "scan_runs",
     "set_aside",
+    "set_lines_aside",
 ]
 
 RUNS_FILE = "runs.jsonl"
@@ -118,6 +119,8 @@ class RunsScan:
     records: list[dict]
     rejected: list[tuple[int, str, str]]
     partial_tail: bool
+    #: the line number of each record, in the same order
+    lines: list[int] = field(default_factory=list)
 
 
 def _not_a_record(obj) -> str | None:
@@ -152,7 +155,7 @@ def scan_runs(path: str | Path) -> RunsScan:
     partial = bool(lines) and not lines[-1].endswith("\n")
     if partial:
         lines = lines[:-1]
-    records, rejected = [], []
+    records, rejected, numbers = [], [], []
     for no, line in enumerate(lines, start=1):
         try:
             obj = json.loads(line)
@@ -162,9 +165,10 @@ def scan_runs(path: str | Path) -> RunsScan:
         why = _not_a_record(obj)
         if why is None:
             records.append(obj)
+            numbers.append(no)
         else:
             rejected.append((no, line, why))
-    return RunsScan(records, rejected, partial)
+    return RunsScan(records, rejected, partial, numbers)
 
 
 def read_runs(path: str | Path, *, warn: bool = True) -> list[dict]:
@@ -205,9 +209,9 @@ def drop_partial_tail(path: Path) -> None:
             fh.truncate(end)
 
 
-def _archive_name(runs: Path) -> Path:
-    """A name beside ``runs`` that no file has: ``runs.jsonl.<time>``, then ``-2``, ``-3`` ... if taken."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
+def _archive_name(runs: Path, kind: str = "") -> Path:
+    """A name beside ``runs`` that no file has: ``runs.jsonl.<kind><time>``, then ``-2``, ``-3`` ... if taken."""
+    stamp = kind + time.strftime("%Y%m%d-%H%M%S")
     for k in range(1, 10_000):
         cand = runs.with_name(f"{runs.name}.{stamp}" + (f"-{k}" if k > 1 else ""))
         if not cand.exists():
@@ -319,3 +323,25 @@ def directory_scenarios(directory: str | Path) -> dict[str, Scenario]:
         except (GlobalcoopError, TypeError, AttributeError) as exc:
             warnings.warn(f"{manifest}: scenario {name!r} cannot be rebuilt: {exc}", stacklevel=2)
     return out
+
+
+def set_lines_aside(runs: Path, numbers: list[int], kind: str = "changed-") -> Path:
+    """Move the lines ``numbers`` (1-based) of ``runs`` into a new file ``runs.jsonl.<kind><time>``; returns it.
+
+    The new file is written and fsynced before the runs file is rewritten
+    without those lines, so a line is always in one of the two.
+    """
+    drop = set(numbers)
+    lines = runs.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
+    while True:
+        dst = _archive_name(runs, kind)
+        try:
+            with open(dst, "x", encoding="utf-8") as fh:
+                fh.writelines(line for no, line in enumerate(lines, start=1) if no in drop)
+                fh.flush()
+                os.fsync(fh.fileno())
+            break
+        except FileExistsError:
+            continue  # taken between the check and the open: try the next name
+    atomic_write(runs, "".join(line for no, line in enumerate(lines, start=1) if no not in drop))
+    return dst

@@ -1,0 +1,113 @@
+"""Experiments over any catalogue: problems of every kind in one file, the same experiment from Python, the report
+without the trajectory baseline."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import globalcoop as gc
+from globalcoop.catalogue import expand_problem_names
+from globalcoop.cli import main
+from globalcoop.experiment import read_runs
+
+ANY = """
+[experiment]
+name = "any"
+problems = ["case1", "crossing-test-0", "coco:bbob_f008_i01_d05", "pymoo:ackley"]
+methods = ["cmaes", "de"]
+seeds = 2
+budget = 300
+"""
+FIELDS = ("scenario", "guess", "method", "constraints", "seed", "fun", "x", "nfev", "history", "feasible")
+
+
+def same(records):
+    return sorted(tuple(json.dumps(r[k]) for k in FIELDS) for r in records)
+
+
+def test_one_file_runs_resumes_and_reports_problems_of_every_kind(tmp_path, capsys):
+    pytest.importorskip("cocoex")
+    f = tmp_path / "any.toml"
+    f.write_text(ANY)
+    out = tmp_path / "out"
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    recs = read_runs(out / "runs.jsonl")
+    assert len(recs) == 16
+    kinds = {r["scenario"]: (r["guess"], r["constraints"]) for r in recs}
+    assert kinds["case1"] == ("straight", "repair") and kinds["pymoo:ackley"] == ("start", "own")
+    assert all(r["error"] is None and r["feasible"] for r in recs)
+    ackley = [r for r in recs if r["scenario"] == "pymoo:ackley"]
+    assert all(r["target"] == 0.0 for r in ackley)  # pymoo's known optimum travels with the record
+    capsys.readouterr()
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0  # resume: nothing left to run
+    assert "0 run(s) done now, 16 already recorded" in capsys.readouterr().out
+    assert main(["report", str(out)]) == 0
+    md = (out / "report.md").read_text()
+    assert "trajectories_case1.png" in md and "trajectories_pymoo" not in md  # paths only for trajectories
+    assert (out / "convergence_pymoo_ackley.png").exists()  # a file name without the colon
+    # the same experiment built in Python gives the same records
+    exp = gc.Experiment(name="any", problems=["case1", "crossing-test-0", "coco:bbob_f008_i01_d05", "pymoo:ackley"],
+                        methods=["cmaes", "de"], seeds=2, budget=300)  # fmt: skip
+    assert exp.fingerprint == gc.load_experiment(f).fingerprint
+    gc.run_experiment(exp, tmp_path / "py", quiet=True)
+    assert same(read_runs(tmp_path / "py" / "runs.jsonl")) == same(recs)
+
+
+def test_scenarios_alone_keep_their_fingerprint(tmp_path):
+    a = tmp_path / "a.toml"
+    a.write_text('[experiment]\nname = "x"\nscenarios = ["case1"]\nmethods = ["sa"]\nconstraints = ["repair"]\n'
+                 "seeds = 2\nbudget = 50\n")  # fmt: skip
+    b = tmp_path / "b.toml"
+    b.write_text('[experiment]\nname = "x"\nproblems = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 50\n')
+    assert gc.load_experiment(a).fingerprint == gc.load_experiment(b).fingerprint  # constraints default: repair
+
+
+def test_coco_ranges_expand_in_coco_order():
+    names = expand_problem_names("coco:bbob_f001-003_i01-02_d02,05")
+    assert len(names) == 12 and names[0] == "coco:bbob_f001_i01_d02" and names[-1] == "coco:bbob_f003_i02_d05"
+    assert names[1] == "coco:bbob_f001_i02_d02"
+    with pytest.raises(gc.GlobalcoopError, match="range"):
+        expand_problem_names("coco:bbob_f003-001_i01_d02")
+
+
+def test_a_report_without_slsqp_and_with_another_baseline_names_it_everywhere(tmp_path):
+    f = tmp_path / "e.toml"
+    f.write_text('[experiment]\nname = "e"\nproblems = ["case1"]\nmethods = ["cmaes", "sa"]\nseeds = 2\n'
+                 "budget = 200\n")  # fmt: skip
+    out = tmp_path / "o"
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    assert main(["report", str(out)]) == 0  # no slsqp: no baseline, and nothing said of one
+    md = (out / "report.md").read_text()
+    assert "slsqp" not in md and "No baseline" in md and "penalty" not in md
+    assert main(["report", str(out), "--baseline", "cmaes"]) == 0
+    md = (out / "report.md").read_text()
+    assert "slsqp" not in md and "vs cmaes" in md and "Baseline: `cmaes`" in md
+    head = next(line for line in (out / "summary.md").read_text().splitlines() if line.startswith("| scenario"))
+    table = (out / "summary.md").read_text().splitlines()[2:]
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in table]
+    for i, name in enumerate(c.strip() for c in head.strip("|").split("|")):
+        assert any(row[i] for row in cells), f"column {name!r} is empty in every row"
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ('problems = ["coco:bbob_f001-003_i01_d07"]', "problems"),  # no dimension 7 in bbob
+        ('problems = ["pymoo:no-such-problem"]', "problems"),
+        ('problems = ["nothing-by-this-name"]', "problems"),
+        ("problems = []", "problems"),
+        ('problems = ["pymoo:ackley"]\n[experiment.objective]\nkind = "monte-carlo"', "objective"),
+    ],
+)
+def test_bad_problems_are_one_line_before_anything_runs(tmp_path, capsys, text, field):
+    f = tmp_path / "bad.toml"
+    body = '[experiment]\nname = "bad"\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n'
+    head, _, tail = text.partition("\n[")
+    f.write_text(body + head + "\n" + (("[" + tail) if tail else ""))
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"field '{field}'" in err and "Traceback" not in err
+    assert not Path(tmp_path / "o").exists()
