@@ -61,13 +61,57 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _methods(args: argparse.Namespace) -> int:
-    from .optimize import method_spec, methods
+    from .optimize import method_options, method_spec, methods
 
+    if args.name:  # one method: its options, defaults, allowed values and where each default comes from
+        spec = method_spec(args.name)
+        print(f"{spec.name}: {spec.summary} ({spec.library})")
+        options = method_options(args.name)
+        if not options:
+            print("  no options")
+        for o in options:
+            allowed = f", {o.allowed}" if o.allowed else ""
+            print(f"  {o.name} ({o.type}{allowed}) = {o.default!r}")
+            if o.source:
+                print(f"      {o.source}")
+        return 0
     for name in methods():
         spec = method_spec(name)
         version = spec.version() if spec.available() else None
         where = f"{spec.library} {version}" if version else f"not installed: {spec.install()}"
         print(f"{name:<24} {where:<44} {spec.summary}")
+    return 0
+
+
+def _minimize(args: argparse.Namespace) -> int:
+    import json
+    import tomllib
+
+    from ._io import atomic_write
+    from .catalogue import get_problem
+    from .experiment.store import run_record
+    from .optimize import minimize
+
+    options = {}
+    for item in args.option:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise GlobalcoopError(f"--option: expected KEY=VALUE, got {item!r}")
+        try:
+            options[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            options[key.strip()] = value.strip()  # a bare word: the string itself
+    problem = get_problem(args.problem, constraints=args.constraints)
+    r = minimize(problem, args.method, budget=args.budget, seed=args.seed, options=options, n_jobs=args.n_jobs)
+    print(f"{args.problem} {args.method}: fun = {r.fun:.10g}, feasible = {r.feasible}, nfev = {r.nfev}, "
+          f"nit = {r.nit}, {r.wall_time:.2f} s; {r.message}")  # fmt: skip
+    if r.violations:
+        print("largest violations: " + ", ".join(f"{k} {v:.3g}" for k, v in r.violations.items()))
+    if args.out:
+        rec = {"problem": args.problem, "method": args.method, "seed": args.seed, "budget": args.budget,
+               "options": options} | run_record(r)  # fmt: skip
+        atomic_write(Path(args.out), json.dumps(rec) + "\n")
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -125,7 +169,21 @@ def _build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="evaluate the paper cases' initial guesses and print their costs")
     d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
     d.set_defaults(func=_demo)
-    sub.add_parser("methods", help="list the registered optimisation methods").set_defaults(func=_methods)
+    m = sub.add_parser("methods", help="list the registered optimisation methods, or one method's options")
+    m.add_argument("name", nargs="?", help="a method: list its options, defaults and where they come from")
+    m.set_defaults(func=_methods)
+
+    mz = sub.add_parser("minimize", help="run one method on one problem and print the result")
+    mz.add_argument("problem", help="any name gc.get_problem knows: case1, crossing-test-0, coco:..., pymoo:...")
+    mz.add_argument("method", help="a registered method (globalcoop methods)")
+    mz.add_argument("--budget", type=count, required=True, help="evaluations")
+    mz.add_argument("--seed", type=natural, default=0)
+    mz.add_argument("--constraints", default=None, help="a trajectory problem's mode: repair (default) or penalty")
+    mz.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                    help="a method option, its value as TOML (sigma0=0.1, restarts='none'); repeatable")  # fmt: skip
+    mz.add_argument("--n-jobs", type=count, default=1)
+    mz.add_argument("--out", default=None, help="write the run as one JSON record to this file")
+    mz.set_defaults(func=_minimize)
 
     r = sub.add_parser("run", help="run (or resume) an experiment file into a directory")
     r.add_argument("experiment", help="experiment TOML file")
@@ -141,7 +199,11 @@ def _build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="tables and pictures of a run directory")
     rep.add_argument("directory", help="directory holding runs.jsonl")
-    rep.add_argument("--baseline", default=None, help="method the others are compared with (default: slsqp)")
+    rep.add_argument(
+        "--baseline",
+        default=None,
+        help="method the others are compared with (default: slsqp where it has runs, else none)",
+    )
     rep.set_defaults(func=_report)
 
     v = sub.add_parser("validate", help="Monte-Carlo validation of a run directory's best trajectories")

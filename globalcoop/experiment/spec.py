@@ -25,7 +25,7 @@ from ..catalogue import expand_problem_names, get_problem
 from ..errors import ExperimentError, GlobalcoopError
 from ..evaluator import CostEvaluator
 from ..montecarlo import check_settings
-from ..optimize.registry import method_spec, parse_options
+from ..optimize.registry import did_you_mean, method_spec, parse_options
 from ..optimize.registry import methods as registered_methods
 from ..problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES
 from ..scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
@@ -380,7 +380,11 @@ def _methods(r: _Reading) -> dict[str, dict[str, Any]]:
         try:  # registered, or a name a library's registry resolves ("nevergrad:DE")
             spec = method_spec(m)
         except ValueError:
-            raise r.fail("methods", f"unknown method {m!r} (registered: {', '.join(registered_methods())})") from None
+            raise r.fail(
+                "methods",
+                f"unknown method {m!r}{did_you_mean(m, registered_methods())} (registered: "
+                f"{', '.join(registered_methods())})",
+            ) from None
         if not spec.available():
             raise r.fail("methods", f"method {m!r} needs {spec.library}, which is not installed: {spec.install()}")
         if not isinstance(opts, dict):

@@ -32,7 +32,16 @@ from .base import (
 from .ecosystem import coco_problem, from_pymoo, to_pymoo
 from .minimize import minimize, start_point
 from .problem import EQ_TOL, INEQ_TOL, BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
-from .registry import MethodSpec, method_spec, method_summary, methods, register, register_method, register_prefix
+from .registry import (
+    MethodSpec,
+    method_options,
+    method_spec,
+    method_summary,
+    methods,
+    register,
+    register_method,
+    register_prefix,
+)
 
 __all__ = [
     "EQ_TOL",
@@ -54,6 +63,7 @@ __all__ = [
     "as_problem",
     "coco_problem",
     "from_pymoo",
+    "method_options",
     "method_spec",
     "method_summary",
     "methods",

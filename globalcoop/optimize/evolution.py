@@ -214,4 +214,5 @@ def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOption
         updating="deferred",
         callback=lambda intermediate_result: obj.exhausted,
     )
-    return int(res.nit), str(res.message)
+    # scipy says "callback function requested stop early" when the budget stops it: say it in the project's words
+    return int(res.nit), "evaluation budget spent" if obj.exhausted else str(res.message)

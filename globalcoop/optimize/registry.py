@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import inspect
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -10,8 +13,8 @@ from typing import Any
 from .._registry import Registry
 from ..errors import GlobalcoopError
 
-__all__ = ["MethodSpec", "method_spec", "method_summary", "methods", "parse_options", "register", "register_method",
-           "register_prefix"]  # fmt: skip
+__all__ = ["MethodSpec", "OptionInfo", "did_you_mean", "method_options", "method_spec", "method_summary", "methods",
+           "parse_options", "register", "register_method", "register_prefix"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -159,7 +162,85 @@ def _spec(name: str) -> MethodSpec:
             spec = PREFIXES.get(prefix)(rest)
             if spec is not None:
                 return spec
-    raise GlobalcoopError(f"method: unknown {name!r}; registered: {', '.join(REGISTRY)}")
+    raise GlobalcoopError(f"method: unknown {name!r}{did_you_mean(name, REGISTRY.names())}; registered: "
+                          f"{', '.join(REGISTRY)}")  # fmt: skip
+
+
+def did_you_mean(name, known) -> str:
+    """``" (did you mean 'x'?)"`` for the known names closest to ``name`` (case aside), or ``""``."""
+    if not isinstance(name, str):
+        return ""
+    lower = {k.lower(): k for k in known}
+    close = [lower[c] for c in difflib.get_close_matches(name.lower(), list(lower), n=2, cutoff=0.6)]
+    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+
+
+@dataclass(frozen=True)
+class OptionInfo:
+    """One option of a method (:func:`method_options`).
+
+    Attributes
+    ----------
+    name : str
+    type : str
+        Its type as written in the options class.
+    default : object
+    allowed : str
+        Its range (``[low, high]``, ``(low, high]``) or its choices; ``""`` when any value of its type is allowed.
+    source : str
+        Where the default comes from, from the options class's documentation.
+    """
+
+    name: str
+    type: str
+    default: Any
+    allowed: str
+    source: str
+
+
+def method_options(name: str) -> tuple[OptionInfo, ...]:
+    """The options of method ``name``: each one's type, default, allowed values and where its default comes from.
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> [(o.name, o.default) for o in gc.method_options("cmaes")]
+    [('popsize', None), ('sigma0', 0.055), ('restarts', 'ipop')]
+    """
+    cls = _spec(name).options
+    doc = inspect.getdoc(cls) or ""
+    out = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        allowed = ""
+        if f.name in getattr(cls, "_choices", {}):
+            allowed = "one of " + ", ".join(map(repr, cls._choices[f.name]))
+        elif f.name in getattr(cls, "_ranges", {}):
+            lo, hi = cls._ranges[f.name]
+            left = "(" if f.name in getattr(cls, "_open", ()) else "["
+            allowed = f"{left}{lo:g}, {'inf)' if hi is None else f'{hi:g}]'}"
+        out.append(OptionInfo(f.name, _type_name(hints[f.name]), default, allowed, _described(doc, f.name)))
+    return tuple(out)
+
+
+def _type_name(hint) -> str:
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
+
+
+def _described(doc: str, field: str) -> str:
+    """The paragraph of an options class's docstring that describes ``field`` (``field : text``), joined."""
+    lines = doc.splitlines()
+    for i, line in enumerate(lines):
+        names = [n.strip() for n in line.split(":", 1)[0].split(",")] if " : " in line or line.endswith(":") else []
+        if field in names:
+            text = [line.split(":", 1)[1].strip()]
+            for more in lines[i + 1 :]:
+                if not more.startswith(" ") or not more.strip():
+                    break
+                text.append(more.strip())
+            return " ".join(t for t in text if t)
+    return ""
 
 
 def parse_options(method: str, options: dict[str, Any] | None):
