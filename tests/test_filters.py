@@ -171,9 +171,12 @@ def test_the_monte_carlo_objective_from_an_experiment_file(tmp_path):
     prob = gc.TrajectoryProblem(gc.get_scenario("case1"), objective="monte-carlo", trials=12, filter="iekf")
     assert rec["fun"] == pytest.approx(prob.monte_carlo(np.array(rec["x"])[None])[0], abs=1e-9)
     assert rec["planned_cost"] == pytest.approx(gc.CostEvaluator(gc.get_scenario("case1")).cost(rec["x"]))
-    # the objective is part of what the experiment is: a changed one refuses to resume
+    # the objective is part of a cell's identity: a changed one sets the old record aside and runs again
     exp.write_text(exp.read_text().replace("trials = 12", "trials = 13"))
-    assert main(["run", str(exp), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert main(["run", str(exp), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    (rec,) = [json.loads(x) for x in (tmp_path / "out" / "runs.jsonl").read_text().splitlines()]
+    assert rec["objective_options"]["trials"] == 13
+    assert len(list((tmp_path / "out").glob("runs.jsonl.changed-*"))) == 1
 
 
 @pytest.mark.parametrize(
