@@ -115,6 +115,29 @@ def _minimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _warmup(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from .evaluator import CostEvaluator
+    from .scenario import get_scenario
+
+    t0 = time.perf_counter()
+    sc = get_scenario("case1")
+    ev = CostEvaluator(sc)
+    U = sc.initial_guess("straight")
+    ev.cost_batch(np.stack([U, U]))  # real rows
+    ev.rollout(U)  # with every covariance kept
+    for repair, x in ((False, U), (True, U[: -2 * sc.n_robots])):
+        ev.forward(x[None].astype(complex), repair=repair)  # complex-step rows
+        ev.gradient(x, repair=repair)  # the adjoint
+        ev.smooth_constraints(x, repair=repair, jac=True)
+        ev.smooth_constraints(x, repair=repair, jac=False)
+    print(f"compiled kernel ready ({time.perf_counter() - t0:.1f} s); later processes load it from the cache")
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     from .experiment import RUNS_FILE, check_scheduler_address, load_experiment, run_experiment
 
@@ -169,6 +192,7 @@ def _build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="evaluate the paper cases' initial guesses and print their costs")
     d.add_argument("scenario", nargs="*", help="scenario TOML files (default: the paper's case1 and case2)")
     d.set_defaults(func=_demo)
+    sub.add_parser("warmup", help="compile the evaluator's kernel now, once per environment").set_defaults(func=_warmup)
     m = sub.add_parser("methods", help="list the registered optimisation methods, or one method's options")
     m.add_argument("name", nargs="?", help="a method: list its options, defaults and where they come from")
     m.set_defaults(func=_methods)

@@ -9,7 +9,10 @@ not with the number of steps ``K``.
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -414,6 +417,38 @@ class CostEvaluator:
         raise NotImplementedError
 
 
+#: Whether this process has said that it compiles the kernel (it says so once).
+_COMPILE_NOTICE = {"given": False}
+
+
+def _notice_compilation() -> None:
+    """One line on stderr when this process is about to compile the kernel: its on-disk cache is empty.
+
+    numba keeps compiled code beside the module (``__pycache__``, or
+    ``NUMBA_CACHE_DIR``); only a fresh environment compiles, for 20 to 40 s.
+    """
+    if _COMPILE_NOTICE["given"]:
+        return
+    _COMPILE_NOTICE["given"] = True
+    from . import _kernel
+
+    folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
+    cached = all(any(folder.rglob(f"_kernel.{f}-*.nbi")) for f in ("forward_rows", "gradient_row"))
+    if not cached:
+        print(
+            "globalcoop: compiling the evaluator's kernel (numba) for this environment, once: about 20 to 40 s "
+            "(`globalcoop warmup` does it ahead of time)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _writable(a: np.ndarray) -> np.ndarray:
+    """``a`` contiguous and writable (copied only if it is not): numba compiles a read-only array as another
+    type, so one layout keeps the kernel to one compiled version per dtype, the one ``globalcoop warmup`` makes."""
+    return np.require(a, requirements=("C", "W"))
+
+
 class _CompiledEvaluator(CostEvaluator):
     """The compiled kernel (:mod:`globalcoop._kernel`): one row at a time in scalar loops."""
 
@@ -422,6 +457,7 @@ class _CompiledEvaluator(CostEvaluator):
     def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
         from . import _kernel
 
+        _notice_compilation()
         self._arrays = _kernel.scenario_arrays(scenario)
         super().__init__(scenario, backend)
 
@@ -434,7 +470,7 @@ class _CompiledEvaluator(CostEvaluator):
     def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:
         from ._kernel import gradient_row
 
-        cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
+        cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)
         d = x.size
         jac = np.zeros((U.size, d))
         jac[np.arange(d), np.arange(d)] = 1.0
@@ -448,7 +484,7 @@ class _CompiledEvaluator(CostEvaluator):
         if jac:
             # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
             # and the strict test come from it, as everywhere results are reported
-            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(x, *self._arrays, repair)
+            cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)
             g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns(repair), self._arrays[3], repair)
             return SmoothValues(float(cost), float(total.sum()), worst, grad, g, g_jac, pos, dpos)
         # the values alone, from the real pass, through the same compiled algebra
@@ -474,7 +510,7 @@ class _CompiledEvaluator(CostEvaluator):
 
     def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):
         """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""
-        X = np.ascontiguousarray(X)
+        X = _writable(X)
         D = 3 * self.scenario.n_robots
         shape = (X.shape[0], self.scenario.n_segments, D, D) if keep else (0, 0, 0, 0)
         covs = np.zeros(shape, dtype=X.dtype)

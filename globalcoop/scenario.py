@@ -161,6 +161,11 @@ class Scenario:
             )
 
         starts = _as_matrix(self.starts, 3, "start", fail)
+        turned = np.flatnonzero(np.abs(starts[:, 2]) > 2 * math.pi)
+        if turned.size:  # a heading in degrees by mistake (90 for pi/2) would otherwise be taken silently
+            k = int(turned[0])
+            raise fail("robots", f"robot {k + 1}: the start heading {float(starts[k, 2])!r} is outside [-2 pi, 2 pi]; "
+                                 "headings are in radians")  # fmt: skip
         goals = _as_matrix(self.goals, 2, "goal", fail)
         if len(starts) != len(goals):
             raise fail("robots", f"{len(starts)} starts but {len(goals)} goals")

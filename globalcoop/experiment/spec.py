@@ -372,10 +372,27 @@ def _guesses(r: _Reading) -> dict[str, tuple[str, ...]]:
 
 def _methods(r: _Reading) -> dict[str, dict[str, Any]]:
     meths = r.table["methods"]
-    if isinstance(meths, list) and all(isinstance(m, str) for m in meths) and meths:
-        meths = {m: {} for m in meths}
+    if isinstance(meths, str):  # one name, as for every list field
+        meths = [meths]
+    if isinstance(meths, (list, tuple)) and meths:  # names, and inline tables {name = "de", popsize = 8}
+        listed: dict[str, dict[str, Any]] = {}
+        for m in meths:
+            if isinstance(m, dict) and isinstance(m.get("name"), str):
+                name, opts = m["name"], {k: v for k, v in m.items() if k != "name"}
+            elif isinstance(m, str):
+                name, opts = m, {}
+            else:
+                raise r.fail("methods", f"expected a method name or a table with its 'name' and options, got {m!r}")
+            if name in listed:
+                raise r.fail("methods", f"method {name!r} is listed twice")
+            listed[name] = opts
+        meths = listed
     if not isinstance(meths, dict) or not meths:
-        raise r.fail("methods", "expected a list of names or a table of [experiment.methods.NAME] option tables")
+        raise r.fail(
+            "methods",
+            "expected a list of names (or of {name = ..., option = ...} tables) or a table of "
+            "[experiment.methods.NAME] option tables",
+        )
     for m, opts in meths.items():
         try:  # registered, or a name a library's registry resolves ("nevergrad:DE")
             spec = method_spec(m)

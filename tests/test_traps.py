@@ -1,0 +1,67 @@
+"""The small traps of a first hour, each fixed or refused in one line."""
+
+from __future__ import annotations
+
+import pytest
+
+import globalcoop as gc
+from globalcoop.cli import main
+
+BASE = '[experiment]\nname = "t"\nscenarios = ["case1"]\nseeds = 1\nbudget = 30\n'
+
+
+def run(tmp_path, text, capsys):
+    f = tmp_path / "t.toml"
+    f.write_text(text)
+    code = main(["run", str(f), "--out", str(tmp_path / "o"), "--quiet"])
+    return code, capsys.readouterr().err.strip()
+
+
+def test_constraints_default_to_repair_in_files_as_in_python(tmp_path, capsys):
+    code, _ = run(tmp_path, BASE + 'methods = ["sa"]\n', capsys)
+    assert code == 0
+    exp = gc.load_experiment(tmp_path / "t.toml")
+    assert exp.constraints == ("repair",)
+
+
+def test_a_string_where_a_list_is_expected_is_a_list_of_one_for_every_list_field(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[experiment]\nname = "s"\nscenarios = "case1"\nmethods = "sa"\nconstraints = "penalty"\n'
+                 'guesses = "straight"\nseeds = 1\nbudget = 30\n')  # fmt: skip
+    exp = gc.load_experiment(f)
+    assert list(exp.scenarios) == ["case1"] and list(exp.methods) == ["sa"] and exp.constraints == ("penalty",)
+
+
+def test_methods_may_mix_names_and_option_tables(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text(BASE + 'methods = ["sa", {name = "de", popsize = 8}]\n')
+    mixed = gc.load_experiment(f)
+    assert mixed.methods == {"sa": {}, "de": {"popsize": 8}}
+    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30, methods={"sa": {}, "de": {"popsize": 8}})
+    assert mixed.fingerprint == tables.fingerprint
+
+
+@pytest.mark.parametrize(
+    ("methods", "needle"),
+    [
+        ('["CMAES"]', "did you mean 'cmaes'"),
+        ('["slsqp-multistrat"]', "did you mean 'slsqp-multistart'"),
+        ('["sa", "sa"]', "listed twice"),
+        ("[{popsize = 8}]", "'name'"),
+    ],
+)
+def test_method_names_get_a_did_you_mean_in_one_line(tmp_path, capsys, methods, needle):
+    code, err = run(tmp_path, BASE + f"methods = {methods}\n", capsys)
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err and "field 'methods'" in err
+
+
+def test_a_heading_in_degrees_is_refused(tmp_path):
+    f = tmp_path / "deg.toml"
+    f.write_text(
+        "dt = 0.1\nsegments = 2\nsegment_duration = 10.0\nsigma_v = 0.025\nsigma_w = 0.035\nsigma_range = 0.05\n"
+        "p0_std = [0.1, 0.1, 0.0175]\nv_max = 0.5\nr_min = 0.5\nrho_min = 0.5\n"
+        "[[robots]]\nstart = [0.0, 0.0, 90.0]\ngoal = [0.0, 5.0]\n"
+        "[[robots]]\nstart = [2.0, 0.0, 1.57]\ngoal = [2.0, 5.0]\n"
+    )
+    with pytest.raises(gc.ScenarioError, match=r"robot 1: the start heading 90.0 is outside \[-2 pi, 2 pi\]"):
+        gc.load_scenario(f)
