@@ -29,3 +29,38 @@ def test_the_problem_contract_pages_examples_run():
     assert len(blocks) >= 2
     for block in blocks:  # each block stands alone, as a reader would paste it
         exec(compile(block, str(DOCS / "problems.md"), "exec"), {})
+
+
+ROOT = DOCS.parent
+
+
+def test_the_readmes_taste_runs(tmp_path, monkeypatch):
+    import re
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"## A taste\n\n```python\n(.*?)```", text, re.S)
+    monkeypatch.chdir(tmp_path)  # it writes runs/taste
+    exec(compile(block, "README.md", "exec"), {})
+    assert (tmp_path / "runs" / "taste" / "runs.jsonl").exists()
+
+
+def test_the_findings_gains_table_is_the_committed_summarys():
+    """Every gain quoted in the paper-cases table of docs/findings.md is the committed summary's, to its 2 decimals."""
+    import csv
+    import re
+
+    rows = list(csv.DictReader((ROOT / "results" / "paper" / "summary.csv").open(encoding="utf-8")))
+    gain = {(r["scenario"], r["guess"], r["method"], r["constraints"]): float(r["improvement_om"]) for r in rows}
+    text = (DOCS / "findings.md").read_text(encoding="utf-8")
+    table = text[text.index("| method | case1 from straight") :].split("\n\n")[0].splitlines()[2:]
+    cells = [("case1", "straight"), ("case2", "straight"), ("case2", "drive-then-range")]
+    checked = 0
+    for line in table:
+        parts = [p.strip() for p in line.strip("|").split("|")]
+        method = re.search(r"`([^`]+)`", parts[0]).group(1)
+        for (scen, guess), cell in zip(cells, parts[1:], strict=True):
+            for mode, quoted in zip(("repair", "penalty"), cell.replace("*", "").split("/"), strict=True):
+                value = round(gain[(scen, guess, method, mode)], 2) + 0.0  # -0.00 is quoted as 0.00
+                assert value == float(quoted), (method, scen, guess, mode, value, quoted)
+                checked += 1
+    assert checked == 13 * 3 * 2
