@@ -26,6 +26,7 @@ against the covariance of its real errors; zero for a consistent filter).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import joblib
@@ -42,15 +43,20 @@ from .scenario import Scenario
 __all__ = [
     "CHUNK",
     "FILTERS",
+    "TRIALS_PER_DIMENSION",
     "MonteCarloObjective",
     "Noise",
     "Trials",
     "Validation",
     "check_settings",
+    "sample_logdet_bias",
     "simulate",
     "validate",
 ]
 
+#: Below this many trials per state dimension, validation's intervals are not valid (the ln det of a sample
+#: covariance is biased low, :func:`sample_logdet_bias`: 0.8 nats at 10 per dimension for 5 robots).
+TRIALS_PER_DIMENSION = 10
 #: Trials per chunk (the unit of parallel work and of random streams).
 CHUNK = 250
 #: The filters :func:`simulate` runs (:data:`globalcoop.filters.UPDATES`).
@@ -100,6 +106,14 @@ class Validation:
     trials, tracking, seed
     filter : str
         One of :data:`FILTERS`.
+    logdet_bias : float
+        The expected ``empirical_logdet`` minus the true ``ln det`` for
+        Gaussian errors at these trials (:func:`sample_logdet_bias`):
+        negative, and large for few trials.
+    enough_trials : bool
+        ``trials`` is at least :data:`TRIALS_PER_DIMENSION` times the state
+        dimension; below it the intervals are not valid (they are centred on
+        a biased estimate, by ``logdet_bias``).
     """
 
     predicted_logdet: float
@@ -121,6 +135,8 @@ class Validation:
     tracking: bool
     seed: int | None
     filter: str = "ekf"
+    logdet_bias: float = 0.0
+    enough_trials: bool = True
 
 
 @dataclass(frozen=True)
@@ -432,6 +448,14 @@ def validate(
     else:
         parts = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_chunk)(*a) for a in calls)
     err, Pf, est = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    if trials < TRIALS_PER_DIMENSION * 3 * scenario.n_robots:
+        D = 3 * scenario.n_robots
+        warnings.warn(
+            f"validate: {trials} trials for a {D}-dimensional state are too few for valid intervals (at least "
+            f"{TRIALS_PER_DIMENSION * D}): the ln det of the sample covariance is biased by "
+            f"{sample_logdet_bias(trials, D):+.2f} nats here, and its bootstrap interval is centred on the bias",
+            stacklevel=2,
+        )
     if not np.isfinite(err).all():
         raise GlobalcoopError(
             f"U: the {filter} broke down in {int((~np.isfinite(err).all(axis=1)).sum())} of {trials} trials "
@@ -481,7 +505,29 @@ def validate(
         tracking=bool(tracking),
         seed=seed if isinstance(seed, (int, np.integer)) else None,
         filter=filter,
+        logdet_bias=sample_logdet_bias(int(trials), d),
+        enough_trials=bool(trials >= TRIALS_PER_DIMENSION * d),
     )
+
+
+def sample_logdet_bias(trials: int, dim: int) -> float:
+    """``E[ln det C] - ln det Sigma`` for the sample covariance ``C`` of ``trials`` Gaussian vectors of ``dim``.
+
+    ``(T - 1) C`` is Wishart with ``T - 1`` degrees of freedom, so the bias is
+    ``dim ln(2 / (T - 1)) + sum_{i=1}^{dim} psi((T - i) / 2)`` (``psi`` the digamma
+    function): always negative, about ``-dim (dim + 1) / (2 T)`` for many trials.
+    At 50 trials of a 15-dimensional state (5 robots) it is -2.76 nats; at 150, -0.84; at 1,000, -0.12.
+
+    Examples
+    --------
+    >>> from globalcoop.montecarlo import sample_logdet_bias
+    >>> round(sample_logdet_bias(50, 15), 2), round(sample_logdet_bias(1000, 15), 2)
+    (-2.76, -0.12)
+    """
+    from scipy.special import digamma
+
+    T, D = int(trials), int(dim)
+    return float(D * math.log(2.0 / (T - 1)) + sum(digamma((T - i) / 2.0) for i in range(1, D + 1)))
 
 
 # ---------------------------------------------------------------------- CLI
@@ -508,4 +554,6 @@ def validation_row(v: Validation) -> dict:
         "rms_lo": v.rms_interval[0],
         "rms_hi": v.rms_interval[1],
         "trials": v.trials,
+        "logdet_bias": v.logdet_bias,
+        "enough_trials": v.enough_trials,
     }

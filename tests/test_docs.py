@@ -19,6 +19,17 @@ def test_the_sphinx_site_builds_without_a_warning(tmp_path):
     page = (tmp_path / "html" / "api" / "optimize.html").read_text(encoding="utf-8")
     assert "globalcoop.optimize.minimize" in page and "Parameters" in page  # numpydoc rendered the API
     assert (tmp_path / "html" / "architecture.html").exists()
+    # every public name of ``import globalcoop as gc`` has its reference entry
+    from sphinx.util.inventory import InventoryFile
+
+    import globalcoop as gc
+
+    with open(tmp_path / "html" / "objects.inv", "rb") as fh:
+        inventory = InventoryFile.load(fh, "", lambda *parts: "/".join(parts))
+    documented = {name.rsplit(".", 1)[-1] for kind in inventory.values() for name in kind} if isinstance(
+        inventory, dict) else {item.name.rsplit(".", 1)[-1] for item in inventory}  # fmt: skip
+    missing = [n for n in gc.__all__ if n not in documented]
+    assert not missing, f"no reference entry for {missing}"
 
 
 def test_the_problem_contract_pages_examples_run():
@@ -64,3 +75,23 @@ def test_the_findings_gains_table_is_the_committed_summarys():
                 assert value == float(quoted), (method, scen, guess, mode, value, quoted)
                 checked += 1
     assert checked == 13 * 3 * 2
+
+
+def test_the_results_schema_names_every_field_of_a_record_and_of_the_manifest(tmp_path):
+    import json
+
+    import globalcoop as gc
+
+    schema = (DOCS / "schema.md").read_text(encoding="utf-8")
+    exp = gc.Experiment(name="schema", problems=["case1", "pymoo:g6"], methods=["sa"], seeds=1, budget=60)
+    gc.run_experiment(exp, tmp_path / "a", quiet=True)
+    mc = gc.Experiment(name="mc", scenarios=["case1"], methods=["sa"], seeds=1, budget=8,
+                       objective={"kind": "monte-carlo", "trials": 10})  # fmt: skip
+    gc.run_experiment(mc, tmp_path / "b", quiet=True)
+    keys = set()
+    for d in ("a", "b"):
+        keys |= {k for line in (tmp_path / d / "runs.jsonl").read_text().splitlines() for k in json.loads(line)}
+        keys |= set(json.loads((tmp_path / d / "experiment.json").read_text()))
+    missing = sorted(k for k in keys if f"| `{k}` |" not in schema)
+    assert not missing, f"fields without a row in docs/schema.md: {missing}"
+    assert {"cell", "target", "simulations", "objective_options"} <= keys  # the optional ones were exercised

@@ -74,3 +74,22 @@ def test_validate_command(tmp_path, capsys):
     assert "case1, ekf, open-loop" in md and "over straight: predicted" in md and "empirical" in md
     assert (tmp_path / "validation.csv").read_text().count("\n") == 5  # header + 2 trajectories x 2 controls
     assert main(["validate", str(tmp_path / "nowhere")]) == 2
+
+
+def test_too_few_trials_warn_and_the_bias_is_the_wishart_closed_form():
+    import warnings
+
+    from globalcoop.montecarlo import TRIALS_PER_DIMENSION, empirical_logdet, sample_logdet_bias
+
+    # the closed form against a direct simulation of Gaussian errors
+    rng = np.random.default_rng(0)
+    errors = rng.standard_normal((4000, 50, 15))
+    assert empirical_logdet(errors).mean() == pytest.approx(sample_logdet_bias(50, 15), abs=0.05)
+    sc = gc.get_scenario("case1")
+    with pytest.warns(UserWarning, match="too few for valid intervals"):
+        v = gc.validate(sc, sc.initial_guess(), trials=50, seed=0)
+    assert not v.enough_trials and v.logdet_bias == pytest.approx(sample_logdet_bias(50, 9))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # enough trials: no warning
+        v = gc.validate(sc, sc.initial_guess(), trials=TRIALS_PER_DIMENSION * 9, seed=0)
+    assert v.enough_trials

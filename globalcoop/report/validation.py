@@ -110,9 +110,16 @@ def validation_markdown(table) -> str:
     for r in table.itertuples():
         mean_ld = getattr(r, "mean_filter_logdet", float("nan"))
         split = f"{r.nees_observable:.2f} / {r.nees_unobservable:.2f}" if has_split else ""
+        # below TRIALS_PER_DIMENSION trials a dimension the interval is centred on a biased estimate: not shown
+        few = not getattr(r, "enough_trials", True)
+        interval = (
+            f"(too few trials: biased by {r.logdet_bias:+.2f})"
+            if few
+            else f"[{r.empirical_lo:.2f}, {r.empirical_hi:.2f}]"
+        )
         out.append(
             f"| {r.scenario} | {r.trajectory} | {r.filter} | {r.control} | {r.predicted_logdet:.3f} "
-            f"| {r.empirical_logdet:.3f} [{r.empirical_lo:.2f}, {r.empirical_hi:.2f}] | {r.filter_logdet:.3f} "
+            f"| {r.empirical_logdet:.3f} {interval} | {r.filter_logdet:.3f} "
             f"| {mean_ld:.3f} | {r.nees_mean:.2f} [{r.nees_lo:.2f}, {r.nees_hi:.2f}]"
             f"{'' if r.consistent else ' (inconsistent)'} | {split} | {r.rms_position:.3f} |"
         )
