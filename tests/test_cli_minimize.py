@@ -64,3 +64,10 @@ def test_every_method_has_its_options_listed():
 def test_de_says_in_its_own_words_that_the_budget_stopped_it():
     r = gc.minimize(gc.get_scenario("case1"), "de", budget=500, seed=0)
     assert "callback" not in r.message and "budget" in r.message
+
+
+@pytest.mark.parametrize("method", [m for m in gc.methods() if gc.optimize.method_spec(m).available()])
+def test_every_method_says_in_the_projects_words_when_the_budget_stopped_it(method):
+    r = gc.minimize(lambda X: (X**2).sum(axis=1), method, bounds=([-1.0] * 3, [2.0] * 3), budget=40, seed=0)
+    if r.status == gc.Status.BUDGET_EXHAUSTED:
+        assert "budget" in r.message, r.message

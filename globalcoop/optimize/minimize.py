@@ -183,8 +183,10 @@ def minimize(
             obj.evaluate(x0[None])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
                 nit, message = spec.solve(obj, x0, rng, opts)
-                if obj.exhausted:
+                if obj.exhausted:  # the budget stopped it: said in the project's words, whatever the library said
                     status = Status.BUDGET_EXHAUSTED
+                    if "budget" not in message:
+                        message = f"evaluation budget spent; {message}" if message else "evaluation budget spent"
         except BudgetExhausted:
             message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
