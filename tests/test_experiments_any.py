@@ -111,3 +111,18 @@ def test_bad_problems_are_one_line_before_anything_runs(tmp_path, capsys, text, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"field '{field}'" in err and "Traceback" not in err
     assert not Path(tmp_path / "o").exists()
+
+
+def test_budgets_may_scale_with_the_dimension(tmp_path):
+    pytest.importorskip("cocoex")
+    exp = gc.Experiment(name="perdim", problems=["coco:bbob_f001_i01_d02,05", "case1"], methods=["sa"], seeds=1,
+                        budget_per_dim=10)  # fmt: skip
+    assert {s.scenario: exp.budget_of(s) for s in exp.grid()} == {
+        "case1": 10 * 18, "coco:bbob_f001_i01_d02": 20, "coco:bbob_f001_i01_d05": 50}  # fmt: skip
+    gc.run_experiment(exp, tmp_path / "o", quiet=True)
+    recs = {r["scenario"]: r for r in read_runs(tmp_path / "o" / "runs.jsonl")}
+    assert {k: r["budget"] for k, r in recs.items()} == {"case1": 180, "coco:bbob_f001_i01_d02": 20,
+                                                         "coco:bbob_f001_i01_d05": 50}  # fmt: skip
+    assert all(r["nfev"] <= r["budget"] for r in recs.values())
+    with pytest.raises(gc.ExperimentError, match="budget"):
+        gc.Experiment(name="x", problems=["case1"], methods=["sa"], seeds=1, budget=10, budget_per_dim=2)

@@ -403,7 +403,8 @@ def cell_id(exp: Experiment, spec: RunSpec) -> str:
     sc = exp.scenarios.get(spec.scenario)
     return _cell(
         sc.to_dict() if sc is not None else spec.scenario,
-        spec, exp.methods[spec.method], exp.budget, {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}, exp.objective,
+        spec, exp.methods[spec.method], exp.budget_of(spec), {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol},
+        exp.objective,
     )  # fmt: skip
 
 
@@ -467,7 +468,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
             exp.name,
             exp.scenarios.get(s.scenario, s.scenario),
             s,
-            exp.budget,
+            exp.budget_of(s),
             exp.methods[s.method],
             tols,
             exp.fingerprint,

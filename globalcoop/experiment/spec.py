@@ -11,6 +11,7 @@ runs depend on, and nothing of how they are executed, makes the
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from collections.abc import Callable
@@ -55,6 +56,7 @@ _KEYS = {
     "seeds",
     "seed",
     "budget",
+    "budget_per_dim",
     "n_jobs",
     "backend",
     "scheduler",
@@ -64,7 +66,7 @@ _KEYS = {
     "objective",
 }
 
-_REQUIRED = ("methods", "seeds", "budget")
+_REQUIRED = ("methods", "seeds")
 #: The mode of a problem that is not a trajectory problem: its own constraints, as it declares them.
 OWN = "own"
 #: The start of a problem that is not a trajectory problem: its own, else a random point from the seed.
@@ -98,6 +100,7 @@ def _scheduler(v) -> str:
 _SCALARS: dict[str, tuple] = {
     "name": (_name, None),
     "budget": (lambda v: integer(v, "'budget'", 1, MAX_BUDGET), None),
+    "budget_per_dim": (lambda v: integer(v, "'budget_per_dim'", 1, MAX_BUDGET), None),
     "seed": (lambda v: integer(v, "'seed'", 0, 2**63 - 1), 0),
     "n_jobs": (lambda v: integer(v, "'n_jobs'", 1, 1024), 1),
     "backend": (lambda v: choice(v, "'backend'", ("loky", "dask")), "loky"),
@@ -189,7 +192,7 @@ class Experiment:
     methods: dict[str, dict[str, Any]]
     constraints: tuple[str, ...]
     seeds: tuple[int, ...]
-    budget: int
+    budget: int | None
     n_jobs: int
     backend: str
     scheduler: str | None
@@ -203,6 +206,8 @@ class Experiment:
     #: Problems that are not trajectory problems, by their catalogue names (:func:`~globalcoop.get_problem`):
     #: each runs with its own constraints (mode ``"own"``) from its own start (guess ``"start"``).
     problems: tuple[str, ...] = ()
+    #: Evaluations a run per variable (COCO's budgets): a run of a d-variable problem gets ``budget_per_dim * d``.
+    budget_per_dim: int | None = None
 
     def __init__(self, *, source: str = "<python>", folder: str | Path | None = None, **fields: Any) -> None:
         unknown = sorted(set(fields) - _KEYS)
@@ -219,6 +224,9 @@ class Experiment:
         c, scalars = r.checked, r.checked["scalars"]
         if scalars["name"] is None:
             raise fail("name", "missing")
+        if (scalars["budget"] is None) == (scalars["budget_per_dim"] is None):
+            both = "give either budget (evaluations a run) or budget_per_dim (this x a problem's dimension), not both"
+            raise fail("budget", both if scalars["budget"] else "missing")
         cells = (
             (sum(len(c["guesses"][s]) for s in c["scenarios"]) * len(c["constraints"]) + len(c["problems"]))
             * len(c["methods"])
@@ -234,6 +242,7 @@ class Experiment:
             "constraints": tuple(c["constraints"]),
             "seeds": tuple(c["seeds"]),
             "budget": scalars["budget"],
+            "budget_per_dim": scalars["budget_per_dim"],
             "n_jobs": scalars["n_jobs"],
             "backend": scalars["backend"],
             "scheduler": scalars["scheduler"],
@@ -268,6 +277,8 @@ class Experiment:
             "seeds": list(self.seeds),
             "budget": self.budget,
         }
+        if self.budget_per_dim is not None:  # a fixed budget leaves older fingerprints as they were
+            identity["budget_per_dim"] = self.budget_per_dim
         tols = {"ineq_tol": self.ineq_tol, "eq_tol": self.eq_tol}
         if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
             identity |= tols
@@ -278,6 +289,17 @@ class Experiment:
         if self.problems:  # scenarios alone leave older fingerprints as they were
             identity["problems"] = list(self.problems)
         return identity
+
+    def budget_of(self, spec: RunSpec) -> int:
+        """The evaluations a run of cell ``spec`` may spend: ``budget``, or ``budget_per_dim`` x its dimension."""
+        if self.budget_per_dim is None:
+            return self.budget
+        sc = self.scenarios.get(spec.scenario)
+        if sc is not None:  # a trajectory problem: 2n variables a segment, one segment fewer under repair
+            d = 2 * sc.n_robots * (sc.n_segments - (spec.constraints == "repair"))
+        else:
+            d = _dimension(spec.scenario)
+        return self.budget_per_dim * d
 
     def grid(self) -> list[RunSpec]:
         """Every run, in a stable order; guesses a scenario does not offer are skipped."""
@@ -290,6 +312,12 @@ class Experiment:
             for c in self.constraints
             for seed in self.seeds
         ] + [RunSpec(p, START, m, OWN, seed) for p in self.problems for m in self.methods for seed in self.seeds]
+
+
+@functools.lru_cache(maxsize=4096)
+def _dimension(name: str) -> int:
+    """The number of variables of a catalogue problem (built once per name and process)."""
+    return get_problem(name).n_var
 
 
 @dataclass
