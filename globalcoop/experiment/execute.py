@@ -49,6 +49,7 @@ from .store import (
     keep_rejected_aside,
     read_manifest,
     read_runs,
+    record_base,
     record_key,
     run_record,
     scan_runs,
@@ -137,19 +138,10 @@ def run_one(
         rec = _run_problem(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
         return rec | ({"cell": cell} if cell else {})
     U0 = scenario.initial_guess(spec.guess)
-    base = {
-        "experiment": exp_name,
-        "fingerprint": fingerprint,
-        "scenario": spec.scenario,
-        "guess": spec.guess,
-        "method": spec.method,
-        "constraints": spec.constraints,
-        "seed": spec.seed,
-        "budget": budget,
-        "options": options,
-        "initial_cost": jsonable(CostEvaluator(scenario).cost(U0)),
-        "versions": _versions(method_spec(spec.method).library),
-    }
+    initial = jsonable(CostEvaluator(scenario).cost(U0))
+    base = record_base(
+        exp_name, fingerprint, spec, budget, options, initial, _versions(method_spec(spec.method).library)
+    )
     if objective:
         base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in MC_KEYS}}
     caught: list[warnings.WarningMessage] = []
@@ -180,19 +172,7 @@ def run_one(
 
 def _run_problem(exp_name, name, spec, budget, options, tolerances, fingerprint) -> dict:
     """:func:`run_one` for a problem of the catalogue that is not a trajectory problem."""
-    base = {
-        "experiment": exp_name,
-        "fingerprint": fingerprint,
-        "scenario": spec.scenario,
-        "guess": spec.guess,
-        "method": spec.method,
-        "constraints": spec.constraints,
-        "seed": spec.seed,
-        "budget": budget,
-        "options": options,
-        "initial_cost": None,
-        "versions": _versions(method_spec(spec.method).library),
-    }
+    base = record_base(exp_name, fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library))
     caught: list[warnings.WarningMessage] = []
     try:
         with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:

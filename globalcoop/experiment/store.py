@@ -35,6 +35,7 @@ __all__ = [
     "failed_record",
     "read_manifest",
     "read_runs",
+    "record_base",
     "record_key",
     "run_record",
     "scan_runs",
@@ -58,6 +59,23 @@ def record_key(record: dict) -> tuple:
 def jsonable(v: float) -> float | None:
     """A number as a record holds it: ``None`` for a non-finite one (JSON has no ``inf``)."""
     return float(v) if math.isfinite(v) else None
+
+
+def record_base(exp_name: str, fingerprint: str | None, spec, budget: int, options: dict, initial_cost, versions):
+    """The fields of a record that say what was run: experiment, cell key, budget, options, start, versions."""
+    return {
+        "experiment": exp_name,
+        "fingerprint": fingerprint,
+        "scenario": spec.scenario,
+        "guess": spec.guess,
+        "method": spec.method,
+        "constraints": spec.constraints,
+        "seed": spec.seed,
+        "budget": budget,
+        "options": options,
+        "initial_cost": initial_cost,
+        "versions": versions,
+    }
 
 
 def run_record(r) -> dict[str, Any]:
