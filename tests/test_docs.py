@@ -95,3 +95,97 @@ def test_the_results_schema_names_every_field_of_a_record_and_of_the_manifest(tm
     missing = sorted(k for k in keys if f"| `{k}` |" not in schema)
     assert not missing, f"fields without a row in docs/schema.md: {missing}"
     assert {"cell", "target", "simulations", "objective_options"} <= keys  # the optional ones were exercised
+
+
+def _numbers_of_the_results() -> set[str]:
+    """Every number written in the committed results (reports, tables, validation, bench), as it could be quoted:
+    rounded to 0 to 4 decimals, with and without its sign, and as a percentage."""
+    import math
+    import re
+
+    out: set[str] = set()
+    for p in (ROOT / "results").rglob("*"):
+        if p.suffix not in (".csv", ".md", ".json") or p.name == "runs.jsonl":
+            continue
+        for tok in re.findall(r"[-+]?\d[\d,]*\.?\d*(?:e[-+]?\d+)?", p.read_text(encoding="utf-8", errors="replace")):
+            try:
+                x = float(tok.replace(",", ""))
+            except ValueError:
+                continue
+            if not math.isfinite(x):
+                continue
+            for d in range(5):
+                out |= {f"{y:.{d}f}" for y in (x, abs(x))} | {f"{x:+.{d}f}"}
+            out |= {f"{100 * x:.0f}", f"{100 * x:.1f}"}
+    return out
+
+
+def test_every_decimal_the_findings_quote_is_in_the_committed_results():
+    """A number in docs/findings.md that no committed results file holds is stale or typed by hand.
+
+    Two tables are derived rather than copied, and each has its own test that recomputes it: the
+    validation gains (from the validation files) and the filter comparison (from ``gc.validate``).
+    """
+    import re
+
+    text = (DOCS / "findings.md").read_text(encoding="utf-8")
+    checked = text
+    for head in ("| scenario (best trajectory) | predicted", "| filter | empirical ln det"):
+        checked = checked.replace(checked[checked.index(head) :].split("\n\n")[0], "")
+    known = _numbers_of_the_results()
+    quoted = re.findall(r"(?<![\w.])[-+]?\d+\.\d+(?![\w.])", checked)
+    stale = sorted({q for q in quoted if q not in known and q.lstrip("+-") not in known})
+    assert len(quoted) > 150 and not stale, f"numbers in docs/findings.md found in no results file: {stale}"
+
+
+def test_the_findings_filter_table_is_what_validate_gives():
+    """The filter comparison of docs/findings.md ("Planning for the filter that runs"), recomputed."""
+    import globalcoop as gc
+
+    text = (DOCS / "findings.md").read_text(encoding="utf-8")
+    rows = text[text.index("| filter | empirical ln det") :].split("\n\n")[0].splitlines()[2:]
+    sc = gc.get_scenario("case1")
+    for row, f in zip(rows, ("ekf", "iekf", "ukf"), strict=True):
+        v = gc.validate(sc, sc.initial_guess("straight"), trials=2000, seed=0, filter=f)
+        lo, hi = v.empirical_interval
+        nlo, nhi = v.nees_bootstrap
+        expected = (
+            f"| `{f}` | {v.empirical_logdet:.2f} [{lo:.2f}, {hi:.2f}] | {v.filter_logdet:.2f} | "
+            f"{v.mean_filter_logdet:.2f} | {v.nees_mean:.2f} [{nlo:.2f}, {nhi:.2f}] | "
+            f"{v.nees_observable:.2f} / {v.nees_unobservable:.2f} |"
+        )
+        assert row == expected
+
+
+def test_the_findings_validation_gains_are_the_committed_validations():
+    """Each row of the gains table (best planned trajectory over the straight guess, UKF), from validation.csv."""
+    import pandas as pd
+    from scipy.stats import spearmanr
+
+    text = (DOCS / "findings.md").read_text(encoding="utf-8")
+    rows = text[text.index("| scenario (best trajectory) | predicted") :].split("\n\n")[0].splitlines()[2:]
+    expected = {}
+    for d in ("paper", "heldout"):
+        t = pd.read_csv(ROOT / "results" / d / "validation.csv")
+        t = t[t["filter"] == "ukf"]
+        for scen, g in t.groupby("scenario"):
+            ol, tr = (g[g.control == c].set_index("trajectory") for c in ("open-loop", "tracking"))
+            opt = ol[~ol.index.str.startswith("guess:")]
+            best, guess = opt["predicted_logdet"].idxmin(), "guess: straight"
+
+            def gain(x, col, best=best, guess=guess):
+                return x.loc[guess, col] - x.loc[best, col]
+
+            def cell(x, best=best, guess=guess):
+                lo = x.loc[guess, "empirical_lo"] - x.loc[best, "empirical_hi"]
+                hi = x.loc[guess, "empirical_hi"] - x.loc[best, "empirical_lo"]
+                return f"{gain(x, 'empirical_logdet'):.2f} [{lo:.2f}, {hi:.2f}]"
+
+            rho = spearmanr(opt["predicted_logdet"], opt["empirical_logdet"]).statistic
+            expected[scen] = (best, f"{gain(ol, 'predicted_logdet'):.2f}", cell(ol), cell(tr), f"{rho:.2f}")
+    assert len(rows) >= 9
+    for row in rows:
+        parts = [p.strip() for p in row.strip("|").split("|")]
+        scen = parts[0].split(" (")[0]
+        best, *numbers = expected[scen]
+        assert f"`{best}`" in parts[0] and parts[1:] == numbers, (scen, parts, expected[scen])
