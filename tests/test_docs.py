@@ -121,7 +121,7 @@ def _numbers_of_the_results() -> set[str]:
 
 
 def test_every_decimal_the_findings_quote_is_in_the_committed_results():
-    """A number in docs/findings.md that no committed results file holds is stale or typed by hand.
+    """A number in docs/findings.md (or the README's summary of it) that no results file holds is stale.
 
     Two tables are derived rather than copied, and each has its own test that recomputes it: the
     validation gains (from the validation files) and the filter comparison (from ``gc.validate``).
@@ -132,6 +132,8 @@ def test_every_decimal_the_findings_quote_is_in_the_committed_results():
     checked = text
     for head in ("| scenario (best trajectory) | predicted", "| filter | empirical ln det"):
         checked = checked.replace(checked[checked.index(head) :].split("\n\n")[0], "")
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    checked += readme[readme.index("## What the experiments say") : readme.index("## Where everything is")]
     known = _numbers_of_the_results()
     quoted = re.findall(r"(?<![\w.])[-+]?\d+\.\d+(?![\w.])", checked)
     stale = sorted({q for q in quoted if q not in known and q.lstrip("+-") not in known})
