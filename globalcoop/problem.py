@@ -239,13 +239,6 @@ class TrajectoryProblem(BatchProblem):
             excess = np.where(np.isnan(worst), np.inf, worst) - self.tolerances
         return BatchEvaluation(self.penalised_value(cost, violation), violation, cost, excess)
 
-    def penalised_value(self, cost: np.ndarray, violation: np.ndarray) -> np.ndarray:
-        """``cost + penalty_weight * violation``, shape (N,), NaN as ``inf``."""
-        violation = np.where(np.isnan(violation), np.inf, violation)
-        with np.errstate(invalid="ignore"):
-            objective = np.asarray(cost, dtype=float) + self.penalty_weight * violation
-        return np.where(np.isnan(objective), np.inf, objective)
-
     def violation_report(self, x: np.ndarray) -> dict[str, float]:
         """Per constraint kind (:data:`VIOLATION_COLUMNS`), the largest violation of the full vector ``x``.
 

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -135,8 +135,30 @@ def run_one(
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
     if isinstance(scenario, str):
-        rec = _run_problem(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
-        return rec | ({"cell": cell} if cell else {})
+        base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
+    else:
+        base, body = _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective)
+    return base | _recorded(body) | ({"cell": cell} if cell else {})
+
+
+def _recorded(body: Callable[[], dict]) -> dict:
+    """The record fields ``body()`` returns, with the warnings it raised; an exception is recorded, never raised."""
+    caught: list[warnings.WarningMessage] = []
+    try:
+        # a library's warnings belong to its run's record, not to the terminal; "always", so that what a
+        # record holds does not depend on which runs a worker ran before it
+        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:  # runs may be parallel
+            warnings.simplefilter("always")
+            rec = body()
+    except Exception as exc:  # recorded, and the batch carries on
+        rec = failed_record(exc)
+    if caught:
+        rec["warnings"] = warning_summary(caught)
+    return rec
+
+
+def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective):
+    """The record base of a trajectory problem's run, and the run (which completes the base)."""
     U0 = scenario.initial_guess(spec.guess)
     initial = jsonable(CostEvaluator(scenario).cost(U0))
     base = record_base(
@@ -144,53 +166,43 @@ def run_one(
     )
     if objective:
         base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in MC_KEYS}}
-    caught: list[warnings.WarningMessage] = []
-    try:
-        # a library's warnings belong to its run's record, not to the terminal; "always", so that what a
-        # record holds does not depend on which runs a worker ran before it
-        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:  # runs may be parallel
-            warnings.simplefilter("always")
-            prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
-            if objective:  # the settings in force, defaults included
-                mc = prob.monte_carlo
-                base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
-                base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
-            r = minimize(
-                prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
-                catch=(Exception,),
-            )  # fmt: skip
+
+    def body() -> dict:
+        prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
+        if objective:  # the settings in force, defaults included
+            mc = prob.monte_carlo
+            base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
+            base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
+        r = minimize(
+            prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
+            catch=(Exception,),
+        )  # fmt: skip
         rec = run_record(r)
         if objective:
             rec["simulations"] = prob.simulations
             rec["planned_cost"] = jsonable(CostEvaluator(scenario).cost(r.x))
-    except Exception as exc:  # recorded, and the batch carries on
-        rec = failed_record(exc)
-    if caught:
-        rec["warnings"] = warning_summary(caught)
-    return base | rec | ({"cell": cell} if cell else {})
+        return rec
+
+    return base, body
 
 
-def _run_problem(exp_name, name, spec, budget, options, tolerances, fingerprint) -> dict:
-    """:func:`run_one` for a problem of the catalogue that is not a trajectory problem."""
+def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint):
+    """The record base of a catalogue problem's run (not a trajectory problem), and the run."""
     base = record_base(exp_name, fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library))
-    caught: list[warnings.WarningMessage] = []
-    try:
-        with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            prob = get_problem(name)
-            for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
-                setattr(prob, k, v)
-            x0 = start_point(prob, spec.seed)
-            base["initial_cost"] = jsonable(float(prob.evaluate_rows(x0[None]).cost[0]))
-            r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options, catch=(Exception,))
-            rec = run_record(r)
-            if getattr(prob, "target", None) is not None:
-                rec["target"] = prob.target
-    except Exception as exc:  # recorded, and the batch carries on
-        rec = failed_record(exc)
-    if caught:
-        rec["warnings"] = warning_summary(caught)
-    return base | rec
+
+    def body() -> dict:
+        prob = get_problem(name)
+        for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
+            setattr(prob, k, v)
+        x0 = start_point(prob, spec.seed)
+        base["initial_cost"] = jsonable(float(prob.evaluate_rows(x0[None]).cost[0]))
+        r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options, catch=(Exception,))
+        rec = run_record(r)
+        if getattr(prob, "target", None) is not None:
+            rec["target"] = prob.target
+        return rec
+
+    return base, body
 
 
 @contextlib.contextmanager
