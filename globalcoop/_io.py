@@ -1,14 +1,21 @@
-"""Writing files so that a crash or a full disk never leaves half of one: temporary file, fsync, rename."""
+"""Writing files so that a crash or a full disk never leaves half of one (temporary file, fsync, rename), and names
+made safe as parts of file names."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write"]
+__all__ = ["atomic_path", "atomic_write", "file_part"]
+
+
+def file_part(name: str) -> str:
+    """A name as part of a file name: letters, digits, ``.``, ``_`` and ``-`` kept, the rest ``_``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name)
 
 
 @contextlib.contextmanager

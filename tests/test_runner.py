@@ -104,7 +104,7 @@ def test_a_changed_experiment_reruns_its_changed_cells_and_another_is_refused_un
     p.write_text(SMALL.replace("budget = 300", "budget = 301"))  # every cell changes: set aside, run again
     capsys.readouterr()
     assert main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    assert "24 recorded run(s) whose cell changed set aside" in capsys.readouterr().err
+    assert "24 recorded run(s) whose cell changed or left the experiment set aside" in capsys.readouterr().err
     kept = [f for f in out.iterdir() if f.name.startswith("runs.jsonl.changed-")]
     assert len(kept) == 1 and kept[0].read_text() == first  # nothing recorded is lost
     assert all(r["budget"] == 301 for r in read_runs(out / "runs.jsonl"))

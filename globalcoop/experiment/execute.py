@@ -28,11 +28,12 @@ import joblib
 from threadpoolctl import threadpool_limits
 
 from .._checks import integer
-from .._io import atomic_write
+from .._io import atomic_write, file_part
 from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..evaluator import CostEvaluator
 from ..optimize import minimize, start_point
+from ..optimize.ecosystem import CocoProblem
 from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
 from ..problem import TrajectoryProblem
@@ -118,6 +119,7 @@ def run_one(
     fingerprint: str | None = None,
     objective: dict[str, Any] | None = None,
     cell: str | None = None,
+    coco_log: str | None = None,
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
@@ -131,11 +133,13 @@ def run_one(
     ``scenario`` may instead be a problem's catalogue name
     (:func:`~globalcoop.get_problem`): the run then uses the problem's own
     constraints and start (``spec.constraints == "own"``, ``spec.guess == "start"``).
+    ``coco_log``: a folder under which a COCO problem's run is also logged
+    by cocoex's observer (in ``<method>/``, for cocopp).
     """
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
     if isinstance(scenario, str):
-        base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint)
+        base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, coco_log)
     else:
         base, body = _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective)
     return base | _recorded(body) | ({"cell": cell} if cell else {})
@@ -186,7 +190,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
     return base, body
 
 
-def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint):
+def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint, coco_log=None):
     """The record base of a catalogue problem's run (not a trajectory problem), and the run."""
     base = record_base(exp_name, fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library))
 
@@ -196,7 +200,15 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint)
             setattr(prob, k, v)
         x0 = start_point(prob, spec.seed)
         base["initial_cost"] = jsonable(float(prob.evaluate_rows(x0[None]).cost[0]))
-        r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options, catch=(Exception,))
+        logged = coco_log is not None and isinstance(prob, CocoProblem)
+        if logged:  # from here on: the initial cost above is no evaluation of the run's
+            prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
+        try:
+            r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
+                         catch=(Exception,))  # fmt: skip
+        finally:
+            if logged:
+                prob.close()
         rec = run_record(r)
         if getattr(prob, "target", None) is not None:
             rec["target"] = prob.target
@@ -306,8 +318,8 @@ def run_experiment(
             if plan["changed"]:
                 kept = set_lines_aside(runs, plan["changed"])
                 print(
-                    f"{exp.name}: {len(plan['changed'])} recorded run(s) whose cell changed set aside in "
-                    f"{kept.name}; they run again",
+                    f"{exp.name}: {len(plan['changed'])} recorded run(s) whose cell changed or left the experiment "
+                    f"set aside in {kept.name}; the changed ones run again",
                     file=sys.stderr,
                 )
         atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
@@ -322,7 +334,7 @@ def run_experiment(
         best: dict[str, float] = {}
         bar = _Progress(len(grid), len(grid) - len(todo), quiet)
         with open(runs, "a", encoding="utf-8") as fh, _terminate_cleanly(backend, n_jobs):
-            for rec in _execute(exp, todo, n_jobs, backend):
+            for rec in _execute(exp, todo, n_jobs, backend, out.resolve()):
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -343,6 +355,9 @@ def _manifest(exp: Experiment) -> dict:
         "scenarios": {k: sc.to_dict() for k, sc in exp.scenarios.items()},
         "problems": list(exp.problems),
         "plugins": [dataclasses.asdict(p) for p in exp.plugins],
+        "baseline": exp.baseline,
+        "counterparts": exp.counterparts,
+        "subsets": {m: list(p) for m, p in exp.subsets.items()},
     }
 
 
@@ -353,7 +368,8 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
     records) is refused unless ``force``. Within the same experiment, a
     record whose cell is in the grid with the same definition is kept; one
     whose cell is in the grid with another definition (its budget, options,
-    seed list, problem or tolerances changed) is set aside to be run again.
+    seed list, problem or tolerances changed) is set aside to be run again,
+    and so is one whose cell the grid no longer has.
     """
     old = None
     try:
@@ -380,7 +396,9 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
         defined = (old or {}).get("scenarios") or {}
         for no, r in zip(scan.lines, scan.records, strict=True):
             key = record_key(r)
-            if key in cells and record_cell(r, defined) != cells[key]:
+            # a cell defined otherwise, or one the experiment no longer has (a method, seed or problem
+            # removed): set aside, so that the directory holds this experiment's runs and nothing is lost
+            if key not in cells or record_cell(r, defined) != cells[key]:
                 changed.append(no)
     return {"set_aside": set_all, "rejected": scan.rejected, "changed": changed}
 
@@ -453,7 +471,7 @@ def _terminate_cleanly(backend: str, n_jobs: int):
             get_reusable_executor().shutdown(wait=False, kill_workers=True)
 
 
-def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) -> Iterator[dict]:
+def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str, exp_out: Path) -> Iterator[dict]:
     tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
     calls = (
         joblib.delayed(run_one)(
@@ -466,6 +484,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str) ->
             exp.fingerprint,
             exp.objective,
             cell_id(exp, s),
+            str(Path(exp_out) / "coco") if exp.coco_log else None,
         )
         for s in todo
     )

@@ -64,6 +64,10 @@ _KEYS = {
     "eq_tol",
     "plugins",
     "objective",
+    "baseline",
+    "counterparts",
+    "subsets",
+    "coco_log",
 }
 
 _REQUIRED = ("methods", "seeds")
@@ -107,7 +111,14 @@ _SCALARS: dict[str, tuple] = {
     "scheduler": (_scheduler, None),
     "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), INEQ_TOL),
     "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), EQ_TOL),
+    "coco_log": (lambda v: _flag(v, "'coco_log'"), False),
 }
+
+
+def _flag(v, what: str) -> bool:
+    if not isinstance(v, bool):
+        raise GlobalcoopError(f"{what}: must be true or false, got {v!r}")
+    return v
 
 
 def check_scheduler_address(address) -> str:
@@ -170,6 +181,19 @@ class Experiment:
     constraints : list of str, optional
         Modes of the trajectory problems (default ``["repair"]``); the others
         run with their own constraints (mode ``"own"``).
+    subsets : dict of str to list of str, optional
+        Methods that run on part of the problems only: method -> problem
+        names (as in ``problems``; a method not named runs on every problem).
+    baseline : str, optional
+        The method the report compares the others with (default: ``slsqp``
+        where the experiment has it, else none).
+    counterparts : dict of str to str, optional
+        Pairs of methods the report tests against each other, such as a
+        wrapped library and the library called directly (method -> its
+        counterpart); both must be methods of the experiment.
+    coco_log : bool, optional
+        Log every run on a COCO problem with cocoex's observer as well, into
+        ``OUT/coco/<method>/``, for ``python -m cocopp`` (default false).
     seed, n_jobs, backend, scheduler, ineq_tol, eq_tol, plugins, objective
         As in the file (the README's "Files").
     source : str
@@ -208,6 +232,14 @@ class Experiment:
     problems: tuple[str, ...] = ()
     #: Evaluations a run per variable (COCO's budgets): a run of a d-variable problem gets ``budget_per_dim * d``.
     budget_per_dim: int | None = None
+    #: Methods that run on part of the problems only: method -> the problems' names.
+    subsets: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: The report's baseline method, or None for its default.
+    baseline: str | None = None
+    #: Pairs of methods the report tests against each other: method -> counterpart.
+    counterparts: dict[str, str] = field(default_factory=dict)
+    #: Log runs on COCO problems with cocoex's observer too (``OUT/coco/<method>/``).
+    coco_log: bool = False
 
     def __init__(self, *, source: str = "<python>", folder: str | Path | None = None, **fields: Any) -> None:
         unknown = sorted(set(fields) - _KEYS)
@@ -227,7 +259,7 @@ class Experiment:
         if (scalars["budget"] is None) == (scalars["budget_per_dim"] is None):
             both = "give either budget (evaluations a run) or budget_per_dim (this x a problem's dimension), not both"
             raise fail("budget", both if scalars["budget"] else "missing")
-        cells = (
+        cells = (  # an upper bound where subsets leave cells out
             (sum(len(c["guesses"][s]) for s in c["scenarios"]) * len(c["constraints"]) + len(c["problems"]))
             * len(c["methods"])
             * len(c["seeds"])
@@ -252,6 +284,10 @@ class Experiment:
             "plugins": tuple(c["plugins"]),
             "objective": c["objective"],
             "problems": c["problems"],
+            "subsets": c["subsets"],
+            "baseline": c["roles"]["baseline"],
+            "counterparts": c["roles"]["counterparts"],
+            "coco_log": scalars["coco_log"],
         }
         for k, v in values.items():
             object.__setattr__(self, k, v)
@@ -288,6 +324,8 @@ class Experiment:
             identity["objective"] = self.objective
         if self.problems:  # scenarios alone leave older fingerprints as they were
             identity["problems"] = list(self.problems)
+        if self.subsets:  # every method on every problem leaves older fingerprints as they were
+            identity["subsets"] = {m: list(p) for m, p in self.subsets.items()}
         return identity
 
     def budget_of(self, spec: RunSpec) -> int:
@@ -302,16 +340,27 @@ class Experiment:
         return self.budget_per_dim * d
 
     def grid(self) -> list[RunSpec]:
-        """Every run, in a stable order; guesses a scenario does not offer are skipped."""
+        """Every run, in a stable order; guesses a scenario does not offer, and cells out of a subset, are skipped."""
+
+        def runs(m: str, problem: str) -> bool:
+            return m not in self.subsets or problem in self.subsets[m]
+
         return [
             RunSpec(s, g, m, c, seed)
             for s, sc in self.scenarios.items()
             for g in self.guesses[s]
             if g in sc.guess_names()
             for m in self.methods
+            if runs(m, s)
             for c in self.constraints
             for seed in self.seeds
-        ] + [RunSpec(p, START, m, OWN, seed) for p in self.problems for m in self.methods for seed in self.seeds]
+        ] + [
+            RunSpec(p, START, m, OWN, seed)
+            for p in self.problems
+            for m in self.methods
+            if runs(m, p)
+            for seed in self.seeds
+        ]
 
 
 @functools.lru_cache(maxsize=4096)
@@ -477,6 +526,52 @@ def _objective(r: _Reading) -> dict[str, Any]:
         raise fail("objective", str(exc)) from None
 
 
+def _subsets(r: _Reading) -> dict[str, tuple[str, ...]]:
+    """``[experiment.subsets]``: method -> the problems it runs on, each named as under ``problems``."""
+    table = r.table.get("subsets", {})
+    if not isinstance(table, dict):
+        raise r.fail("subsets", f"expected a table of method = [problem, ...], got {table!r}")
+    known = list(r.checked["scenarios"]) + list(r.checked["problems"])
+    out = {}
+    for m, names in table.items():
+        if m not in r.checked["methods"]:
+            raise r.fail("subsets", f"{m!r} is not a method of this experiment{did_you_mean(m, r.checked['methods'])}")
+        chosen: list[str] = []
+        for entry in r.names(f"subsets.{m}", names):
+            try:
+                found = [sc.name if isinstance(sc, Scenario) else sc
+                         for sc in _resolve_scenarios(entry, r.folder, problems=True)]  # fmt: skip
+            except ValueError as exc:
+                raise r.fail("subsets", f"{m}: {exc}") from None
+            missing = [n for n in found if n not in known]
+            if missing:
+                raise r.fail("subsets", f"{m}: {missing[0]!r} is not a problem of this experiment")
+            chosen += [n for n in found if n not in chosen]
+        out[m] = tuple(n for n in known if n in chosen)  # the experiment's order
+    return out
+
+
+def _roles(r: _Reading) -> dict[str, Any]:
+    """``baseline`` and ``counterparts``: methods of this experiment in the report's comparisons."""
+    methods = r.checked["methods"]
+
+    def method(v, what: str) -> str:
+        if not isinstance(v, str) or v not in methods:
+            raise r.fail(what, f"{v!r} is not a method of this experiment{did_you_mean(str(v), methods)} "
+                               f"(methods: {', '.join(methods)})")  # fmt: skip
+        return v
+
+    baseline = method(r.table["baseline"], "baseline") if "baseline" in r.table else None
+    table = r.table.get("counterparts", {})
+    if not isinstance(table, dict):
+        raise r.fail("counterparts", f"expected a table of method = counterpart, got {table!r}")
+    pairs = {method(a, "counterparts"): method(b, "counterparts") for a, b in table.items()}
+    same = [a for a, b in pairs.items() if a == b]
+    if same:
+        raise r.fail("counterparts", f"{same[0]!r} is paired with itself")
+    return {"baseline": baseline, "counterparts": pairs}
+
+
 def _scalars(r: _Reading) -> dict[str, Any]:
     """The scalar fields, one check each (table: ``_SCALARS``); a check's message names its field."""
     try:
@@ -516,6 +611,8 @@ FIELDS: tuple[tuple[str, Callable[[_Reading], Any]], ...] = (
     ("objective", _objective),
     ("scalars", _scalars),
     ("seeds", _seeds),
+    ("subsets", _subsets),
+    ("roles", _roles),
 )
 
 

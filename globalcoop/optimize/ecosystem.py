@@ -4,7 +4,8 @@
   and ``H = 0`` (the contract's own signs);
 - :func:`coco_problem`: a problem of a COCO suite (``cocoex``, the extra
   ``globalcoop[coco]``) by its id, with its bounds, its constraints
-  (cocoex's ``constraint(x) <= 0``) and its ``initial_solution`` as the start;
+  (cocoex's ``constraint(x) <= 0``), its ``initial_solution`` as the start,
+  and for ``bbob`` its optimum value (:func:`bbob_fopt`) as the target;
 - :func:`to_pymoo`: any :class:`~globalcoop.optimize.BatchProblem`, a
   trajectory problem included, as a pymoo ``Problem`` for pymoo's algorithms.
 
@@ -13,12 +14,15 @@ Each evaluation, whichever side asks for it, is counted in the problem's ``nfev`
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from .._io import file_part
 from ..errors import GlobalcoopError
 from .problem import BatchProblem
 
-__all__ = ["CocoProblem", "PymooProblem", "coco_problem", "from_pymoo", "to_pymoo"]
+__all__ = ["CocoProblem", "PymooProblem", "bbob_fopt", "coco_problem", "from_pymoo", "to_pymoo"]
 
 
 class PymooProblem(BatchProblem):
@@ -94,7 +98,8 @@ class CocoProblem(BatchProblem):
     ----------
     coco : cocoex.Problem
     target : float or None
-        The suite's optimum value where it has one (bbob's ``f_opt``), else None.
+        The optimum value where the suite defines it by the BBOB-2009 rule
+        (the ``bbob`` suite: :func:`bbob_fopt`), else None.
     """
 
     def __init__(self, problem) -> None:
@@ -105,7 +110,8 @@ class CocoProblem(BatchProblem):
         self.n_ieq = int(problem.number_of_constraints)
         self.name = f"coco:{problem.id}"
         self.x0 = np.asarray(problem.initial_solution, dtype=float).copy()
-        self.target = None
+        suite, function, instance, _ = _coco_id(problem.id)
+        self.target = bbob_fopt(function, instance) if suite == "bbob" else None
 
     def functions(self, X: np.ndarray):
         F = np.array([self.coco(x) for x in X], dtype=float)
@@ -113,8 +119,106 @@ class CocoProblem(BatchProblem):
             return F
         return F, np.array([self.coco.constraint(x) for x in X], dtype=float).reshape(len(X), self.n_ieq)
 
+    def observe(self, folder, algorithm: str) -> None:
+        """Log every later evaluation with cocoex's observer into ``folder``, in COCO's format.
+
+        ``python -m cocopp folder`` then reads the runs. The observer counts
+        every call of the function, row by row; call :meth:`close` when the
+        run is over, to flush the logs.
+
+        Parameters
+        ----------
+        folder : path
+            Where the logs go (made if missing; cocoex adds a suffix where
+            it exists already).
+        algorithm : str
+            The name cocopp shows (as a file name: other characters than
+            letters, digits, ``.``, ``_`` and ``-`` become ``_``).
+        """
+        import os
+
+        import cocoex
+
+        suite = self.coco.id.split("_f", 1)[0]
+        folder = os.path.abspath(folder)
+        options = {"outer_folder": os.path.dirname(folder), "result_folder": os.path.basename(folder),
+                   "algorithm_name": file_part(algorithm)}  # fmt: skip
+        level = cocoex.log_level("warning")  # not a notice per run on stderr
+        try:
+            self.observer = cocoex.Observer(suite, options)
+            self.coco.observe_with(self.observer)
+        finally:
+            cocoex.log_level(level)
+
+    def close(self) -> None:
+        """Free the COCO problem, which writes an observer's last lines."""
+        self.coco.free()
+
     def __reduce__(self):  # cocoex problems do not pickle: a worker rebuilds the problem from its id
         return (coco_problem, (self.coco.id,))
+
+
+def _coco_id(problem_id: str) -> tuple[str, int, int, int]:
+    """``"bbob_f008_i01_d05"`` as ``("bbob", 8, 1, 5)``."""
+    suite, rest = problem_id.split("_f", 1)
+    f, i, d = rest.split("_")
+    return suite, int(f), int(i[1:]), int(d[1:])
+
+
+def bbob_fopt(function: int, instance: int) -> float:
+    """The optimum value ``f_opt`` of a ``bbob`` function instance, by the BBOB-2009 rule COCO keeps.
+
+    COCO draws it from two Gaussian numbers of its legacy generator, seeded
+    by the function and the instance, and rounds it to hundredths in
+    [-1000, 1000]. (cocoex does not expose it; its problems' minimum is
+    ``f_opt``, which the tests check at each function's optimum.)
+
+    Examples
+    --------
+    >>> from globalcoop.optimize.ecosystem import bbob_fopt
+    >>> bbob_fopt(1, 1)
+    79.48
+    """
+    # a few functions share the seed of another (bbob2009_compute_fopt)
+    seed = {4: 3, 18: 17}.get(function, function) + 10000 * instance
+    # gval / gval2: the first Gaussian of the generator seeded with seed and with seed + 1
+    ratio = _bbob2009_gauss(seed) / _bbob2009_gauss(seed + 1)
+    # fopt = min(1000, max(-1000, round(100 * 100 * ratio) / 100))
+    return min(1000.0, max(-1000.0, math.floor(100.0 * 100.0 * ratio + 0.5) / 100.0))
+
+
+def _bbob2009_gauss(seed: int) -> float:
+    """The first number of COCO's legacy ``bbob2009_gauss(g, 1, seed)``: Box-Muller on two uniforms."""
+    u1, u2 = _bbob2009_unif(2, seed)
+    # g = sqrt(-2 ln u1) cos(2 pi u2), never exactly 0
+    g = math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * 3.14159265358979323846 * u2)
+    return g if g != 0.0 else 1e-99
+
+
+def _bbob2009_unif(n: int, seed: int) -> list[float]:
+    """COCO's legacy ``bbob2009_unif``: a Park-Miller generator shuffled through 32 slots (Bays-Durham)."""
+    seed = max(abs(seed), 1)
+    slots = [0] * 32
+    for i in range(39, -1, -1):  # warm-up: the last 32 states fill the shuffle table
+        seed = _park_miller(seed)
+        if i < 32:
+            slots[i] = seed
+    current = slots[0]
+    out = []
+    for _ in range(n):
+        seed = _park_miller(seed)
+        j = current // 67108865
+        current, slots[j] = slots[j], seed
+        r = current / 2.147483647e9
+        out.append(r if r != 0.0 else 1e-99)
+    return out
+
+
+def _park_miller(s: int) -> int:
+    # s = 16807 s mod (2^31 - 1), by Schrage's method as the C code does it
+    q = s // 127773
+    s = 16807 * (s - q * 127773) - 2836 * q
+    return s + 2147483647 if s < 0 else s
 
 
 def coco_problem(problem_id: str) -> CocoProblem:
@@ -138,13 +242,28 @@ def coco_problem(problem_id: str) -> CocoProblem:
             f"{', '.join(cocoex.known_suite_names)})"
         )
     try:
-        suite = cocoex.Suite(suite_name, "", "")
-        problem = suite.get_problem(problem_id)
-    except Exception as exc:  # cocoex reports an unknown id in its own ways
-        raise GlobalcoopError(f"coco:{problem_id}: no such problem in the {suite_name} suite ({exc})") from None
+        try:  # a suite of this one problem: the whole suite takes 0.4 s to build (bbob's 2,160 problems)
+            _, f, i, d = _coco_id(problem_id)
+        except ValueError:
+            raise GlobalcoopError("not of the form <suite>_fFFF_iII_dDD") from None
+        level = cocoex.log_level("error")  # its warnings and notices on stderr would repeat what is raised here
+        try:
+            suite = cocoex.Suite(suite_name, f"instances: {i}", f"dimensions: {d} function_indices: {f}")
+            problem = suite.get_problem(problem_id) if len(suite) else None
+        finally:
+            cocoex.log_level(level)
+    except GlobalcoopError as exc:
+        raise GlobalcoopError(f"coco:{problem_id}: {exc}") from None
+    except Exception:  # cocoex reports an unknown id in its own ways, some misleading ("Unknown benchmark suite")
+        problem = None
     if problem is None:
-        raise GlobalcoopError(f"coco:{problem_id}: no such problem in the {suite_name} suite")
-    return CocoProblem(problem)
+        raise GlobalcoopError(
+            f"coco:{problem_id}: no such problem in the {suite_name} suite (its function, instance or dimension "
+            "is out of the suite's range)"
+        )
+    prob = CocoProblem(problem)
+    prob._suite = suite  # cocoex's observer needs the suite alive: without it the first logged call crashes
+    return prob
 
 
 def to_pymoo(problem: BatchProblem):

@@ -4,8 +4,12 @@ Each library is an optional extra (``globalcoop[nevergrad]``, ``[pygmo]``,
 ``[optuna]``, or ``[peers]`` for all three; scipy is a dependency). Every
 method here follows the project's contract:
 
-- it searches the unit cube mapped affinely onto the problem's bounds, from
-  the shared start point (the first point every run evaluates);
+- it starts from the shared start point (the first point every run
+  evaluates); nevergrad, pygmo and optuna search the unit cube mapped
+  affinely onto the problem's bounds, scipy's methods the bounds themselves,
+  as a user calling scipy would (dual annealing's visiting steps and basin
+  hopping's ``stepsize`` are absolute lengths: on the unit cube they would
+  jump ten times farther on COCO's [-5, 5] box than scipy does);
 - every evaluation goes through the run's :class:`~globalcoop.optimize.Objective`,
   so the budget is exact and never exceeded, whatever the library would do
   (it is stopped by :class:`BudgetExhausted`), and the constraints, the
@@ -345,42 +349,42 @@ def _scipy(name: str):
     def solve(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: ScipyGlobalOptions):
         import scipy.optimize as so
 
-        cube = _Cube(obj)
-        z0 = cube.to_cube(x0)
-        box = [(0.0, 1.0)] * cube.d
+        # scipy's own box, not the unit cube: dual annealing's visiting steps and basin hopping's stepsize are
+        # absolute lengths, so the cube would change how far they jump (see the module's docstring)
+        lo, hi = obj.lower, obj.upper
+        box = list(zip(lo.tolist(), hi.tolist(), strict=True))
 
-        def f(z):
-            return float(_told(cube(z))[0])
+        def f(x):
+            return float(_told(obj(np.clip(x, lo, hi)[None]))[0])
 
         budget = max(1, obj.remaining)
         if name == "dual_annealing":
-            res = _library_call(name, so.dual_annealing, f, box, x0=z0, maxfun=budget, rng=rng)
+            res = _library_call(name, so.dual_annealing, f, box, x0=x0, maxfun=budget, rng=rng)
         elif name == "direct":
             res = _library_call(name, so.direct, f, box, maxfun=budget)
         elif name == "shgo":
-            if cube.d > SHGO_MAX_DIM:  # its triangulations grow exponentially with d: a hang, not a result
-                raise MethodFailed(f"scipy shgo: {cube.d} variables; its triangulation is practical up to "
+            if len(x0) > SHGO_MAX_DIM:  # its triangulations grow exponentially with d: a hang, not a result
+                raise MethodFailed(f"scipy shgo: {len(x0)} variables; its triangulation is practical up to "
                                    f"{SHGO_MAX_DIM}")  # fmt: skip
             res = _library_call(name, so.shgo, f, box, sampling_method="sobol", options={"maxfev": budget})
         else:  # basinhopping with SLSQP as the local step: exact gradients where the problem has them
             view = SmoothView(obj) if obj.problem.has_smooth_constraints else None
             local = {"method": "SLSQP", "bounds": box}
             if view is not None:
-                lo, span = cube.lower, cube.span
 
-                def fun(z):
-                    sm = view.at(lo + np.clip(z, 0, 1) * span, True)
-                    return float(_told(np.array([sm.cost]))[0]), sm.grad * span
+                def fun(x):
+                    sm = view.at(np.clip(x, lo, hi), True)
+                    return float(_told(np.array([sm.cost]))[0]), sm.grad
 
-                cons = [{"type": "ineq", "fun": lambda z: view.at(lo + z * span, False).ineq,
-                         "jac": lambda z: view.at(lo + z * span, True).ineq_jac * span}]  # fmt: skip
+                cons = [{"type": "ineq", "fun": lambda x: view.at(x, False).ineq,
+                         "jac": lambda x: view.at(x, True).ineq_jac}]  # fmt: skip
                 if view.at(x0, False).eq.size:
-                    cons.append({"type": "eq", "fun": lambda z: view.at(lo + z * span, False).eq,
-                                 "jac": lambda z: view.at(lo + z * span, True).eq_jac * span})  # fmt: skip
+                    cons.append({"type": "eq", "fun": lambda x: view.at(x, False).eq,
+                                 "jac": lambda x: view.at(x, True).eq_jac})  # fmt: skip
                 local.update(jac=True, constraints=cons)
-                res = _library_call(name, so.basinhopping, fun, z0, niter=10**9, minimizer_kwargs=local, rng=rng)
+                res = _library_call(name, so.basinhopping, fun, x0, niter=10**9, minimizer_kwargs=local, rng=rng)
             else:
-                res = _library_call(name, so.basinhopping, f, z0, niter=10**9, minimizer_kwargs=local, rng=rng)
+                res = _library_call(name, so.basinhopping, f, x0, niter=10**9, minimizer_kwargs=local, rng=rng)
         return int(getattr(res, "nit", 0)), f"scipy {name}: {getattr(res, 'message', '')}"
 
     return solve

@@ -12,8 +12,9 @@ import pandas as pd
 from .._io import atomic_path
 from ..evaluator import CostEvaluator
 from .stats import DELTAS, best_so_far, reference_costs, runtimes
+from .suite import ECDF_PRECISIONS, coco_columns
 
-__all__ = ["plot_convergence", "plot_ecdf", "plot_trajectories"]
+__all__ = ["plot_convergence", "plot_ecdf", "plot_suite_ecdf", "plot_trajectories"]
 
 
 def _bands(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -32,8 +33,8 @@ def _styles(df: pd.DataFrame) -> dict:
     import matplotlib.pyplot as plt
 
     methods = sorted(df["method"].unique())
-    colours = plt.get_cmap("tab10")
-    return {m: colours(i % 10) for i, m in enumerate(methods)}
+    colours = plt.get_cmap("tab10" if len(methods) <= 10 else "tab20")
+    return {m: colours(i % colours.N) for i, m in enumerate(methods)}
 
 
 def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
@@ -107,6 +108,46 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
         ax.set_title(f"{title}: targets best-known + {', '.join(f'{d:g}' for d in deltas)}", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    _save(fig, path)
+    return path
+
+
+def plot_suite_ecdf(df: pd.DataFrame, path: Path) -> Path | None:
+    """COCO's runtime ECDFs: one panel per function group (rows) and dimension (columns), and every group together.
+
+    Each curve is a method's share of (run, target) pairs reached, over the
+    51 :data:`ECDF_PRECISIONS`, against evaluations divided by the dimension.
+    """
+    import matplotlib.pyplot as plt
+
+    coco = coco_columns(df)
+    if coco.empty:
+        return None
+    ref = reference_costs(df)["reference"]
+    colour = _styles(df)
+    dims = sorted(coco["dimension"].unique())
+    groups = [*sorted(coco["group"].unique()), "all"]
+    fig, axes = plt.subplots(len(groups), len(dims), figsize=(3.6 * len(dims), 2.6 * len(groups)), squeeze=False)
+    for j, dim in enumerate(dims):
+        at = coco[coco.dimension == dim]
+        grid = np.unique(np.geomspace(1, max(int(at["nfev"].max()), 2), 120).astype(int))
+        for i, grp in enumerate(groups):
+            ax = axes[i][j]
+            sub = at if grp == "all" else at[at.group == grp]
+            for method, g in sub.groupby("method"):
+                hits = runtimes(g, ref, ECDF_PRECISIONS).ravel()
+                ax.plot(grid / dim, (hits[:, None] <= grid[None, :]).mean(axis=0), color=colour[method],
+                        label=method)  # fmt: skip
+            ax.set_xscale("log")
+            ax.set_ylim(0, 1)
+            ax.grid(alpha=0.3)
+            ax.set_title(f"{grp}, {dim}-D", fontsize=8)
+            if i == len(groups) - 1:
+                ax.set_xlabel("evaluations / dimension")
+            if j == 0:
+                ax.set_ylabel("pairs reached")
+    axes[-1][-1].legend(fontsize=6, ncol=2)
     fig.tight_layout()
     _save(fig, path)
     return path

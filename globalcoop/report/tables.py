@@ -320,7 +320,10 @@ def headline(table: pd.DataFrame, baseline: str | None = "slsqp") -> list[str]:
             if r.constraints in base.index and r.median < base.loc[r.constraints, "median"]:
                 p = "" if r.p_holm != r.p_holm else f", p(Holm) = {r.p_holm:.2g}"
                 beats.append(f"{r.method}/{r.constraints} ({_num(r.vs_baseline_median_diff, 3, signed=True)}{p})")
-        base_txt = ", ".join(f"{_num(v, 2)} ({mode})" for mode, v in base["improvement_om"].items())
+        base_txt = ", ".join(
+            f"median {v:.6g} ({mode})" if own else f"{_num(v, 2)} ({mode})"
+            for mode, v in base["median" if own else "improvement_om"].items()
+        )
         if not np.isfinite(top["median"]):
             head = f"### {scen}, from `{guess}` (C0 = {c0:.4f})"
             lines += [head, "", "No method has a strictly feasible median.", ""]

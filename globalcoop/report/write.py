@@ -2,18 +2,26 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pandas as pd
 
-from .._io import atomic_write
+from .._io import atomic_write, file_part
 from ..errors import GlobalcoopError
 from ..experiment.spec import OWN
-from ..experiment.store import RUNS_FILE, directory_scenarios
+from ..experiment.store import MANIFEST, RUNS_FILE, directory_scenarios, read_manifest
 from ..scenario import get_scenario
-from .plots import plot_convergence, plot_ecdf, plot_trajectories
+from .plots import plot_convergence, plot_ecdf, plot_suite_ecdf, plot_trajectories
 from .stats import TARGET_GAP, TIE, reference_costs
+from .suite import (
+    ECDF_PRECISIONS,
+    FINAL_PRECISION,
+    coco_columns,
+    counterparts_markdown,
+    counterparts_table,
+    suite_markdown,
+    suite_table,
+)
 from .tables import (
     fixed_target_table,
     headline,
@@ -30,18 +38,18 @@ from .tables import (
 __all__ = ["file_part", "write_report"]
 
 
-def file_part(name: str) -> str:
-    """A problem's name as part of a file name: letters, digits, ``.``, ``_`` and ``-`` kept, the rest ``_``."""
-    return re.sub(r"[^A-Za-z0-9._-]", "_", name)
-
-
 def write_report(directory: str | Path, baseline: str | None = None) -> list[Path]:
     """Write every table and picture of ``directory``'s runs into it; returns the paths written.
 
-    ``baseline`` is the method the others are compared with; by default
-    ``slsqp`` (the fmincon counterpart) where the directory has runs of it,
-    else none (the report then compares no method with a baseline and says
-    nothing of one). A baseline named explicitly must have runs in the directory.
+    ``baseline`` is the method the others are compared with; by default the
+    experiment's ``baseline``, else ``slsqp`` (the fmincon counterpart)
+    where the directory has runs of it, else none (the report then compares
+    no method with a baseline and says nothing of one). A baseline named
+    explicitly must have runs in the directory.
+
+    Runs on COCO problems are summarised by suite, dimension and function
+    group (:mod:`globalcoop.report.suite`) rather than problem by problem,
+    and the experiment's ``counterparts`` are tested pair by pair.
     """
     import matplotlib
 
@@ -49,6 +57,9 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
 
     directory = Path(directory)
     df = load_runs(directory)
+    manifest = read_manifest(directory / MANIFEST) or {}
+    if baseline is None and manifest.get("baseline"):
+        baseline = manifest["baseline"]
     explicit = baseline is not None
     if not explicit:
         baseline = "slsqp" if "slsqp" in set(df["method"]) else None
@@ -65,22 +76,23 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     atomic_write(directory / "summary.tex", to_latex(table))
     written += [csv, directory / "summary.md", directory / "summary.tex"]
     refs = reference_costs(df)
-    per_group = fixed_target_table(df)
-    overall = fixed_target_table(df, by=["method", "constraints"])
+    coco = coco_columns(df)
+    one_by_one = df[~df.index.isin(coco.index)]  # problems reported one by one; COCO's by suite below
     atomic_write(
         directory / "instances.csv",
         instances_table(df, baseline=baseline).to_csv(index=False, float_format="%.17g"),
     )
     written.append(directory / "instances.csv")
-    targets_csv = directory / "targets.csv"
-    atomic_write(
-        targets_csv,
-        pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(index=False, float_format="%.17g"),
-    )
-    written.append(targets_csv)
+    if len(one_by_one):
+        per_group = fixed_target_table(one_by_one)
+        overall = fixed_target_table(one_by_one, by=["method", "constraints"])
+        targets_csv = directory / "targets.csv"
+        atomic_write(targets_csv, pd.concat([per_group, overall.assign(scenario="all", guess="all")]).to_csv(
+            index=False, float_format="%.17g"))  # fmt: skip
+        written.append(targets_csv)
     pics = []
     defined = directory_scenarios(directory)
-    for scen in sorted(df["scenario"].unique()):
+    for scen in sorted(one_by_one["scenario"].unique()):
         pics.append(plot_convergence(df, scen, directory / f"convergence_{file_part(scen)}.png"))
         if set(df.loc[df.scenario == scen, "constraints"]) == {OWN}:
             continue  # not a trajectory problem: no paths to draw
@@ -89,10 +101,56 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         except GlobalcoopError:  # no definition in the manifest and no registered name: nothing to draw
             continue
         pics.append(plot_trajectories(df, sc, directory / f"trajectories_{file_part(scen)}.png"))
-    pics.append(plot_ecdf(df, directory / "ecdf.png"))
+    if len(one_by_one):
+        pics.append(plot_ecdf(one_by_one, directory / "ecdf.png"))
+    suite_md: list[str] = []
+    if len(coco):
+        suite = suite_table(df)
+        atomic_write(directory / "suite.csv", suite.to_csv(index=False, float_format="%.17g"))
+        written.append(directory / "suite.csv")
+        pics.append(plot_suite_ecdf(df, directory / "ecdf_suite.png"))
+        sources = sorted(set(refs.loc[coco["scenario"].unique(), "source"]))
+        suite_md = [
+            "## Suites",
+            "",
+            f"{coco['scenario'].nunique()} COCO problems, reported by suite, dimension and function group (each "
+            "problem's runs are in `summary.csv`). A run reaches a target when its best strictly feasible cost "
+            f"is within a precision 10^k of the problem's reference, for COCO's 51 targets 10^2 to 10^-8 "
+            f"({len(ECDF_PRECISIONS)} a run); the reference is "
+            + " or ".join(
+                {
+                    "optimum": "the function's optimum f_opt (bbob)",
+                    "best run": "the best run here (no known optimum: bbob-constrained)",
+                    "best-known": "the shipped best-known value",
+                }[x]
+                for x in sources
+            )
+            + ". Picture: `ecdf_suite.png`, the same shares against evaluations / dimension, per group and "
+            "dimension.",
+            "",
+            suite_markdown(suite),
+        ]
+    pairs = manifest.get("counterparts") or {}
+    if pairs:
+        cp = counterparts_table(df, pairs)
+        atomic_write(directory / "counterparts.csv", cp.to_csv(index=False, float_format="%.17g"))
+        written.append(directory / "counterparts.csv")
+        suite_md += [
+            "## Counterparts",
+            "",
+            "Each method against its counterpart (the experiment's `counterparts`), on the runs they share, "
+            "paired by problem and seed: a run's final precision is its cost minus the problem's reference, at "
+            f"least {FINAL_PRECISION:g}; 'lower' counts the pairs where the method ends closer to the reference. "
+            "p: two-sided Wilcoxon signed-rank test on the differences of log10 precision (ties dropped; 1 where "
+            "all tie), Holm-corrected across the table; 'indistinguishable' where the corrected p is at least 0.05.",
+            "",
+            counterparts_markdown(cp) if len(cp) else "No runs shared by a method and its counterpart.\n",
+        ]
     written += pics
     failed = df[~df["ok"]]
-    md = [f"# Report: {directory.name}", "", "## Headline", "", *headline(table, baseline)]
+    shown = table[~table["scenario"].isin(set(coco["scenario"]))]
+    md = [f"# Report: {directory.name}", "", "## Headline", ""]
+    md += headline(shown, baseline) if len(shown) else ["Every problem is a COCO problem: see Suites.", ""]
     md += [
         f"{len(df)} runs; {len(failed)} failed or infeasible"
         + (
@@ -116,36 +174,43 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         f"within {TARGET_GAP} of the scenario's best-known cost "
         "(the shipped value of `gc.best_known`, or the best run here where none is shipped).",
         "",
-        "## Best-known costs",
-        "",
-        *records_markdown(refs),
-        "",
-        "## Over all scenarios",
-        "",
-        "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
-        "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
-        "median is the lowest (ties count for each)"
-        + (
-            "."
-            if baseline is None
-            else f"; against `{baseline}`, paired by instance, the instances where its median cost is lower and a "
-            "two-sided Wilcoxon p over the instances' median costs (uncorrected; the smallest attainable with k "
-            "instances is 2 / 2^k)."
-        ),
-        "",
-        instances_markdown(instances_table(df, baseline=baseline), baseline),
-        "## Summary",
-        "",
-        to_markdown(table),
-        "## Fixed targets",
-        "",
-        "Expected running time (aRT, COCO's definition: evaluations of all runs, each up to its success or in "
-        "full, over the number of successes) to reach best-known + delta nats, with successes/runs. "
-        "Over all scenarios and guesses:",
-        "",
-        targets_markdown(overall, ["method", "constraints"]),
-        "Per scenario and guess: `targets.csv`.",
-        "",
+    ]
+    if len(one_by_one):
+        md += [
+            "## Best-known costs",
+            "",
+            *records_markdown(refs.loc[sorted(one_by_one["scenario"].unique())]),
+            "",
+            "## Over all scenarios",
+            "",
+            "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
+            "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
+            "median is the lowest (ties count for each)"
+            + (
+                "."
+                if baseline is None
+                else f"; against `{baseline}`, paired by instance, the instances where its median cost is lower and "
+                "a two-sided Wilcoxon p over the instances' median costs (uncorrected; the smallest attainable with k "
+                "instances is 2 / 2^k)."
+            ),
+            "",
+            instances_markdown(instances_table(one_by_one, baseline=baseline), baseline),
+            "## Summary",
+            "",
+            to_markdown(shown),
+            "## Fixed targets",
+            "",
+            "Expected running time (aRT, COCO's definition: evaluations of all runs, each up to its success or in "
+            "full, over the number of successes) to reach best-known + delta (nats for trajectory problems, the "
+            "cost's own units for others), with successes/runs. "
+            "Over all scenarios and guesses:",
+            "",
+            targets_markdown(overall, ["method", "constraints"]),
+            "Per scenario and guess: `targets.csv`.",
+            "",
+        ]
+    md += suite_md
+    md += [
         "## Pictures",
         "",
     ]
@@ -154,7 +219,8 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         "",
         "Convergence: the median over seeds of the best strictly feasible value found against evaluations (left) "
         "and wall time (right); the shaded band spans the quartiles over seeds. ECDF: the share of (run, target) "
-        "pairs reached against evaluations, targets the reference + each delta.",
+        "pairs reached against evaluations, targets the reference + each delta."
+        + (" Suite ECDF: as the tables of Suites, against evaluations / dimension." if suite_md else ""),
     ]
     atomic_write(directory / "report.md", "\n".join(md) + "\n")
     written.append(directory / "report.md")

@@ -1,0 +1,205 @@
+"""Aggregates over a benchmark suite, as COCO draws them: precision targets, runtime ECDFs by dimension and function
+group, and paired tests between counterparts (a wrapped library against the library called directly).
+
+A run's *precision* is its final cost minus its problem's reference
+(:func:`~globalcoop.report.stats.reference_costs`: the known optimum
+``f_opt`` of a bbob function, else the best run here). Targets are
+precisions ``10^k``, COCO's, and a run reaches one at the evaluation its
+``history`` first records a cost within it.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .stats import holm, reference_costs, runtimes
+
+__all__ = [
+    "BBOB_GROUPS",
+    "ECDF_PRECISIONS",
+    "FINAL_PRECISION",
+    "coco_columns",
+    "counterparts_markdown",
+    "counterparts_table",
+    "suite_markdown",
+    "suite_table",
+]
+
+#: COCO's 51 targets of a runtime ECDF: precisions 10^2 to 10^-8, five a decade.
+ECDF_PRECISIONS = tuple(10.0 ** (2 - k / 5) for k in range(51))
+
+#: The precision below which two runs count as equal (COCO's final target).
+FINAL_PRECISION = 1e-8
+
+#: bbob's five function groups (Hansen et al. 2009), by function number.
+BBOB_GROUPS = {
+    **dict.fromkeys(range(1, 6), "1 separable"),
+    **dict.fromkeys(range(6, 10), "2 moderate"),
+    **dict.fromkeys(range(10, 15), "3 ill-conditioned"),
+    **dict.fromkeys(range(15, 20), "4 multimodal, global structure"),
+    **dict.fromkeys(range(20, 25), "5 multimodal, weak structure"),
+}
+
+_COCO_ID = re.compile(r"^coco:(?P<suite>[a-z-]+)_f(?P<f>\d+)_i(?P<i>\d+)_d(?P<d>\d+)$")
+
+
+def coco_columns(df: pd.DataFrame) -> pd.DataFrame:
+    """The runs of COCO problems only, with ``suite``, ``function``, ``instance``, ``dimension`` and ``group``.
+
+    ``group`` is bbob's function group; for other suites, the suite's name.
+    """
+    parts = df["scenario"].str.extract(_COCO_ID)
+    keep = parts["suite"].notna()
+    out = df[keep].copy()
+    parts = parts[keep]
+    out["suite"] = parts["suite"]
+    out["function"] = parts["f"].astype(int)
+    out["instance"] = parts["i"].astype(int)
+    out["dimension"] = parts["d"].astype(int)
+    out["group"] = [BBOB_GROUPS[f] if s == "bbob" else s for s, f in zip(out["suite"], out["function"], strict=True)]
+    return out
+
+
+def _precision(df: pd.DataFrame, ref: pd.Series) -> np.ndarray:
+    """Final precision of each run, at least :data:`FINAL_PRECISION`; ``inf`` for a failed or infeasible run."""
+    p = df["cost"].to_numpy(dtype=float) - df["scenario"].map(ref).to_numpy(dtype=float)
+    return np.where(np.isfinite(p), np.maximum(p, FINAL_PRECISION), np.inf)
+
+
+def suite_table(df: pd.DataFrame, fraction: float = 0.1) -> pd.DataFrame:
+    """Per suite, dimension, function group and method: how many (run, target) pairs were reached.
+
+    Columns ``problems``, ``runs``, ``solved`` (share of the pairs of a run and
+    one of the 51 :data:`ECDF_PRECISIONS` reached within the run's budget,
+    the end of COCO's runtime ECDF), ``solved_early`` (within ``fraction`` of
+    it) and ``median_log10_precision`` (of the final precisions). A group
+    ``"all"`` aggregates a dimension's groups.
+    """
+    coco = coco_columns(df)
+    if coco.empty:
+        return pd.DataFrame()
+    ref = reference_costs(df)["reference"]
+    hits = runtimes(coco, ref, ECDF_PRECISIONS)
+    budget = pd.to_numeric(coco["budget"]).to_numpy(dtype=float)[:, None]
+    coco = coco.assign(
+        solved=(hits <= budget).mean(axis=1),
+        solved_early=(hits <= fraction * budget).mean(axis=1),
+        log10_precision=np.log10(_precision(coco, ref)),
+    )
+    rows = []
+    for whole in (False, True):
+        keys = ["suite", "dimension", "method"] if whole else ["suite", "dimension", "group", "method"]
+        for key, g in coco.groupby(keys, sort=True):
+            row = dict(zip(keys, key, strict=True))
+            if whole:
+                row["group"] = "all"
+            row |= {
+                "problems": int(g["scenario"].nunique()),
+                "runs": len(g),
+                "solved": float(g["solved"].mean()),
+                "solved_early": float(g["solved_early"].mean()),
+                "median_log10_precision": float(np.median(g["log10_precision"])),
+            }
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    return out.sort_values(["suite", "dimension", "group", "solved", "method"],
+                           ascending=[True, True, True, False, True]).reset_index(drop=True)  # fmt: skip
+
+
+def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
+    """:func:`suite_table` as Markdown: per dimension, methods by their share of (run, target) pairs reached."""
+    lines = []
+    for (suite, dim), g in t.groupby(["suite", "dimension"], sort=True):
+        groups = list(dict.fromkeys(g["group"]))
+        groups = [x for x in groups if x != "all"] + ["all"]
+        methods = g[g.group == "all"].sort_values("solved", ascending=False)["method"].tolist()
+        lines += [
+            f"**{suite}, {dim}-D**: share of (run, target) pairs reached at the end of the budget "
+            f"(in brackets: by {fraction:g} of it)",
+            "",
+            "| method | " + " | ".join(groups) + " |",
+            "|---|" + "---:|" * len(groups),
+        ]
+        for m in methods:
+            cells = []
+            for grp in groups:
+                r = g[(g.group == grp) & (g.method == m)]
+                cells.append(f"{r.solved.iloc[0]:.0%} ({r.solved_early.iloc[0]:.0%})" if len(r) else "")
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def counterparts_table(df: pd.DataFrame, pairs: dict[str, str], alpha: float = 0.05) -> pd.DataFrame:
+    """Each method against its counterpart, per suite and function group: a paired test on final precision.
+
+    Runs are paired by problem and seed. Columns ``pairs``, ``lower``,
+    ``higher``, ``ties`` (the method's final precision below, above or equal
+    to the counterpart's, equal meaning both within
+    :data:`FINAL_PRECISION` or the same), the two ``median_log10_precision``,
+    ``p_value`` (two-sided Wilcoxon signed-rank on the differences of
+    ``log10`` precision, ties dropped; 1 where every pair ties), ``p_holm``
+    (Holm across the table) and ``verdict`` ("indistinguishable" where
+    ``p_holm >= alpha``, else which is better). Problems that are not COCO's
+    form one group ``"other"``.
+    """
+    ref = reference_costs(df)["reference"]
+    coco = coco_columns(df)
+    other = df[~df.index.isin(coco.index)].assign(suite="other", group="other")
+    frame = pd.concat([coco, other])
+    frame = frame.assign(log10_precision=np.log10(_precision(frame, ref)))
+    rows = []
+    for method, counterpart in pairs.items():
+        a = frame[frame.method == method].set_index(["scenario", "seed"])
+        b = frame[frame.method == counterpart].set_index(["scenario", "seed"])
+        shared = a.index.intersection(b.index)
+        if not len(shared):
+            continue
+        a, b = a.loc[shared], b.loc[shared]
+        for (suite, group), idx in a.groupby(["suite", "group"], sort=True).groups.items():
+            x = a.loc[idx, "log10_precision"].to_numpy()
+            y = b.loc[idx, "log10_precision"].to_numpy()
+            big = 300.0  # an infeasible or failed run ranks last
+            d = np.where(np.isfinite(x), x, big) - np.where(np.isfinite(y), y, big)
+            d = np.where(np.abs(d) < 1e-12, 0.0, d)
+            p = 1.0 if np.all(d == 0) else float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
+            rows.append({
+                "method": method, "counterpart": counterpart, "suite": suite, "group": group, "pairs": len(d),
+                "lower": int((d < 0).sum()), "higher": int((d > 0).sum()), "ties": int((d == 0).sum()),
+                "median_log10_precision": float(np.median(x)),
+                "counterpart_median_log10_precision": float(np.median(y)), "p_value": p,
+            })  # fmt: skip
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    out["p_holm"] = holm(out["p_value"].to_numpy())
+    out["verdict"] = [
+        "indistinguishable" if r.p_holm >= alpha else ("method better" if r.lower > r.higher else "counterpart better")
+        for r in out.itertuples()
+    ]
+    return out
+
+
+def counterparts_markdown(t: pd.DataFrame) -> str:
+    """:func:`counterparts_table` as Markdown."""
+    lines = [
+        "| method | counterpart | suite | group | pairs | lower / higher / ties | median log10 precision "
+        "(method, counterpart) | p (Holm) | verdict |",
+        "|---|---|---|---|---:|---:|---:|---:|---|",
+    ]
+    for r in t.itertuples():
+        lines.append(
+            f"| {r.method} | {r.counterpart} | {r.suite} | {r.group} | {r.pairs} | {r.lower} / {r.higher} / {r.ties} "
+            f"| {_log(r.median_log10_precision)}, {_log(r.counterpart_median_log10_precision)} | {r.p_holm:.3g} "
+            f"| {r.verdict} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _log(v: float) -> str:
+    return "failed" if math.isinf(v) else f"{v:.2f}"
