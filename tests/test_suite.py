@@ -162,7 +162,7 @@ def test_the_committed_study_loads_with_its_plugin():
     exp = gc.load_experiment(EXPERIMENTS / "bbob.toml")
     assert set(exp.counterparts.values()) <= set(exp.methods) and exp.coco_log
     ng = {s.scenario for s in exp.grid() if s.method == "nevergrad:NGOpt"}
-    assert len(ng) == 24 and all("_i01_" in p for p in ng)
+    assert len(ng) == 24 and all("_i01_d05" in p for p in ng)
     assert exp.budget_of(next(s for s in exp.grid() if s.scenario.endswith("_d20"))) == 20_000
 
 

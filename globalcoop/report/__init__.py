@@ -17,7 +17,7 @@ and can make a median ``inf``); improvements are in orders of magnitude of
 ``det P_m``, ``(C0 - C) / ln 10`` (docs/model.md).
 """
 
-from .plots import plot_convergence, plot_ecdf, plot_trajectories
+from .plots import plot_convergence, plot_ecdf, plot_suite_ecdf, plot_trajectories
 from .stats import (
     DELTAS,
     GROUP,
@@ -68,6 +68,7 @@ __all__ = [
     "percentile_interval",
     "plot_convergence",
     "plot_ecdf",
+    "plot_suite_ecdf",
     "plot_trajectories",
     "records_markdown",
     "reference_costs",
