@@ -21,6 +21,7 @@ from ._registry import Registry
 from .errors import GlobalcoopError
 from .optimize.ecosystem import coco_problem, from_pymoo
 from .optimize.problem import BatchProblem
+from .optimize.registry import did_you_mean
 from .problem import TrajectoryProblem
 from .scenario import load_scenario, resolve_scenarios, scenario_names
 from .testbed import families
@@ -102,9 +103,15 @@ def get_problem(name: str, constraints: str | None = None) -> BatchProblem:
     if name.startswith("pymoo:"):
         return _pymoo(name[len("pymoo:") :])
     raise GlobalcoopError(
-        f"problem: unknown {name!r}; known: {', '.join(problem_names())}, a family instance such as "
+        f"problem: unknown {name!r}{did_you_mean(name, _spellings())}; known: {', '.join(problem_names())}, "
+        "a family instance such as "
         f"'crossing-test-0' (families: {', '.join(families())}), a scenario .toml file, 'coco:<id>' or 'pymoo:<name>'"
     )
+
+
+def _spellings() -> list[str]:
+    """Names a misspelt one may have meant: the registered ones and each family's first instances."""
+    return [*problem_names(), *(f"{f}-{part}-0" for f in families() for part in ("train", "test"))]
 
 
 def _pymoo(name: str) -> BatchProblem:

@@ -65,3 +65,11 @@ def test_a_heading_in_degrees_is_refused(tmp_path):
     )
     with pytest.raises(gc.ScenarioError, match=r"robot 1: the start heading 90.0 is outside \[-2 pi, 2 pi\]"):
         gc.load_scenario(f)
+
+
+@pytest.mark.parametrize(("name", "meant"), [("Case1", "case1"), ("crosing-test-0", "crossing-test-0")])
+def test_a_misspelt_problem_or_scenario_gets_a_did_you_mean(name, meant):
+    with pytest.raises(ValueError, match=f"did you mean '{meant}'"):
+        gc.get_problem(name)
+    with pytest.raises(ValueError, match=f"field 'scenarios'.*did you mean '{meant}'"):
+        gc.Experiment(name="x", scenarios=[name], methods=["sa"], seeds=1, budget=5)

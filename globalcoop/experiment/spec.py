@@ -661,7 +661,9 @@ def _resolve_scenarios(entry: str, folder: Path, problems: bool = False) -> list
         for name in names:
             get_problem(name)
         return names
+    spellings = [*scenario_names(), *(f"{f}-{part}-0" for f in families() for part in ("train", "test"))]
     raise GlobalcoopError(
-        f"unknown scenario {entry!r} (built-in: {', '.join(scenario_names())}; a family instance such as "
+        f"unknown scenario {entry!r}{did_you_mean(entry, spellings)} (built-in: {', '.join(scenario_names())}; "
+        "a family instance such as "
         f"'crossing-test-0' or range 'crossing-test-0..4', families: {', '.join(families())}; or a .toml path)"
     )

@@ -126,7 +126,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
                 for x in sources
             )
             + ". Picture: `ecdf_suite.png`, the same shares against evaluations / dimension, per group and "
-            "dimension.",
+            "dimension (in place of a convergence picture a problem).",
             "",
             suite_markdown(suite),
         ]
