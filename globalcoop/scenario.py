@@ -434,7 +434,15 @@ def register_scenario_resolver(resolver: Callable[[str], list[Scenario] | None])
 def resolve_scenarios(name: str) -> list[Scenario] | None:
     """The scenarios a registered name or pattern stands for; None if no registry knows it."""
     if name in _SCENARIOS:
-        return [_SCENARIOS.get(name)()]
+        try:
+            sc = _SCENARIOS.get(name)()
+        except (ScenarioError, GlobalcoopError):
+            raise
+        except Exception as exc:  # a registered factory (a plugin's) that fails: named, not a traceback
+            raise ScenarioError(f"scenario {name!r}: its factory raised {type(exc).__name__}: {exc}") from None
+        if not isinstance(sc, Scenario):
+            raise ScenarioError(f"scenario {name!r}: its factory returned {type(sc).__name__}, not a Scenario")
+        return [sc]
     for resolver in _RESOLVERS.values():
         found = resolver(name)
         if found is not None:

@@ -144,3 +144,45 @@ def test_a_missing_or_broken_plugin_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "plugin bug" in err[0]
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("plugin", "code", "said"),
+    [
+        ("quits", "import sys\nsys.exit(0)\n", "called sys.exit(0)"),  # not a silent success
+        ("..", None, "not a module name"),  # never the folder above
+        ("json", "X = 1\n", "would be shadowed"),  # a file beside the experiment named like the standard library
+        ("badpair", "import globalcoop as gc\ngc.register_scenario('none-pair', lambda: None, replace=True)\n",
+         "returned NoneType, not a Scenario"),
+        ("raisepair", "import globalcoop as gc\ngc.register_scenario('raise-pair', lambda: 1 / 0, replace=True)\n",
+         "factory raised ZeroDivisionError"),
+    ],
+)  # fmt: skip
+def test_a_plugin_that_exits_shadows_or_returns_nonsense_is_one_line(tmp_path, capsys, plugin, code, said):
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    if code is not None:
+        (folder / f"{plugin}.py").write_text(code)
+    scenario = {"badpair": "none-pair", "raisepair": "raise-pair"}.get(plugin, "case1")
+    exp = folder / "e.toml"
+    exp.write_text(f'[experiment]\nname = "e"\nplugins = ["{plugin}"]\nscenarios = ["{scenario}"]\nmethods = ["sa"]\n'
+                   "seeds = 1\nbudget = 20\n")  # fmt: skip
+    assert main(["run", str(exp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said in err[0] and "Traceback" not in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_changed_plugin_sets_its_old_records_aside(tmp_path, capsys):
+    exp = setup(tmp_path, 1)
+    out = tmp_path / "o"
+    assert main(["run", str(exp), "--out", str(out), "--quiet"]) == 0
+    plug = tmp_path / "exp" / "myplug.py"
+    plug.write_text(plug.read_text().replace('__version__ = "1.2.3"', '__version__ = "1.2.4"'))
+    sys.modules.pop("myplug")  # as a new command would: a fresh interpreter imports the edited file
+    capsys.readouterr()
+    assert main(["run", str(exp), "--out", str(out), "--quiet"]) == 0
+    said = capsys.readouterr()
+    assert "12 recorded run(s)" in said.err and "plugin 'myplug' changed: version 1.2.3 -> 1.2.4" in said.err
+    assert "12 run(s) done now" in said.out
+    check(out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 import globalcoop as gc
@@ -73,3 +75,47 @@ def test_a_misspelt_problem_or_scenario_gets_a_did_you_mean(name, meant):
         gc.get_problem(name)
     with pytest.raises(ValueError, match=f"field 'scenarios'.*did you mean '{meant}'"):
         gc.Experiment(name="x", scenarios=[name], methods=["sa"], seeds=1, budget=5)
+
+
+@dataclasses.dataclass(frozen=True)
+class NoOptions(gc.Options):
+    """No options."""
+
+
+@pytest.fixture
+def scratch_methods():
+    """Methods registered by a test are removed after it (other tests list every registered method)."""
+    from globalcoop.optimize.registry import REGISTRY
+
+    before = set(REGISTRY.names())
+    yield
+    for name in set(REGISTRY.names()) - before:
+        REGISTRY.remove(name)
+
+
+def _sphere():
+    return gc.FunctionProblem(lambda X: (X**2).sum(axis=1), ([-1.0] * 3, [1.0] * 3), name="sphere3")
+
+
+def test_a_method_that_swallows_exceptions_still_stops_at_the_budget(scratch_methods):
+    @gc.register_method("swallow", NoOptions, "catches everything its objective raises", replace=True)
+    def swallow(obj, x0, rng, opts):
+        for _ in range(10**6):  # would run a million batches if the budget's stop were an Exception
+            try:
+                obj(rng.uniform(obj.lower, obj.upper, (4, len(x0))))
+            except Exception:
+                continue
+        return 0, "never here"
+
+    r = gc.minimize(_sphere(), "swallow", budget=40, seed=0)
+    assert r.nfev == 40 and r.status == gc.Status.BUDGET_EXHAUSTED
+
+
+def test_a_method_that_evaluates_the_problem_directly_is_a_failed_run(scratch_methods):
+    @gc.register_method("sidestep", NoOptions, "evaluates the problem behind the objective's back", replace=True)
+    def sidestep(obj, x0, rng, opts):
+        obj.problem.evaluate_full(rng.uniform(obj.lower, obj.upper, (100, len(x0))))
+        return 0, "done"
+
+    r = gc.minimize(_sphere(), "sidestep", budget=40, seed=0)
+    assert not r.success and r.status == gc.Status.FAILED and "over the budget of 40" in r.message

@@ -319,7 +319,7 @@ def run_experiment(
                 kept = set_lines_aside(runs, plan["changed"])
                 print(
                     f"{exp.name}: {len(plan['changed'])} recorded run(s) whose cell changed or left the experiment "
-                    f"set aside in {kept.name}; the changed ones run again",
+                    f"set aside in {kept.name}{plan['why']}; the changed ones run again",
                     file=sys.stderr,
                 )
         atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
@@ -369,7 +369,8 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
     record whose cell is in the grid with the same definition is kept; one
     whose cell is in the grid with another definition (its budget, options,
     seed list, problem or tolerances changed) is set aside to be run again,
-    and so is one whose cell the grid no longer has.
+    and so is one whose cell the grid no longer has; every record is, where
+    a plugin's version differs from the manifest's.
     """
     old = None
     try:
@@ -391,7 +392,14 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
     set_all = bool(force and (other or (old is None and scan.records) or (old or {}).get("fingerprint")
                               != exp.fingerprint) and runs.exists())  # fmt: skip
     changed = []
-    if not set_all:
+    was = {p["name"]: p.get("version") for p in (old or {}).get("plugins") or [] if isinstance(p, dict)}
+    now = {p.name: p.version for p in exp.plugins}
+    moved = sorted(n for n in was.keys() & now.keys() if was[n] != now[n])
+    why = ""
+    if moved and not set_all:  # the plugins' code is part of every cell's definition: every record runs again
+        why = f" (plugin {moved[0]!r} changed: version {was[moved[0]]} -> {now[moved[0]]})"
+        changed = list(scan.lines)
+    elif not set_all:
         cells = {s.key: cell_id(exp, s) for s in exp.grid()}
         defined = (old or {}).get("scenarios") or {}
         for no, r in zip(scan.lines, scan.records, strict=True):
@@ -400,7 +408,7 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
             # removed): set aside, so that the directory holds this experiment's runs and nothing is lost
             if key not in cells or record_cell(r, defined) != cells[key]:
                 changed.append(no)
-    return {"set_aside": set_all, "rejected": scan.rejected, "changed": changed}
+    return {"set_aside": set_all, "rejected": scan.rejected, "changed": changed, "why": why}
 
 
 def cell_id(exp: Experiment, spec: RunSpec) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,6 +11,9 @@ from pathlib import Path
 from ..errors import GlobalcoopError
 
 __all__ = ["Plugin", "import_plugins", "load_plugin"]
+
+#: A plugin is named as a module is: ASCII identifiers joined by dots (never a path such as "..").
+_MODULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*")
 
 
 @dataclass(frozen=True)
@@ -53,14 +57,20 @@ def load_plugin(name: str, folder: Path | None = None) -> Plugin:
     import importlib.metadata as md
     import importlib.util
 
-    if not isinstance(name, str) or not name.replace("_", "a").replace(".", "a").isalnum():
-        raise GlobalcoopError(f"plugin {name!r}: not a module name")
+    if not isinstance(name, str) or not _MODULE.fullmatch(name):
+        raise GlobalcoopError(f"plugin {name!r}: not a module name (letters, digits and _, dotted: no paths)")
     path = None
     if folder is not None:
         for cand in (folder / f"{name}.py", folder / name / "__init__.py"):
             if cand.is_file():
                 path = cand.resolve()
                 break
+    loaded = sys.modules.get(name)
+    if loaded is not None and path is not None and Path(getattr(loaded, "__file__", "") or "").resolve() != path:
+        raise GlobalcoopError(
+            f"plugin {name!r}: {path} would be shadowed by the module of that name imported already "
+            f"({getattr(loaded, '__file__', None) or 'built in'}); rename the plugin"
+        )
     try:
         if name in sys.modules:
             mod = sys.modules[name]
@@ -82,6 +92,8 @@ def load_plugin(name: str, folder: Path | None = None) -> Plugin:
             where = f"{folder} or sys.path" if folder is not None else "sys.path"
             raise GlobalcoopError(f"plugin {name!r}: no module of that name in {where}") from None
         raise GlobalcoopError(f"plugin {name!r}: importing it failed: {exc}") from None
+    except SystemExit as exc:  # a plugin must not end the run, least of all with a success status
+        raise GlobalcoopError(f"plugin {name!r}: importing it called sys.exit({exc.code!r})") from None
     except Exception as exc:  # the plugin's own error, named, is the user's to fix
         raise GlobalcoopError(f"plugin {name!r}: importing it failed: {type(exc).__name__}: {exc}") from None
     version = getattr(mod, "__version__", None)

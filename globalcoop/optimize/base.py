@@ -42,8 +42,13 @@ __all__ = [
 GRADIENT_COST = 4
 
 
-class BudgetExhausted(Exception):
-    """Raised inside a method when the evaluation budget is spent; ends the run normally."""
+class BudgetExhausted(BaseException):
+    """Raised inside a method when the evaluation budget is spent; ends the run normally.
+
+    A ``BaseException``, as ``KeyboardInterrupt`` is: a method or library that
+    wraps its evaluations in ``except Exception`` cannot swallow it and run on
+    past the budget.
+    """
 
 
 class Status(enum.IntEnum):
@@ -59,8 +64,9 @@ class Status(enum.IntEnum):
     FAILED = 3
 
 
-class StopRun(Exception):
-    """Raised inside a method when the callback asks to stop; ends the run normally."""
+class StopRun(BaseException):
+    """Raised inside a method when the callback asks to stop; ends the run normally (a ``BaseException``, as
+    :class:`BudgetExhausted` is)."""
 
 
 class MethodFailed(Exception):

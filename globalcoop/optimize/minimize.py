@@ -197,6 +197,10 @@ def minimize(
         except catch as exc:  # a failure the caller asked to record
             ok, status = False, Status.FAILED
             message = f"{type(exc).__name__}: {exc}"
+        if ok and obj.nfev > budget:  # evaluations charged past the objective (the problem evaluated directly)
+            ok, status = False, Status.FAILED
+            message = f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the " \
+                      "problem outside its budgeted objective"  # fmt: skip
         obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
         if restore and ok:
             note = restore_feasibility(obj)
