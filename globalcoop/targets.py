@@ -23,7 +23,7 @@ from .problem import TrajectoryProblem
 from .scenario import get_scenario, scenario_from_dict
 from .testbed import families  # noqa: F401  (registers the families' instance names)
 
-__all__ = ["BEST_KNOWN_FILE", "best_known", "best_known_names", "best_known_table", "check_record"]
+__all__ = ["BEST_KNOWN_FILE", "best_known", "best_known_for", "best_known_names", "best_known_table", "check_record"]
 
 BEST_KNOWN_FILE = "best_known.json"
 
@@ -79,9 +79,62 @@ def best_known(name: str) -> tuple[float, np.ndarray]:
     if rec is None:
         known = ", ".join(_table()) or "none"
         raise GlobalcoopError(f"best_known: no best-known value for scenario {name!r} (known: {known})")
-    U = np.array(rec["U"], dtype=float)
+    return _checked(name)
+
+
+@cache
+def _checked(name: str) -> tuple[float, np.ndarray]:
+    """A shipped record, recomputed once a process: a damaged one raises instead of becoming a target."""
+    rec = _table()[name]
+    where = f"{resources.files('globalcoop') / 'data' / BEST_KNOWN_FILE}: record {name!r}"
+    if not isinstance(rec, dict) or not {"cost", "U", "scenario"} <= set(rec):
+        raise GlobalcoopError(f"{where}: expected the fields cost, U and scenario")
+    try:
+        cost = float(rec["cost"])
+        U = np.array(rec["U"], dtype=float)
+    except (TypeError, ValueError):
+        raise GlobalcoopError(f"{where}: cost and U must be numbers") from None
+    if not math.isfinite(cost) or U.ndim != 1 or not np.all(np.isfinite(U)):
+        raise GlobalcoopError(f"{where}: cost and U must be finite numbers, U a flat list")
+    sc = scenario_from_dict(rec["scenario"], source=where)
+    if U.size != 2 * sc.n_robots * sc.n_segments:
+        raise GlobalcoopError(f"{where}: U has {U.size} numbers; its scenario needs {2 * sc.n_robots * sc.n_segments}")
+    check_record(name, rec, scenario=sc)  # its cost to 1e-9 and its strict feasibility, recomputed
     U.setflags(write=False)
-    return float(rec["cost"]), U
+    return cost, U
+
+
+def best_known_for(name: str, scenario=None) -> tuple[float, np.ndarray] | None:
+    """The best-known record of scenario ``name``, or None where none is shipped for it.
+
+    With ``scenario`` (a :class:`~globalcoop.Scenario` or its ``to_dict()``),
+    a record made for another definition of that name (a file scenario
+    called ``case1`` with other noise, say) is no record of it: None.
+    A damaged record raises :class:`GlobalcoopError`.
+    """
+    rec = _table().get(name)
+    if rec is None:
+        return None
+    if scenario is not None:
+        definition = scenario if isinstance(scenario, dict) else scenario.to_dict()
+        try:
+            same = _alike(scenario_from_dict(rec["scenario"], source=name).to_dict(), definition)
+        except (KeyError, TypeError, ValueError):
+            same = True  # a damaged record: _checked names what is wrong with it
+        if not same:
+            return None
+    return _checked(name)
+
+
+def _alike(a, b) -> bool:
+    """Two scenario definitions alike to rounding (1e-12): a heading recomputed by another formula is one ulp off."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_alike(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_alike(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)
+    return a == b
 
 
 def check_record(name: str, rec: dict[str, Any], scenario=None) -> None:

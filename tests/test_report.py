@@ -198,7 +198,65 @@ def test_fixed_target_aRT_and_records_by_hand(monkeypatch):
     assert row["succ_0.01"] == 1
     assert report.evaluations_to_target([[1, -50.0]], -51.0) == math.inf
     # a shipped best-known above the best run is a record, and the reference stays the shipped value
-    monkeypatch.setattr("globalcoop.targets._table", lambda: {"toy": {"cost": -57.9, "U": [0.0]}})
+    monkeypatch.setattr("globalcoop.report.stats.best_known_for",
+                        lambda name, definition=None: (-57.9, np.zeros(1)) if name == "toy" else None)  # fmt: skip
     refs = report.reference_costs(df)
     assert refs.loc["toy", "reference"] == -57.9 and refs.loc["toy", "record"]
     assert "new record" in "\n".join(report.records_markdown(refs))
+
+
+def _damaged(monkeypatch, **change):
+    """The shipped case1 record, changed by ``change`` (None deletes a field), as the only shipped record."""
+    from globalcoop import targets
+
+    rec = json.loads(json.dumps(targets._table()["case1"]))
+    for k, v in change.items():
+        if v is None:
+            del rec[k]
+        else:
+            rec[k] = v
+    monkeypatch.setattr(targets, "_table", lambda: {"case1": rec})
+    targets._checked.cache_clear()
+    return targets
+
+
+@pytest.mark.parametrize(
+    ("change", "said"),
+    [
+        ({"cost": -60.0}, "recomputed"),  # a lowered cost is no target
+        ({"U": [0.1] * 10}, "U has 10 numbers"),
+        ({"cost": float("nan")}, "finite"),
+        ({"U": None}, "expected the fields cost, U and scenario"),
+    ],
+)
+def test_a_damaged_best_known_record_raises_and_is_never_a_target(monkeypatch, change, said):
+    targets = _damaged(monkeypatch, **change)
+    try:
+        with pytest.raises(ValueError, match=said):
+            gc.best_known("case1")
+        with pytest.raises(ValueError, match=said):  # the report measures against nothing it cannot check
+            report.reference_costs(report.runs_frame(hand_made()))
+    finally:
+        targets._checked.cache_clear()
+
+
+def test_a_truncated_best_known_file_is_an_error_not_an_absence(monkeypatch, tmp_path):
+    from globalcoop import targets
+
+    monkeypatch.setattr(targets, "_table", targets._table.__wrapped__)
+    bad = tmp_path / "globalcoop" / "data"
+    bad.mkdir(parents=True)
+    (bad / targets.BEST_KNOWN_FILE).write_text('{"case1": {"cost": -57.8')
+    monkeypatch.setattr(targets.resources, "files", lambda pkg: tmp_path / "globalcoop")
+    with pytest.raises(ValueError, match="unreadable best-known file"):
+        report.reference_costs(report.runs_frame(hand_made()))
+
+
+def test_best_known_is_only_for_its_own_definition_and_the_planned_objective():
+    df = report.runs_frame(hand_made())
+    assert report.reference_costs(df).loc["case1", "source"] == "best-known"
+    noisier = gc.get_scenario("case1").replace(sigma_range=0.5).to_dict()
+    refs = report.reference_costs(df, scenarios={"case1": noisier})  # a file scenario named like the built-in
+    assert refs.loc["case1", "source"] == "best run" and not refs.loc["case1", "record"]
+    mc = report.runs_frame([r | {"objective": "monte-carlo"} for r in hand_made()])
+    assert report.reference_costs(mc).loc["case1", "source"] == "best run"

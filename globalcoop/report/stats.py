@@ -14,7 +14,7 @@ import pandas as pd
 from scipy import stats
 
 from ..optimize.registry import method_spec
-from ..targets import best_known
+from ..targets import best_known_for
 
 __all__ = [
     "DELTAS",
@@ -68,7 +68,7 @@ def holm(p: np.ndarray) -> np.ndarray:
     return out
 
 
-def reference_costs(df: pd.DataFrame) -> pd.DataFrame:
+def reference_costs(df: pd.DataFrame, scenarios: dict | None = None) -> pd.DataFrame:
     """Per problem: its known optimum or shipped best-known cost, the best run here, and the targets' reference.
 
     Columns ``best_known`` (the problem's known optimum where its records
@@ -77,19 +77,26 @@ def reference_costs(df: pd.DataFrame) -> pd.DataFrame:
     best-known cost, or the best run where there is none), ``source``
     (``"optimum"``, ``"best-known"`` or ``"best run"``) and ``record`` (a run
     here beats the shipped best-known).
+
+    ``scenarios``: the problems' definitions by name (a run directory's
+    manifest's): a shipped record made for another definition of a name is
+    not used. Runs on the Monte-Carlo objective have no best-known value
+    (it is of the planned ``ln det P_m``). A damaged shipped record raises.
     """
     rows = []
     for scen, g in df.groupby("scenario", sort=True):
         best_run = float(g["cost"].min())
         targets = pd.to_numeric(g["target"], errors="coerce").dropna() if "target" in g else pd.Series(dtype=float)
         source = "optimum" if len(targets) else "best-known"
+        planned = "objective" not in g or g["objective"].isna().all()  # a Monte-Carlo estimate is another quantity
+        defined = (scenarios if scenarios is not None else df.attrs.get("scenarios") or {}).get(scen)
+        found = best_known_for(scen, defined) if planned and not len(targets) else None
         if len(targets):
             bk = float(targets.min())
+        elif found is not None:
+            bk = found[0]
         else:
-            try:
-                bk = best_known(scen)[0]
-            except ValueError:
-                bk, source = math.nan, "best run"
+            bk, source = math.nan, "best run"
         rows.append(
             {
                 "scenario": scen,

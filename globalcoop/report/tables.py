@@ -14,7 +14,7 @@ import pandas as pd
 from scipy import stats
 
 from ..errors import GlobalcoopError
-from ..experiment.store import RUNS_FILE, read_runs
+from ..experiment.store import MANIFEST, RUNS_FILE, read_manifest, read_runs
 from .stats import (
     DELTAS,
     GROUP,
@@ -60,7 +60,11 @@ def load_runs(directory: str | Path) -> pd.DataFrame:
     recs = read_runs(path)
     if not recs:
         raise GlobalcoopError(f"{path}: no complete runs recorded")
-    return runs_frame(recs)
+    df = runs_frame(recs)
+    manifest = read_manifest(Path(directory) / MANIFEST) or {}
+    # the problems' definitions: a shipped best-known value is used only for the definition it was made for
+    df.attrs["scenarios"] = manifest.get("scenarios") or {}
+    return df
 
 
 def runs_frame(records: list[dict]) -> pd.DataFrame:
