@@ -1,4 +1,4 @@
-"""The shared checks of user input: one integer check, one number check, one choice check.
+"""The shared checks of user input: one integer check, one number check, one choice check, one name check.
 
 Each returns the value in its proper type or raises :class:`GlobalcoopError`
 with a message that names ``what`` (a field or an argument).
@@ -12,7 +12,23 @@ import numpy as np
 
 from .errors import GlobalcoopError
 
-__all__ = ["choice", "field_error", "integer", "number"]
+__all__ = ["MAX_NAME", "check_name", "choice", "field_error", "integer", "number"]
+
+#: The longest name of a scenario, problem or experiment: names become parts of file names and table cells.
+MAX_NAME = 100
+
+
+def check_name(name, what: str) -> str:
+    """A name safe as a file name's part and a table's cell: printable, at most :data:`MAX_NAME` characters,
+    without ``/``, ``\\``, ``|`` or control characters; raises :class:`GlobalcoopError` naming ``what``."""
+    if not isinstance(name, str) or not name.strip():
+        raise GlobalcoopError(f"{what}: must be a non-empty string, got {name!r}")
+    if len(name) > MAX_NAME:
+        raise GlobalcoopError(f"{what}: at most {MAX_NAME} characters, got {len(name)}")
+    bad = next((ch for ch in name if not ch.isprintable() or ch in "/\\|"), None)
+    if bad is not None:
+        raise GlobalcoopError(f"{what}: {name!r} holds {bad!r}; a name may not hold /, \\, | or control characters")
+    return name
 
 
 def field_error(error: type[GlobalcoopError], source: str):

@@ -17,6 +17,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+from ._checks import check_name
 from ._registry import Registry
 from .errors import GlobalcoopError
 from .optimize.ecosystem import coco_problem, from_pymoo
@@ -45,6 +46,7 @@ def register_problem(name: str, factory: Callable[[], BatchProblem], *, replace:
     >>> gc.get_problem("sphere-doc").n_var
     2
     """
+    check_name(name, "register_problem: name")
     if not callable(factory):
         raise GlobalcoopError(f"register_problem: factory for {name!r} must be callable, got {factory!r}")
     if isinstance(name, str) and name.startswith(PREFIXES):

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import field_error, integer
+from ._checks import check_name, field_error, integer
 from ._registry import Registry
 from .errors import GlobalcoopError, ScenarioError
 from .model import arc_inputs
@@ -108,6 +108,10 @@ class Scenario:
         src = self.source
 
         fail = field_error(ScenarioError, src)
+        try:
+            check_name(self.name, "name")
+        except GlobalcoopError as exc:
+            raise fail("name", str(exc).removeprefix("name: ")) from None
 
         for fld in ("dt", "sigma_v", "sigma_w", "sigma_range", "v_max", "r_min", "rho_min"):
             val = getattr(self, fld)
@@ -418,6 +422,7 @@ def register_guess(
 
 def register_scenario(name: str, factory: Callable[[], Scenario], *, replace: bool = False) -> None:
     """Make ``get_scenario(name)`` (and experiment files) return ``factory()``."""
+    check_name(name, "register_scenario: name")
     _SCENARIOS.add(name, factory, replace=replace)
 
 
@@ -591,8 +596,10 @@ def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str =
         if extra:
             raise fail("robots", f"robot {i + 1}: unknown key '{extra[0]}' (known: start, goal)")
     name = data.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        raise fail("name", f"must be a non-empty string, got {name!r}")
+    try:
+        check_name(name, "name")
+    except GlobalcoopError as exc:
+        raise fail("name", str(exc).removeprefix("name: ")) from None
     return Scenario(
         dt=data["dt"],
         segment_durations=tuple(durations),

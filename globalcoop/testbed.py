@@ -44,8 +44,11 @@ SPLITS = ("train", "test")
 #: Attempts at drawing an acceptable instance before giving up (a family that
 #: needs more is broken, not unlucky).
 _MAX_TRIES = 200
-_NAME = re.compile(r"^(?P<family>[a-z]+)-(?P<split>train|test)-(?P<i>\d+)(?:-s(?P<seed>\d+))?$")
-_RANGE = re.compile(r"^(?P<family>[a-z]+)-(?P<split>train|test)-(?P<a>\d+)\.\.(?P<b>\d+)(?:-s(?P<seed>\d+))?$")
+# ASCII digits only (re.ASCII): an Arabic-Indic one is not an instance number
+_NAME = re.compile(r"^(?P<family>[a-z]+)-(?P<split>train|test)-(?P<i>\d+)(?:-s(?P<seed>\d+))?$", re.ASCII)
+_RANGE = re.compile(
+    r"^(?P<family>[a-z]+)-(?P<split>train|test)-(?P<a>\d+)\.\.(?P<b>\d+)(?:-s(?P<seed>\d+))?$", re.ASCII
+)
 
 
 @dataclass(frozen=True)

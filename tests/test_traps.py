@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
+from scenario_files import two_robots
 
 import globalcoop as gc
 from globalcoop.cli import main
@@ -119,3 +121,24 @@ def test_a_method_that_evaluates_the_problem_directly_is_a_failed_run(scratch_me
 
     r = gc.minimize(_sphere(), "sidestep", budget=40, seed=0)
     assert not r.success and r.status == gc.Status.FAILED and "over the budget of 40" in r.message
+
+
+@pytest.mark.parametrize("name", ["a/b", "x" * 300, "a|b", "a\nb", "a\x00b", "back\\slash"])
+def test_a_name_that_would_break_a_file_or_a_table_is_refused(tmp_path, capsys, name):
+    with pytest.raises(ValueError, match="name"):
+        gc.get_scenario("case1").replace(name=name)
+    with pytest.raises(ValueError, match="name"):
+        gc.register_problem(name, lambda: None)
+    f = tmp_path / "s.toml"
+    f.write_text(f"name = {json.dumps(name)}\n" + two_robots(3, 6.0))  # a JSON string is a TOML basic string
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nscenarios = ["s.toml"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+    assert main(["run", str(e), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "name" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_arabic_indic_digit_is_no_instance_number():
+    with pytest.raises(ValueError, match="unknown"):
+        gc.get_problem("line-test-\u0661")

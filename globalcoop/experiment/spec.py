@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .._checks import choice, field_error, integer, number
+from .._checks import check_name, choice, field_error, integer, number
 from ..catalogue import expand_problem_names, get_problem
 from ..errors import ExperimentError, GlobalcoopError
 from ..evaluator import CostEvaluator
@@ -88,9 +88,7 @@ MAX_BUDGET = 10**9
 
 
 def _name(v) -> str:
-    if not isinstance(v, str) or not v:
-        raise GlobalcoopError(f"'name': must be a non-empty string, got {v!r}")
-    return v
+    return check_name(v, "'name'")
 
 
 def _scheduler(v) -> str:
