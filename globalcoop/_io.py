@@ -10,7 +10,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write", "file_part"]
+__all__ = ["atomic_path", "atomic_write", "file_part", "remove_stale_temporaries"]
 
 
 def file_part(name: str) -> str:
@@ -45,3 +45,22 @@ def atomic_write(path: str | Path, data: str | bytes) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
     return Path(path)
+
+
+def remove_stale_temporaries(directory: str | Path, older_than: float = 600.0) -> int:
+    """Remove the temporary files :func:`atomic_path` left in ``directory`` when its writer was killed.
+
+    Only ``.<name>.<random>.tmp`` files older than ``older_than`` seconds go
+    (a live writer's file is younger). Returns how many were removed.
+    """
+    import time
+
+    now, gone = time.time(), 0
+    for p in Path(directory).glob(".*.tmp"):
+        try:
+            if p.is_file() and now - p.stat().st_mtime > older_than:
+                p.unlink()
+                gone += 1
+        except OSError:  # gone already, or not ours to remove: leave it
+            continue
+    return gone

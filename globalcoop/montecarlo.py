@@ -43,6 +43,7 @@ from .scenario import Scenario
 __all__ = [
     "CHUNK",
     "FILTERS",
+    "MAX_TRIALS",
     "TRIALS_PER_DIMENSION",
     "MonteCarloObjective",
     "Noise",
@@ -297,6 +298,11 @@ def empirical_logdet(errors: np.ndarray) -> np.ndarray:
     return np.where(ok, ld, np.inf)
 
 
+#: The most filter runs one estimate may take: its noise draws and the bootstrap's resamples (2,000 x trials
+#: indices) must fit in memory; 400 trials already give intervals that hold (docs/guide.md).
+MAX_TRIALS = 20_000
+
+
 def check_settings(need: int, trials=None, filter=None, tracking=None, seed=None) -> dict:
     """The Monte-Carlo objective's settings that are given (not None), checked; ``need`` is ``3n + 1``.
 
@@ -304,7 +310,7 @@ def check_settings(need: int, trials=None, filter=None, tracking=None, seed=None
     """
     out: dict = {}
     if trials is not None:  # a covariance of the 3n-dimensional errors needs more trials than dimensions
-        out["trials"] = integer(trials, f"trials (at least the state dimension 3n plus one, {need})", need)
+        out["trials"] = integer(trials, f"trials (at least the state dimension 3n plus one, {need})", need, MAX_TRIALS)
     if filter is not None:
         out["filter"] = choice(filter, "filter", FILTERS)
     if tracking is not None:
@@ -435,7 +441,8 @@ def validate(
         raise GlobalcoopError("U: must be finite")
     # a covariance of the 3n-dimensional error needs more trials than dimensions
     need = 3 * scenario.n_robots + 1
-    trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need)
+    trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need,
+                     MAX_TRIALS)  # fmt: skip
     n_jobs = integer(n_jobs, "n_jobs", 1)
     bootstrap = integer(bootstrap, "bootstrap", 1)
     filter = choice(filter, "filter", FILTERS)

@@ -211,7 +211,7 @@ def instances(family: str, count: int, *, seed: int = 0, split: str = "test") ->
     >>> gc.instances("line", 1)[0].to_dict() == gc.get_scenario("line-test-0").to_dict()
     True
     """
-    count = integer(count, "count", 0)
+    count = integer(count, "count", 0, 1000)  # as a range name: at most 1000 instances at once
     return [instance(family, i, split=split, seed=seed) for i in range(count)]
 
 

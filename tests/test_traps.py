@@ -142,3 +142,33 @@ def test_a_name_that_would_break_a_file_or_a_table_is_refused(tmp_path, capsys, 
 def test_an_arabic_indic_digit_is_no_instance_number():
     with pytest.raises(ValueError, match="unknown"):
         gc.get_problem("line-test-\u0661")
+
+
+def test_sizes_past_what_fits_are_refused_up_front(tmp_path, capsys):
+    with pytest.raises(ValueError, match="count"):
+        gc.instances("line", 10**9)
+    with pytest.raises(ValueError, match="trials"):
+        gc.Experiment(name="x", scenarios=["case1"], methods=["sa"], seeds=1, budget=5,
+                      objective={"kind": "monte-carlo", "trials": 10**9})  # fmt: skip
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+    assert main(["run", str(e), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["validate", str(tmp_path / "o"), "--trials", str(10**9)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "trials" in err[0]
+
+
+def test_a_killed_reports_temporary_files_are_cleaned_up_later(tmp_path):
+    import os
+    import time
+
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nproblems = ["pymoo:ackley"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+    assert main(["run", str(e), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    old, fresh = tmp_path / "o" / ".report.md.abc123.tmp", tmp_path / "o" / ".summary.csv.def456.tmp"
+    old.write_text("half")
+    fresh.write_text("a live writer's")
+    os.utime(old, (time.time() - 3600, time.time() - 3600))
+    assert main(["report", str(tmp_path / "o")]) == 0
+    assert not old.exists() and fresh.exists()

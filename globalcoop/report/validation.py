@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .._checks import choice
-from .._io import atomic_write
+from .._checks import choice, integer
+from .._io import atomic_write, remove_stale_temporaries
 from ..errors import GlobalcoopError
 from ..experiment.store import directory_scenarios
-from ..montecarlo import FILTERS, validate, validation_row
+from ..montecarlo import FILTERS, MAX_TRIALS, validate, validation_row
 from ..scenario import get_scenario
 from .tables import load_runs
 
@@ -29,8 +29,10 @@ def validate_runs(directory, *, trials: int = 1000, seed: int = 0, n_jobs: int =
     filters = (filter,) if isinstance(filter, str) else tuple(filter)
     for f in filters:
         choice(f, "filter", FILTERS)
+    integer(trials, "trials", 1, MAX_TRIALS)  # before anything runs: each scenario checks its own lower bound
     directory = Path(directory)
     df = load_runs(directory)
+    remove_stale_temporaries(directory)  # of a report or validation killed half-way
     rows = []
     defined = directory_scenarios(directory)
     for scen in sorted(df["scenario"].unique()):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .._io import atomic_write, file_part
+from .._io import atomic_write, file_part, remove_stale_temporaries
 from ..errors import GlobalcoopError
 from ..experiment.spec import OWN
 from ..experiment.store import MANIFEST, RUNS_FILE, directory_scenarios, read_manifest
@@ -57,6 +57,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
 
     directory = Path(directory)
     df = load_runs(directory)
+    remove_stale_temporaries(directory)  # of a report or validation killed half-way
     manifest = read_manifest(directory / MANIFEST) or {}
     if baseline is None and manifest.get("baseline"):
         baseline = manifest["baseline"]
