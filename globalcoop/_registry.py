@@ -22,7 +22,10 @@ class Registry(Generic[T]):
 
     Notes
     -----
-    Registering a name twice raises unless ``replace=True``.
+    Registering a name twice raises unless ``replace=True``, or unless the
+    new value comes from the same place as the old (the same module and
+    qualified name): a module imported again, as Dask's upload of a plugin
+    does (import, then reload), registers what it registered before.
     """
 
     def __init__(self, what: str) -> None:
@@ -33,7 +36,7 @@ class Registry(Generic[T]):
         """Register ``value`` as ``name``; returns ``value``."""
         if not isinstance(name, str) or not name:
             raise GlobalcoopError(f"register: the {self.what} name must be a non-empty string, got {name!r}")
-        if name in self._items and not replace:
+        if name in self._items and not replace and not _same_origin(self._items[name], value):
             raise GlobalcoopError(f"{self.what} {name!r} is already registered (pass replace=True to replace it)")
         self._items[name] = value
         return value
@@ -61,3 +64,16 @@ class Registry(Generic[T]):
 
     def __len__(self) -> int:
         return len(self._items)
+
+
+def _origin(value) -> tuple[str, str] | None:
+    """Where a registered value was defined: its (or its ``solve``'s) module and qualified name."""
+    if isinstance(value, tuple) and value:  # (function, its companions), as a guess is kept
+        value = value[0]
+    fn = getattr(value, "solve", value)
+    module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
+    return (module, qualname) if module and qualname else None
+
+
+def _same_origin(old, new) -> bool:
+    return _origin(old) is not None and _origin(old) == _origin(new)

@@ -169,8 +169,12 @@ def test_register_method_is_public_and_guards_names():
     try:
         r = gc.minimize(sphere, "test-centre-only", budget=10, seed=0, bounds=BOX)
         assert r.nfev == 1 and r.status == gc.Status.CONVERGED and r.message == "nothing to do"
-        with pytest.raises(ValueError, match="already registered"):
-            gc.register_method("test-centre-only", NoOptions, "again")(centre)
+        def elsewhere(obj, x0, rng, opts):
+            return 0, "another method"
+
+        with pytest.raises(ValueError, match="already registered"):  # another function under the taken name
+            gc.register_method("test-centre-only", NoOptions, "again")(elsewhere)
+        gc.register_method("test-centre-only", NoOptions, "again")(centre)  # the same one again: a reload
         gc.register_method("test-centre-only", NoOptions, "again", replace=True)(centre)
         with pytest.raises(ValueError, match="dataclass"):
             gc.register_method("test-bad", dict, "no")

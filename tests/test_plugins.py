@@ -186,3 +186,21 @@ def test_a_changed_plugin_sets_its_old_records_aside(tmp_path, capsys):
     assert "12 recorded run(s)" in said.err and "plugin 'myplug' changed: version 1.2.3 -> 1.2.4" in said.err
     assert "12 run(s) done now" in said.out
     check(out)
+
+
+def test_a_plugin_imported_again_registers_again_as_daskss_upload_does(tmp_path, monkeypatch):
+    import importlib
+
+    (tmp_path / "strictplug.py").write_text(textwrap.dedent(PLUGIN).replace(", replace=True", ""))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mod = importlib.import_module("strictplug")  # registers without replace=True
+    try:
+        importlib.reload(mod)  # what distributed's upload_file does after importing: no "already registered"
+    finally:
+        from globalcoop.optimize.registry import REGISTRY
+        from globalcoop.scenario import _GUESSES, _SCENARIOS
+
+        REGISTRY.remove("random-search")
+        _SCENARIOS.remove("plug-pair")
+        _GUESSES.remove("slow-straight")
+        sys.modules.pop("strictplug", None)
