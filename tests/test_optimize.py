@@ -169,6 +169,7 @@ def test_register_method_is_public_and_guards_names():
     try:
         r = gc.minimize(sphere, "test-centre-only", budget=10, seed=0, bounds=BOX)
         assert r.nfev == 1 and r.status == gc.Status.CONVERGED and r.message == "nothing to do"
+
         def elsewhere(obj, x0, rng, opts):
             return 0, "another method"
 
