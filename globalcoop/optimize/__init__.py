@@ -28,6 +28,7 @@ from .base import (
     Result,
     Status,
     StopRun,
+    TimeLimitReached,
 )
 from .ecosystem import coco_problem, from_pymoo, to_pymoo
 from .minimize import minimize, start_point
@@ -60,6 +61,7 @@ __all__ = [
     "SmoothConstraints",
     "Status",
     "StopRun",
+    "TimeLimitReached",
     "as_problem",
     "coco_problem",
     "from_pymoo",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import time
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -62,6 +63,12 @@ class Status(enum.IntEnum):
     STOPPED_BY_CALLBACK = 2
     #: the method or the objective raised an exception listed in ``catch``
     FAILED = 3
+    #: the run's ``time_limit`` was reached
+    TIME_LIMIT = 4
+
+
+class TimeLimitReached(BaseException):
+    """Raised inside a method when the run's ``time_limit`` is reached; ends the run normally (status 4)."""
 
 
 class StopRun(BaseException):
@@ -195,6 +202,8 @@ class Objective:
         self._trackers: list[_Tracker] = []
         self.callback: Callable[[IntermediateResult], Any] | None = None
         self.batches = 0
+        #: ``time.perf_counter()`` past which no batch is evaluated (the run's ``time_limit``), or None
+        self.deadline: float | None = None
 
     @property
     def nfev(self) -> int:
@@ -246,6 +255,8 @@ class Objective:
             return self.problem.evaluate_rows(X)
         if self.exhausted:
             raise BudgetExhausted
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise TimeLimitReached
         take = min(len(X), self.remaining)
         ev = self._evaluate(X[:take])
         self.problem.charge(take)

@@ -10,9 +10,18 @@ from typing import Any
 import joblib
 import numpy as np
 
-from .._checks import integer
+from .._checks import integer, number
 from ..errors import GlobalcoopError
-from .base import BudgetExhausted, IntermediateResult, MethodFailed, Objective, Result, Status, StopRun
+from .base import (
+    BudgetExhausted,
+    IntermediateResult,
+    MethodFailed,
+    Objective,
+    Result,
+    Status,
+    StopRun,
+    TimeLimitReached,
+)
 from .problem import as_problem
 from .registry import method_spec, parse_options
 from .restoration import restoration_reserve, restore_feasibility
@@ -69,6 +78,7 @@ def minimize(
     restore: bool = True,
     callback: Callable[[IntermediateResult], Any] | None = None,
     catch: tuple[type[BaseException], ...] = (),
+    time_limit: float | None = None,
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
@@ -127,6 +137,12 @@ def minimize(
         recorded, failed result (status 3) instead of propagating, as in
         optuna. By default, ``()``, they propagate: a bug in a user's objective
         shows as a bug. The experiment runner passes ``(Exception,)``.
+    time_limit : float, optional
+        Seconds of wall time the method may take: past it no batch is
+        evaluated, and in the main thread an alarm also interrupts a method
+        that stops evaluating (a sleep, a hang in Python code). The run ends
+        with what it found (status 4, :attr:`Status.TIME_LIMIT`); the
+        restoration still runs.
 
     Returns
     -------
@@ -174,7 +190,11 @@ def minimize(
     if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
         raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
     obj.callback = callback
+    if time_limit is not None:
+        time_limit = number(time_limit, "time_limit (seconds)", 0.0, above=True)
+        obj.deadline = time.perf_counter() + time_limit
     nit, message, ok, status = 0, "", True, Status.CONVERGED
+    alarm = _alarm(time_limit)
     try:
         if parallel is not None:
             parallel.__enter__()
@@ -182,7 +202,10 @@ def minimize(
             # every method starts by evaluating its start point: no result is worse than the guess
             obj.evaluate(x0[None])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
-                nit, message = spec.solve(obj, x0, rng, opts)
+                try:
+                    nit, message = spec.solve(obj, x0, rng, opts)
+                finally:
+                    alarm.close()  # the method is done: nothing after it is interrupted
                 if obj.exhausted:  # the budget stopped it: said in the project's words, whatever the library said
                     status = Status.BUDGET_EXHAUSTED
                     if "budget" not in message:
@@ -191,6 +214,8 @@ def minimize(
             message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
             message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
+        except TimeLimitReached:
+            message, status = f"time limit of {time_limit:g} s reached", Status.TIME_LIMIT
         except MethodFailed as exc:  # the library failed, not the objective: always recorded
             ok, status = False, Status.FAILED
             message = str(exc)
@@ -201,15 +226,47 @@ def minimize(
             ok, status = False, Status.FAILED
             message = f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the " \
                       "problem outside its budgeted objective"  # fmt: skip
+        alarm.close()
+        obj.deadline = None  # the restoration is the harness's, not the method's: it runs to its end
         obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
         if restore and ok:
             note = restore_feasibility(obj)
             if note:
                 message = f"{message or 'done'}; {note}"
     finally:
+        alarm.close()
         if parallel is not None:
             parallel.__exit__(None, None, None)
     return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
+
+
+class _alarm:
+    """SIGALRM after ``seconds``, raising :class:`TimeLimitReached` in the main thread (a no-op elsewhere, or
+    without a limit); :meth:`close` cancels it and restores the caller's handler."""
+
+    def __init__(self, seconds: float | None) -> None:
+        import signal
+        import threading
+
+        self.active = False
+        if seconds is None or threading.current_thread() is not threading.main_thread():
+            return
+        if not hasattr(signal, "setitimer"):  # pragma: no cover - Windows: the per-batch check alone
+            return
+        self.signal = signal
+
+        def ring(signum, frame):
+            raise TimeLimitReached
+
+        self.previous = signal.signal(signal.SIGALRM, ring)
+        self.active = True
+        signal.setitimer(signal.ITIMER_REAL, seconds)
+
+    def close(self) -> None:
+        if self.active:
+            self.signal.setitimer(self.signal.ITIMER_REAL, 0.0)
+            self.signal.signal(self.signal.SIGALRM, self.previous)
+            self.active = False
 
 
 def _result(obj, prob, method, seed, nit, message, ok, wall, x0, status) -> Result:
