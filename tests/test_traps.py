@@ -174,7 +174,7 @@ def test_a_killed_reports_temporary_files_are_cleaned_up_later(tmp_path):
     assert not old.exists() and fresh.exists()
 
 
-def test_a_run_has_a_time_limit_even_for_a_method_that_sleeps(scratch_methods, tmp_path):
+def test_a_run_has_a_timeout_s_even_for_a_method_that_sleeps(scratch_methods, tmp_path):
     import time
 
     @gc.register_method("sleeper", NoOptions, "evaluates once, then sleeps", replace=True)
@@ -184,16 +184,16 @@ def test_a_run_has_a_time_limit_even_for_a_method_that_sleeps(scratch_methods, t
         return 0, "woke up"
 
     t0 = time.perf_counter()
-    r = gc.minimize(_sphere(), "sleeper", budget=50, seed=0, time_limit=0.3)
-    assert time.perf_counter() - t0 < 5 and r.status == gc.Status.TIME_LIMIT and "time limit of 0.3 s" in r.message
-    assert r.feasible and r.nfev == 2  # what it found stays: the start point and its one evaluation
-    r = gc.minimize(_sphere(), "sa", budget=10**7, seed=0, time_limit=0.3)  # a method that keeps evaluating
-    assert r.status == gc.Status.TIME_LIMIT and r.nfev < 10**7
+    r = gc.minimize(_sphere(), "sleeper", budget=50, seed=0, timeout_s=0.3)
+    assert time.perf_counter() - t0 < 5 and r.status == gc.Status.FAILED and "timeout_s = 0.3 s" in r.message
+    assert not r.success and r.feasible and r.nfev == 2  # failed, with what it found: the start point
+    r = gc.minimize(_sphere(), "sa", budget=10**7, seed=0, timeout_s=0.3)  # a method that keeps evaluating
+    assert r.status == gc.Status.FAILED and r.nfev < 10**7
     exp = gc.Experiment(name="limited", problems=["pymoo:ackley"], methods=["sa"], seeds=1, budget=10**7,
-                        time_limit=0.3)  # fmt: skip
-    assert exp.fingerprint != gc.Experiment(**(exp.fields() | {"time_limit": None})).fingerprint
+                        timeout_s=0.3)  # fmt: skip
+    assert exp.fingerprint != gc.Experiment(**(exp.fields() | {"timeout_s": None})).fingerprint
     gc.run_experiment(exp, tmp_path / "o", quiet=True)
     (rec,) = gc.report.load_runs(tmp_path / "o").to_dict("records")
-    assert "time limit of 0.3 s reached" in rec["message"] and rec["feasible"]
-    with pytest.raises(ValueError, match="time_limit"):
-        gc.Experiment(**(exp.fields() | {"time_limit": -1}))
+    assert "timed out" in rec["error"] and not rec["success"]  # recorded as failed; the grid goes on
+    with pytest.raises(ValueError, match="timeout_s"):
+        gc.Experiment(**(exp.fields() | {"timeout_s": -1}))

@@ -120,7 +120,7 @@ def run_one(
     objective: dict[str, Any] | None = None,
     cell: str | None = None,
     coco_log: str | None = None,
-    time_limit: float | None = None,
+    timeout_s: float | None = None,
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
@@ -135,17 +135,17 @@ def run_one(
     (:func:`~globalcoop.get_problem`): the run then uses the problem's own
     constraints and start (``spec.constraints == "own"``, ``spec.guess == "start"``).
     ``coco_log``: a folder under which a COCO problem's run is also logged
-    by cocoex's observer (in ``<method>/``, for cocopp). ``time_limit``:
+    by cocoex's observer (in ``<method>/``, for cocopp). ``timeout_s``:
     seconds a run's method may take (:func:`~globalcoop.minimize`'s).
     """
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
     if isinstance(scenario, str):
         base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, coco_log,
-                                  time_limit)  # fmt: skip
+                                  timeout_s)  # fmt: skip
     else:
         base, body = _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective,
-                                     time_limit)  # fmt: skip
+                                     timeout_s)  # fmt: skip
     return base | _recorded(body) | ({"cell": cell} if cell else {})
 
 
@@ -165,7 +165,7 @@ def _recorded(body: Callable[[], dict]) -> dict:
     return rec
 
 
-def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective, time_limit=None):
+def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective, timeout_s=None):
     """The record base of a trajectory problem's run, and the run (which completes the base)."""
     U0 = scenario.initial_guess(spec.guess)
     initial = jsonable(CostEvaluator(scenario).cost(U0))
@@ -183,7 +183,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
             base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
         r = minimize(
             prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
-            catch=(Exception,), time_limit=time_limit,
+            catch=(Exception,), timeout_s=timeout_s,
         )  # fmt: skip
         rec = run_record(r)
         if objective:
@@ -194,7 +194,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
     return base, body
 
 
-def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint, coco_log=None, time_limit=None):
+def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint, coco_log=None, timeout_s=None):
     """The record base of a catalogue problem's run (not a trajectory problem), and the run."""
     base = record_base(exp_name, fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library))
 
@@ -209,7 +209,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
             prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
-                         catch=(Exception,), time_limit=time_limit)  # fmt: skip
+                         catch=(Exception,), timeout_s=timeout_s)  # fmt: skip
         finally:
             if logged:
                 prob.close()
@@ -426,7 +426,7 @@ def cell_id(exp: Experiment, spec: RunSpec) -> str:
     return _cell(
         sc.to_dict() if sc is not None else spec.scenario,
         spec, exp.methods[spec.method], exp.budget_of(spec), {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol},
-        exp.objective, exp.time_limit,
+        exp.objective, exp.timeout_s,
     )  # fmt: skip
 
 
@@ -449,11 +449,11 @@ def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
 
 
 def _cell(problem, spec: RunSpec, options: dict, budget, tolerances: dict, objective: dict,
-          time_limit: float | None = None) -> str:  # fmt: skip
+          timeout_s: float | None = None) -> str:  # fmt: skip
     d = {"problem": problem, "guess": spec.guess, "method": spec.method, "options": options,
          "constraints": spec.constraints, "seed": spec.seed, "budget": budget}  # fmt: skip
-    if time_limit is not None:  # no limit leaves older cells as they were
-        d["time_limit"] = time_limit
+    if timeout_s is not None:  # no limit leaves older cells as they were
+        d["timeout_s"] = timeout_s
     if tolerances != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:
         d |= tolerances
     if objective:
@@ -500,7 +500,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str, ex
             exp.objective,
             cell_id(exp, s),
             str(Path(exp_out) / "coco") if exp.coco_log else None,
-            exp.time_limit,
+            exp.timeout_s,
         )
         for s in todo
     )

@@ -68,7 +68,7 @@ _KEYS = {
     "counterparts",
     "subsets",
     "coco_log",
-    "time_limit",
+    "timeout_s",
 }
 
 _REQUIRED = ("methods", "seeds")
@@ -111,7 +111,7 @@ _SCALARS: dict[str, tuple] = {
     "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), INEQ_TOL),
     "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), EQ_TOL),
     "coco_log": (lambda v: _flag(v, "'coco_log'"), False),
-    "time_limit": (lambda v: number(v, "'time_limit' (seconds a run)", 0.0, above=True), None),
+    "timeout_s": (lambda v: number(v, "'timeout_s' (seconds a run)", 0.0, above=True), None),
 }
 
 
@@ -194,9 +194,9 @@ class Experiment:
     coco_log : bool, optional
         Log every run on a COCO problem with cocoex's observer as well, into
         ``OUT/coco/<method>/``, for ``python -m cocopp`` (default false).
-    time_limit : float, optional
-        Seconds of wall time a run's method may take; a run that reaches it
-        ends with what it found (status 4), and the record says so.
+    timeout_s : float, optional
+        Seconds of wall time a run's method may take (no limit by default); a
+        run that overruns is recorded as failed, and the grid goes on.
     seed, n_jobs, backend, scheduler, ineq_tol, eq_tol, plugins, objective
         As in the file (the README's "Files").
     source : str
@@ -243,8 +243,8 @@ class Experiment:
     counterparts: dict[str, str] = field(default_factory=dict)
     #: Log runs on COCO problems with cocoex's observer too (``OUT/coco/<method>/``).
     coco_log: bool = False
-    #: Seconds a run's method may take (:func:`~globalcoop.minimize`'s ``time_limit``), or None.
-    time_limit: float | None = None
+    #: Seconds a run's method may take (:func:`~globalcoop.minimize`'s ``timeout_s``), or None.
+    timeout_s: float | None = None
 
     def __init__(self, *, source: str = "<python>", folder: str | Path | None = None, **fields: Any) -> None:
         unknown = sorted(set(fields) - _KEYS)
@@ -293,7 +293,7 @@ class Experiment:
             "baseline": c["roles"]["baseline"],
             "counterparts": c["roles"]["counterparts"],
             "coco_log": scalars["coco_log"],
-            "time_limit": scalars["time_limit"],
+            "timeout_s": scalars["timeout_s"],
         }
         for k, v in values.items():
             object.__setattr__(self, k, v)
@@ -330,8 +330,8 @@ class Experiment:
             identity["objective"] = self.objective
         if self.problems:  # scenarios alone leave older fingerprints as they were
             identity["problems"] = list(self.problems)
-        if self.time_limit is not None:  # no limit leaves older fingerprints as they were
-            identity["time_limit"] = self.time_limit
+        if self.timeout_s is not None:  # no limit leaves older fingerprints as they were
+            identity["timeout_s"] = self.timeout_s
         if self.subsets:  # every method on every problem leaves older fingerprints as they were
             identity["subsets"] = {m: list(p) for m, p in self.subsets.items()}
         return identity

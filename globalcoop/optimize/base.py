@@ -63,12 +63,10 @@ class Status(enum.IntEnum):
     STOPPED_BY_CALLBACK = 2
     #: the method or the objective raised an exception listed in ``catch``
     FAILED = 3
-    #: the run's ``time_limit`` was reached
-    TIME_LIMIT = 4
 
 
 class TimeLimitReached(BaseException):
-    """Raised inside a method when the run's ``time_limit`` is reached; ends the run normally (status 4)."""
+    """Raised inside a method when the run's ``timeout_s`` has passed: the run is recorded as failed (status 3)."""
 
 
 class StopRun(BaseException):
@@ -202,7 +200,7 @@ class Objective:
         self._trackers: list[_Tracker] = []
         self.callback: Callable[[IntermediateResult], Any] | None = None
         self.batches = 0
-        #: ``time.perf_counter()`` past which no batch is evaluated (the run's ``time_limit``), or None
+        #: ``time.perf_counter()`` past which no batch is evaluated (the run's ``timeout_s``), or None
         self.deadline: float | None = None
 
     @property

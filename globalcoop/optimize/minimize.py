@@ -78,7 +78,7 @@ def minimize(
     restore: bool = True,
     callback: Callable[[IntermediateResult], Any] | None = None,
     catch: tuple[type[BaseException], ...] = (),
-    time_limit: float | None = None,
+    timeout_s: float | None = None,
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
@@ -137,12 +137,12 @@ def minimize(
         recorded, failed result (status 3) instead of propagating, as in
         optuna. By default, ``()``, they propagate: a bug in a user's objective
         shows as a bug. The experiment runner passes ``(Exception,)``.
-    time_limit : float, optional
-        Seconds of wall time the method may take: past it no batch is
-        evaluated, and in the main thread an alarm also interrupts a method
-        that stops evaluating (a sleep, a hang in Python code). The run ends
-        with what it found (status 4, :attr:`Status.TIME_LIMIT`); the
-        restoration still runs.
+    timeout_s : float, optional
+        Seconds of wall time the method may take (no limit by default): past
+        it no batch is evaluated, and in the main thread an alarm also
+        interrupts a method that stops evaluating (a sleep, a hang in Python
+        code). A run that overruns is failed (status 3), with the best point
+        it found.
 
     Returns
     -------
@@ -190,11 +190,11 @@ def minimize(
     if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
         raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
     obj.callback = callback
-    if time_limit is not None:
-        time_limit = number(time_limit, "time_limit (seconds)", 0.0, above=True)
-        obj.deadline = time.perf_counter() + time_limit
+    if timeout_s is not None:
+        timeout_s = number(timeout_s, "timeout_s (seconds)", 0.0, above=True)
+        obj.deadline = time.perf_counter() + timeout_s
     nit, message, ok, status = 0, "", True, Status.CONVERGED
-    alarm = _alarm(time_limit)
+    alarm = _alarm(timeout_s)
     try:
         if parallel is not None:
             parallel.__enter__()
@@ -214,8 +214,9 @@ def minimize(
             message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
             message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
-        except TimeLimitReached:
-            message, status = f"time limit of {time_limit:g} s reached", Status.TIME_LIMIT
+        except TimeLimitReached:  # a run that overruns is a failed run, and the grid goes on
+            ok, status = False, Status.FAILED
+            message = f"timed out: the run took longer than timeout_s = {timeout_s:g} s"
         except MethodFailed as exc:  # the library failed, not the objective: always recorded
             ok, status = False, Status.FAILED
             message = str(exc)
