@@ -185,7 +185,7 @@ def test_a_changed_plugin_sets_its_old_records_aside(tmp_path, capsys):
     said = capsys.readouterr()
     assert "12 recorded run(s)" in said.err and "plugin 'myplug' changed: version 1.2.3 -> 1.2.4" in said.err
     assert "12 run(s) done now" in said.out
-    check(out)
+    assert {r["versions"]["plugin:myplug"] for r in check(out)} == {"1.2.4"}  # each record names its version
 
 
 def test_a_plugin_imported_again_registers_again_as_daskss_upload_does(tmp_path, monkeypatch):

@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 import globalcoop as gc
+from globalcoop._io import file_part
 from globalcoop.cli import main
 from globalcoop.optimize.ecosystem import bbob_fopt
 from globalcoop.report import load_runs
@@ -56,7 +57,7 @@ def test_cocopp_reads_the_logs_with_the_reports_runtimes(tmp_path):
     precisions = [10.0**k for k in (1, 0, -1, -2, -3, -5, -7)]
     pproc = _quiet_cocopp()
     for method, batch in (("scipy:dual_annealing", 1), ("cmaes", 4 + int(3 * np.log(2)))):
-        sets = pproc.DataSetList(str(out / "coco" / method.replace(":", "_")))
+        sets = pproc.DataSetList(str(out / "coco" / file_part(method)))
         assert sorted(ds.funcId for ds in sets) == [1, 3, 8]
         for ds in sets:
             runs = df[(df.method == method) & df.scenario.str.contains(f"_f{ds.funcId:03d}_")]

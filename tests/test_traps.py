@@ -170,8 +170,34 @@ def test_a_killed_reports_temporary_files_are_cleaned_up_later(tmp_path):
     old.write_text("half")
     fresh.write_text("a live writer's")
     os.utime(old, (time.time() - 3600, time.time() - 3600))
+    dead = tmp_path / "o" / ".validation.csv.999999999.k3j2.tmp"  # a killed writer's: no such process
+    live = tmp_path / "o" / f".report.md.{os.getpid()}.q8w1.tmp"  # a live writer's
+    dead.write_text("half")
+    live.write_text("being written")
     assert main(["report", str(tmp_path / "o")]) == 0
-    assert not old.exists() and fresh.exists()
+    assert not old.exists() and fresh.exists() and not dead.exists() and live.exists()
+    assert (tmp_path / "o" / "report.md").stat().st_mode & 0o777 == 0o666 & ~_umask()  # not mkstemp's 0600
+
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_a_symlink_where_the_lock_should_be_is_refused(tmp_path, capsys):
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nproblems = ["pymoo:ackley"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+    (tmp_path / "o").mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "o" / ".lock").symlink_to(victim)
+    assert main(["run", str(e), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "symlink" in err[0]
+    assert victim.read_text() == "precious"
 
 
 def test_a_run_has_a_timeout_s_even_for_a_method_that_sleeps(scratch_methods, tmp_path):
@@ -197,3 +223,23 @@ def test_a_run_has_a_timeout_s_even_for_a_method_that_sleeps(scratch_methods, tm
     assert "timed out" in rec["error"] and not rec["success"]  # recorded as failed; the grid goes on
     with pytest.raises(ValueError, match="timeout_s"):
         gc.Experiment(**(exp.fields() | {"timeout_s": -1}))
+
+
+def test_latex_and_markdown_cells_escape_what_a_name_may_hold(tmp_path):
+    name = "a$b#c~d^e{f}g%h&i_j"
+    sc = gc.get_scenario("case1").replace(name=name)
+    gc.register_scenario(name, lambda: sc, replace=True)
+    try:
+        e = tmp_path / "e.toml"
+        e.write_text(f'[experiment]\nname = "e"\nscenarios = ["{name}"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+        assert main(["run", str(e), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+        assert main(["report", str(tmp_path / "o")]) == 0
+        tex = (tmp_path / "o" / "summary.tex").read_text()
+        assert r"a\$b\#c\textasciitilde{}d\textasciicircum{}e\{f\}g\%h\&i\_j" in tex
+        assert name not in tex
+    finally:
+        from globalcoop.scenario import _SCENARIOS
+
+        _SCENARIOS.remove(name)
+    with pytest.raises(ValueError, match="register_method: name"):
+        gc.register_method("bad|name", NoOptions, "a pipe would split a table's row")

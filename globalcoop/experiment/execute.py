@@ -70,11 +70,11 @@ SCHEDULER_TIMEOUT = 10.0
 
 
 # --------------------------------------------------------------------- runs
-def _versions(*extra: str, plugins: tuple[Plugin, ...] = ()) -> dict[str, str]:
+def _versions(*extra: str) -> dict[str, str]:
     """Versions of the packages a record depends on; ``extra``: a method's own library (a peer's)."""
     import importlib.metadata as md
 
-    out = {f"plugin:{p.name}": p.version for p in plugins}
+    out = {}
     for pkg in dict.fromkeys(("globalcoop", "numpy", "scipy", "numba", "cma", "pymoo", "joblib", *extra)):
         try:
             out[pkg] = md.version(pkg)
@@ -121,6 +121,7 @@ def run_one(
     cell: str | None = None,
     coco_log: str | None = None,
     timeout_s: float | None = None,
+    plugins: tuple[Plugin, ...] = (),
 ) -> dict:
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
@@ -137,6 +138,7 @@ def run_one(
     ``coco_log``: a folder under which a COCO problem's run is also logged
     by cocoex's observer (in ``<method>/``, for cocopp). ``timeout_s``:
     seconds a run's method may take (:func:`~globalcoop.minimize`'s).
+    ``plugins``: the experiment's, whose versions the record keeps.
     """
     tolerances = dict(tolerances or {})
     objective = dict(objective or {})
@@ -146,6 +148,8 @@ def run_one(
     else:
         base, body = _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective,
                                      timeout_s)  # fmt: skip
+    if plugins:  # a record says which version of each plugin made it
+        base["versions"] = {f"plugin:{p.name}": p.version for p in plugins} | base["versions"]
     return base | _recorded(body) | ({"cell": cell} if cell else {})
 
 
@@ -501,6 +505,7 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str, ex
             cell_id(exp, s),
             str(Path(exp_out) / "coco") if exp.coco_log else None,
             exp.timeout_s,
+            exp.plugins,
         )
         for s in todo
     )

@@ -263,7 +263,15 @@ class DirectoryLock:
     def __enter__(self):
         import fcntl
 
-        fh = open(self.path, "a+", encoding="utf-8")
+        try:  # never through a symlink: a link planted as .lock would have us truncate its target
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        except OSError as exc:
+            raise GlobalcoopError(
+                f"{self.path}: cannot open the lock file ({exc.strerror}"
+                + ("; it is a symlink, which is refused" if self.path.is_symlink() else "")
+                + ")"
+            ) from None
+        fh = open(fd, "a+", encoding="utf-8")
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from .._checks import check_name
 from .._registry import Registry
 from ..errors import GlobalcoopError
 
@@ -119,8 +120,7 @@ def register_method(
     >>> r.nfev, r.fun < 0.05
     (500, True)
     """
-    if not isinstance(name, str) or not name:
-        raise GlobalcoopError(f"register_method: name must be a non-empty string, got {name!r}")
+    check_name(name, "register_method: name")  # names become table cells and parts of file names
     if not (isinstance(options, type) and dataclasses.is_dataclass(options)):
         raise GlobalcoopError(f"register_method: options for {name!r} must be a dataclass type, got {options!r}")
 

@@ -279,19 +279,32 @@ def _cells(table: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     return head, [[row[i] for i in keep] for row in rows]
 
 
+def md_cell(s: str) -> str:
+    """Text as one Markdown table cell: ``|`` escaped, line breaks and other control characters as spaces."""
+    return "".join(" " if not ch.isprintable() else ch for ch in str(s)).replace("|", r"\|")
+
+
+#: LaTeX's special characters, each as the text that prints it.
+_LATEX = {"\\": r"\textbackslash{}", "_": r"\_", "%": r"\%", "&": r"\&", "$": r"\$", "#": r"\#",
+          "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+
+
+def tex_cell(s: str) -> str:
+    """Text as one LaTeX table cell: every special character escaped, in one pass."""
+    return "".join(_LATEX.get(ch, ch if ch.isprintable() else " ") for ch in str(s))
+
+
 def to_markdown(table: pd.DataFrame) -> str:
     """:func:`summary_table` as Markdown (columns empty in every row left out)."""
     head, rows = _cells(table)
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---:" if i > 3 else "---" for i in range(len(head))) + "|"]
-    lines += ["| " + " | ".join(c) + " |" for c in rows]
+    lines += ["| " + " | ".join(md_cell(x) for x in c) + " |" for c in rows]
     return "\n".join(lines) + "\n"
 
 
 def to_latex(table: pd.DataFrame) -> str:
     """:func:`summary_table` as a LaTeX tabular."""
-
-    def esc(s: str) -> str:
-        return s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
+    esc = tex_cell
 
     head, rows = _cells(table)
     head = [esc(h) for h in head]
