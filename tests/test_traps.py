@@ -243,3 +243,11 @@ def test_latex_and_markdown_cells_escape_what_a_name_may_hold(tmp_path):
         _SCENARIOS.remove(name)
     with pytest.raises(ValueError, match="register_method: name"):
         gc.register_method("bad|name", NoOptions, "a pipe would split a table's row")
+
+
+def test_an_option_a_method_ignores_is_refused_for_it():
+    pytest.importorskip("optuna")
+    assert [o.name for o in gc.method_options("optuna:tpe")] == ["batch"]
+    assert "sigma0" in [o.name for o in gc.method_options("optuna:cmaes")]
+    with pytest.raises(ValueError, match="'sigma0' does nothing for 'optuna:tpe'"):
+        gc.minimize(_sphere(), "optuna:tpe", budget=5, seed=0, options={"sigma0": 0.1})

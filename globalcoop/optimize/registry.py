@@ -30,6 +30,8 @@ class MethodSpec:
     extra: str | None = None
     #: the method ignores its seed: runs with different seeds are one run repeated
     deterministic: bool = False
+    #: fields of a shared options class that this method does not use: giving one is refused
+    ignores: frozenset[str] = frozenset()
 
     def available(self) -> bool:
         """Whether the method's library imports here."""
@@ -73,6 +75,7 @@ def register_method(
     module: str | None = None,
     extra: str | None = None,
     deterministic: bool = False,
+    ignores: frozenset[str] | tuple[str, ...] = (),
 ):
     """Decorator: register ``solve(objective, x0, rng, options) -> (nit, message)`` as method ``name``.
 
@@ -92,6 +95,9 @@ def register_method(
         The library that does the work (a PyPI name, for its version), the
         module to import for it, and the optional extra that installs it; a
         method whose module is absent stays listed, with that install command.
+    ignores : tuple of str
+        Fields of a shared options class that this method does not use
+        (``optuna:tpe`` has no ``sigma0``): giving one is refused.
     deterministic : bool
         The method ignores its seed (the report then compares two such
         methods exactly, without a test: their seeds replicate nothing).
@@ -126,7 +132,9 @@ def register_method(
 
     def deco(fn):
         REGISTRY.add(
-            name, MethodSpec(name, fn, options, summary, library, module, extra, deterministic), replace=replace
+            name,
+            MethodSpec(name, fn, options, summary, library, module, extra, deterministic, frozenset(ignores)),
+            replace=replace,
         )
         return fn
 
@@ -207,11 +215,14 @@ def method_options(name: str) -> tuple[OptionInfo, ...]:
     >>> [(o.name, o.default) for o in gc.method_options("cmaes")]
     [('popsize', None), ('sigma0', 0.055), ('restarts', 'ipop')]
     """
-    cls = _spec(name).options
+    spec = _spec(name)
+    cls = spec.options
     doc = inspect.getdoc(cls) or ""
     out = []
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
+        if f.name in spec.ignores:  # not this method's option
+            continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         allowed = ""
         if f.name in getattr(cls, "_choices", {}):
@@ -250,12 +261,13 @@ def parse_options(method: str, options: dict[str, Any] | None):
         raise GlobalcoopError(f"options for method {method!r}: expected a mapping of option names, got {options!r}")
     options = dict(options or {})
     fields = {f.name: f for f in dataclasses.fields(spec.options)}
-    unknown = sorted(set(options) - set(fields))
+    unknown = sorted(set(options) - (set(fields) - spec.ignores))
     if unknown:
-        known = ", ".join(fields) or "none"
-        raise GlobalcoopError(
-            f"options: unknown option(s) {', '.join(map(repr, unknown))} for method {method!r} (known: {known})"
-        )
+        known = ", ".join(f for f in fields if f not in spec.ignores) or "none"
+        unused = [u for u in unknown if u in spec.ignores]
+        why = f"{', '.join(map(repr, unused))} does nothing for {method!r}" if unused else \
+            f"unknown option(s) {', '.join(map(repr, unknown))} for method {method!r}"  # fmt: skip
+        raise GlobalcoopError(f"options: {why} (known: {known})")
     try:
         return spec.options(**options)
     except (TypeError, ValueError) as exc:
