@@ -411,8 +411,9 @@ def _register_all() -> None:
     for name, (_, summary) in PYGMO.items():
         register(f"pygmo:{name}", PygmoOptions, summary, library="pygmo", module="pygmo", extra="pygmo")(_pygmo(name))
     for name, (_, summary) in OPTUNA.items():
+        ignores = () if name == "cmaes" else ("sigma0",)
         register(f"optuna:{name}", OptunaOptions, summary, library="optuna", module="optuna", extra="optuna",
-                 deterministic=name == "qmc", ignores=() if name == "cmaes" else ("sigma0",))(_optuna(name))  # fmt: skip
+                 deterministic=name == "qmc", ignores=ignores)(_optuna(name))  # fmt: skip
     for name, summary in SCIPY.items():
         register(f"scipy:{name}", ScipyGlobalOptions, summary, library="scipy", module="scipy",
                  deterministic=name in ("direct", "shgo"))(_scipy(name))  # fmt: skip
