@@ -330,7 +330,7 @@ def run_experiment(
                     f"set aside in {kept.name}{plan['why']}; the changed ones run again",
                     file=sys.stderr,
                 )
-        atomic_write(manifest, json.dumps(_manifest(exp), indent=1) + "\n")
+        atomic_write(manifest, json.dumps(_manifest(exp, out), indent=1) + "\n")
         drop_partial_tail(runs)
         done = {record_key(r) for r in read_runs(runs, warn=False)}
         grid = exp.grid()
@@ -354,15 +354,26 @@ def run_experiment(
     return {"total": len(grid), "done_before": len(grid) - len(todo), "ran": ran}
 
 
-def _manifest(exp: Experiment) -> dict:
-    """What a run directory keeps of its experiment: enough to report and validate it without the file."""
+def _manifest(exp: Experiment, out: Path) -> dict:
+    """What a run directory keeps of its experiment: enough to report and validate it without the file.
+
+    A plugin's path is kept relative to the directory, so that a clone of a
+    repository holding both finds it again.
+    """
+
+    def where(p: Plugin) -> dict:
+        d = dataclasses.asdict(p)
+        if p.path:
+            d["path"] = os.path.relpath(p.path, out.resolve())
+        return d
+
     return {
         "fingerprint": exp.fingerprint,
         "source": exp.source,
         "name": exp.name,
         "scenarios": {k: sc.to_dict() for k, sc in exp.scenarios.items()},
         "problems": list(exp.problems),
-        "plugins": [dataclasses.asdict(p) for p in exp.plugins],
+        "plugins": [where(p) for p in exp.plugins],
         "baseline": exp.baseline,
         "counterparts": exp.counterparts,
         "subsets": {m: list(p) for m, p in exp.subsets.items()},

@@ -339,7 +339,10 @@ def directory_scenarios(directory: str | Path) -> dict[str, Scenario]:
         return {}
     for p in data.get("plugins", []):
         try:
-            import_plugins((Plugin(p["name"], p.get("path"), p.get("version", "")),))
+            path = p.get("path")
+            if path and not Path(path).is_absolute():  # kept relative to the directory
+                path = str((Path(directory) / path).resolve())
+            import_plugins((Plugin(p["name"], path, p.get("version", "")),))
         except (GlobalcoopError, KeyError, TypeError) as exc:
             warnings.warn(f"{manifest}: plugin {p!r} could not be imported: {exc}", stacklevel=2)
     out = {}
