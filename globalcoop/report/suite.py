@@ -78,7 +78,7 @@ def suite_table(df: pd.DataFrame, fraction: float = 0.1) -> pd.DataFrame:
     one of the 51 :data:`ECDF_PRECISIONS` reached within the run's budget,
     the end of COCO's runtime ECDF), ``solved_early`` (within ``fraction`` of
     it) and ``median_log10_precision`` (of the final precisions). A group
-    ``"all"`` aggregates a dimension's groups.
+    ``"all"`` aggregates a dimension's groups where it has several.
     """
     coco = coco_columns(df)
     if coco.empty:
@@ -92,9 +92,12 @@ def suite_table(df: pd.DataFrame, fraction: float = 0.1) -> pd.DataFrame:
         log10_precision=np.log10(_precision(coco, ref)),
     )
     rows = []
+    several = coco.groupby(["suite", "dimension"])["group"].nunique() > 1  # "all" only where it sums groups up
     for whole in (False, True):
         keys = ["suite", "dimension", "method"] if whole else ["suite", "dimension", "group", "method"]
         for key, g in coco.groupby(keys, sort=True):
+            if whole and not several[key[:2]]:
+                continue
             row = dict(zip(keys, key, strict=True))
             if whole:
                 row["group"] = "all"
@@ -115,9 +118,10 @@ def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
     """:func:`suite_table` as Markdown: per dimension, methods by their share of (run, target) pairs reached."""
     lines = []
     for (suite, dim), g in t.groupby(["suite", "dimension"], sort=True):
-        groups = list(dict.fromkeys(g["group"]))
-        groups = [x for x in groups if x != "all"] + ["all"]
-        methods = g[g.group == "all"].sort_values("solved", ascending=False)["method"].tolist()
+        groups = [x for x in dict.fromkeys(g["group"]) if x != "all"]
+        total = "all" if (g.group == "all").any() else groups[0]
+        groups += ["all"] if total == "all" else []
+        methods = g[g.group == total].sort_values("solved", ascending=False)["method"].tolist()
         lines += [
             f"**{suite}, {dim}-D**: share of (run, target) pairs reached at the end of the budget "
             f"(in brackets: by {fraction:g} of it)",
