@@ -152,7 +152,8 @@ def test_suite_and_counterparts_tables_on_known_runs():
     assert t.loc[("1 separable", "a"), "solved"] == pytest.approx((51 + 31 + 6) / (3 * 51))
     # by a tenth of the budget each run has only its first point, 100 above f_opt: the first of the 51 targets
     assert t.loc[("1 separable", "a"), "solved_early"] == pytest.approx(1 / 51)
-    assert t.loc[("all", "a"), "median_log10_precision"] == pytest.approx(-4.0)
+    assert t.loc[("1 separable", "a"), "median_log10_precision"] == pytest.approx(-4.0)
+    assert "all" not in t.index.get_level_values("group")  # one group: no total beside it
     cp = counterparts_table(df, {"a": "b", "c": "a"}).set_index("method")
     assert cp.loc["a", "ties"] == 3 and cp.loc["a", "p_value"] == 1.0 and cp.loc["a", "verdict"] == "indistinguishable"
     assert cp.loc["c", "higher"] == 3 and cp.loc["c", "lower"] == 0  # c ends farther from f_opt on every pair
