@@ -18,11 +18,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from globalcoop.experiment import RunSpec, load_experiment, run_one
-from globalcoop.experiment.spec import fingerprint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,24 +49,24 @@ def test_the_paper_experiment_is_the_committed_one():
     assert {r["fingerprint"] for r in _records("paper")} == {exp.fingerprint}
 
 
-def test_the_heldout_experiment_is_the_committed_one_but_one_heading():
-    """The committed held-out runs were made on a CPU whose ``np.arctan2`` (SIMD code) put one robot's heading
-    of ``crossing-test-0`` one ulp off the correctly rounded value that the families now use everywhere.
-    Everything else of the experiment, and its fingerprint with the committed definitions, is the same."""
+def test_the_heldout_experiment_is_the_committed_one():
+    """The held-out runs were first made on a CPU whose ``np.arctan2`` (SIMD code) put one robot's heading of
+    ``crossing-test-0`` one ulp off the correctly rounded value that the families now use everywhere. Grown
+    into the same directory, the experiment set those 45 cells aside as changed and ran them again: the other
+    records carry the fingerprint of the experiment with the one-ulp heading, and nothing else differs."""
     exp = load_experiment(ROOT / "experiments" / "heldout.toml")
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
-    committed = manifest["scenarios"]
-    assert fingerprint(exp.identity(committed)) == manifest["fingerprint"]
-    assert {r["fingerprint"] for r in _records("heldout")} == {manifest["fingerprint"]}
-    ours = {k: v.to_dict() for k, v in exp.scenarios.items()}
-    assert list(ours) == list(committed)
-    differ = [k for k in ours if ours[k] != committed[k]]
-    assert differ in ([], ["crossing-test-0"])
-    for k in differ:
-        a = [r["start"][2] for r in ours[k]["robots"]]
-        b = [r["start"][2] for r in committed[k]["robots"]]
-        assert np.max(np.abs(np.subtract(a, b)) / np.spacing(np.abs(b))) <= 1
-        assert [r["goal"] for r in ours[k]["robots"]] == [r["goal"] for r in committed[k]["robots"]]
+    assert exp.fingerprint == manifest["fingerprint"]
+    assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
+    records = _records("heldout")
+    assert len(records) == len(exp.grid()) == 450
+    older = [r for r in records if r["fingerprint"] != exp.fingerprint]
+    assert len({r["fingerprint"] for r in older}) <= 1
+    assert not [r for r in older if r["scenario"] == "crossing-test-0" or r["method"] == "scipy:dual_annealing"]
+    (aside,) = (ROOT / "results" / "heldout").glob("runs.jsonl.changed-*")
+    before = [json.loads(line) for line in aside.read_text().splitlines()]
+    assert {r["scenario"] for r in before} == {"crossing-test-0"} and {r["fingerprint"] for r in before} == {
+        r["fingerprint"] for r in older}  # fmt: skip
 
 
 @pytest.mark.slow

@@ -131,6 +131,15 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             "",
             suite_markdown(suite),
         ]
+    subsets = manifest.get("subsets") or {}
+    if subsets:
+        total = df["scenario"].nunique()
+        suite_md += [
+            "Methods run on part of the problems only (the experiment's `subsets`): "
+            + "; ".join(f"`{m}` on {len(p)} of {total}" for m, p in subsets.items())
+            + ". Their shares above are over those problems alone.",
+            "",
+        ]
     pairs = manifest.get("counterparts") or {}
     if pairs:
         cp = counterparts_table(df, pairs)
