@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 import globalcoop as gc
+from globalcoop._io import file_part
 from globalcoop.catalogue import expand_problem_names
 from globalcoop.cli import main
 from globalcoop.experiment import read_runs
@@ -47,7 +48,7 @@ def test_one_file_runs_resumes_and_reports_problems_of_every_kind(tmp_path, caps
     assert main(["report", str(out)]) == 0
     md = (out / "report.md").read_text()
     assert "trajectories_case1.png" in md and "trajectories_pymoo" not in md  # paths only for trajectories
-    assert (out / "convergence_pymoo_ackley.png").exists()  # a file name without the colon
+    assert (out / f"convergence_{file_part('pymoo:ackley')}.png").exists()  # a file name without the colon
     # the same experiment built in Python gives the same records
     exp = gc.Experiment(name="any", problems=["case1", "crossing-test-0", "coco:bbob_f008_i01_d05", "pymoo:ackley"],
                         methods=["cmaes", "de"], seeds=2, budget=300)  # fmt: skip

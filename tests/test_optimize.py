@@ -101,7 +101,9 @@ def test_same_seed_same_result_with_one_or_two_workers(method):
         corner = np.full(10, 2.5)
         r3 = gc.minimize(sphere, method, budget=scaled(method, 600), seed=3, bounds=BOX, x0=corner)
         r4 = gc.minimize(sphere, method, budget=scaled(method, 600), seed=4, bounds=BOX, x0=corner)
-        assert r3.history != r4.history or not np.array_equal(r3.x, r4.x) or known_failure(method, r3)
+        # or both reached the optimum exactly before their seeds came in (basin hopping's first local step)
+        exact = max(r3.fun, r4.fun) < 1e-12 and r3.history[:3] == r4.history[:3]
+        assert r3.history != r4.history or not np.array_equal(r3.x, r4.x) or known_failure(method, r3) or exact
 
 
 @pytest.mark.parametrize("mode", ["repair", "penalty"])

@@ -68,6 +68,14 @@ plug-pair = ["straight", "slow-straight"]
 """
 
 
+@pytest.fixture(autouse=True)
+def fresh_plugin_modules():
+    """Each test's plugin is its own file: forget the module a test before imported (a new command would)."""
+    for name in ("myplug", "strictplug"):
+        sys.modules.pop(name, None)
+    yield
+
+
 def setup(tmp_path: Path, n_jobs: int) -> Path:
     folder = tmp_path / "exp"
     folder.mkdir()
@@ -191,7 +199,10 @@ def test_a_changed_plugin_sets_its_old_records_aside(tmp_path, capsys):
 def test_a_plugin_imported_again_registers_again_as_daskss_upload_does(tmp_path, monkeypatch):
     import importlib
 
-    (tmp_path / "strictplug.py").write_text(textwrap.dedent(PLUGIN).replace(", replace=True", ""))
+    strict = textwrap.dedent(PLUGIN).replace(", replace=True", "")
+    for a, b in (("random-search", "strict-search"), ("plug-pair", "strict-pair"), ("slow-straight", "strict-guess")):
+        strict = strict.replace(f'"{a}"', f'"{b}"')
+    (tmp_path / "strictplug.py").write_text(strict)
     monkeypatch.syspath_prepend(str(tmp_path))
     mod = importlib.import_module("strictplug")  # registers without replace=True
     try:
@@ -200,7 +211,7 @@ def test_a_plugin_imported_again_registers_again_as_daskss_upload_does(tmp_path,
         from globalcoop.optimize.registry import REGISTRY
         from globalcoop.scenario import _GUESSES, _SCENARIOS
 
-        REGISTRY.remove("random-search")
-        _SCENARIOS.remove("plug-pair")
-        _GUESSES.remove("slow-straight")
+        REGISTRY.remove("strict-search")
+        _SCENARIOS.remove("strict-pair")
+        _GUESSES.remove("strict-guess")
         sys.modules.pop("strictplug", None)

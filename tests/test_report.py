@@ -133,7 +133,8 @@ def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
     np.testing.assert_allclose(t["p_holm"].dropna(), report.holm(t["p_value"].dropna().to_numpy()))
     assert r.gap_to_reference == pytest.approx(np.median(cm) + 57.0)
     # with a shipped best-known of -57.06 the reference is it, not the best run: no run within 0.05 of it
-    monkeypatch.setattr("globalcoop.targets._table", lambda: {"case1": {"cost": -57.06, "U": [0.0]}})
+    monkeypatch.setattr("globalcoop.report.stats.best_known_for",
+                        lambda name, definition=None: (-57.06, np.zeros(24)) if name == "case1" else None)  # fmt: skip
     t2 = report.summary_table(df).set_index("method")
     assert t2.loc["cmaes"].success_rate == 0.0
     assert t2.loc["cmaes"].gap_to_reference == pytest.approx(np.median(cm) + 57.06)

@@ -61,7 +61,8 @@ def test_cocopp_reads_the_logs_with_the_reports_runtimes(tmp_path):
         assert sorted(ds.funcId for ds in sets) == [1, 3, 8]
         for ds in sets:
             runs = df[(df.method == method) & df.scenario.str.contains(f"_f{ds.funcId:03d}_")]
-            runs = runs.sort_values("scenario")  # instance 1, then 2: cocopp's order
+            order = {f"coco:bbob_f{ds.funcId:03d}_i{i:02d}_d02": k for k, i in enumerate(ds.instancenumbers)}
+            runs = runs.sort_values("scenario", key=lambda s: s.map(order))  # in cocopp's order of its runs
             ours = runtimes(runs, ref, precisions)  # (runs, targets)
             theirs = np.array(ds.detEvals(precisions)).T  # (runs, targets), NaN where not reached
             theirs = np.where(np.isnan(theirs), np.inf, theirs)

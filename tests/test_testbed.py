@@ -137,17 +137,23 @@ def test_every_committed_record_marked_feasible_is_strictly_feasible(experiment)
     if not path.exists():
         pytest.skip(f"{path} is not committed")
     recs = [json.loads(line) for line in path.read_text().splitlines()]
-    scenarios = {}
-    checked = 0
-    for r in recs:
-        if not r["feasible"]:
-            continue
-        sc = scenarios.setdefault(r["scenario"], gc.get_scenario(r["scenario"]))
-        U = np.asarray(r["x"], dtype=float)
-        assert oracle_strictly_feasible(sc, U), (r["scenario"], r["method"], r["seed"])
-        assert r["fun"] == pytest.approx(oracle_cost(sc, U), abs=1e-8)
-        checked += 1
-    assert checked >= 0.9 * len(recs)
+    feasible = [r for r in recs if r["feasible"]]
+    assert len(feasible) >= 0.9 * len(recs)
+    by_scenario: dict[str, list[dict]] = {}
+    for r in feasible:
+        by_scenario.setdefault(r["scenario"], []).append(r)
+    for name, rs in by_scenario.items():
+        sc = gc.get_scenario(name)
+        # every record, with the compiled evaluator in one batch (itself checked against the oracle elsewhere)
+        ev = gc.TrajectoryProblem(sc, "penalty").evaluate_full(np.array([r["x"] for r in rs], dtype=float))
+        bad = [(r["method"], r["seed"]) for r, ok in zip(rs, ev.feasible, strict=True) if not ok]
+        assert not bad, (name, bad[:3])
+        np.testing.assert_allclose(ev.cost, [r["fun"] for r in rs], rtol=0, atol=1e-8)
+        # and every fourth one with the plain step-by-step oracle of the paper's equations
+        for r in rs[::4]:
+            U = np.asarray(r["x"], dtype=float)
+            assert oracle_strictly_feasible(sc, U), (name, r["method"], r["seed"])
+            assert r["fun"] == pytest.approx(oracle_cost(sc, U), abs=1e-8)
 
 
 def committed(experiment: str) -> list[dict]:
