@@ -180,9 +180,12 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             f"the smallest attainable Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction "
             f"over {int(table['p_value'].notna().sum())} comparisons."
         )
-        + f" 'within {TARGET_GAP}': share of runs ending "
-        f"within {TARGET_GAP} of the scenario's best-known cost "
-        "(the shipped value of `gc.best_known`, or the best run here where none is shipped).",
+        + (
+            f" 'within {TARGET_GAP}': share of runs ending within {TARGET_GAP} of the scenario's best-known cost "
+            "(the shipped value of `gc.best_known`, or the best run here where none is shipped)."
+            if len(one_by_one)
+            else ""
+        ),
         "",
     ]
     if len(one_by_one):
