@@ -98,7 +98,9 @@ def test_archives_never_collide_and_never_replace(tmp_path, capsys, tiny):
 def test_a_second_runner_on_the_same_directory_is_refused(tmp_path):
     slow = write(
         tmp_path / "slow.toml",
-        TINY.replace('methods = ["sa"]', 'methods = ["slsqp-multistart"]').replace("budget = 40", "budget = 60000"),
+        TINY.replace('methods = ["sa"]', 'methods = ["slsqp-multistart"]').replace(
+            "budget = 40", "budget = 25000"
+        ),  # holds the lock for a few seconds
     )
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "globalcoop.cli", "run", str(slow), "--out", str(out), "--quiet"]

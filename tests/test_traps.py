@@ -226,21 +226,23 @@ def test_a_run_has_a_timeout_s_even_for_a_method_that_sleeps(scratch_methods, tm
 
 
 def test_latex_and_markdown_cells_escape_what_a_name_may_hold(tmp_path):
+    from globalcoop.report.tables import md_cell
+
     name = "a$b#c~d^e{f}g%h&i_j"
-    sc = gc.get_scenario("case1").replace(name=name)
-    gc.register_scenario(name, lambda: sc, replace=True)
+    gc.register_problem(name, _sphere, replace=True)  # a problem of one's own: no trajectory to draw
     try:
         e = tmp_path / "e.toml"
-        e.write_text(f'[experiment]\nname = "e"\nscenarios = ["{name}"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
+        e.write_text(f'[experiment]\nname = "e"\nproblems = ["{name}"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
         assert main(["run", str(e), "--out", str(tmp_path / "o"), "--quiet"]) == 0
         assert main(["report", str(tmp_path / "o")]) == 0
         tex = (tmp_path / "o" / "summary.tex").read_text()
         assert r"a\$b\#c\textasciitilde{}d\textasciicircum{}e\{f\}g\%h\&i\_j" in tex
         assert name not in tex
     finally:
-        from globalcoop.scenario import _SCENARIOS
+        from globalcoop.catalogue import _PROBLEMS
 
-        _SCENARIOS.remove(name)
+        _PROBLEMS.remove(name)
+    assert md_cell("a|b\nc") == r"a\|b c"
     with pytest.raises(ValueError, match="register_method: name"):
         gc.register_method("bad|name", NoOptions, "a pipe would split a table's row")
 
