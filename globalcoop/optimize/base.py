@@ -253,8 +253,7 @@ class Objective:
             return self.problem.evaluate_rows(X)
         if self.exhausted:
             raise BudgetExhausted
-        if self.deadline is not None and time.perf_counter() > self.deadline:
-            raise TimeLimitReached
+        self._check_deadline()
         take = min(len(X), self.remaining)
         ev = self._evaluate(X[:take])
         self.problem.charge(take)
@@ -271,6 +270,7 @@ class Objective:
         charge = self.problem.smooth_charge(jac)
         if self.remaining < charge:
             raise BudgetExhausted
+        self._check_deadline()
         sm = self.problem.smooth_constraints(x, jac=jac)
         self.problem.charge(charge)
         self.njev += int(jac)
@@ -279,6 +279,11 @@ class Objective:
         self._record(x[None], objective, cost, np.array([sm.violation]), np.array([sm.feasible]))
         self._after_batch()
         return sm
+
+    def _check_deadline(self) -> None:
+        """Both ways of evaluating stop here once the run's ``timeout_s`` has passed."""
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise TimeLimitReached
 
     def _after_batch(self) -> None:
         self.batches += 1

@@ -22,7 +22,7 @@ from .._io import file_part
 from ..errors import GlobalcoopError
 from .problem import BatchProblem
 
-__all__ = ["CocoProblem", "PymooProblem", "bbob_fopt", "coco_problem", "from_pymoo", "to_pymoo"]
+__all__ = ["CocoProblem", "PymooProblem", "bbob_fopt", "coco_id_parts", "coco_problem", "from_pymoo", "to_pymoo"]
 
 
 class PymooProblem(BatchProblem):
@@ -110,7 +110,7 @@ class CocoProblem(BatchProblem):
         self.n_ieq = int(problem.number_of_constraints)
         self.name = f"coco:{problem.id}"
         self.x0 = np.asarray(problem.initial_solution, dtype=float).copy()
-        suite, function, instance, _ = _coco_id(problem.id)
+        suite, function, instance, _ = coco_id_parts(problem.id)
         self.target = bbob_fopt(function, instance) if suite == "bbob" else None
 
     def functions(self, X: np.ndarray):
@@ -158,8 +158,11 @@ class CocoProblem(BatchProblem):
         return (coco_problem, (self.coco.id,))
 
 
-def _coco_id(problem_id: str) -> tuple[str, int, int, int]:
-    """``"bbob_f008_i01_d05"`` as ``("bbob", 8, 1, 5)``."""
+def coco_id_parts(problem_id: str) -> tuple[str, int, int, int]:
+    """``"bbob_f008_i01_d05"`` as ``("bbob", 8, 1, 5)``: suite, function, instance, dimension.
+
+    Raises ``ValueError`` for an id not of that form.
+    """
     suite, rest = problem_id.split("_f", 1)
     f, i, d = rest.split("_")
     return suite, int(f), int(i[1:]), int(d[1:])
@@ -242,20 +245,17 @@ def coco_problem(problem_id: str) -> CocoProblem:
             f"{', '.join(cocoex.known_suite_names)})"
         )
     try:
-        try:  # a suite of this one problem: the whole suite takes 0.4 s to build (bbob's 2,160 problems)
-            _, f, i, d = _coco_id(problem_id)
-        except ValueError:
-            raise GlobalcoopError("not of the form <suite>_fFFF_iII_dDD") from None
-        level = cocoex.log_level("error")  # its warnings and notices on stderr would repeat what is raised here
-        try:
-            suite = cocoex.Suite(suite_name, f"instances: {i}", f"dimensions: {d} function_indices: {f}")
-            problem = suite.get_problem(problem_id) if len(suite) else None
-        finally:
-            cocoex.log_level(level)
-    except GlobalcoopError as exc:
-        raise GlobalcoopError(f"coco:{problem_id}: {exc}") from None
+        _, f, i, d = coco_id_parts(problem_id)
+    except ValueError:
+        raise GlobalcoopError(f"coco:{problem_id}: not of the form <suite>_fFFF_iII_dDD") from None
+    level = cocoex.log_level("error")  # its warnings and notices on stderr would repeat what is raised here
+    try:  # a suite of this one problem: the whole suite takes 0.4 s to build (bbob's 2,160 problems)
+        suite = cocoex.Suite(suite_name, f"instances: {i}", f"dimensions: {d} function_indices: {f}")
+        problem = suite.get_problem(problem_id) if len(suite) else None
     except Exception:  # cocoex reports an unknown id in its own ways, some misleading ("Unknown benchmark suite")
         problem = None
+    finally:
+        cocoex.log_level(level)
     if problem is None:
         raise GlobalcoopError(
             f"coco:{problem_id}: no such problem in the {suite_name} suite (its function, instance or dimension "

@@ -227,7 +227,6 @@ def minimize(
             ok, status = False, Status.FAILED
             message = f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the " \
                       "problem outside its budgeted objective"  # fmt: skip
-        alarm.close()
         obj.deadline = None  # the restoration is the harness's, not the method's: it runs to its end
         obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
         if restore and ok:

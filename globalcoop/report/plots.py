@@ -113,7 +113,7 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
     return path
 
 
-def plot_suite_ecdf(df: pd.DataFrame, path: Path) -> Path | None:
+def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None) -> Path | None:
     """COCO's runtime ECDFs: one panel per function group (rows) and dimension (columns), and every group together.
 
     Each curve is a method's share of (run, target) pairs reached, over the
@@ -124,7 +124,7 @@ def plot_suite_ecdf(df: pd.DataFrame, path: Path) -> Path | None:
     coco = coco_columns(df)
     if coco.empty:
         return None
-    ref = reference_costs(df)["reference"]
+    ref = reference_costs(df)["reference"] if ref is None else ref
     colour = _styles(df)
     dims = sorted(coco["dimension"].unique())
     groups = [*sorted(coco["group"].unique()), "all"]

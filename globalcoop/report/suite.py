@@ -11,12 +11,12 @@ precisions ``10^k``, COCO's, and a run reaches one at the evaluation its
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
+from ..optimize.ecosystem import coco_id_parts
 from .stats import holm, reference_costs, runtimes
 
 __all__ = [
@@ -45,22 +45,23 @@ BBOB_GROUPS = {
     **dict.fromkeys(range(20, 25), "5 multimodal, weak structure"),
 }
 
-_COCO_ID = re.compile(r"^coco:(?P<suite>[a-z-]+)_f(?P<f>\d+)_i(?P<i>\d+)_d(?P<d>\d+)$")
-
 
 def coco_columns(df: pd.DataFrame) -> pd.DataFrame:
     """The runs of COCO problems only, with ``suite``, ``function``, ``instance``, ``dimension`` and ``group``.
 
     ``group`` is bbob's function group; for other suites, the suite's name.
     """
-    parts = df["scenario"].str.extract(_COCO_ID)
-    keep = parts["suite"].notna()
-    out = df[keep].copy()
-    parts = parts[keep]
-    out["suite"] = parts["suite"]
-    out["function"] = parts["f"].astype(int)
-    out["instance"] = parts["i"].astype(int)
-    out["dimension"] = parts["d"].astype(int)
+    parts = {}
+    for name in df["scenario"].unique():
+        if name.startswith("coco:"):
+            try:
+                parts[name] = coco_id_parts(name[len("coco:") :])
+            except ValueError:  # not an id (a registered name that happens to start so): reported one by one
+                continue
+    out = df[df["scenario"].isin(parts)].copy()
+    cols = pd.DataFrame([parts[n] for n in out["scenario"]], index=out.index,
+                        columns=["suite", "function", "instance", "dimension"])  # fmt: skip
+    out[cols.columns] = cols
     out["group"] = [BBOB_GROUPS[f] if s == "bbob" else s for s, f in zip(out["suite"], out["function"], strict=True)]
     return out
 
@@ -71,19 +72,20 @@ def _precision(df: pd.DataFrame, ref: pd.Series) -> np.ndarray:
     return np.where(np.isfinite(p), np.maximum(p, FINAL_PRECISION), np.inf)
 
 
-def suite_table(df: pd.DataFrame, fraction: float = 0.1) -> pd.DataFrame:
+def suite_table(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None = None) -> pd.DataFrame:
     """Per suite, dimension, function group and method: how many (run, target) pairs were reached.
 
     Columns ``problems``, ``runs``, ``solved`` (share of the pairs of a run and
     one of the 51 :data:`ECDF_PRECISIONS` reached within the run's budget,
     the end of COCO's runtime ECDF), ``solved_early`` (within ``fraction`` of
     it) and ``median_log10_precision`` (of the final precisions). A group
-    ``"all"`` aggregates a dimension's groups where it has several.
+    ``"all"`` aggregates a dimension's groups where it has several. ``ref``:
+    the problems' references (:func:`reference_costs`), if computed already.
     """
     coco = coco_columns(df)
     if coco.empty:
         return pd.DataFrame()
-    ref = reference_costs(df)["reference"]
+    ref = reference_costs(df)["reference"] if ref is None else ref
     hits = runtimes(coco, ref, ECDF_PRECISIONS)
     budget = pd.to_numeric(coco["budget"]).to_numpy(dtype=float)[:, None]
     coco = coco.assign(
@@ -139,7 +141,9 @@ def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
     return "\n".join(lines)
 
 
-def counterparts_table(df: pd.DataFrame, pairs: dict[str, str], alpha: float = 0.05) -> pd.DataFrame:
+def counterparts_table(
+    df: pd.DataFrame, pairs: dict[str, str], alpha: float = 0.05, ref: pd.Series | None = None
+) -> pd.DataFrame:
     """Each method against its counterpart, per suite and function group: a paired test on final precision.
 
     Runs are paired by problem and seed. Columns ``pairs``, ``lower``,
@@ -150,9 +154,9 @@ def counterparts_table(df: pd.DataFrame, pairs: dict[str, str], alpha: float = 0
     ``log10`` precision, ties dropped; 1 where every pair ties), ``p_holm``
     (Holm across the table) and ``verdict`` ("indistinguishable" where
     ``p_holm >= alpha``, else which is better). Problems that are not COCO's
-    form one group ``"other"``.
+    form one group ``"other"``. ``ref``: as in :func:`suite_table`.
     """
-    ref = reference_costs(df)["reference"]
+    ref = reference_costs(df)["reference"] if ref is None else ref
     coco = coco_columns(df)
     other = df[~df.index.isin(coco.index)].assign(suite="other", group="other")
     frame = pd.concat([coco, other])

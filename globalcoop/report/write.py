@@ -106,10 +106,10 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         pics.append(plot_ecdf(one_by_one, directory / "ecdf.png"))
     suite_md: list[str] = []
     if len(coco):
-        suite = suite_table(df)
+        suite = suite_table(df, ref=refs["reference"])
         atomic_write(directory / "suite.csv", suite.to_csv(index=False, float_format="%.17g"))
         written.append(directory / "suite.csv")
-        pics.append(plot_suite_ecdf(df, directory / "ecdf_suite.png"))
+        pics.append(plot_suite_ecdf(df, directory / "ecdf_suite.png", ref=refs["reference"]))
         sources = sorted(set(refs.loc[coco["scenario"].unique(), "source"]))
         suite_md = [
             "## Suites",
@@ -142,7 +142,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         ]
     pairs = manifest.get("counterparts") or {}
     if pairs:
-        cp = counterparts_table(df, pairs)
+        cp = counterparts_table(df, pairs, ref=refs["reference"])
         atomic_write(directory / "counterparts.csv", cp.to_csv(index=False, float_format="%.17g"))
         written.append(directory / "counterparts.csv")
         suite_md += [
