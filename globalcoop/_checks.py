@@ -1,4 +1,4 @@
-"""The shared checks of user input: one integer check, one number check, one choice check, one name check.
+"""The shared checks of user input: integers, numbers, choices, names, flags, types, callables, paths, seeds.
 
 Each returns the value in its proper type or raises :class:`GlobalcoopError`
 with a message that names ``what`` (a field or an argument).
@@ -7,12 +7,17 @@ with a message that names ``what`` (a field or an argument).
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
 from .errors import GlobalcoopError
 
-__all__ = ["MAX_NAME", "check_name", "choice", "field_error", "integer", "number"]
+__all__ = [
+    "MAX_NAME", "boolean", "check_name", "choice", "field_error", "function", "instance", "integer", "number", "path",
+    "seed_sequence", "vector",
+]  # fmt: skip
 
 #: The longest name of a scenario, problem or experiment: names become parts of file names and table cells.
 MAX_NAME = 100
@@ -63,6 +68,54 @@ def number(value, what: str, low: float | None = None, high: float | None = None
     else:
         want = _span("a finite number", low, high)
     raise GlobalcoopError(f"{what}: must be {want}, got {value!r}")
+
+
+def boolean(value, what: str) -> bool:
+    """``value`` if it is ``True`` or ``False`` (a NumPy bool too); a number or a string is not a flag."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise GlobalcoopError(f"{what}: must be True or False, got {value!r}")
+
+
+def instance(value, what: str, types: type | tuple[type, ...], expected: str) -> object:
+    """``value`` if it is an instance of ``types``; else an error saying what was ``expected``."""
+    if isinstance(value, types):
+        return value
+    raise GlobalcoopError(f"{what}: expected {expected}, got {type(value).__name__}")
+
+
+def function(value, what: str, optional: bool = False):
+    """``value`` if it is callable (or None, when ``optional``)."""
+    if callable(value) or (optional and value is None):
+        return value
+    raise GlobalcoopError(f"{what}: must be callable, got {value!r}")
+
+
+def seed_sequence(seed, what: str = "seed") -> np.random.SeedSequence:
+    """``seed`` (an integer >= 0, a ``SeedSequence`` or None, fresh entropy) as a ``SeedSequence``."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    return np.random.SeedSequence(None if seed is None else integer(seed, f"{what} (or a SeedSequence, or None)", 0))
+
+
+def vector(value, what: str, size: int) -> np.ndarray:
+    """``value`` as a float array of shape ``(size,)``, finite in every coordinate."""
+    try:
+        out = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GlobalcoopError(f"{what}: expected an array of {size} numbers, got {type(value).__name__}") from None
+    if out.shape != (size,):
+        raise GlobalcoopError(f"{what}: expected shape ({size},), got {out.shape}")
+    if not np.all(np.isfinite(out)):
+        raise GlobalcoopError(f"{what}: must be finite in every coordinate")
+    return out
+
+
+def path(value, what: str = "path") -> Path:
+    """``value`` (a ``str`` or an ``os.PathLike``) as a :class:`~pathlib.Path`."""
+    if isinstance(value, (str, os.PathLike)) and str(value).strip():
+        return Path(value)
+    raise GlobalcoopError(f"{what}: expected a file path (str or os.PathLike), got {value!r}")
 
 
 def choice(value, what: str, options: tuple) -> object:

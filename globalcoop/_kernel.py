@@ -32,11 +32,14 @@ from .model import GOAL_TOL
 
 #: No fast-math: plain IEEE arithmetic gives the same bits wherever a function is inlined or compiled (a loky
 #: worker, the gradient's forward pass), which reproducibility rests on; the flags bought about 10%.
-_FAST = False
+FAST = False
+
+#: Helpers called only from compiled code need no Python wrapper: one less function to generate and optimise each.
+INTERNAL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _combine(a, b):
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def combine(a, b):
     # blocks of L steps: (L, E^L, g(L), s1 = sum_{k<L} g(k), s2 = sum |g(k)|^2, s3 = sum g(k)^2, h(L))
     La, Ear, Eai, gar, gai, s1ar, s1ai, s2a, s3ar, s3ai, har, hai = a
     Lb, Ebr, Ebi, gbr, gbi, s1br, s1bi, s2b, s3br, s3bi, hbr, hbi = b
@@ -68,22 +71,29 @@ def _combine(a, b):
     )
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _segment_sums(theta, K):
     """``g, d1, d2, dd, h`` of :func:`globalcoop.model.segment_sums` for one scalar ``theta``."""
     z = theta * 0.0
     one = z + 1.0
-    acc = (0, one, z, z, z, z, z, z, z, z, z, z)
+    # block lengths as int64, not literals: one compiled combine instead of three
+    acc = (np.int64(0), one, z, z, z, z, z, z, z, z, z, z)
     # E = e^{i theta} as a pair: cos and sin of a complex-step theta are analytic
-    blk = (1, np.cos(theta), np.sin(theta), one, z, z, z, z, z, z, one, z)
+    blk = (np.int64(1), np.cos(theta), np.sin(theta), one, z, z, z, z, z, z, one, z)
     k = K
     while True:
         if k & 1:
-            acc = _combine(acc, blk)
+            acc = combine(acc, blk)
         k >>= 1
         if k == 0:
             break
-        blk = _combine(blk, blk)
+        blk = combine(blk, blk)
+    return finish_sums(acc, K)
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def finish_sums(acc, K):
+    """``g, d1, d2, dd, h`` from the doubling's block of ``K`` steps (shared with :mod:`globalcoop._lanes`)."""
     _, _, _, gr, gi, s1r, s1i, s2, s3r, s3i, hr, hi = acc
     # sums over k = 1..K: add g(K), drop g(0) = 0
     t1r, t1i = s1r + gr, s1i + gi
@@ -101,7 +111,7 @@ def _segment_sums(theta, K):
     return gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _solve(M, B):
     """``M^{-1} B`` by elimination with partial pivoting on real parts; ``M`` (k, k), ``B`` (k, c), both overwritten."""
     k = M.shape[0]
@@ -138,8 +148,8 @@ def _solve(M, B):
     return B
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _noise(V, p0, sums, K, dt, a, q):
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def noise_terms(V, p0, sums, K, dt, a, q):
     """Displacement ``(dx, dy)`` and process noise ``S`` (00, 11, 01, 02, 12, 22) of one robot's segment.
 
     :func:`globalcoop.model.segment_noise` for scalars: ``V`` and ``p0`` the speed and start heading, ``sums``
@@ -172,17 +182,7 @@ def _noise(V, p0, sums, K, dt, a, q):
     )
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _segment(x, j, steps, dt, sigma_v, sigma_w, sigma_range, P, phi, px, py, pos, ws, sums, cache):
-    """Advance one row's state over segment ``j``: propagate, add noise, range. Returns False if degenerate.
-
-    :func:`_propagate` then :func:`_range_update`; the arguments are theirs.
-    """
-    _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums, cache)
-    return _range_update(P, px, py, sigma_range, ws)
-
-
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums, cache):
     """Propagate one row's state over segment ``j``: move, shear ``P`` and add the segment's process noise.
 
@@ -209,7 +209,7 @@ def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums,
                 c9 = sums[j, r]
                 c9[0], c9[1], c9[2], c9[3], c9[4], c9[5], c9[6], c9[7], c9[8] = gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi
         p0 = phi[r]
-        disp[r, 0], disp[r, 1], S[r, 0], S[r, 1], S[r, 2], S[r, 3], S[r, 4], S[r, 5] = _noise(
+        disp[r, 0], disp[r, 1], S[r, 0], S[r, 1], S[r, 2], S[r, 3], S[r, 4], S[r, 5] = noise_terms(
             V, p0, (gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi), K, dt, a, q
         )
         # phi after the segment; positions at its ranging
@@ -245,7 +245,7 @@ def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums,
         P[b + 2, b + 2] += S[r, 5]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _workspace(n, dtype):
     """Scratch arrays for one row, allocated once per call: allocation, not arithmetic, is what small rows cost."""
     D = 3 * n
@@ -269,7 +269,7 @@ def _workspace(n, dtype):
     )
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _range_update(P, px, py, sigma_range, ws):
     """``P <- (P^-1 + H^T R^-1 H)^-1`` for all pairs' ranges (:func:`globalcoop.model.information_update`).
 
@@ -365,7 +365,16 @@ def _range_update(P, px, py, sigma_range, ws):
     return True
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def copy2(dst, src):
+    """``dst[...] = src`` for 2-D arrays of one shape: numba compiles a slice assignment's broadcasting in
+    seconds, this loop in a fraction of one (the kernel's first call is mostly compilation)."""
+    for i in range(dst.shape[0]):
+        for k in range(dst.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _matmul(A, B, out):
     """``out = A B`` for small matrices (``A`` may be a transposed view)."""
     for i in range(A.shape[0]):
@@ -376,11 +385,11 @@ def _matmul(A, B, out):
             out[i, k] = acc
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _logdet(P, A):
     """``ln det P`` from the pivots of an elimination without pivoting, ``A`` its scratch; NaN unless ``P > 0``."""
     D = P.shape[0]
-    A[:, :] = P
+    copy2(A, P)
     out = A[0, 0] * 0.0
     for k in range(D):
         piv = A[k, k]
@@ -395,8 +404,8 @@ def _logdet(P, A):
     return out
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _violations(x, pos, n, m, v_max, r_min, rho_min, goals, total, worst):
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def violation_sums(x, pos, n, m, v_max, r_min, rho_min, goals, total, worst):
     """Per-kind sums and maxima of every constraint's positive part, on real parts."""
     for k in range(4):
         total[k] = 0.0
@@ -426,7 +435,7 @@ def _violations(x, pos, n, m, v_max, r_min, rho_min, goals, total, worst):
         worst[3] = max(worst[3], miss)
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _finite(x):
     for v in x:
         if not (math.isfinite(v.real) and math.isfinite(v.imag)):
@@ -434,7 +443,7 @@ def _finite(x):
     return True
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _atan2(y, x):
     """``arctan2`` that carries a complex-step perturbation: the angle of the real parts plus its first-order change.
 
@@ -447,7 +456,7 @@ def _atan2(y, x):
     return math.atan2(yr, xr) + d
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _sinc(y):
     # sin(y) / y, the series below |y| = 1e-3 (as globalcoop.model._sinc)
     if abs(y.real) < 1e-3:
@@ -456,8 +465,8 @@ def _sinc(y):
     return np.sin(y) / y
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
-def _arc(px, py, phi, gx, gy, K, dt):
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def arc(px, py, phi, gx, gy, K, dt):
     """Constant ``(V, w)`` whose ``K``-step rollout from ``(px, py, phi)`` ends on ``(gx, gy)`` (model.arc_inputs)."""
     dx, dy = gx - px, gy - py
     c, s = np.cos(phi), np.sin(phi)
@@ -472,7 +481,7 @@ def _arc(px, py, phi, gx, gy, K, dt):
     return dist / (dt * (-ratio if ratio.real < 0.0 else ratio)), theta / dt
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
     """Cost (N,), ranging positions (N, m, n, 2), violation sums and maxima (N, 4) and full inputs of every row.
 
@@ -536,15 +545,16 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
     if shared:
         _reset(P, st, P0, starts)
         for j in range(m):
-            base_P[j] = P
-            base_st[j] = st
+            copy2(base_P[j], P)
+            copy2(base_st[j], st)
             if repair and j == m - 1:
                 _repair(base_u, st, goals, steps[m - 1], dt, last)
-            ranged = _segment(
-                base_u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], base_pos, ws, sums, 1
-            )
+            # propagate, then range (each called here, not through a helper: every level of calls is one more
+            # optimisation of the code below it, and compilation is most of the kernel's first call)
+            _propagate(base_u, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], base_pos, ws, sums, np.int64(1))
+            ranged = _range_update(P, st[1], st[2], sigma_range, ws)
             base_ok[j + 1] = base_ok[j] and ranged
-        base_P[m] = P
+        copy2(base_P[m], P)
     cache = 2 if shared else 0
     for i in range(N):
         ok = _finite(X[i])
@@ -560,49 +570,140 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
                     break
             ok = base_ok[j0]
         if j0 > 0:
-            P[:, :] = base_P[j0]
-            st[:, :] = base_st[j0]
-            pos[i, :j0] = base_pos[:j0]
+            copy2(P, base_P[j0])
+            copy2(st, base_st[j0])
+            for j in range(j0):
+                copy2(pos[i, j], base_pos[j])
             if j0 == m:
-                u[last:] = base_u[last:]
+                for k in range(last, full):
+                    u[k] = base_u[k]
         else:
             _reset(P, st, P0, starts)
         for j in range(j0, m):
             if repair and j == m - 1:
                 _repair(u, st, goals, steps[m - 1], dt, last)
-            ranged = _segment(
-                u, j, steps, dt, sigma_v, sigma_w, sigma_range, P, st[0], st[1], st[2], pos[i], ws, sums, cache
-            )
+            _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], pos[i], ws, sums, cache)
+            ranged = _range_update(P, st[1], st[2], sigma_range, ws)
             ok = ok and ranged
             if keep:
-                covs[i, j] = P
+                copy2(covs[i, j], P)
         c = _logdet(P, ws[6]) if ok else P[0, 0] * 0.0 + np.inf
         if not (math.isfinite(c.real) and math.isfinite(c.imag)):
             c = P[0, 0] * 0.0 + np.inf
         cost[i] = c
         if _finite(X[i]):
             U[i] = u
-            _violations(u, pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
+            violation_sums(u, pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
         else:
-            U[i, :d] = X[i]
+            for k in range(d):
+                U[i, k] = X[i, k]
             U[i, d:] = np.nan
             total[i, :] = np.inf
             worst[i, :] = np.inf
     return cost, pos, total, worst, U
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def judge(cost, total, worst, tolerances, weight):
+    """What an optimiser sees of a batch, in one pass (``TrajectoryProblem.penalised``'s numpy, the same bits).
+
+    ``cost`` (N,), ``total`` and ``worst`` (N, k) the violations' sums and maxima, ``tolerances`` (k,).
+    Returns the objective ``cost + weight * violation`` (N,), the violation (N,) (the sum of ``total``,
+    left to right as numpy sums four numbers), the excess ``worst - tolerances`` (N, k) and strict
+    feasibility (N,); NaN counts as ``inf``.
+    """
+    N, k = total.shape
+    objective = np.empty(N)
+    violation = np.empty(N)
+    excess = np.empty((N, k))
+    feasible = np.empty(N, dtype=np.bool_)
+    for i in range(N):
+        acc = 0.0
+        for c in range(k):
+            acc += total[i, c]
+        v = np.inf if math.isnan(acc) else acc
+        violation[i] = v
+        o = cost[i] + weight * v
+        objective[i] = np.inf if math.isnan(o) else o
+        ok = math.isfinite(cost[i])
+        for c in range(k):
+            w = worst[i, c]
+            e = (np.inf if math.isnan(w) else w) - tolerances[c]
+            excess[i, c] = e
+            ok = ok and e <= 0.0
+        feasible[i] = ok
+    return objective, violation, excess, feasible
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST)
+def forward_real(X, starts, goals, steps, params, P0, covs, repair):
+    """:func:`forward_rows` for real rows, without its complex-step sharing: the same operations, the same bits.
+
+    The evaluator's row kernel for real batches (a complex batch goes to :func:`forward_rows`). Compiled
+    alone, it is a third of the first call's compilation that ``forward_rows`` is.
+    """
+    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = (
+        params[0], params[1], params[2], params[3], params[4], params[5], params[6]
+    )  # fmt: skip
+    N, d = X.shape
+    n = starts.shape[0]
+    m = steps.shape[0]
+    D = 3 * n
+    full = 2 * n * m
+    last = 2 * n * (m - 1)
+    keep = covs.shape[0] > 0
+    cost = np.empty(N)
+    pos = np.zeros((N, m, n, 2))
+    total = np.empty((N, 4))
+    worst = np.empty((N, 4))
+    U = np.empty((N, full))
+    ws = _workspace(n, X.dtype)
+    P = np.empty((D, D))
+    st = np.empty((3, n))
+    u = np.empty(full)
+    nosums = np.zeros((0, 0, 9))
+    for i in range(N):
+        ok = _finite(X[i])
+        for k in range(d):
+            u[k] = X[i, k] if ok else 0.0
+        _reset(P, st, P0, starts)
+        for j in range(m):
+            if repair and j == m - 1:
+                _repair(u, st, goals, steps[m - 1], dt, last)
+            _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], pos[i], ws, nosums, np.int64(0))
+            ranged = _range_update(P, st[1], st[2], sigma_range, ws)
+            ok = ok and ranged
+            if keep:
+                copy2(covs[i, j], P)
+        c = _logdet(P, ws[6]) if ok else np.inf
+        cost[i] = c if math.isfinite(c) else np.inf
+        if _finite(X[i]):
+            for k in range(full):
+                U[i, k] = u[k]
+            violation_sums(u, pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
+        else:
+            for k in range(d):
+                U[i, k] = X[i, k]
+            for k in range(d, full):
+                U[i, k] = np.nan
+            for k in range(4):
+                total[i, k] = np.inf
+                worst[i, k] = np.inf
+    return cost, pos, total, worst, U
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _reset(P, st, P0, starts):
-    P[:, :] = P0
+    copy2(P, P0)
     for r in range(starts.shape[0]):
         st[0, r], st[1, r], st[2, r] = starts[r, 2], starts[r, 0], starts[r, 1]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _repair(u, st, goals, K, dt, last):
     # the last segment's (V, w) per robot, from the pose the earlier segments reach
     for r in range(goals.shape[0]):
-        u[last + 2 * r], u[last + 2 * r + 1] = _arc(st[1, r], st[2, r], st[0, r], goals[r, 0], goals[r, 1], K, dt)
+        u[last + 2 * r], u[last + 2 * r + 1] = arc(st[1, r], st[2, r], st[0, r], goals[r, 0], goals[r, 1], K, dt)
 
 
 def scenario_arrays(scenario) -> tuple:
@@ -628,34 +729,36 @@ def scenario_arrays(scenario) -> tuple:
 _H = 1e-30
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _local_jacobian(V, theta, p0, K, dt, a, q, out):
     """``out`` (8, 3) = d(dx, dy, S00, S11, S01, S02, S12, S22) / d(V, theta, phi0) of one robot's segment."""
-    sums = _segment_sums(theta, K)
+    s = _segment_sums(theta, K)
+    # as complex numbers with zero imaginary parts: the same values, and one compiled noise_terms instead of two
+    sums = (s[0] + 0j, s[1] + 0j, s[2] + 0j, s[3] + 0j, s[4] + 0j, s[5] + 0j, s[6] + 0j, s[7] + 0j, s[8] + 0j)
     sums_c = _segment_sums(theta + 1j * _H, K)
     for col in range(3):
         if col == 0:
-            vals = _noise(V + 1j * _H, p0 + 0j, sums, K, dt, a, q)
+            vals = noise_terms(V + 1j * _H, p0 + 0j, sums, K, dt, a, q)
         elif col == 1:
-            vals = _noise(V + 0j, p0 + 0j, sums_c, K, dt, a, q)
+            vals = noise_terms(V + 0j, p0 + 0j, sums_c, K, dt, a, q)
         else:
-            vals = _noise(V + 0j, p0 + 1j * _H, sums, K, dt, a, q)
+            vals = noise_terms(V + 0j, p0 + 1j * _H, sums, K, dt, a, q)
         for row in range(8):
             out[row, col] = vals[row].imag / _H
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _arc_jacobian(px, py, phi, gx, gy, K, dt, out):
-    """``out`` (2, 3) = d(V, w) / d(px, py, phi) of :func:`_arc`."""
+    """``out`` (2, 3) = d(V, w) / d(px, py, phi) of :func:`arc`."""
     for col in range(3):
         zx = px + (1j * _H if col == 0 else 0j)
         zy = py + (1j * _H if col == 1 else 0j)
         zp = phi + (1j * _H if col == 2 else 0j)
-        V, w = _arc(zx, zy, zp, gx + 0j, gy + 0j, K, dt)
+        V, w = arc(zx, zy, zp, gx + 0j, gy + 0j, K, dt)
         out[0, col], out[1, col] = V.imag / _H, w.imag / _H
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def gradient_row(x, starts, goals, steps, params, P0, repair):
     """Cost, its exact gradient and the Jacobians the smooth constraints need, for one real row.
 
@@ -694,12 +797,13 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
     npairs = n * (n - 1) // 2
     a = dt * dt * sigma_v * sigma_v
     q = dt * dt * sigma_w * sigma_w
-    ws = _workspace(n, np.float64)
+    ws = _workspace(n, x.dtype)
     pr, ps = ws[7][0], ws[7][1]
     finite = _finite(x)
     U = np.zeros(2 * n * m)
     if finite:
-        U[:d] = x
+        for k in range(d):
+            U[k] = x[k]
     # ------------------------------------------------------------------ forward, keeping each segment's state
     Pa = np.empty((m, D, D))  # P after each ranging
     head = np.empty((m, n))  # heading at each segment's start
@@ -721,14 +825,14 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
         for r in range(n):
             head[j, r] = st[0, r]
             _local_jacobian(U[2 * (j * n + r)], dt * U[2 * (j * n + r) + 1], st[0, r], K, dt, a, q, Jl[j, r])
-        _propagate(U, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], pos, ws, nosums, 0)
-        disp[j] = ws[0]
+        _propagate(U, j, steps, dt, sigma_v, sigma_w, P, st[0], st[1], st[2], pos, ws, nosums, np.int64(0))
+        copy2(disp[j], ws[0])
         ok = _range_update(P, st[1], st[2], sigma_range, ws) and ok
-        Pa[j] = P
+        copy2(Pa[j], P)
     total = np.empty(4)
     worst = np.empty(4)
     if finite:
-        _violations(U, pos, n, m, v_max, r_min, rho_min, goals, total, worst)
+        violation_sums(U, pos, n, m, v_max, r_min, rho_min, goals, total, worst)
     else:
         U[d:] = np.nan
         total[:] = np.inf
@@ -807,7 +911,7 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
             psum[pr[c], 1] -= by
         # Ybar = T^T Pbar T = W - E^T Q^T W with W = Pbar - (Pbar Q) E
         _matmul(Pbar, Q, G)
-        Ybar[:, :] = Pbar
+        copy2(Ybar, Pbar)
         for i in range(D):
             for u in range(n2):
                 Ybar[i, rows[u]] -= G[i, u]
@@ -865,7 +969,7 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
             dx, dy = disp[j, r, 0], disp[j, r, 1]
             for k in range(D):
                 Ybar[b + 2, k] += -dy * Ybar[b, k] + dx * Ybar[b + 1, k]
-        Pbar[:, :] = Ybar
+        copy2(Pbar, Ybar)
         if repair and j == m - 1:
             # U_last = arc(pose after segment m-1): onto that pose's position and heading
             for r in range(n):
@@ -911,7 +1015,7 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
     return cost, grad, U, pos, dpos, dlast, total, worst
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FAST)
+@njit(cache=True, error_model="numpy", fastmath=FAST)
 def smooth_constraints_row(U, pos, dpos, dlast, cols, params, repair):
     """The smooth constraints of one point and their Jacobians, filled from each robot's own columns.
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Generic, TypeVar
 
+from ._checks import boolean
 from .errors import GlobalcoopError
 
 __all__ = ["Registry"]
@@ -36,13 +37,16 @@ class Registry(Generic[T]):
         """Register ``value`` as ``name``; returns ``value``."""
         if not isinstance(name, str) or not name:
             raise GlobalcoopError(f"register: the {self.what} name must be a non-empty string, got {name!r}")
+        boolean(replace, f"register {self.what} {name!r}: replace")
         if name in self._items and not replace and not _same_origin(self._items[name], value):
             raise GlobalcoopError(f"{self.what} {name!r} is already registered (pass replace=True to replace it)")
         self._items[name] = value
         return value
 
     def get(self, name: str) -> T | None:
-        """The value registered as ``name``, or None."""
+        """The value registered as ``name``, or None (also for a ``name`` that is not a string)."""
+        if not isinstance(name, str):
+            return None
         return self._items.get(name) if isinstance(name, str) else None
 
     def names(self) -> tuple[str, ...]:

@@ -127,7 +127,8 @@ def _warmup(args: argparse.Namespace) -> int:
     sc = get_scenario("case1")
     ev = CostEvaluator(sc)
     U = sc.initial_guess("straight")
-    ev.cost_batch(np.stack([U, U]))  # real rows
+    ev.cost_batch(np.stack([U, U]))  # real rows one at a time
+    ev.cost_batch(np.stack([U] * 8))  # real rows in vector lanes
     ev.rollout(U)  # with every covariance kept
     for repair, x in ((False, U), (True, U[: -2 * sc.n_robots])):
         ev.forward(x[None].astype(complex), repair=repair)  # complex-step rows

@@ -9,6 +9,7 @@ not with the number of steps ``K``.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from dataclasses import dataclass
@@ -212,6 +213,8 @@ class CostEvaluator:
     """
 
     def __new__(cls, scenario: Scenario | None = None, backend: str = "auto"):
+        if scenario is not None and not isinstance(scenario, Scenario):
+            raise GlobalcoopError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
         # the one place the backend is chosen: each backend is a subclass that overrides the computing methods
         if cls is CostEvaluator:
             if backend not in BACKENDS:
@@ -422,35 +425,41 @@ _COMPILE_NOTICE = {"given": False}
 
 
 def _notice_compilation() -> None:
-    """One line on stderr when this process is about to compile the kernel: its on-disk cache is empty.
-
-    numba keeps compiled code beside the module (``__pycache__``, or
-    ``NUMBA_CACHE_DIR``); only a fresh environment compiles, for 20 to 40 s.
-    """
+    """One line on stderr when this process is about to compile the kernels (numba's on-disk cache is empty)."""
     if _COMPILE_NOTICE["given"]:
         return
     _COMPILE_NOTICE["given"] = True
     from . import _kernel
 
+    # numba keeps compiled code beside the module (``__pycache__``), or in ``NUMBA_CACHE_DIR``
     folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
-    cached = all(any(folder.rglob(f"_kernel.{f}-*.nbi")) for f in ("forward_rows", "gradient_row"))
-    if not cached:
-        print(
-            "globalcoop: compiling the evaluator's kernel (numba) for this environment, once: about 20 to 40 s "
-            "(`globalcoop warmup` does it ahead of time)",
-            file=sys.stderr,
-            flush=True,
-        )
+    names = ("_kernel.forward_real", "_kernel.gradient_row", "_lanes.forward_lanes")
+    if not all(any(folder.rglob(f"{f}-*.nbi")) for f in names):
+        print("globalcoop: compiling the evaluator's kernels (numba) for this environment, once: about 10 s for "
+              "evaluations, 10 s for gradients (`globalcoop warmup` does it ahead of time)", file=sys.stderr,
+              flush=True)  # fmt: skip
+
+
+#: The kernel's "keep no covariances" argument, per dtype (never written: it has no element).
+_NO_COVS = {np.dtype(t): np.zeros((0, 0, 0, 0), dtype=t) for t in (np.float64, np.complex128)}
+
+
+@functools.cache
+def kernel_modules():
+    """The compiled modules, imported once (a dispatcher kept on an evaluator would be pickled to workers)."""
+    from . import _kernel, _lanes
+
+    return _kernel, _lanes
 
 
 def _writable(a: np.ndarray) -> np.ndarray:
-    """``a`` contiguous and writable (copied only if it is not): numba compiles a read-only array as another
-    type, so one layout keeps the kernel to one compiled version per dtype, the one ``globalcoop warmup`` makes."""
-    return np.require(a, requirements=("C", "W"))
+    """``a`` contiguous and writable (a read-only array is another numba type: another compilation)."""
+    flags = a.flags
+    return a if flags.c_contiguous and flags.writeable else np.array(a, order="C")  # np.require takes 1.5 us
 
 
 class _CompiledEvaluator(CostEvaluator):
-    """The compiled kernel (:mod:`globalcoop._kernel`): one row at a time in scalar loops."""
+    """The compiled kernels: rows in vector lanes (``_lanes``), or one at a time and gradients (``_kernel``)."""
 
     _BACKEND = "numba"
 
@@ -512,11 +521,16 @@ class _CompiledEvaluator(CostEvaluator):
         """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""
         X = _writable(X)
         D = 3 * self.scenario.n_robots
-        shape = (X.shape[0], self.scenario.n_segments, D, D) if keep else (0, 0, 0, 0)
-        covs = np.zeros(shape, dtype=X.dtype)
-        from ._kernel import forward_rows  # looked up here: a dispatcher kept on self would be pickled to workers
-
-        out = forward_rows(X, *self._arrays, covs, np.iscomplexobj(X), repair)
+        covs = np.zeros((X.shape[0], self.scenario.n_segments, D, D), dtype=X.dtype) if keep else _NO_COVS[X.dtype]
+        kernel, lanes = kernel_modules()
+        # three kernels, one set of bits: rows in vector lanes for real batches, real rows one at a time, and
+        # complex-step rows sharing their real part
+        if X.dtype == np.complex128:
+            out = kernel.forward_rows(X, *self._arrays, covs, True, repair)
+        elif not keep and len(X) >= lanes.MIN_BATCH and self.scenario.n_robots <= lanes.MAX_ROBOTS:
+            out = lanes.forward_lanes(X, *self._arrays, repair)
+        else:
+            out = kernel.forward_real(X, *self._arrays, covs, repair)
         return (*out, covs) if keep else out
 
 

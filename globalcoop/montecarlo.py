@@ -33,7 +33,7 @@ import joblib
 import numpy as np
 from scipy import stats
 
-from ._checks import choice, integer
+from ._checks import boolean, choice, instance, integer, seed_sequence, vector
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .filters import UPDATES, predict, ranges
@@ -434,11 +434,8 @@ def validate(
     >>> v.mean_filter_logdet < v.filter_logdet
     True
     """
-    U = np.asarray(U, dtype=float)
-    if U.shape != (scenario.dim,):
-        raise GlobalcoopError(f"U: expected shape ({scenario.dim},) for scenario '{scenario.name}', got {U.shape}")
-    if not np.all(np.isfinite(U)):
-        raise GlobalcoopError("U: must be finite")
+    instance(scenario, "scenario", Scenario, "a Scenario")
+    U = vector(U, f"U (for scenario {scenario.name!r})", scenario.dim)
     # a covariance of the 3n-dimensional error needs more trials than dimensions
     need = 3 * scenario.n_robots + 1
     trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need,
@@ -446,7 +443,8 @@ def validate(
     n_jobs = integer(n_jobs, "n_jobs", 1)
     bootstrap = integer(bootstrap, "bootstrap", 1)
     filter = choice(filter, "filter", FILTERS)
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    tracking = boolean(tracking, "tracking")
+    ss = seed_sequence(seed)
     sizes = [CHUNK] * (trials // CHUNK) + ([trials % CHUNK] if trials % CHUNK else [])
     children = ss.spawn(len(sizes) + 1)
     calls = [(scenario, U, t, c, filter, tracking) for t, c in zip(sizes, children, strict=False)]

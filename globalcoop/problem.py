@@ -23,7 +23,7 @@ import numpy as np
 
 from ._checks import number
 from .errors import GlobalcoopError
-from .evaluator import VIOLATION_COLUMNS, CostEvaluator
+from .evaluator import VIOLATION_COLUMNS, CostEvaluator, kernel_modules
 from .montecarlo import MonteCarloObjective
 from .optimize.base import GRADIENT_COST
 from .optimize.problem import (
@@ -121,6 +121,8 @@ class TrajectoryProblem(BatchProblem):
         seed: int | None = None,
     ) -> None:
         super().__init__()
+        if not isinstance(scenario, Scenario):
+            raise GlobalcoopError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
         if objective not in OBJECTIVES:
             raise GlobalcoopError(f"objective: unknown {objective!r}; choose one of {', '.join(OBJECTIVES)}")
         mc = {"trials": trials, "filter": filter, "tracking": tracking, "seed": seed}
@@ -221,6 +223,11 @@ class TrajectoryProblem(BatchProblem):
             if self.monte_carlo is None
             else self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))
         )
+        if self.evaluator.backend == "numba":  # the compiled judge: one call where numpy takes twenty
+            objective, violation, excess, feasible = kernel_modules()[0].judge(
+                cost, f.violations, f.worst, self.tolerances, float(self.penalty_weight)
+            )
+            return BatchEvaluation(objective, violation, cost, excess, feasible)
         return self.penalised(cost, f.violations.sum(axis=1), f.worst)
 
     def charge(self, n: int) -> None:

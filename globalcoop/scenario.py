@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_name, field_error, integer
+from ._checks import check_name, field_error, function, instance, integer
+from ._checks import path as as_path
 from ._registry import Registry
 from .errors import GlobalcoopError, ScenarioError
 from .model import arc_inputs
@@ -417,12 +418,15 @@ def register_guess(
     >>> "still-doc" in gc.get_scenario("case1").guess_names()
     True
     """
+    check_name(name, "register_guess: name")
+    function(maker, "register_guess: maker"), function(applies, "register_guess: applies", optional=True)
     _GUESSES.add(name, (maker, applies or (lambda sc: True)), replace=replace)
 
 
 def register_scenario(name: str, factory: Callable[[], Scenario], *, replace: bool = False) -> None:
     """Make ``get_scenario(name)`` (and experiment files) return ``factory()``."""
     check_name(name, "register_scenario: name")
+    function(factory, "register_scenario: factory")
     _SCENARIOS.add(name, factory, replace=replace)
 
 
@@ -515,7 +519,8 @@ def get_scenario(name: str) -> Scenario:
     >>> round(gc.CostEvaluator(gc.get_scenario("case1")).cost(gc.get_scenario("case1").initial_guess()), 8)
     -54.11953189
     """
-    found = resolve_scenarios(name) if isinstance(name, str) else None
+    instance(name, "name", str, "a scenario name (str)")
+    found = resolve_scenarios(name)
     if found is not None and len(found) == 1:
         return found[0]
     raise GlobalcoopError(
@@ -541,7 +546,7 @@ def load_scenario(path: str | Path) -> Scenario:
         Naming the file and the field, for unreadable or malformed TOML,
         missing or unknown keys, and any value :class:`Scenario` rejects.
     """
-    path = Path(path)
+    path = as_path(path)
     data = read_toml(path, "scenario", ScenarioError)
     return scenario_from_dict(data, source=str(path), default_name=path.stem)
 
@@ -644,6 +649,8 @@ def make_formation(
     """
     n = integer(n, "make_formation: field 'n' (robots)", 2, 20)
     m = integer(m, "make_formation: field 'm' (segments)", 1, 20)
+    if not (seed is None or isinstance(seed, np.random.Generator)):
+        integer(seed, "make_formation: seed (an integer, a Generator or None)", 0)
     spacing = 2.0
     if shape == "circle":
         radius = spacing / (2 * math.sin(math.pi / n))

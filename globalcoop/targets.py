@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ._checks import instance
 from .errors import GlobalcoopError
 from .problem import TrajectoryProblem
 from .scenario import get_scenario, scenario_from_dict
@@ -75,6 +76,7 @@ def best_known(name: str) -> tuple[float, np.ndarray]:
     >>> abs(gc.CostEvaluator(gc.get_scenario("case1")).cost(U) - cost) < 1e-9
     True
     """
+    instance(name, "name", str, "a scenario name (str)")
     rec = _table().get(name)
     if rec is None:
         known = ", ".join(_table()) or "none"

@@ -22,7 +22,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "globalcoop"
 #: module (dotted, without the package) -> layer; a module may import only modules of its layer or below
 LAYERS = {
     "foundation": ("errors", "_checks", "_io", "_registry"),
-    "maths": ("model", "filters", "_kernel"),
+    "maths": ("model", "filters", "_kernel", "_lanes"),
     "optimize": ("optimize",),
     "domain": ("scenario", "evaluator", "montecarlo", "problem", "testbed", "targets", "catalogue"),
     "experiment": ("experiment", "runner"),
@@ -32,7 +32,9 @@ LAYERS = {
 }
 RANK = {layer: i for i, layer in enumerate(LAYERS)}
 #: the domain modules that ``import globalcoop.optimize`` must not load
-DOMAIN = ("scenario", "evaluator", "model", "montecarlo", "problem", "filters", "_kernel", "testbed", "targets")
+DOMAIN = (
+    "scenario", "evaluator", "model", "montecarlo", "problem", "filters", "_kernel", "_lanes", "testbed", "targets",
+)  # fmt: skip
 MAX_LINES = 700
 
 

@@ -157,3 +157,85 @@ def test_gradient_pass_reports_the_evaluators_numbers_bit_for_bit(mode):
         np.testing.assert_array_equal(g.violations, f.violations[i])
         np.testing.assert_array_equal(g.worst, f.worst[i])
         np.testing.assert_array_equal(g.inputs, f.inputs[i])
+
+
+def fleet(n: int, m: int = 2) -> gc.Scenario:
+    """``n`` robots in a line 2 m apart (past make_formation's 20), ``m`` short uneven segments, goals ahead."""
+    import dataclasses
+
+    base = gc.make_formation(2, m, "line")
+    starts = np.array([(2.0 * i, 0.1 * (i % 3), np.pi / 2 + 0.05 * (i % 5)) for i in range(n)])
+    durations = tuple(2.0 + 0.3 * j for j in range(m))
+    return dataclasses.replace(
+        base, name=f"line-{n}", starts=starts, goals=starts[:, :2] + [0.0, 2.0], segment_durations=durations
+    )
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+@pytest.mark.parametrize("repair", [False, True])
+def test_the_lane_kernel_gives_the_row_kernels_bits(n, repair):
+    """Rows in vector lanes: the same operations in the same order as one row at a time, so the same bits,
+    for every batch size (one block, several blocks, a padded last block), a non-finite row and a still one."""
+    from globalcoop import _kernel, _lanes
+
+    sc = uneven(n, seed=7 * n)
+    arrays = _kernel.scenario_arrays(sc)
+    d = sc.dim - (2 * sc.n_robots if repair else 0)
+    rng = np.random.default_rng(n + 10 * repair)
+    for N in (8, 13, 64, 130):
+        X = inputs(sc, rng, N)[:, :d]
+        X[3, 1] = np.nan
+        X[5] = 0.0
+        rows = _kernel.forward_real(X, *arrays, np.zeros((0, 0, 0, 0)), repair)
+        lanes = _lanes.forward_lanes(X, *arrays, repair)
+        for name, a, b in zip(("cost", "positions", "total", "worst", "U"), rows, lanes, strict=True):
+            assert a.view(np.uint8).tobytes() == b.view(np.uint8).tobytes(), (N, name)
+        assert np.isinf(rows[0][3]) and np.isfinite(rows[0][:3]).all()
+
+
+@pytest.mark.parametrize("n", [30, 50])
+def test_large_fleets_agree_with_the_reference_and_the_oracle(n):
+    """Up to 50 robots (1,225 pairs ranging): the row kernel against numpy, and its cost against the
+    step-by-step oracle on one row."""
+    from oracle import oracle_cost
+
+    sc = fleet(n)
+    ref, fast = both(sc)
+    X = inputs(sc, np.random.default_rng(n), 2)
+    a, b = ref.forward(X), fast.forward(X)
+    np.testing.assert_allclose(b.cost, a.cost, rtol=0, atol=1e-9 * (1 + np.abs(a.cost).max()))
+    np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-10)
+    assert b.cost[0] == pytest.approx(oracle_cost(sc, X[0]), abs=1e-6 * abs(b.cost[0]))
+
+
+def test_the_kernel_choice_never_changes_a_number():
+    """The evaluator picks lanes, rows or complex-step rows by batch size and type; a row's result is the
+    same in every batch it is part of (what makes runs reproducible across ``n_jobs`` chunkings)."""
+    sc = uneven(3, seed=2)
+    ev = gc.CostEvaluator(sc)
+    X = inputs(sc, np.random.default_rng(0), 40)
+    whole = ev.forward(X)
+    one_by_one = [ev.forward(X[i : i + 1]) for i in range(len(X))]
+    halves = [ev.forward(X[:20]), ev.forward(X[20:])]
+    assert (np.concatenate([f.cost for f in one_by_one]) == whole.cost).all()
+    assert (np.concatenate([f.cost for f in halves]) == whole.cost).all()
+    assert (np.concatenate([f.inputs for f in one_by_one]) == whole.inputs).all()
+
+
+def test_the_compiled_judge_gives_numpys_bits():
+    """What the optimiser sees of a batch (objective, violation, excess, feasibility), compiled in one pass
+    for the harness's sake, against the numpy code it replaces, NaN and infinities included."""
+    from globalcoop import _kernel
+
+    pr = gc.TrajectoryProblem(gc.get_scenario("case1"), "penalty", backend="numpy")
+    rng = np.random.default_rng(3)
+    cost = rng.normal(-50, 5, 500)
+    total = rng.lognormal(-3, 4, (500, 4)) * rng.choice([0.0, 1.0], (500, 4))
+    worst = total * rng.uniform(0, 1, (500, 4))
+    cost[:5], total[5:10, 1], worst[10:15, 2], total[15:20], worst[20:25, 3] = np.nan, np.nan, np.nan, -0.0, np.inf
+    worst[25:30] = 1e-9  # just inside the tolerances
+    ref = pr.penalised(cost, total.sum(axis=1), worst)
+    objective, violation, excess, feasible = _kernel.judge(cost, total, worst, pr.tolerances, pr.penalty_weight)
+    for a, b in ((ref.objective, objective), (ref.violation, violation), (ref.excess, excess)):
+        assert a.tobytes() == b.tobytes()
+    assert (ref.feasible == feasible).all() and feasible[25:30].any()

@@ -107,17 +107,61 @@ def test_a_plugin_method_runs_in_process_and_in_loky_workers(tmp_path, n_jobs):
     assert set(manifest["scenarios"]) == {"plug-pair", "filed"}
 
 
-def test_a_plugin_method_runs_on_a_dask_cluster(tmp_path):
+GUIDE_EXPERIMENT = """
+[experiment]
+name = "guide-plugin"
+plugins = ["myplug"]
+scenarios = ["my-pair"]
+methods = ["random-search"]
+constraints = ["repair"]
+seeds = 2
+budget = 48
+n_jobs = 2
+
+[experiment.guesses]
+my-pair = ["straight", "half-speed"]
+"""
+
+
+def guide_plugin() -> str:
+    """The plugin example of docs/guide.md, as a user would copy it (its registrations without ``replace``)."""
+    guide = (Path(__file__).parents[1] / "docs" / "guide.md").read_text()
+    block = next(b for b in guide.split("```python\n")[1:] if b.startswith("# myplug.py"))
+    return block.split("```")[0]
+
+
+def test_the_guides_plugin_example_runs_on_a_dask_cluster_as_in_loky_workers(tmp_path):
+    """A fresh coordinator process and a real scheduler with two worker processes: Dask's upload imports the
+    module and then reloads it, which registers everything twice; the records equal loky's."""
     distributed = pytest.importorskip("distributed")
-    exp = setup(tmp_path, 2)
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-    ) as cluster:
-        code = main(
-            ["run", str(exp), "--out", str(tmp_path / "dask"), "--quiet", "--scheduler", cluster.scheduler_address]
-        )
-    assert code == 0
-    check(tmp_path / "dask")
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    (folder / "myplug.py").write_text(guide_plugin())
+    exp = folder / "guide.toml"
+    exp.write_text(GUIDE_EXPERIMENT)
+    code = "import sys; from globalcoop.cli import main; sys.exit(main(sys.argv[1:]))"
+
+    def run(out, *extra):
+        proc = subprocess.run([sys.executable, "-c", code, "run", str(exp), "--out", str(out), "--quiet", *extra],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        recs = read_runs(out / "runs.jsonl")
+        assert len(recs) == 4 and all(r["error"] is None for r in recs), recs
+        return {(r["guess"], r["seed"]): (r["fun"], r["nfev"], r["x"]) for r in recs}
+
+    from globalcoop.optimize.registry import REGISTRY
+    from globalcoop.scenario import _GUESSES, _SCENARIOS
+
+    before = [(r, dict(r._items)) for r in (REGISTRY, _SCENARIOS, _GUESSES)]
+    try:
+        with distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster:
+            on_dask = run(tmp_path / "dask", "--scheduler", cluster.scheduler_address)
+    finally:  # the scheduler runs in this process, and Dask's upload imports the plugin there too
+        for registry, items in before:
+            registry._items = items
+    assert on_dask == run(tmp_path / "loky")
 
 
 def test_a_run_directory_is_self_contained(tmp_path):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 from scenario_files import two_robots
@@ -113,10 +114,11 @@ def test_a_method_that_swallows_exceptions_still_stops_at_the_budget(scratch_met
     assert r.nfev == 40 and r.status == gc.Status.BUDGET_EXHAUSTED
 
 
-def test_a_method_that_evaluates_the_problem_directly_is_a_failed_run(scratch_methods):
+@pytest.mark.parametrize("path", ["evaluate_full", "evaluate_batch", "evaluate_rows"])
+def test_a_method_that_evaluates_the_problem_directly_is_a_failed_run(scratch_methods, path):
     @gc.register_method("sidestep", NoOptions, "evaluates the problem behind the objective's back", replace=True)
     def sidestep(obj, x0, rng, opts):
-        obj.problem.evaluate_full(rng.uniform(obj.lower, obj.upper, (100, len(x0))))
+        getattr(obj.problem, path)(rng.uniform(obj.lower, obj.upper, (100, len(x0))))
         return 0, "done"
 
     r = gc.minimize(_sphere(), "sidestep", budget=40, seed=0)
@@ -253,3 +255,52 @@ def test_an_option_a_method_ignores_is_refused_for_it():
     assert "sigma0" in [o.name for o in gc.method_options("optuna:cmaes")]
     with pytest.raises(ValueError, match="'sigma0' does nothing for 'optuna:tpe'"):
         gc.minimize(_sphere(), "optuna:tpe", budget=5, seed=0, options={"sigma0": 0.1})
+
+
+def _kill_when_writing(args: list[str], folder: Path, attempts: int = 5) -> list[Path]:
+    """Start ``globalcoop ARGS`` in a real process and SIGKILL it while one of its atomic writes is open.
+
+    Returns the temporary files the killed process left. A process that ends
+    before it was caught writing is started again, up to ``attempts`` times.
+    """
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = "import sys; from globalcoop.cli import main; sys.exit(main(sys.argv[1:]))"
+    for _ in range(attempts):
+        proc = subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        marker, deadline = f".{proc.pid}.", time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < deadline:
+            left = [p for p in folder.iterdir() if p.name.endswith(".tmp") and marker in p.name]
+            if left:
+                os.kill(proc.pid, signal.SIGKILL)
+                proc.wait()
+                return [p for p in folder.iterdir() if p.name.endswith(".tmp")]
+        proc.kill()
+        proc.wait()
+    raise AssertionError(f"never caught {args[0]} writing in {attempts} attempts")
+
+
+@pytest.mark.parametrize("command", ["report", "validate"])
+def test_a_report_or_validation_killed_in_a_write_loses_nothing_and_is_cleaned_up(tmp_path, command):
+    """A real process killed (SIGKILL) with a file half-written: every file it had written stays whole, and the
+    next run of the command removes what it left."""
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 30\n')
+    out = tmp_path / "o"
+    assert main(["run", str(e), "--out", str(out), "--quiet"]) == 0
+    args = [command, str(out)] + (["--trials", "40"] if command == "validate" else [])
+    assert main(args) == 0
+    whole = {p.name: p.read_bytes() for p in out.iterdir() if p.suffix in (".md", ".csv", ".tex", ".json")}
+    pictures = sorted(p.name for p in out.glob("*.png"))
+    left = _kill_when_writing(args, out)
+    assert left  # the killed writer's temporary file is there ...
+    for name, data in whole.items():  # ... and nothing it replaced is half of anything
+        assert (out / name).read_bytes() == data, name
+    assert all((out / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for n in pictures)
+    assert main(args) == 0
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name in whole} == whole

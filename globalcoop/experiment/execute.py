@@ -27,7 +27,8 @@ from typing import Any
 import joblib
 from threadpoolctl import threadpool_limits
 
-from .._checks import integer
+from .._checks import boolean, instance, integer
+from .._checks import path as as_path
 from .._io import atomic_write, file_part
 from ..catalogue import get_problem
 from ..errors import GlobalcoopError
@@ -207,7 +208,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
         for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
             setattr(prob, k, v)
         x0 = start_point(prob, spec.seed)
-        base["initial_cost"] = jsonable(float(prob.evaluate_rows(x0[None]).cost[0]))
+        base["initial_cost"] = jsonable(float(prob._uncounted(x0[None]).cost[0]))
         logged = coco_log is not None and isinstance(prob, CocoProblem)
         if logged:  # from here on: the initial cost above is no evaluation of the run's
             prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
@@ -288,11 +289,18 @@ def run_experiment(
     -------
     dict with ``total``, ``done_before`` and ``ran``.
     """
-    if str(out).strip() == "":
+    instance(exp, "exp", Experiment, "an Experiment (see load_experiment)")
+    if isinstance(out, str) and out.strip() == "":
         raise GlobalcoopError("--out: must name a directory, got an empty string")
+    out = as_path(out, "out")
+    force, quiet = boolean(force, "force"), boolean(quiet, "quiet")
+    if n_jobs is not None:
+        n_jobs = integer(n_jobs, "n_jobs", 1)
+    for what, v in (("backend", backend), ("scheduler", scheduler)):
+        if v is not None:
+            instance(v, what, str, "a string")
     if seeds is not None:
         seeds = integer(seeds, "--seeds (how many of the experiment's seeds to run)", 1)
-    out = Path(out)
     backend = backend or exp.backend
     scheduler = scheduler or exp.scheduler
     n_jobs = n_jobs or exp.n_jobs

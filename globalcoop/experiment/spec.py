@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import check_name, choice, field_error, integer, number
+from .._checks import path as as_path
 from ..catalogue import expand_problem_names, get_problem
 from ..errors import ExperimentError, GlobalcoopError
 from ..evaluator import CostEvaluator
@@ -632,7 +633,7 @@ def load_experiment(path: str | Path) -> Experiment:
     ExperimentError
         Naming the file and the field.
     """
-    path = Path(path)
+    path = as_path(path)
     src = str(path)
     data = read_toml(path, "experiment", ExperimentError)
     if set(data) != {"experiment"} or not isinstance(data["experiment"], dict):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import math
 import time
 import typing
 from collections.abc import Callable
@@ -202,6 +203,9 @@ class Objective:
         self.batches = 0
         #: ``time.perf_counter()`` past which no batch is evaluated (the run's ``timeout_s``), or None
         self.deadline: float | None = None
+        #: the objective at the start point ``x0``, which :func:`~globalcoop.minimize` evaluates (and counts)
+        #: first: a library that wants it is told it without a second evaluation
+        self.start_value: float | None = None
 
     @property
     def nfev(self) -> int:
@@ -250,7 +254,7 @@ class Objective:
         if X.ndim == 1:
             X = X[None]
         if len(X) == 0:  # nothing to evaluate, nothing to count
-            return self.problem.evaluate_rows(X)
+            return self.problem._uncounted(X)
         if self.exhausted:
             raise BudgetExhausted
         self._check_deadline()
@@ -295,25 +299,29 @@ class Objective:
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         if self.parallel is None or len(X) < 2 * self.parallel.n_jobs:
-            return self.problem.evaluate_rows(X)
+            return self.problem._uncounted(X)
         chunks = np.array_split(X, self.parallel.n_jobs)
-        parts = self.parallel(joblib.delayed(self.problem.evaluate_rows)(c) for c in chunks)
+        parts = self.parallel(joblib.delayed(self.problem._uncounted)(c) for c in chunks)
         return BatchEvaluation.concatenate(parts)
 
     def _record(self, X, objective, cost, violation, feasible) -> None:
+        # every batch passes here: array methods and scalars, not numpy's wrappers (a tenth of the time each)
         # the lowest penalised objective, whatever its feasibility (the restoration's start)
-        j = int(np.argmin(objective))
-        if np.isfinite(objective[j]) and (self._best_objective is None or objective[j] < self._best_objective[0]):
-            self._best_objective = (float(objective[j]), X[j].copy(), float(cost[j]))
+        j = int(objective.argmin())
+        oj = float(objective[j])
+        if math.isfinite(oj) and (self._best_objective is None or oj < self._best_objective[0]):
+            self._best_objective = (oj, X[j].copy(), float(cost[j]))
         # feasible first, then the lower true cost; while none is feasible, the lower violation
-        feasible_cost = np.where(feasible, cost, np.inf)
-        i = int(np.argmin(feasible_cost))
+        if len(feasible) == 1:
+            i = 0
+        else:
+            i = int(np.where(feasible, cost, np.inf).argmin()) if feasible.any() else 0
         if feasible[i]:
             cand = (0.0, float(cost[i]))
             for t in self._trackers:
                 t.offer(X[i], float(cost[i]))
         else:
-            i = int(np.argmin(violation))
+            i = int(violation.argmin())
             cand = (1.0, float(violation[i]))
         if not np.isfinite(cand[1]) and self._best is not None:
             return

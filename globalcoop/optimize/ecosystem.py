@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from .._checks import check_name
 from .._io import file_part
 from ..errors import GlobalcoopError
 from .problem import BatchProblem
@@ -43,7 +44,7 @@ class PymooProblem(BatchProblem):
         except ImportError:  # pragma: no cover - pymoo is a dependency
             raise GlobalcoopError("from_pymoo: needs pymoo") from None
         if not isinstance(problem, Problem):
-            raise GlobalcoopError(f"from_pymoo: expected a pymoo Problem, got {type(problem).__name__}")
+            raise GlobalcoopError(f"from_pymoo: problem: expected a pymoo Problem, got {type(problem).__name__}")
         if problem.n_obj != 1:
             raise GlobalcoopError(f"from_pymoo: {type(problem).__name__} has {problem.n_obj} objectives; expected one")
         if problem.xl is None or problem.xu is None:
@@ -88,6 +89,8 @@ def from_pymoo(problem, name: str | None = None) -> PymooProblem:
     >>> g1.n_var, g1.n_ieq, g1.target
     (13, 9, -15.0)
     """
+    if name is not None:
+        check_name(name, "name")
     return PymooProblem(problem, name)
 
 
@@ -289,7 +292,7 @@ def to_pymoo(problem: BatchProblem):
     from pymoo.core.problem import Problem
 
     if not isinstance(problem, BatchProblem):
-        raise GlobalcoopError(f"to_pymoo: expected a BatchProblem, got {type(problem).__name__}")
+        raise GlobalcoopError(f"to_pymoo: problem: expected a BatchProblem, got {type(problem).__name__}")
 
     class Wrapped(Problem):
         def __init__(self) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 import joblib
 import numpy as np
 
-from .._checks import integer, number
+from .._checks import boolean, integer, number, seed_sequence
 from ..errors import GlobalcoopError
 from .base import (
     BudgetExhausted,
@@ -29,18 +29,12 @@ from .restoration import restoration_reserve, restore_feasibility
 __all__ = ["minimize", "start_point"]
 
 
-def _seed_sequence(seed) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    return np.random.SeedSequence(None if seed is None else integer(seed, "seed (or a SeedSequence, or None)", 0))
-
-
 def start_point(problem, seed: int | np.random.SeedSequence | None, how: str | None = None) -> np.ndarray:
     """The point a run of ``problem`` with ``seed`` starts from when given no ``x0`` (or ``x0=how``), shape (d,).
 
     The same point :func:`minimize` evaluates first; see its ``x0``.
     """
-    return _start(problem, how, _seed_sequence(seed))
+    return _start(problem, how, seed_sequence(seed))
 
 
 def _start(prob, how: str | None, ss: np.random.SeedSequence) -> np.ndarray:
@@ -166,7 +160,7 @@ def minimize(
     opts = parse_options(method, options)
     tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
     prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
-    ss = _seed_sequence(seed)
+    ss = seed_sequence(seed)
     if x0 is None or isinstance(x0, str):
         x0 = _start(prob, x0, ss)
     try:
@@ -184,7 +178,7 @@ def minimize(
     t0 = time.perf_counter()
     parallel = joblib.Parallel(n_jobs=n_jobs, backend="loky") if n_jobs > 1 else None
     obj = Objective(prob, int(budget), parallel)
-    restore = restore and prob.has_smooth_constraints
+    restore = boolean(restore, "restore") and prob.has_smooth_constraints
     if callback is not None and not callable(callback):
         raise GlobalcoopError(f"callback: expected a callable, got {callback!r}")
     if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
@@ -200,7 +194,7 @@ def minimize(
             parallel.__enter__()
         try:
             # every method starts by evaluating its start point: no result is worse than the guess
-            obj.evaluate(x0[None])
+            obj.start_value = float(obj.evaluate(x0[None]).objective[0])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
                 try:
                     nit, message = spec.solve(obj, x0, rng, opts)

@@ -243,7 +243,7 @@ def _pygmo_run(pg, name, udp, run, cube, obj, x0, rng, opts):
     seed = _seed(rng)
     pop = _run_pygmo(run, lambda: pg.population(prob, size=opts.pop_size - 1, b=pg.bfe(), seed=seed), name)
     # the shared start point joins the population with the value minimize already counted for it
-    pop.push_back(cube.to_cube(x0), [float(_told(obj.problem.evaluate_rows(x0[None]).objective)[0])])
+    pop.push_back(cube.to_cube(x0), [float(_told(np.array([obj.start_value]))[0])])
     nit = 0
     # one generation per call, while a whole one fits in the budget
     while obj.remaining >= opts.pop_size:

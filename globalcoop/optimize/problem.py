@@ -29,11 +29,11 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import number
+from .._checks import check_name, number
 from ..errors import GlobalcoopError
 from .constraints import from_scipy
 
@@ -80,10 +80,14 @@ class BatchEvaluation:
     violation: np.ndarray
     cost: np.ndarray
     excess: np.ndarray
+    #: :attr:`feasible`, when whoever made the evaluation computed it already (the compiled kernel does)
+    known_feasible: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def feasible(self) -> np.ndarray:
         """Strictly feasible rows with a finite cost, shape (N,) bool."""
+        if self.known_feasible is not None:
+            return self.known_feasible
         return np.all(self.excess <= 0.0, axis=1) & np.isfinite(self.cost)
 
     def pad(self, rows: int) -> BatchEvaluation:
@@ -195,12 +199,21 @@ class BatchProblem:
 
     def evaluate_full(self, X: np.ndarray) -> BatchEvaluation:
         """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`; counts ``N``."""
-        ev = self.evaluate_rows(X)
+        ev = self._uncounted(X)
         self.charge(len(ev.objective))
         return ev
 
     def evaluate_rows(self, X: np.ndarray) -> BatchEvaluation:
-        """The :class:`BatchEvaluation` of ``X`` (N, d) without counting it (for parallel workers)."""
+        """The :class:`BatchEvaluation` of ``X`` (N, d); counts ``N`` evaluations, as :meth:`evaluate_full` does.
+
+        Every public way to evaluate counts, so a method that reaches past its
+        :class:`~globalcoop.Objective` to the problem is seen to overspend its
+        budget (and its run is recorded as failed).
+        """
+        return self.evaluate_full(X)
+
+    def _uncounted(self, X: np.ndarray) -> BatchEvaluation:
+        # the Objective's own path (it charges what it spends) and its parallel workers' (their copy's count is lost)
         return self._evaluate(self._check(X))
 
     def charge(self, n: int) -> None:
@@ -396,7 +409,7 @@ class FunctionProblem(BatchProblem):
             raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
         self.f = f
         self.lower, self.upper = lower, upper
-        self.name = name or getattr(f, "__name__", "function")
+        self.name = check_name(name, "name") if name is not None else getattr(f, "__name__", "function")
         for what, g in (("ineq", ineq), ("eq", eq)):
             if g is not None and not callable(g):
                 raise GlobalcoopError(f"{what}: expected a vectorised callable {what}(X) -> (N, k), got {g!r}")

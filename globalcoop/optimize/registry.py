@@ -10,7 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from .._checks import check_name
+from .._checks import boolean, check_name, instance
 from .._registry import Registry
 from ..errors import GlobalcoopError
 
@@ -127,6 +127,9 @@ def register_method(
     (500, True)
     """
     check_name(name, "register_method: name")  # names become table cells and parts of file names
+    instance(summary, "register_method: summary", str, "one line of text (str)")
+    boolean(replace, "register_method: replace")
+    boolean(deterministic, "register_method: deterministic")
     if not (isinstance(options, type) and dataclasses.is_dataclass(options)):
         raise GlobalcoopError(f"register_method: options for {name!r} must be a dataclass type, got {options!r}")
 
@@ -215,6 +218,7 @@ def method_options(name: str) -> tuple[OptionInfo, ...]:
     >>> [(o.name, o.default) for o in gc.method_options("cmaes")]
     [('popsize', None), ('sigma0', 0.055), ('restarts', 'ipop')]
     """
+    instance(name, "name", str, "a method name (str)")
     spec = _spec(name)
     cls = spec.options
     doc = inspect.getdoc(cls) or ""
