@@ -34,7 +34,9 @@ from .model import GOAL_TOL
 #: worker, the gradient's forward pass), which reproducibility rests on; the flags bought about 10%.
 FAST = False
 
-#: Helpers called only from compiled code need no Python wrapper: one less function to generate and optimise each.
+#: Helpers called only from compiled code need no Python wrapper: one less function to generate and optimise each
+#: (about 2 s of the first call's compilation). Such a helper cannot be called from Python: call it from a jitted
+#: function.
 INTERNAL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 
@@ -321,12 +323,22 @@ def _range_update(P, px, py, sigma_range, ws):
                 for e in range(c):
                     acc -= M[c, e] * B[e, k]
                 B[c, k] = acc * inv
-        # P+ = P - W^T W, upper triangle, row by row
-        for c in range(npairs):
+        # P+ = P - W^T W, upper triangle, row by row; three pairs at a time, each element still taking them in
+        # order (the same bits), so that P is read and written a third as often
+        c = 0
+        while c + 3 <= npairs:
             for i in range(D):
-                a = B[c, i]
+                a0, a1, a2 = B[c, i], B[c + 1, i], B[c + 2, i]
                 for k in range(i, D):
-                    P[i, k] -= a * B[c, k]
+                    p = P[i, k] - a0 * B[c, k]
+                    p -= a1 * B[c + 1, k]
+                    P[i, k] = p - a2 * B[c + 2, k]
+            c += 3
+        for e in range(c, npairs):
+            for i in range(D):
+                a = B[e, i]
+                for k in range(i, D):
+                    P[i, k] -= a * B[e, k]
     else:
         # push-through: P+ = P - (E P)^T (I + J P_pp)^{-1} J E P with J = L L^T (2n, 2n)
         Pp = B
@@ -352,12 +364,24 @@ def _range_update(P, px, py, sigma_range, ws):
                 M[i, 2 * r + 1] = Y[i, 3 * r + 1]
             M[i, i] += 1.0
         _solve(M, Y)
-        # P+ = P - (E P)^T Y, upper triangle, row by row
-        for u in range(2 * n):
+        # P+ = P - (E P)^T Y, upper triangle, row by row; four rows of Y at a time, each element still taking
+        # them in order (the same bits), so that P is read and written a quarter as often
+        n2 = 2 * n
+        u = 0
+        while u + 4 <= n2:
             for i in range(D):
-                a = Pp[u, i]
+                a0, a1, a2, a3 = Pp[u, i], Pp[u + 1, i], Pp[u + 2, i], Pp[u + 3, i]
                 for k in range(i, D):
-                    P[i, k] -= a * Y[u, k]
+                    p = P[i, k] - a0 * Y[u, k]
+                    p -= a1 * Y[u + 1, k]
+                    p -= a2 * Y[u + 2, k]
+                    P[i, k] = p - a3 * Y[u + 3, k]
+            u += 4
+        for v in range(u, n2):
+            for i in range(D):
+                a = Pp[v, i]
+                for k in range(i, D):
+                    P[i, k] -= a * Y[v, k]
     # symmetric by construction: keep the upper triangle's values (numpy symmetrises the same way to rounding)
     for i in range(D):
         for k in range(i + 1, D):
@@ -376,13 +400,18 @@ def copy2(dst, src):
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _matmul(A, B, out):
-    """``out = A B`` for small matrices (``A`` may be a transposed view)."""
+    """``out = A B`` for small matrices (``A`` may be a transposed view).
+
+    Each ``out[i, k]`` is ``0.0 + A[i, 0] B[0, k] + A[i, 1] B[1, k] + ...``, left to right, as a dot product
+    would sum it; the loops run along ``B``'s rows (contiguous, vectorised) instead of down its columns.
+    """
     for i in range(A.shape[0]):
         for k in range(B.shape[1]):
-            acc = 0.0
-            for u in range(A.shape[1]):
-                acc += A[i, u] * B[u, k]
-            out[i, k] = acc
+            out[i, k] = 0.0
+        for u in range(A.shape[1]):
+            a = A[i, u]
+            for k in range(B.shape[1]):
+                out[i, k] += a * B[u, k]
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
@@ -870,25 +899,26 @@ def gradient_row(x, starts, goals, steps, params, P0, repair):
             ux, uy = pos[j, ps[c], 0] - pos[j, pr[c], 0], pos[j, ps[c], 1] - pos[j, pr[c], 1]
             rho = np.sqrt(ux * ux + uy * uy)
             lx, ly = scale * ux / rho, scale * uy / rho
-            for i in range(D):
-                v[i] = lx * (Pj[i, s3] - Pj[i, r3]) + ly * (Pj[i, s3 + 1] - Pj[i, r3 + 1])
+            for i in range(D):  # P is symmetric to the bit (its upper triangle copied): rows, not columns
+                v[i] = lx * (Pj[s3, i] - Pj[r3, i]) + ly * (Pj[s3 + 1, i] - Pj[r3 + 1, i])
             for i in range(D):
                 Q[i, r2] -= lx * v[i]
                 Q[i, r2 + 1] -= ly * v[i]
                 Q[i, s2] += lx * v[i]
                 Q[i, s2 + 1] += ly * v[i]
         # dP = P Y^-1 dY Y^-1 P - P dH P: Hbar = -(P Pbar P)[pos, pos]; Ybar = T^T Pbar T, T = P Y^-1 = I - Q E
-        for u in range(n2):
+        for u in range(n2):  # R = P[pos, :] Pbar, summed as _matmul does (the same bits, along rows)
             for k in range(D):
-                acc = 0.0
-                for i in range(D):
-                    acc += Pj[rows[u], i] * Pbar[i, k]
-                R[u, k] = acc
+                R[u, k] = 0.0
+            for i in range(D):
+                a = Pj[rows[u], i]
+                for k in range(D):
+                    R[u, k] += a * Pbar[i, k]
         for u in range(n2):
             for w_ in range(n2):
                 acc = 0.0
                 for k in range(D):
-                    acc += R[u, k] * Pj[k, rows[w_]]
+                    acc += R[u, k] * Pj[rows[w_], k]
                 Hb[u, w_] = -acc
         # each pair adds l^T Hbar l = (2 / sigma^2) e^T Gc e, e = (p_s - p_r) / rho; d e / d u = (I - e e^T) / rho
         for c in range(npairs):

@@ -60,9 +60,8 @@ def _sums(theta, K, acc, blk, out):
         )  # fmt: skip
         blk[2, lane], blk[3, lane], blk[4, lane], blk[5, lane], blk[6, lane] = one, z, z, z, z
         blk[7, lane], blk[8, lane], blk[9, lane], blk[10, lane] = z, z, one, z
-    for lane in range(nl):
+    for lane in range(nl):  # together, so that LLVM may call sincos once
         blk[0, lane] = np.cos(theta[lane])
-    for lane in range(nl):
         blk[1, lane] = np.sin(theta[lane])
     la, lb = 0, 1
     k = K
@@ -221,12 +220,22 @@ def _range_update(P, st, sigma_range, pairs, ws, bad):
                     acc[lane] -= M[c, e, lane] * B[e, k, lane]
             for lane in range(nl):
                 B[c, k, lane] = acc[lane] * inv[lane]
-    # P+ = P - W^T W, upper triangle, row by row
-    for c in range(npairs):
+    # P+ = P - W^T W, upper triangle, row by row; three pairs at a time, each element still taking them in order
+    # (the same bits), so that P is read and written a third as often
+    c = 0
+    while c + 3 <= npairs:
         for i in range(D):
             for k in range(i, D):
                 for lane in range(nl):
-                    P[i, k, lane] -= B[c, i, lane] * B[c, k, lane]
+                    p = P[i, k, lane] - B[c, i, lane] * B[c, k, lane]
+                    p -= B[c + 1, i, lane] * B[c + 1, k, lane]
+                    P[i, k, lane] = p - B[c + 2, i, lane] * B[c + 2, k, lane]
+        c += 3
+    for e in range(c, npairs):
+        for i in range(D):
+            for k in range(i, D):
+                for lane in range(nl):
+                    P[i, k, lane] -= B[e, i, lane] * B[e, k, lane]
     for i in range(D):
         for k in range(i + 1, D):
             for lane in range(nl):

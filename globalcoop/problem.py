@@ -284,7 +284,7 @@ class TrajectoryProblem(BatchProblem):
         feasible = bool(self.feasible_mask(sm.worst) and np.isfinite(sm.cost))
         h, h_jac = self._goal(sm.positions, sm.positions_jac)
         # the evaluator's inequalities are in scipy's sign (>= 0); the contract's G is their negation (exact)
-        return SmoothConstraints(sm.cost, sm.violation, feasible, sm.grad, -sm.ineq, -sm.ineq_jac, h, h_jac)
+        return SmoothConstraints.from_scipy(sm.cost, sm.violation, feasible, sm.grad, sm.ineq, sm.ineq_jac, h, h_jac)
 
 
 @as_problem.register

@@ -482,14 +482,22 @@ class SmoothConstraints:
     H: np.ndarray
     H_jac: np.ndarray
 
-    @property
+    # computed once: SLSQP asks for them at every iteration, and a Jacobian of 30 robots is megabytes
+    @functools.cached_property
     def ineq(self) -> np.ndarray:
         """The inequalities in scipy's sign, ``-G >= 0``."""
         return -self.G
 
-    @property
+    @functools.cached_property
     def ineq_jac(self) -> np.ndarray:
         return -self.G_jac
+
+    @classmethod
+    def from_scipy(cls, cost, violation, feasible, grad, ineq, ineq_jac, H, H_jac) -> SmoothConstraints:
+        """From inequalities in scipy's sign (``ineq >= 0``), which it keeps as :attr:`ineq` and :attr:`ineq_jac`."""
+        out = cls(cost, violation, feasible, grad, -ineq, -ineq_jac, H, H_jac)
+        out.__dict__.update(ineq=ineq, ineq_jac=ineq_jac)  # the cached properties' values: the same numbers
+        return out
 
     @property
     def eq(self) -> np.ndarray:
