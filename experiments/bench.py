@@ -1,6 +1,6 @@
 """Benchmarks, all measured side by side in one run; writes ``results/bench.md`` and ``results/scaling.png``.
 
-    python experiments/bench.py [--quick] [--paper COMMIT]
+    python experiments/bench.py [--quick] [--before COMMIT] [--paper COMMIT]
 
 The machine is shared and noisy: every figure that matters is a ratio of
 two timings taken here, now, each the best of several repeats, interleaved
@@ -8,7 +8,8 @@ so that a disturbance hits both sides alike, on one core (BLAS threads pinned
 to 1) unless it is about parallelism. ``--paper COMMIT`` also times the
 whole paper experiment of ``COMMIT`` (its ``experiments/paper.toml``) with the code of this
 tree and of ``COMMIT`` (checked out in a temporary git worktree), one after
-the other in the same run.
+the other in the same run. The targets table puts ``--before COMMIT``'s figures (its code checked out
+the same way, measured by the same probe, alternately with this tree's) beside this tree's.
 """
 
 from __future__ import annotations
@@ -66,25 +67,19 @@ def by_batch(sc: gc.Scenario, repeat: int) -> list[dict]:
     return rows
 
 
-def big_batch(sc: gc.Scenario, repeat: int) -> dict:
-    """n = m = 10 at batch 256: both backends against the oracle at that size."""
-    X = batch(sc, 256)
-    oracle = min(best_time(lambda i=i: oracle_cost(sc, X[i]), 1) for i in range(max(2, repeat // 3)))
-    t = {}
-    for b in ("numpy", "numba"):
-        ev = gc.CostEvaluator(sc, backend=b)
-        t[b] = best_time(lambda ev=ev: ev.cost_batch(X), repeat) / 256
-    return {"oracle": oracle, **t}
+def line_fleet(n: int, m: int = 4) -> gc.Scenario:
+    """``n`` robots in a line 2 m apart over ``m`` segments, goals 10 m ahead (past make_formation's 20 robots)."""
+    import dataclasses
+
+    base = gc.make_formation(20, m, "line")
+    starts = np.array([(2.0 * i, 0.0, np.pi / 2) for i in range(n)])
+    goals = starts[:, :2] + [0.0, 10.0]
+    return dataclasses.replace(base, name=f"line-{n}", starts=starts, goals=goals)
 
 
 def thirty_robots() -> gc.Scenario:
-    """30 robots in a line 2 m apart over 4 segments, goals 10 m ahead (beyond make_formation's 20)."""
-    import dataclasses
-
-    base = gc.make_formation(20, 4, "line")
-    starts = np.array([(2.0 * i, 0.0, np.pi / 2) for i in range(30)])
-    goals = starts[:, :2] + [0.0, 10.0]
-    return dataclasses.replace(base, name="line-30", starts=starts, goals=goals)
+    """30 robots in a line 2 m apart over 4 segments, goals 10 m ahead."""
+    return line_fleet(30, 4)
 
 
 def gradients(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
@@ -115,94 +110,238 @@ def gradients(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
     return rows
 
 
-def first_call() -> dict:
-    """Seconds from a fresh interpreter to the first cost and gradient: with numba's cache, and compiling."""
+FIRST_CALL = (
+    "import time; t0 = time.perf_counter(); import globalcoop as gc; t1 = time.perf_counter(); "
+    "sc = gc.get_scenario('case1'); pr = gc.TrajectoryProblem(sc); x = pr.initial_guess(); "
+    "pr.evaluate_batch(x[None]); t2 = time.perf_counter(); pr.smooth_constraints(x); t3 = time.perf_counter(); "
+    "print(t1 - t0, t2 - t1, t3 - t2)"
+)
+
+
+def first_call(tree: Path = ROOT, cached: bool = True) -> dict:
+    """Seconds from a fresh interpreter to the first cost and gradient of ``tree``'s code: compiling (an empty
+    numba cache) and, with ``cached``, from the cache."""
     import os
     import subprocess
     import tempfile
 
-    code = (
-        "import time; t0 = time.perf_counter(); import globalcoop as gc; t1 = time.perf_counter(); "
-        "sc = gc.get_scenario('case1'); pr = gc.TrajectoryProblem(sc); x = pr.initial_guess(); "
-        "pr.evaluate_rows(x[None]); t2 = time.perf_counter(); pr.smooth_constraints(x); t3 = time.perf_counter(); "
-        "print(t1 - t0, t2 - t1, t3 - t2)"
-    )
     out = {}
+    env = {**os.environ, "PYTHONPATH": str(tree)}
     with tempfile.TemporaryDirectory() as cold:
-        for label, env in (("compiling", {"NUMBA_CACHE_DIR": cold}), ("cached", {})):
-            if label == "cached":  # make sure the cache is there, then measure a clean start
-                subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
-            res = subprocess.run(
-                [sys.executable, "-c", code], check=True, capture_output=True, text=True, env={**os.environ, **env}
-            )
+        for label, extra in (("compiling", {"NUMBA_CACHE_DIR": cold}), ("cached", {})):
+            if label == "cached":
+                if not cached:
+                    break
+                subprocess.run([sys.executable, "-c", FIRST_CALL], check=True, capture_output=True, cwd=tree, env=env)
+            res = subprocess.run([sys.executable, "-c", FIRST_CALL], check=True, capture_output=True, text=True,
+                                 cwd=tree, env={**env, **extra})  # fmt: skip
             out[label] = [float(v) for v in res.stdout.split()]
     return out
 
 
-def throughputs(scenarios: list[gc.Scenario], repeat: int, N: int = 256) -> list[float]:
-    """Evaluations/s of each scenario, timed in turn so that a disturbance hits all sizes alike."""
-    evs = [(gc.CostEvaluator(sc), batch(sc, N)) for sc in scenarios]
+#: The figures of the speed targets, measured by the same code in any tree of this project (only public API
+#: that every version has), printed as JSON: seconds per row, and the 30-robot gradient's ratio.
+PROBE = """
+import dataclasses, json, time
+import numpy as np
+from threadpoolctl import threadpool_limits
+import globalcoop as gc
+
+def best(fn, repeat, inner=1):
+    fn()
+    out = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        out = min(out, (time.perf_counter() - t) / inner)
+    return out
+
+def rows(sc, N):
+    return sc.initial_guess() + np.random.default_rng(0).normal(0, 0.02, (N, sc.dim))
+
+out = {}
+with threadpool_limits(1):
+    sc = gc.get_scenario("case1")
+    ev, X = gc.CostEvaluator(sc), rows(sc, 256)
+    for N in (1, 12, 256):
+        out[f"case1 batch {N}"] = best(lambda: ev.cost_batch(X[:N]), 7, max(1, 1024 // N)) / N
+    big = gc.make_formation(10, 10)
+    evb, Xb = gc.CostEvaluator(big), rows(big, 256)
+    out["n = m = 10, batch 256"] = best(lambda: evb.cost_batch(Xb), 5) / 256
+    base = gc.make_formation(20, 4, "line")
+    starts = np.array([(2.0 * i, 0.0, np.pi / 2) for i in range(30)])
+    sc30 = dataclasses.replace(base, name="line-30", starts=starts, goals=starts[:, :2] + [0.0, 10.0])
+    pr = gc.TrajectoryProblem(sc30, "repair")
+    x = pr.initial_guess() + np.random.default_rng(0).normal(0, 0.01, pr.n_var)
+    one = best(lambda: pr.evaluate_batch(x[None]), 5, 3)
+    smooth = best(lambda: pr.smooth_constraints(x), 5)
+    out["n = 30 gradient / evaluation"] = smooth / one
+print(json.dumps(out))
+"""
+
+
+def probe(tree: Path) -> dict:
+    """The target figures of ``tree``'s code, measured in a subprocess."""
+    import json
+    import os
+    import subprocess
+
+    res = subprocess.run([sys.executable, "-c", PROBE], check=True, capture_output=True, text=True, cwd=tree,
+                         env={**os.environ, "PYTHONPATH": str(tree)})  # fmt: skip
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+class worktree:
+    """``commit`` checked out in a temporary git worktree, removed afterwards."""
+
+    def __init__(self, commit: str) -> None:
+        self.commit = commit
+
+    def __enter__(self) -> Path:
+        import subprocess
+        import tempfile
+
+        self._tmp = tempfile.TemporaryDirectory()
+        self.path = Path(self._tmp.name) / "tree"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(self.path), self.commit],
+                       check=True, capture_output=True)  # fmt: skip
+        return self.path
+
+    def __exit__(self, *exc) -> None:
+        import subprocess
+
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(self.path)], check=False)
+        self._tmp.cleanup()
+
+
+def targets(before: str, rounds: int) -> dict:
+    """The speed targets' figures for ``before`` and this tree, each the best of ``rounds`` interleaved probes."""
+    figures: dict[str, dict] = {}
+    with worktree(before) as old:
+        for _ in range(rounds):
+            for label, tree in ((before, old), ("this tree", ROOT)):
+                for k, v in probe(tree).items():
+                    figures.setdefault(label, {})[k] = min(v, figures.get(label, {}).get(k, np.inf))
+        for label, tree in ((before, old), ("this tree", ROOT)):
+            t = first_call(tree, cached=False)["compiling"]
+            figures[label]["first evaluation + first gradient, cold cache [s]"] = t[1] + t[2]
+    return figures
+
+
+def per_evaluation(scenarios: list[gc.Scenario], repeat: int) -> list[float]:
+    """Seconds per evaluation of each scenario (batch 256 up to 10 robots, 64 up to 20, 8 beyond), timed in
+    turn so that a disturbance hits all sizes alike."""
+    evs = []
+    for sc in scenarios:
+        N = 256 if sc.n_robots <= 10 else 64 if sc.n_robots <= 20 else 8
+        evs.append((gc.CostEvaluator(sc), batch(sc, N)))
     best = [np.inf] * len(evs)
     for _ in range(repeat):
         for i, (ev, X) in enumerate(evs):
-            best[i] = min(best[i], best_time(lambda ev=ev, X=X: ev.cost_batch(X), 1))
-    return [N / t for t in best]
+            best[i] = min(best[i], best_time(lambda ev=ev, X=X: ev.cost_batch(X), 1) / len(X))
+    return best
+
+
+def segments(m: int, horizon: float = 40.0) -> gc.Scenario:
+    """10 robots over ``m`` equal segments of a 40 s horizon (past make_formation's 20 segments)."""
+    import dataclasses
+
+    return dataclasses.replace(line_fleet(10, 10), name=f"line-10-m{m}", segment_durations=(horizon / m,) * m)
+
+
+def exponent(points: list[tuple[float, float]]) -> float:
+    """The least-squares slope of log(time) against log(size)."""
+    x, y = np.log([p[0] for p in points]), np.log([p[1] for p in points])
+    return float(np.polyfit(x, y, 1)[0])
 
 
 def scaling(repeat: int, quick: bool) -> dict:
-    ns = [2, 3, 5, 8, 10, 15, 20] if not quick else [3, 10]
-    ms = [2, 5, 10, 15, 20] if not quick else [4, 10]
+    """Seconds per evaluation against the robots n (m = 10), the segments m (n = 10) and the steps K."""
+    ns = [2, 3, 4, 5, 6, 8, 10, 15, 20, 30, 40, 50] if not quick else [3, 10, 30]
+    ms = [2, 4, 5, 10, 20, 40] if not quick else [4, 10]
     ks = [100, 200, 500, 1000] if not quick else [100, 1000]
     return {
-        "n": list(zip(ns, throughputs([gc.make_formation(n, 10) for n in ns], repeat), strict=True)),
-        "m": list(zip(ms, throughputs([gc.make_formation(10, m) for m in ms], repeat), strict=True)),
-        "K": list(zip(ks, throughputs([gc.make_formation(10, 10, dt=10 / k) for k in ks], repeat), strict=True)),
+        "n": list(zip(ns, per_evaluation([line_fleet(n, 10) for n in ns], repeat), strict=True)),
+        "m": list(zip(ms, per_evaluation([segments(m) for m in ms], max(2, repeat // 2)), strict=True)),
+        "K": list(zip(ks, per_evaluation([gc.make_formation(10, 10, dt=10 / k) for k in ks], repeat), strict=True)),
     }
 
 
-class _Timed(TrajectoryProblem):
-    """Counts the time spent inside the evaluator, to separate the optimiser's own overhead."""
+class _Split:
+    """A whole run's time in three parts: inside the evaluator, inside the method or library, and the harness.
 
-    inside = 0.0
-
-    def _evaluate(self, X):
-        t = time.perf_counter()
-        try:
-            return super()._evaluate(X)
-        finally:
-            _Timed.inside += time.perf_counter() - t
-
-    def smooth_constraints(self, x, jac=True):
-        t = time.perf_counter()
-        try:
-            return super().smooth_constraints(x, jac)
-        finally:
-            _Timed.inside += time.perf_counter() - t
-
-
-def whole_runs(budget: int, repeat_oracle: int) -> list[dict]:
-    """Whole 20,000-evaluation runs on case1 (repair), in units of one oracle evaluation, per method and backend.
-
-    ``inside`` is the time spent in the evaluator; the rest is the method's own work and the bookkeeping.
+    The evaluator's part is the time in the compiled evaluator's entry points; the harness's the time in the
+    run's ``Objective`` outside the evaluator, plus everything ``minimize`` does outside the method; the
+    method's (or library's) the rest of the time inside the method: cma's ask/tell, pymoo's, scipy's and
+    nevergrad's own work, or our own loops for ``sa`` and ``mbh``.
     """
+
+    def __init__(self) -> None:
+        import dataclasses
+        import functools
+
+        from globalcoop import evaluator
+        from globalcoop.optimize import base
+
+        mod = sys.modules["globalcoop.optimize.minimize"]
+        self.acc = {"evaluator": 0.0, "objective": 0.0, "solve": 0.0, "objective in solve": 0.0}
+        self.depth = {"evaluator": 0, "objective": 0, "solve": 0}
+
+        def timed(key, fn):
+            @functools.wraps(fn)
+            def wrapper(*a, **k):
+                if self.depth[key]:
+                    return fn(*a, **k)
+                self.depth[key] += 1
+                t = time.perf_counter()
+                try:
+                    return fn(*a, **k)
+                finally:
+                    dt = time.perf_counter() - t
+                    self.acc[key] += dt
+                    if key == "objective" and self.depth["solve"]:
+                        self.acc["objective in solve"] += dt
+                    self.depth[key] -= 1
+
+            return wrapper
+
+        C = evaluator._CompiledEvaluator
+        for name in ("_forward_checked", "_repair_checked", "_gradient_checked", "_smooth_checked", "_forward"):
+            setattr(C, name, timed("evaluator", getattr(C, name)))
+        base.Objective.evaluate = timed("objective", base.Objective.evaluate)
+        base.Objective.smooth = timed("objective", base.Objective.smooth)
+        spec = mod.method_spec
+        mod.method_spec = lambda name: dataclasses.replace(spec(name), solve=timed("solve", spec(name).solve))
+
+    def run(self, sc: gc.Scenario, method: str, budget: int) -> dict:
+        gc.minimize(sc, method, budget=min(budget, 300), seed=1)  # imports and first calls, not timed
+        for k in self.acc:
+            self.acc[k] = 0.0
+        t = time.perf_counter()
+        r = gc.minimize(sc, method, budget=budget, seed=0)
+        wall = time.perf_counter() - t
+        library = self.acc["solve"] - self.acc["objective in solve"]
+        evaluator = self.acc["evaluator"]
+        return {"method": method, "nfev": r.nfev, "wall": wall, "evaluator": evaluator, "library": library,
+                "harness": wall - evaluator - library, "fun": r.fun}  # fmt: skip
+
+
+def whole_runs(budget: int, peer_budget: int) -> list[dict]:
+    """Every registered method's whole run on case1 (repair), its time split three ways (:class:`_Split`).
+
+    The project's methods spend ``budget`` evaluations; the peers ``peer_budget`` (optuna's and nevergrad's
+    own work is milliseconds an evaluation).
+    """
+    from globalcoop.optimize.registry import method_spec
+
+    split = _Split()
     sc = gc.get_scenario("case1")
-    U = sc.initial_guess()
-    oracle = min(best_time(lambda: oracle_cost(sc, U), 1) for _ in range(repeat_oracle))
     rows = []
-    for method in (m for m in gc.methods() if ":" not in m):  # the project's own; peers are timed by their libraries
-        for b in ("numba", "numpy"):
-            if b == "numpy" and method not in ("cmaes", "slsqp-multistart"):
-                continue
-            gc.minimize(_Timed(sc, "repair", backend=b), method, budget=50, seed=0)  # warm-up: imports, first calls
-            prob = _Timed(sc, "repair", backend=b)
-            _Timed.inside = 0.0
-            t = time.perf_counter()
-            r = gc.minimize(prob, method, budget=budget, seed=0)
-            wall = time.perf_counter() - t
-            rows.append(
-                {"method": method, "backend": b, "nfev": r.nfev, "wall": wall, "oracle": oracle,
-                 "inside": _Timed.inside, "fun": r.fun}
-            )  # fmt: skip
+    for method in gc.methods():
+        if not method_spec(method).available():
+            continue
+        rows.append(split.run(sc, method, budget if ":" not in method else peer_budget))
     return rows
 
 
@@ -257,17 +396,17 @@ def plot_scaling(sc: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-    panels = [("n", "robots n (m = 10)"), ("m", "segments m (n = 10)"), ("K", "steps per segment K (n = m = 10)")]
+    panels = [("n", "robots n (m = 10)"), ("m", "segments m (n = 10, 40 s)"), ("K", "steps per segment K (n = m = 10)")]
     for ax, (key, label) in zip(axes, panels, strict=True):
         x, y = zip(*sc[key], strict=True)
-        ax.plot(x, 1e6 / np.array(y), "o-")
+        ax.plot(x, 1e6 * np.array(y), "o-")
         ax.set_xlabel(label)
-        ax.set_ylabel("time per evaluation [us], batch 256")
+        ax.set_ylabel("time per evaluation [us]")
         ax.set_xscale("log")
         if key != "K":
             ax.set_yscale("log")
         else:
-            ax.set_ylim(0, 1.3e6 / min(y))  # linear from 0: flat means the steps cost nothing
+            ax.set_ylim(0, 1.3e6 * max(y))  # linear from 0: flat means the steps cost nothing
         ax.set_xticks(x, [str(v) for v in x])
         ax.minorticks_off()
         ax.grid(alpha=0.3, which="both")
@@ -277,25 +416,48 @@ def plot_scaling(sc: dict, path: Path) -> None:
     plt.close(fig)
 
 
+#: The issue's targets (ratios to one step-by-step oracle evaluation, unless said), and which way is better.
+TARGETS = {
+    "case1 batch 256": (4000, "x"), "case1 batch 12": (2500, "x"), "case1 batch 1": (1000, "x"),
+    "n = m = 10, batch 256": (1500, "x"), "n = 30 gradient / evaluation": (3, "<="),
+    "first evaluation + first gradient, cold cache [s]": (10, "<="),
+}  # fmt: skip
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "results")
     ap.add_argument("--quick", action="store_true", help="fewer sizes and repeats (for a smoke run)")
+    ap.add_argument(
+        "--before",
+        metavar="COMMIT",
+        default="05a0b8d",
+        help="the commit whose figures the targets table puts beside this tree's (default: %(default)s)",
+    )
     ap.add_argument("--paper", metavar="COMMIT", help="also time the paper experiment here and at COMMIT")
     args = ap.parse_args(argv)
     repeat = 3 if args.quick else 7
     t0 = time.perf_counter()
+    figures = targets(args.before, 1 if args.quick else 2)
     latency = first_call()
     with threadpool_limits(1):
         case1 = gc.get_scenario("case1")
+        oracle = {"case1": min(best_time(lambda: oracle_cost(case1, case1.initial_guess()), 1) for _ in range(repeat))}
+        big10 = gc.make_formation(10, 10)
+        oracle["n = m = 10"] = min(best_time(lambda: oracle_cost(big10, big10.initial_guess()), 1) for _ in range(2))
         rows = by_batch(case1, repeat)
-        big = big_batch(gc.make_formation(10, 10), repeat)
         grads = gradients([case1, gc.get_scenario("case2"), gc.make_formation(10, 4), thirty_robots()], repeat)
         sc = scaling(repeat, args.quick)
-        runs = whole_runs(2000 if args.quick else 20000, repeat)
+        runs = whole_runs(2000 if args.quick else 20000, 300 if args.quick else 1000)
     be = joblib_break_even(repeat)
     paper = paper_total(args.paper) if args.paper else None
     oracle1 = rows[0]["oracle"]
+
+    def shown(key: str, value: float) -> str:
+        if key.startswith("n = 30") or key.startswith("first"):
+            return f"{value:.1f}"
+        ref = oracle["n = m = 10"] if key.startswith("n = m = 10") else oracle["case1"]
+        return f"{ref / value:,.0f}x"
 
     L = [
         "# Benchmarks",
@@ -303,9 +465,29 @@ def main(argv=None) -> int:
         f"`python experiments/bench.py{' --paper ' + args.paper if args.paper else ''}` "
         f"({time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s). One core (BLAS threads pinned to 1) "
         "unless stated; each timing the best of several interleaved repeats. The oracle is `tests/oracle.py`, "
-        "the model stepped one Euler step at a time with full matrix products.",
+        "the model stepped one Euler step at a time with full matrix products "
+        f"(case1: {oracle['case1'] * 1e3:.2f} ms an evaluation; n = m = 10: {oracle['n = m = 10'] * 1e3:.0f} ms).",
         "",
-        f"## The evaluator against the step-by-step oracle, case1 (oracle: {oracle1 * 1e3:.2f} ms an evaluation)",
+        "## The targets: the code before this round and this tree, measured side by side in this run",
+        "",
+        "Each tree's figures come from the same probe (`PROBE` in this script, public API only) run in a fresh "
+        "process of that tree, alternately, the best of the rounds. Ratios are to the oracle; the gradient row "
+        "is `smooth_constraints` (every constraint's Jacobian) over one `evaluate_batch` at 30 robots.",
+        "",
+        f"| figure | {args.before} | this tree | target |",
+        "|---|---:|---:|---:|",
+    ]
+    for key, (goal, way) in TARGETS.items():
+        a, b = figures[args.before][key], figures["this tree"][key]
+        L.append(f"| {key} | {shown(key, a)} | **{shown(key, b)}** | {'>= ' if way == 'x' else '<= '}{goal:,}"
+                 f"{'x' if way == 'x' else ''} |")  # fmt: skip
+    project = [r for r in runs if ":" not in r["method"]]
+    worst = max(project, key=lambda r: r["harness"] / r["wall"])
+    L += [
+        f"| harness share of a whole run (project methods, case1, 20,000 evaluations; the largest) | not measured "
+        f"| **{worst['harness'] / worst['wall']:.0%}** ({worst['method']}) | <= 5% |",
+        "",
+        "## The evaluator against the step-by-step oracle, case1, by batch size",
         "",
         "| batch | numpy [us/row] | numba [us/row] | numpy vs oracle | numba vs oracle | numba vs numpy |",
         "|---:|---:|---:|---:|---:|---:|",
@@ -316,10 +498,6 @@ def main(argv=None) -> int:
         for r in rows
     ]
     L += [
-        "",
-        f"n = m = 10, batch 256 (oracle {big['oracle'] * 1e3:.0f} ms): numpy {big['numpy'] * 1e6:.0f} us/row "
-        f"({big['oracle'] / big['numpy']:.0f}x the oracle), numba {big['numba'] * 1e6:.0f} us/row "
-        f"(**{big['oracle'] / big['numba']:.0f}x**).",
         "",
         "## Exact gradients at one point",
         "",
@@ -348,14 +526,20 @@ def main(argv=None) -> int:
     L += [f"| {k} | {v[0]:.2f} | {v[1]:.2f} | {v[2]:.2f} |" for k, v in latency.items()]
     L += [
         "",
-        "## Whole runs: case1, repair, one core, in units of one oracle evaluation",
+        "## Whole runs, split three ways: case1, repair, one core",
         "",
-        "| method | backend | evaluations | wall [s] | oracle evaluations' time | inside the evaluator | fun |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "`evaluator`: inside the compiled evaluator; `method / library`: inside the method outside the "
+        "evaluations (cma's ask/tell, pymoo's, scipy's, nevergrad's, pygmo's and optuna's own work, or our own "
+        "loops); `harness`: the rest (the budgeted objective's bookkeeping, the trackers, the problem's "
+        "judgement of a batch, `minimize`'s start and end). The project's methods spend 20,000 evaluations, "
+        "the peers 1,000.",
+        "",
+        "| method | evaluations | wall [s] | evaluator | method / library | harness | fun |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     L += [
-        f"| {r['method']} | {r['backend']} | {r['nfev']} | {r['wall']:.2f} | **{r['wall'] / r['oracle']:.0f}** "
-        f"| {r['inside'] / r['wall']:.0%} | {r['fun']:.4f} |"
+        f"| {r['method']} | {r['nfev']} | {r['wall']:.2f} | {r['evaluator'] / r['wall']:.0%} "
+        f"| {r['library'] / r['wall']:.0%} | **{r['harness'] / r['wall']:.0%}** | {r['fun']:.4f} |"
         for r in runs
     ]
     if paper:
@@ -363,12 +547,37 @@ def main(argv=None) -> int:
         L += [f"- {k}: {v / 60:.1f} min" for k, v in paper.items()]
         a, b = paper.values()
         L += [f"- ratio: {a / b:.2f}x", ""]
-    L += ["", "## Scaling, numba, batch 256 (`results/scaling.png`)", "", "| size | evals/s |", "|---|---:|"]
-    L += [f"| n = {n}, m = 10 | {v:.0f} |" for n, v in sc["n"]]
-    L += [f"| n = 10, m = {m} | {v:.0f} |" for m, v in sc["m"]]
-    L += [f"| n = m = 10, K = {k} steps | {v:.0f} |" for k, v in sc["K"]]
+    small = [(n, t) for n, t in sc["n"] if n <= 5]
+    large = [(n, t) for n, t in sc["n"] if n >= 10]
+    L += [
+        "",
+        "## Scaling (`results/scaling.png`)",
+        "",
+        "Time per evaluation, numba, batch 256 up to 10 robots, 64 up to 20, 8 beyond.",
+        "",
+        "| size | us / evaluation | evaluations / s |",
+        "|---|---:|---:|",
+    ]
+    L += [f"| n = {n}, m = 10 | {t * 1e6:,.1f} | {1 / t:,.0f} |" for n, t in sc["n"]]
+    L += [f"| n = 10, m = {m} | {t * 1e6:,.1f} | {1 / t:,.0f} |" for m, t in sc["m"]]
+    L += [f"| n = m = 10, K = {k} steps | {t * 1e6:,.1f} | {1 / t:,.0f} |" for k, t in sc["K"]]
     k0, k1 = sc["K"][0], sc["K"][-1]
-    L += ["", f"{k1[0] // k0[0]}x the steps per segment costs {k0[1] / k1[1]:.2f}x the time.", ""]
+    L += [
+        "",
+        "Measured exponents (least squares of log time against log size) beside the operation count's:",
+        "",
+        f"- robots, n >= 10 (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
+        if len(large) > 1
+        else "",
+        f"- robots, n <= 5 (the information form, O(n^4) flops a segment, in vector lanes; per-row "
+        f"overheads dominate at these sizes): **{exponent(small):.2f}**"
+        if len(small) > 1
+        else "",
+        f"- segments m (O(m)): **{exponent(sc['m']):.2f}**",
+        f"- steps K (O(log K), the moment sums by doubling): {k1[0] // k0[0]}x the steps cost "
+        f"{k1[1] / k0[1]:.2f}x the time",
+        "",
+    ]
     L += [
         "## joblib: one batch in process vs split over 2 loky workers (case1)",
         "",
@@ -376,7 +585,7 @@ def main(argv=None) -> int:
         "|---:|---:|---:|---:|",
     ]
     L += [f"| {N} | {a:.2f} | {b:.2f} | {a / b:.2f}x |" for N, a, b in be]
-    text = "\n".join(L) + "\n"
+    text = "\n".join(line for line in L if line is not None) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench.md").write_text(text)

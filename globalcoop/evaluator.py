@@ -320,13 +320,8 @@ class CostEvaluator:
         V, w = sc.inputs(U)
         poses = euler_poses(np.array(sc.starts), V, w, sc.steps, sc.dt)
         cost, _, covs = self._forward(U[None], keep=True)
-        return Rollout(
-            times=sc.dt * np.arange(poses.shape[0]),
-            poses=poses,
-            ranging_steps=np.cumsum(sc.steps),
-            covariances=covs[:, 0],
-            cost=float(cost[0]),
-        )
+        times, steps = sc.dt * np.arange(poses.shape[0]), np.cumsum(sc.steps)
+        return Rollout(times=times, poses=poses, ranging_steps=steps, covariances=covs[:, 0], cost=float(cost[0]))
 
     def cost_gradient(self, U: np.ndarray) -> tuple[float, np.ndarray]:
         """``C(U)`` and its exact gradient, shape (2nm,); see :meth:`gradient`."""
@@ -468,6 +463,8 @@ class _CompiledEvaluator(CostEvaluator):
 
         _notice_compilation()
         self._arrays = _kernel.scenario_arrays(scenario)
+        self._no_jac: tuple | None = None  # the values-only pass's empty Jacobians, made once
+        self._cols: dict[bool, np.ndarray] = {}
         super().__init__(scenario, backend)
 
     def _forward_checked(self, X, repair: bool) -> Forward:
@@ -496,15 +493,14 @@ class _CompiledEvaluator(CostEvaluator):
             cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)
             g, g_jac = smooth_constraints_row(U, pos, dpos, dlast, self._columns(repair), self._arrays[3], repair)
             return SmoothValues(float(cost), float(total.sum()), worst, grad, g, g_jac, pos, dpos)
-        # the values alone, from the real pass, through the same compiled algebra
-        real = self.forward(x[None], repair=repair)
-        U, pos, n = real.inputs[0], real.positions[0], self.scenario.n_robots
-        g, g_jac = smooth_constraints_row(
-            U, pos, np.zeros((*pos.shape, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), dtype=np.int64),
-            self._arrays[3], repair,
-        )  # fmt: skip
-        cost, violation = float(real.cost[0]), float(real.violations[0].sum())
-        return SmoothValues(cost, violation, real.worst[0], np.zeros(0), g, g_jac, pos, np.zeros((*pos.shape, 0)))
+        # the values alone, from the real pass, through the same compiled algebra (and the same empty
+        # Jacobians each time: gradient methods ask for values as often as for gradients)
+        cost, pos, total, worst, U = self._compiled(_writable(x[None]), repair=repair)
+        n, m = self.scenario.n_robots, self.scenario.n_segments
+        self._no_jac = self._no_jac or (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
+        no_dpos, no_dlast, no_cols = self._no_jac
+        g, g_jac = smooth_constraints_row(U[0], pos[0], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
+        return SmoothValues(float(cost[0]), float(total[0].sum()), worst[0], no_dlast[0], g, g_jac, pos[0], no_dpos)
 
     def _forward(self, X: np.ndarray, keep: bool = False):
         cost, pos, _, _, _, covs = self._compiled(X, keep=True) if keep else (*self._compiled(X), None)
@@ -512,10 +508,12 @@ class _CompiledEvaluator(CostEvaluator):
 
     def _columns(self, repair: bool) -> np.ndarray:
         """Robot k's decision variables, (n, 2 free): (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
-        sc = self.scenario
-        free = sc.n_segments - (1 if repair else 0)
-        seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
-        return (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
+        if repair not in self._cols:  # asked at every gradient: made once per mode
+            sc = self.scenario
+            free = sc.n_segments - (1 if repair else 0)
+            seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
+            self._cols[repair] = (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
+        return self._cols[repair]
 
     def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):
         """The kernel's (cost, positions, violation sums, maxima, full inputs[, covariances (N, m, 3n, 3n)])."""

@@ -19,6 +19,8 @@ The generic classes (``BatchProblem``, ``BatchEvaluation``,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._checks import number
@@ -267,7 +269,7 @@ class TrajectoryProblem(BatchProblem):
         """The goal equalities (2n,), final position minus goal, and their Jacobian (2n, d); none under repair."""
         d = dpos.shape[-1]
         if self.constraints == "repair":
-            return np.zeros(0), np.zeros((0, d))
+            return _NONE, np.zeros((0, d))
         return (pos[-1] - self.scenario.goals).ravel(), dpos[-1].reshape(2 * self.scenario.n_robots, d)
 
     def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
@@ -281,10 +283,14 @@ class TrajectoryProblem(BatchProblem):
         (``(k, 0)``) and only the real pass is made.
         """
         sm = self.evaluator.smooth_constraints(x, repair=self.constraints == "repair", jac=jac)
-        feasible = bool(self.feasible_mask(sm.worst) and np.isfinite(sm.cost))
+        feasible = bool((sm.worst <= self.tolerances).all()) and math.isfinite(sm.cost)
         h, h_jac = self._goal(sm.positions, sm.positions_jac)
         # the evaluator's inequalities are in scipy's sign (>= 0); the contract's G is their negation (exact)
         return SmoothConstraints.from_scipy(sm.cost, sm.violation, feasible, sm.grad, sm.ineq, sm.ineq_jac, h, h_jac)
+
+
+#: No goal equalities (repair meets them by construction); never written, it has no element.
+_NONE = np.zeros(0)
 
 
 @as_problem.register

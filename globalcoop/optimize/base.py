@@ -278,9 +278,8 @@ class Objective:
         sm = self.problem.smooth_constraints(x, jac=jac)
         self.problem.charge(charge)
         self.njev += int(jac)
-        cost = np.array([sm.cost])
-        objective = self.problem.penalised_value(cost, np.array([sm.violation]))
-        self._record(x[None], objective, cost, np.array([sm.violation]), np.array([sm.feasible]))
+        objective = float(self.problem.penalised_value(np.array([sm.cost]), np.array([sm.violation]))[0])
+        self._record_one(np.asarray(x, dtype=float), objective, float(sm.cost), float(sm.violation), bool(sm.feasible))
         self._after_batch()
         return sm
 
@@ -306,29 +305,35 @@ class Objective:
 
     def _record(self, X, objective, cost, violation, feasible) -> None:
         # every batch passes here: array methods and scalars, not numpy's wrappers (a tenth of the time each)
+        if len(objective) == 1:
+            self._record_one(X[0], float(objective[0]), float(cost[0]), float(violation[0]), bool(feasible[0]))
+            return
         # the lowest penalised objective, whatever its feasibility (the restoration's start)
         j = int(objective.argmin())
         oj = float(objective[j])
         if math.isfinite(oj) and (self._best_objective is None or oj < self._best_objective[0]):
             self._best_objective = (oj, X[j].copy(), float(cost[j]))
         # feasible first, then the lower true cost; while none is feasible, the lower violation
-        if len(feasible) == 1:
-            i = 0
-        else:
-            i = int(np.where(feasible, cost, np.inf).argmin()) if feasible.any() else 0
-        if feasible[i]:
-            cand = (0.0, float(cost[i]))
+        i = int(np.where(feasible, cost, np.inf).argmin()) if feasible.any() else int(violation.argmin())
+        self._record_one(X[i], None, float(cost[i]), float(violation[i]), bool(feasible[i]))
+
+    def _record_one(self, x, objective: float | None, cost: float, violation: float, feasible: bool) -> None:
+        """:meth:`_record` of one point (``objective`` None: the batch's lowest objective is recorded already)."""
+        if objective is not None and math.isfinite(objective):
+            if self._best_objective is None or objective < self._best_objective[0]:
+                self._best_objective = (objective, x.copy(), cost)
+        if feasible:
+            cand = (0.0, cost)
             for t in self._trackers:
-                t.offer(X[i], float(cost[i]))
+                t.offer(x, cost)
         else:
-            i = int(violation.argmin())
-            cand = (1.0, float(violation[i]))
-        if not np.isfinite(cand[1]) and self._best is not None:
+            cand = (1.0, violation)
+        if not math.isfinite(cand[1]) and self._best is not None:
             return
         if self._best is None or cand < self._best[0]:
-            self._best = (cand, X[i].copy(), float(cost[i]), float(violation[i]), bool(feasible[i]))
-            if feasible[i]:
-                self.history.append((self.nfev, float(cost[i])))
+            self._best = (cand, x.copy(), cost, violation, feasible)
+            if feasible:
+                self.history.append((self.nfev, cost))
 
     @property
     def best(self) -> tuple[np.ndarray, float, float, bool] | None:

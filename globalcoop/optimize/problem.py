@@ -28,6 +28,7 @@ Nothing here knows of robots: this module is the bottom of the optimiser layer.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -248,6 +249,12 @@ class BatchProblem:
         """The objective a method sees, (N,): ``cost + penalty_weight * violation`` (the cost if unconstrained)."""
         if self.n_constraints == 0:
             return np.asarray(cost, dtype=float)
+        cost, violation = np.asarray(cost, dtype=float), np.asarray(violation, dtype=float)
+        if cost.shape == violation.shape == (1,):  # one point (gradient methods): Python floats are numpy's doubles
+            v = float(violation[0])
+            v = math.inf if math.isnan(v) else v
+            o = float(cost[0]) + self.penalty_weight * v
+            return np.array([math.inf if math.isnan(o) else o])
         violation = np.where(np.isnan(violation), np.inf, violation)
         with np.errstate(invalid="ignore"):
             objective = np.asarray(cost, dtype=float) + self.penalty_weight * violation
