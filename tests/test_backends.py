@@ -239,3 +239,19 @@ def test_the_compiled_judge_gives_numpys_bits():
     for a, b in ((ref.objective, objective), (ref.violation, violation), (ref.excess, excess)):
         assert a.tobytes() == b.tobytes()
     assert (ref.feasible == feasible).all() and feasible[25:30].any()
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+def test_a_thirty_robot_gradient_matches_central_differences(mode):
+    """The adjoint (its products reordered along rows for speed, the same bits) at 30 robots, where the
+    push-through ranging update is used, against central differences of the evaluation."""
+    sc = fleet(30, 3)
+    pr = gc.TrajectoryProblem(sc, mode)
+    x = pr.initial_guess() + np.random.default_rng(4).normal(0, 0.02, pr.n_var)
+    ev = pr.evaluator
+    g = ev.gradient(x, repair=mode == "repair")
+    h = 1e-6
+    E = np.eye(pr.n_var) * h
+    f = (lambda Z: ev.forward(Z, repair=True).cost) if mode == "repair" else ev.cost_batch
+    central = (f(x + E) - f(x - E)) / (2 * h)
+    np.testing.assert_allclose(g.grad, central, rtol=1e-5, atol=1e-4 * (1 + np.abs(g.grad).max()))
