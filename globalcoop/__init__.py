@@ -56,7 +56,7 @@ _DOMAIN = {
     "testbed": ("families", "instances"),
 }
 #: The experiment's public names (the layer above the domain).
-_EXPERIMENT = ("Experiment", "load_experiment", "run_experiment")
+_EXPERIMENT = ("Experiment", "best_run", "load_experiment", "run_experiment")
 _HOME = (
     {name: "optimize" for name in _OPTIMIZE}
     | {n: mod for mod, names in _DOMAIN.items() for n in names}
@@ -88,7 +88,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
     from .catalogue import get_problem, problem_names, register_problem  # noqa: F401
     from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
-    from .experiment import Experiment, load_experiment, run_experiment  # noqa: F401
+    from .experiment import Experiment, best_run, load_experiment, run_experiment  # noqa: F401
     from .montecarlo import Validation, validate  # noqa: F401
     from .optimize import (  # noqa: F401
         BatchEvaluation,

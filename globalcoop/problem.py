@@ -37,6 +37,7 @@ from .optimize.problem import (
     SmoothConstraints,
     as_problem,
 )
+from .perturbed import PerturbedObjective
 from .scenario import Scenario
 
 __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
@@ -44,8 +45,9 @@ __all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstrai
 CONSTRAINT_MODES = ("repair", "penalty")
 
 
-#: What a trajectory problem minimises: the planned ``ln det P_m``, or its Monte-Carlo (filter-run) estimate.
-OBJECTIVES = ("planned", "monte-carlo")
+#: What a trajectory problem minimises: the planned ``ln det P_m``, its Monte-Carlo (filter-run) estimate, or
+#: the planned cost averaged over the inputs' noise to second order (:mod:`globalcoop.perturbed`).
+OBJECTIVES = ("planned", "monte-carlo", "perturbed")
 
 
 class TrajectoryProblem(BatchProblem):
@@ -71,9 +73,12 @@ class TrajectoryProblem(BatchProblem):
         Strict feasibility: the largest goal miss any robot may have [m].
     backend : {"auto", "numba", "numpy"}
         The evaluator's (:class:`CostEvaluator`); the values agree to rounding.
-    objective : {"planned", "monte-carlo"}
+    objective : {"planned", "monte-carlo", "perturbed"}
         ``"planned"``: the cost is ``C(U) = ln det P_m`` of the noise-free
-        EKF. ``"monte-carlo"``: the cost is the empirical ``ln det`` of the
+        EKF. ``"perturbed"``: ``C`` averaged over the inputs' per-segment
+        noise to second order (:class:`~globalcoop.perturbed.PerturbedObjective`,
+        ``4nm + 1`` evaluator rows an evaluation, deterministic; no exact
+        gradients). ``"monte-carlo"``: the cost is the empirical ``ln det`` of the
         final errors of ``trials`` simulated runs of ``filter`` on ``U``
         (:class:`~globalcoop.montecarlo.MonteCarloObjective`, what
         :func:`~globalcoop.validate` measures), on draws fixed by ``seed``
@@ -128,11 +133,14 @@ class TrajectoryProblem(BatchProblem):
         if objective not in OBJECTIVES:
             raise GlobalcoopError(f"objective: unknown {objective!r}; choose one of {', '.join(OBJECTIVES)}")
         mc = {"trials": trials, "filter": filter, "tracking": tracking, "seed": seed}
-        if objective == "planned":
+        self.perturbed: PerturbedObjective | None = None
+        if objective != "monte-carlo":
             given = [k for k, v in mc.items() if v is not None]
             if given:
-                raise GlobalcoopError(f"{given[0]}: only for objective='monte-carlo', not 'planned'")
+                raise GlobalcoopError(f"{given[0]}: only for objective='monte-carlo', not {objective!r}")
             self.monte_carlo = None
+            if objective == "perturbed":
+                self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
         else:
             self.monte_carlo = MonteCarloObjective(scenario, trials, filter, tracking, seed)
             self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
@@ -220,11 +228,14 @@ class TrajectoryProblem(BatchProblem):
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         f = self.evaluator.forward(X, repair=self.constraints == "repair")
-        cost = (
-            f.cost
-            if self.monte_carlo is None
-            else self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))
-        )
+        if self.monte_carlo is not None:
+            cost = self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))
+        elif self.objective == "perturbed":
+            if self.perturbed is None:
+                self.perturbed = PerturbedObjective(self.scenario, self.evaluator)
+            cost = self.perturbed(np.where(np.isfinite(f.cost)[:, None], f.inputs, 0.0), f.cost)
+        else:
+            cost = f.cost
         if self.evaluator.backend == "numba":  # the compiled judge: one call where numpy takes twenty
             objective, violation, excess, feasible = kernel_modules()[0].judge(
                 cost, f.violations, f.worst, self.tolerances, float(self.penalty_weight)

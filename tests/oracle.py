@@ -69,6 +69,25 @@ def oracle_cost(sc, U):
     return oracle_run(sc, U)[0]
 
 
+def oracle_perturbed(sc, U):
+    """The planned cost averaged over the inputs' noise to second order, term by term (docs/model.md):
+    C(U) + 1/2 sum_k [C(U + s_k e_k) + C(U - s_k e_k) - 2 C(U)], s_k = sigma / sqrt(K_j), one input at a time."""
+    U = np.asarray(U, dtype=float)
+    n, m = sc.n_robots, sc.n_segments
+    c0 = oracle_cost(sc, U)
+    total = c0
+    for j in range(m):
+        for r in range(n):
+            for which, sigma in ((0, sc.sigma_v), (1, sc.sigma_w)):
+                k = 2 * (j * n + r) + which
+                s = sigma / np.sqrt(sc.steps[j])
+                up, down = U.copy(), U.copy()
+                up[k] += s
+                down[k] -= s
+                total += 0.5 * (oracle_cost(sc, up) + oracle_cost(sc, down) - 2.0 * c0)
+    return total
+
+
 def oracle_worst_violations(sc, U):
     """Per kind (speed, turning, separation, goal), the largest single violation, step by step.
 

@@ -24,7 +24,7 @@ LAYERS = {
     "foundation": ("errors", "_checks", "_io", "_registry"),
     "maths": ("model", "filters", "_kernel", "_lanes"),
     "optimize": ("optimize",),
-    "domain": ("scenario", "evaluator", "montecarlo", "problem", "testbed", "targets", "catalogue"),
+    "domain": ("scenario", "evaluator", "montecarlo", "perturbed", "problem", "testbed", "targets", "catalogue"),
     "experiment": ("experiment", "runner"),
     "report": ("report",),
     "cli": ("cli",),

@@ -37,6 +37,7 @@ from ..optimize import minimize, start_point
 from ..optimize.ecosystem import CocoProblem
 from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
+from ..perturbed import PerturbedObjective
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
 from .plugins import Plugin, import_plugins
@@ -177,15 +178,19 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
     base = record_base(
         exp_name, fingerprint, spec, budget, options, initial, _versions(method_spec(spec.method).library)
     )
+    monte_carlo = objective.get("objective") == "monte-carlo"
     if objective:
-        base |= {"objective": objective["objective"], "objective_options": {k: objective.get(k) for k in MC_KEYS}}
+        base |= {"objective": objective["objective"],
+                 "objective_options": {k: objective.get(k) for k in MC_KEYS} if monte_carlo else {}}  # fmt: skip
 
     def body() -> dict:
         prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
-        if objective:  # the settings in force, defaults included
+        if monte_carlo:  # the settings in force, defaults included
             mc = prob.monte_carlo
             base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
             base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
+        elif objective:  # the perturbed criterion at the start
+            base["initial_cost"] = jsonable(float(PerturbedObjective(scenario)(U0[None])[0]))
         r = minimize(
             prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
             catch=(Exception,), timeout_s=timeout_s,

@@ -522,12 +522,14 @@ def _objective(r: _Reading) -> dict[str, Any]:
     kind = table.get("kind", "planned")
     if kind not in OBJECTIVES:
         raise fail("objective", f"kind: must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
+    if kind != "monte-carlo" and len(table) > ("kind" in table):
+        raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
     if kind == "planned":
-        if len(table) > ("kind" in table):
-            raise fail("objective", f"{sorted(set(table) - {'kind'})[0]}: only for kind = 'monte-carlo'")
         return {}
     if r.checked["problems"] or not r.checked["scenarios"]:
-        raise fail("objective", "kind = 'monte-carlo' is for trajectory problems only (scenarios)")
+        raise fail("objective", f"kind = {kind!r} is for trajectory problems only (scenarios)")
+    if kind == "perturbed":
+        return {"objective": kind}
     need = max(3 * sc.n_robots + 1 for sc in r.checked["scenarios"].values())
     try:  # the trials bound of the largest scenario holds for every one
         return {"objective": kind} | check_settings(need, **{k: table.get(k) for k in MC_KEYS})

@@ -31,6 +31,7 @@ __all__ = [
     "RUN_KEY",
     "DirectoryLock",
     "RunsScan",
+    "best_run",
     "directory_scenarios",
     "failed_record",
     "read_manifest",
@@ -374,3 +375,51 @@ def set_lines_aside(runs: Path, numbers: list[int], kind: str = "changed-") -> P
             continue  # taken between the check and the open: try the next name
     atomic_write(runs, "".join(line for no, line in enumerate(lines, start=1) if no not in drop))
     return dst
+
+
+def best_run(directory: str | Path, scenario: str | Scenario, *, objective: str = "planned") -> dict:
+    """The record of the best strictly feasible run of ``scenario`` in a run directory: where to start a refinement.
+
+    Plan, then refine: ``x0 = problem.from_full(np.array(best_run(d, sc)["x"]))`` starts a run (on the
+    Monte-Carlo objective, on the perturbed plan, or with another method) from the best trajectory an
+    earlier experiment planned.
+
+    Parameters
+    ----------
+    directory : str or Path
+        A run directory (its ``runs.jsonl`` and ``experiment.json``).
+    scenario : str or Scenario
+        The scenario's name, or the scenario itself: then the directory's definition of that name
+        (its manifest's) must be the same scenario, number for number.
+    objective : str
+        The objective the run minimised: ``"planned"`` (the default), ``"monte-carlo"`` or ``"perturbed"``.
+
+    Returns
+    -------
+    dict
+        The record (its ``x`` is the full ``U``, shape (2nm,)).
+
+    Raises
+    ------
+    GlobalcoopError
+        Naming the directory when it holds no such run, or defines the scenario differently.
+    """
+    directory = Path(directory)
+    name = scenario.name if isinstance(scenario, Scenario) else scenario
+    if not isinstance(name, str):
+        raise GlobalcoopError(f"scenario: expected a name or a Scenario, got {type(scenario).__name__}")
+    runs = directory / RUNS_FILE
+    if not runs.is_file():
+        raise GlobalcoopError(f"{directory}: no {RUNS_FILE} (not a run directory)")
+    if isinstance(scenario, Scenario):
+        defined = directory_scenarios(directory).get(name)
+        if defined is not None and defined.to_dict() != scenario.to_dict():
+            raise GlobalcoopError(f"{directory}: its scenario {name!r} is defined with other numbers than the given")
+    found = [
+        r for r in read_runs(runs)
+        if r.get("scenario") == name and r.get("error") is None and r.get("feasible") and r.get("x") is not None
+        and r.get("objective", "planned") == objective and isinstance(r.get("fun"), (int, float))
+    ]  # fmt: skip
+    if not found:
+        raise GlobalcoopError(f"{directory}: no strictly feasible {objective} run of scenario {name!r}")
+    return min(found, key=lambda r: (r["fun"], r["method"], r["seed"]))

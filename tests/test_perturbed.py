@@ -1,0 +1,99 @@
+"""The noise-aware planning criterion (``objective="perturbed"``): its value, its determinism, and runs on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from oracle import oracle_perturbed
+
+import globalcoop as gc
+from globalcoop.perturbed import PerturbedObjective, input_sigmas
+
+
+@pytest.mark.parametrize("name", ["case1", "case2"])
+def test_the_criterion_at_the_straight_guess_is_the_step_by_step_sum(name):
+    sc = gc.get_scenario(name)
+    U = sc.initial_guess("straight")
+    value = PerturbedObjective(sc)(U[None])[0]
+    assert value == pytest.approx(oracle_perturbed(sc, U), abs=1e-7)
+    # not the planned cost: the curvature term is there
+    assert abs(value - gc.CostEvaluator(sc).cost(U)) > 1e-3
+
+
+def test_the_offsets_are_the_segment_means_of_the_step_noises():
+    sc = gc.make_formation(2, 3, segment_durations=(4.0, 10.0, 6.0))
+    s = input_sigmas(sc).reshape(3, 2, 2)  # segment, robot, (V, w)
+    for j, K in enumerate(sc.steps):
+        np.testing.assert_allclose(s[j, :, 0], sc.sigma_v / np.sqrt(K))
+        np.testing.assert_allclose(s[j, :, 1], sc.sigma_w / np.sqrt(K))
+
+
+def test_the_criterion_is_deterministic_and_batch_independent():
+    sc = gc.get_scenario("case1")
+    U = sc.initial_guess() + np.random.default_rng(0).normal(0, 0.01, (5, sc.dim))
+    a = PerturbedObjective(sc)(U)
+    b = np.concatenate([PerturbedObjective(sc)(U[i : i + 1]) for i in range(5)])
+    assert (a == b).all() and np.isfinite(a).all()
+    U[2, 0] = np.nan
+    assert np.isinf(PerturbedObjective(sc)(U)[2])
+
+
+@pytest.mark.parametrize("method", ["cmaes", "slsqp"])
+def test_a_run_on_the_criterion_respects_the_budget_and_the_tolerances(method):
+    sc = gc.get_scenario("case1")
+    prob = gc.TrajectoryProblem(sc, "repair", objective="perturbed")
+    assert not prob.has_smooth_constraints  # the exact gradients are the planned cost's
+    r = gc.minimize(prob, method, budget=600, seed=0)
+    assert r.nfev <= 600 and r.feasible
+    assert r.fun == pytest.approx(PerturbedObjective(sc)(r.x[None])[0], abs=1e-12)
+    again = gc.minimize(gc.TrajectoryProblem(sc, "repair", objective="perturbed"), method, budget=600, seed=0)
+    assert again.fun == r.fun and (again.x == r.x).all()
+
+
+def test_monte_carlo_settings_are_refused_for_it():
+    with pytest.raises(gc.GlobalcoopError, match="trials"):
+        gc.TrajectoryProblem(gc.get_scenario("case1"), objective="perturbed", trials=50)
+
+
+def test_an_experiment_on_the_criterion_records_and_reports_it(tmp_path):
+    from globalcoop.cli import main
+    from globalcoop.experiment import read_runs
+
+    exp = tmp_path / "e.toml"
+    exp.write_text('[experiment]\nname = "pert"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 60\n'
+                   '[experiment.objective]\nkind = "perturbed"\n')  # fmt: skip
+    assert main(["run", str(exp), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    recs = read_runs(tmp_path / "o" / "runs.jsonl")
+    sc = gc.get_scenario("case1")
+    for r in recs:
+        assert r["objective"] == "perturbed" and r["objective_options"] == {} and r["feasible"]
+        assert r["fun"] == pytest.approx(PerturbedObjective(sc)(np.array([r["x"]]))[0], abs=1e-12)
+        assert r["planned_cost"] == pytest.approx(gc.CostEvaluator(sc).cost(np.array(r["x"])), abs=1e-12)
+        assert r["initial_cost"] == pytest.approx(PerturbedObjective(sc)(sc.initial_guess()[None])[0], abs=1e-12)
+    assert main(["report", str(tmp_path / "o")]) == 0
+    exp.write_text(exp.read_text() + "trials = 50\n")
+    assert main(["run", str(exp), "--out", str(tmp_path / "p"), "--quiet"]) == 2
+
+
+def test_plan_then_refine_starts_from_a_run_directorys_best_trajectory(tmp_path):
+    """``gc.best_run`` finds the best strictly feasible planned trajectory of a scenario in a run directory;
+    a run on another objective starts there (``x0``), and is refused a directory that defines the scenario
+    otherwise or holds no such run."""
+    plan = gc.Experiment(name="plan", scenarios=["case1"], methods=["sa", "de"], seeds=2, budget=200)
+    gc.run_experiment(plan, tmp_path / "plan", quiet=True)
+    from globalcoop.experiment import read_runs
+
+    recs = [r for r in read_runs(tmp_path / "plan" / "runs.jsonl") if r["feasible"]]
+    best = gc.best_run(tmp_path / "plan", gc.get_scenario("case1"))
+    assert best["fun"] == min(r["fun"] for r in recs)
+    sc = gc.get_scenario("case1")
+    refine = gc.TrajectoryProblem(sc, "repair", objective="perturbed")
+    x0 = refine.from_full(np.array(best["x"]))
+    r = gc.minimize(refine, "cmaes", budget=300, seed=0, x0=x0)
+    assert r.feasible and r.fun <= PerturbedObjective(sc)(np.array([best["x"]]))[0]
+    with pytest.raises(gc.GlobalcoopError, match="other numbers"):
+        gc.best_run(tmp_path / "plan", sc.replace(sigma_range=0.2))
+    with pytest.raises(gc.GlobalcoopError, match="no strictly feasible"):
+        gc.best_run(tmp_path / "plan", "case2")
+    with pytest.raises(gc.GlobalcoopError, match="not a run directory"):
+        gc.best_run(tmp_path, "case1")
