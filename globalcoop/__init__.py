@@ -53,6 +53,7 @@ _DOMAIN = {
         "scenario_names",
     ),
     "targets": ("best_known",),
+    "refine": ("plan_then_refine",),
     "testbed": ("families", "instances"),
 }
 #: The experiment's public names (the layer above the domain).
@@ -110,6 +111,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
         to_pymoo,
     )
     from .problem import TrajectoryProblem  # noqa: F401
+    from .refine import plan_then_refine  # noqa: F401
     from .scenario import (  # noqa: F401
         Scenario,
         get_scenario,

@@ -41,6 +41,7 @@ class Opaque:
 
 
 TINY = gc.Experiment(name="x", scenarios=["case1"], methods=["sa"], seeds=1, budget=10)
+PAPER = Path(__file__).parents[1] / "results" / "paper"
 NEVER_WRITTEN = Path(tempfile.gettempdir()) / "globalcoop-api-types-never-written"
 
 # name -> (callable, valid keyword arguments); every keyword is swept
@@ -73,6 +74,11 @@ CALLS = {
     "FunctionProblem": (gc.FunctionProblem, {"f": sphere, "bounds": ([-1, -1], [1, 1]), "name": "f"}),
     "TrajectoryProblem": (gc.TrajectoryProblem, {"scenario": CASE1, "constraints": "repair"}),
     "CostEvaluator": (gc.CostEvaluator, {"scenario": CASE1}),
+    "plan_then_refine": (gc.plan_then_refine, {"problem": gc.TrajectoryProblem(CASE1, objective="perturbed"),
+                                               "budget": 40, "seed": 0, "plan_share": 0.5, "plan_method": "sa",
+                                               "refine_method": "sa", "plan_options": None, "refine_options": None,
+                                               "x0": None}),
+    "best_run": (gc.best_run, {"directory": PAPER, "scenario": "case1", "objective": "planned"}),
     "run_experiment": (gc.run_experiment, {"exp": TINY, "out": NEVER_WRITTEN, "force": False,
                                            "quiet": True, "n_jobs": 1, "backend": None, "scheduler": None,
                                            "seeds": None}),

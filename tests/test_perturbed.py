@@ -97,3 +97,31 @@ def test_plan_then_refine_starts_from_a_run_directorys_best_trajectory(tmp_path)
         gc.best_run(tmp_path / "plan", "case2")
     with pytest.raises(gc.GlobalcoopError, match="not a run directory"):
         gc.best_run(tmp_path, "case1")
+
+
+@pytest.mark.parametrize("objective", ["perturbed", "monte-carlo"])
+def test_plan_then_refine_spends_one_budget_and_ends_strictly_feasible(objective):
+    sc = gc.get_scenario("case1")
+    settings = {"trials": 20, "seed": 0} if objective == "monte-carlo" else {}
+    prob = gc.TrajectoryProblem(sc, "repair", objective=objective, **settings)
+    budget = 400 if objective == "perturbed" else 60
+    r = gc.plan_then_refine(prob, budget=budget, seed=3, plan_share=0.5)
+    assert r.nfev <= budget and r.feasible and r.method == "cmaes>cmaes"
+    assert r.history[0][0] <= budget // 2 < r.history[-1][0] <= budget  # the planning run's, then the refinement's
+    again = gc.plan_then_refine(gc.TrajectoryProblem(sc, "repair", objective=objective, **settings),
+                                budget=budget, seed=3, plan_share=0.5)  # fmt: skip
+    assert again.fun == r.fun and (again.x == r.x).all()
+    if objective == "perturbed":
+        assert r.fun == pytest.approx(PerturbedObjective(sc)(r.x[None])[0], abs=1e-12)
+
+
+def test_plan_then_refine_refuses_what_it_cannot_do():
+    sc = gc.get_scenario("case1")
+    with pytest.raises(gc.GlobalcoopError, match="planned cost"):
+        gc.plan_then_refine(gc.TrajectoryProblem(sc), budget=100, seed=0)
+    pert = gc.TrajectoryProblem(sc, objective="perturbed")
+    for share in (0.0, 1.0, 1.5):
+        with pytest.raises(gc.GlobalcoopError, match="plan_share"):
+            gc.plan_then_refine(pert, budget=100, seed=0, plan_share=share)
+    with pytest.raises(gc.GlobalcoopError, match="budget"):
+        gc.plan_then_refine(pert, budget=1, seed=0)

@@ -20,8 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._checks import choice
+from .._checks import path as as_path
 from .._io import atomic_write
 from ..errors import GlobalcoopError
+from ..problem import OBJECTIVES
 from ..scenario import Scenario, scenario_from_dict
 from .plugins import Plugin, import_plugins
 
@@ -404,7 +407,8 @@ def best_run(directory: str | Path, scenario: str | Scenario, *, objective: str 
     GlobalcoopError
         Naming the directory when it holds no such run, or defines the scenario differently.
     """
-    directory = Path(directory)
+    directory = as_path(directory, "directory")
+    choice(objective, "objective", OBJECTIVES)
     name = scenario.name if isinstance(scenario, Scenario) else scenario
     if not isinstance(name, str):
         raise GlobalcoopError(f"scenario: expected a name or a Scenario, got {type(scenario).__name__}")
