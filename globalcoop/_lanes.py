@@ -31,12 +31,14 @@ from numba import njit
 
 from ._kernel import FAST, INTERNAL, arc, combine, copy2, finish_sums, noise_terms, violation_sums
 
-#: The most rows computed together (a batch of fewer is one block as wide as the batch). Measured on case1
-#: and 5 robots (``experiments/bench.py``): 8 lanes gain 1.6x over the row kernel, 32 gain 2.4x, 64 gain 2.6x;
-#: a block of 64 keeps a 5-robot state (15 x 15 x 64 doubles, 115 kB) in the second-level cache.
+#: The most rows computed together (a batch of fewer is one block as wide as the batch). Measured on case1 and
+#: 5 robots at batch 256, against the row kernel (a side script, the figures in docs/speed.md): 8 lanes 1.6x,
+#: 32 lanes 2.4x, 64 lanes 2.6x; a block of 64 keeps a 5-robot state (15 x 15 x 64 doubles, 115 kB) in the
+#: second-level cache.
 LANES = 64
 
-#: The smallest batch the evaluator gives this kernel: below it, padding a block costs more than lanes save.
+#: The smallest batch the evaluator gives this kernel: at 8 rows the lanes were 1.2x to 1.6x the row kernel
+#: (case1 and 5 robots); shorter vector loops were not measured to gain.
 MIN_BATCH = 8
 
 #: The largest fleet with a lane kernel: the information form needs ``n (n - 1) / 2 <= 2 n`` pairs.
