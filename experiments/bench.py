@@ -351,25 +351,21 @@ def paper_total(commit: str) -> dict:
     Both run the experiment file of ``commit``: the grid grew since (15 seeds and peers), and a speed
     ratio needs the same runs on both sides.
     """
+    import os
     import subprocess
     import tempfile
 
     out = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        old = Path(tmp) / "old"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), commit], check=True)
-        try:
-            for label, tree in ((commit[:7], old), ("this tree", ROOT)):
-                t = time.perf_counter()
-                subprocess.run(
-                    [sys.executable, "-c", "import sys; from globalcoop.cli import main; sys.exit(main())",
-                     "run", str(old / "experiments" / "paper.toml"), "--out", str(Path(tmp) / label.replace(" ", "_")),
-                     "--quiet"],
-                    check=True, cwd=tree, env={**__import__("os").environ, "PYTHONPATH": str(tree)},
-                )  # fmt: skip
-                out[label] = time.perf_counter() - t
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+    with worktree(commit) as old, tempfile.TemporaryDirectory() as tmp:
+        for label, tree in ((commit[:7], old), ("this tree", ROOT)):
+            t = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-c", "import sys; from globalcoop.cli import main; sys.exit(main())",
+                 "run", str(old / "experiments" / "paper.toml"), "--out", str(Path(tmp) / label.replace(" ", "_")),
+                 "--quiet"],
+                check=True, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
+            )  # fmt: skip
+            out[label] = time.perf_counter() - t
     return out
 
 

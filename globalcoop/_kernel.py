@@ -272,6 +272,40 @@ def _workspace(n, dtype):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def _downdate(P, A, C, rows):
+    """``P[i, k] -= sum_u A[u, i] C[u, k]`` over ``u < rows``, on the upper triangle (``k >= i``), ``u`` in order.
+
+    Four rows at a time, then three (a case1 update's pairs), each element still taking them in order (the same
+    bits as one at a time), so that ``P`` is read and written a quarter as often: both forms of the ranging
+    update end with this product.
+    """
+    D = P.shape[0]
+    u = 0
+    while u + 4 <= rows:
+        for i in range(D):
+            a0, a1, a2, a3 = A[u, i], A[u + 1, i], A[u + 2, i], A[u + 3, i]
+            for k in range(i, D):
+                p = P[i, k] - a0 * C[u, k]
+                p -= a1 * C[u + 1, k]
+                p -= a2 * C[u + 2, k]
+                P[i, k] = p - a3 * C[u + 3, k]
+        u += 4
+    if u + 3 <= rows:
+        for i in range(D):
+            a0, a1, a2 = A[u, i], A[u + 1, i], A[u + 2, i]
+            for k in range(i, D):
+                p = P[i, k] - a0 * C[u, k]
+                p -= a1 * C[u + 1, k]
+                P[i, k] = p - a2 * C[u + 2, k]
+        u += 3
+    for v in range(u, rows):
+        for i in range(D):
+            a = A[v, i]
+            for k in range(i, D):
+                P[i, k] -= a * C[v, k]
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _range_update(P, px, py, sigma_range, ws):
     """``P <- (P^-1 + H^T R^-1 H)^-1`` for all pairs' ranges (:func:`globalcoop.model.information_update`).
 
@@ -323,22 +357,8 @@ def _range_update(P, px, py, sigma_range, ws):
                 for e in range(c):
                     acc -= M[c, e] * B[e, k]
                 B[c, k] = acc * inv
-        # P+ = P - W^T W, upper triangle, row by row; three pairs at a time, each element still taking them in
-        # order (the same bits), so that P is read and written a third as often
-        c = 0
-        while c + 3 <= npairs:
-            for i in range(D):
-                a0, a1, a2 = B[c, i], B[c + 1, i], B[c + 2, i]
-                for k in range(i, D):
-                    p = P[i, k] - a0 * B[c, k]
-                    p -= a1 * B[c + 1, k]
-                    P[i, k] = p - a2 * B[c + 2, k]
-            c += 3
-        for e in range(c, npairs):
-            for i in range(D):
-                a = B[e, i]
-                for k in range(i, D):
-                    P[i, k] -= a * B[e, k]
+        # P+ = P - W^T W, upper triangle
+        _downdate(P, B, B, npairs)
     else:
         # push-through: P+ = P - (E P)^T (I + J P_pp)^{-1} J E P with J = L L^T (2n, 2n)
         Pp = B
@@ -364,24 +384,8 @@ def _range_update(P, px, py, sigma_range, ws):
                 M[i, 2 * r + 1] = Y[i, 3 * r + 1]
             M[i, i] += 1.0
         _solve(M, Y)
-        # P+ = P - (E P)^T Y, upper triangle, row by row; four rows of Y at a time, each element still taking
-        # them in order (the same bits), so that P is read and written a quarter as often
-        n2 = 2 * n
-        u = 0
-        while u + 4 <= n2:
-            for i in range(D):
-                a0, a1, a2, a3 = Pp[u, i], Pp[u + 1, i], Pp[u + 2, i], Pp[u + 3, i]
-                for k in range(i, D):
-                    p = P[i, k] - a0 * Y[u, k]
-                    p -= a1 * Y[u + 1, k]
-                    p -= a2 * Y[u + 2, k]
-                    P[i, k] = p - a3 * Y[u + 3, k]
-            u += 4
-        for v in range(u, n2):
-            for i in range(D):
-                a = Pp[v, i]
-                for k in range(i, D):
-                    P[i, k] -= a * Y[v, k]
+        # P+ = P - (E P)^T Y, upper triangle
+        _downdate(P, Pp, Y, 2 * n)
     # symmetric by construction: keep the upper triangle's values (numpy symmetrises the same way to rounding)
     for i in range(D):
         for k in range(i + 1, D):
@@ -510,6 +514,34 @@ def arc(px, py, phi, gx, gy, K, dt):
     return dist / (dt * (-ratio if ratio.real < 0.0 else ratio)), theta / dt
 
 
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def unpack_params(params):
+    """``dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min`` from :func:`scenario_arrays`'s ``params``."""
+    return params[0], params[1], params[2], params[3], params[4], params[5], params[6]
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def dims(X, starts, steps):
+    """Rows ``N`` and their length ``d``, robots ``n``, segments ``m``, the state's ``3n``, the full inputs'
+    ``2nm``, and where the last segment's inputs start, ``2n(m - 1)``."""
+    N, d = X.shape
+    n, m = starts.shape[0], steps.shape[0]
+    return N, d, n, m, 3 * n, 2 * n * m, 2 * n * (m - 1)
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def refused_row(X, i, U, total, worst):
+    """Row ``i`` is not finite: its inputs as given with a NaN solved segment, violations ``inf``."""
+    d = X.shape[1]
+    for k in range(d):
+        U[i, k] = X[i, k]
+    for k in range(d, U.shape[1]):
+        U[i, k] = np.nan
+    for k in range(total.shape[1]):
+        total[i, k] = np.inf
+        worst[i, k] = np.inf
+
+
 @njit(cache=True, error_model="numpy", fastmath=FAST)
 def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
     """Cost (N,), ranging positions (N, m, n, 2), violation sums and maxima (N, 4) and full inputs of every row.
@@ -534,15 +566,8 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
         ``U`` (N, 2nm): the full inputs evaluated. Non-finite rows get cost and violations ``inf`` and a NaN
         last segment under repair; their positions are those of the zero row.
     """
-    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = (
-        params[0], params[1], params[2], params[3], params[4], params[5], params[6]
-    )  # fmt: skip
-    N, d = X.shape
-    n = starts.shape[0]
-    m = steps.shape[0]
-    D = 3 * n
-    full = 2 * n * m
-    last = 2 * n * (m - 1)  # where the last segment's inputs start
+    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = unpack_params(params)
+    N, d, n, m, D, full, last = dims(X, starts, steps)
     keep = covs.shape[0] > 0
     cost = np.empty(N, dtype=X.dtype)
     pos = np.zeros((N, m, n, 2), dtype=X.dtype)
@@ -624,11 +649,7 @@ def forward_rows(X, starts, goals, steps, params, P0, covs, share, repair):
             U[i] = u
             violation_sums(u, pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
         else:
-            for k in range(d):
-                U[i, k] = X[i, k]
-            U[i, d:] = np.nan
-            total[i, :] = np.inf
-            worst[i, :] = np.inf
+            refused_row(X, i, U, total, worst)
     return cost, pos, total, worst, U
 
 
@@ -671,15 +692,8 @@ def forward_real(X, starts, goals, steps, params, P0, covs, repair):
     The evaluator's row kernel for real batches (a complex batch goes to :func:`forward_rows`). Compiled
     alone, it is a third of the first call's compilation that ``forward_rows`` is.
     """
-    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = (
-        params[0], params[1], params[2], params[3], params[4], params[5], params[6]
-    )  # fmt: skip
-    N, d = X.shape
-    n = starts.shape[0]
-    m = steps.shape[0]
-    D = 3 * n
-    full = 2 * n * m
-    last = 2 * n * (m - 1)
+    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = unpack_params(params)
+    N, d, n, m, D, full, last = dims(X, starts, steps)
     keep = covs.shape[0] > 0
     cost = np.empty(N)
     pos = np.zeros((N, m, n, 2))
@@ -711,13 +725,7 @@ def forward_real(X, starts, goals, steps, params, P0, covs, repair):
                 U[i, k] = u[k]
             violation_sums(u, pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
         else:
-            for k in range(d):
-                U[i, k] = X[i, k]
-            for k in range(d, full):
-                U[i, k] = np.nan
-            for k in range(4):
-                total[i, k] = np.inf
-                worst[i, k] = np.inf
+            refused_row(X, i, U, total, worst)
     return cost, pos, total, worst, U
 
 

@@ -29,7 +29,19 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernel import FAST, INTERNAL, arc, combine, copy2, finish_sums, noise_terms, violation_sums
+from ._kernel import (
+    FAST,
+    INTERNAL,
+    arc,
+    combine,
+    copy2,
+    dims,
+    finish_sums,
+    noise_terms,
+    refused_row,
+    unpack_params,
+    violation_sums,
+)
 
 #: The most rows computed together (a batch of fewer is one block as wide as the batch). Measured on case1 and
 #: 5 robots at batch 256, against the row kernel (a side script, the figures in docs/speed.md): 8 lanes 1.6x,
@@ -276,15 +288,8 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
     ``X`` (N, 2nm), or (N, 2n(m-1)) with ``repair``, float64; the scenario's arrays as for ``forward_rows``
     (at most :data:`MAX_ROBOTS` robots). Returns ``cost, positions, total, worst, U`` as it does.
     """
-    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = (
-        params[0], params[1], params[2], params[3], params[4], params[5], params[6]
-    )  # fmt: skip
-    N, d = X.shape
-    n = starts.shape[0]
-    m = steps.shape[0]
-    D = 3 * n
-    full = 2 * n * m
-    last = 2 * n * (m - 1)
+    dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = unpack_params(params)
+    N, d, n, m, D, full, last = dims(X, starts, steps)
     npairs = n * (n - 1) // 2
     cost = np.empty(N)
     pos = np.zeros((N, m, n, 2))
@@ -365,9 +370,5 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
                     U[i, k] = u[k, lane]
                 violation_sums(U[i], pos[i], n, m, v_max, r_min, rho_min, goals, total[i], worst[i])
             else:
-                for k in range(d):
-                    U[i, k] = X[i, k]
-                U[i, d:] = np.nan
-                total[i, :] = np.inf
-                worst[i, :] = np.inf
+                refused_row(X, i, U, total, worst)
     return cost, pos, total, worst, U

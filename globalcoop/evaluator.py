@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._checks import field_error
+from ._checks import field_error, instance
 from .errors import GlobalcoopError, ScenarioError
 from .model import (
     GOAL_TOL,
@@ -213,8 +213,8 @@ class CostEvaluator:
     """
 
     def __new__(cls, scenario: Scenario | None = None, backend: str = "auto"):
-        if scenario is not None and not isinstance(scenario, Scenario):
-            raise GlobalcoopError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        if scenario is not None:
+            instance(scenario, "scenario", Scenario, "a Scenario")
         # the one place the backend is chosen: each backend is a subclass that overrides the computing methods
         if cls is CostEvaluator:
             if backend not in BACKENDS:
@@ -474,8 +474,7 @@ class _CompiledEvaluator(CostEvaluator):
         return self._compiled(X, repair=True)[4]
 
     def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:
-        from ._kernel import gradient_row
-
+        gradient_row = kernel_modules()[0].gradient_row
         cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)
         d = x.size
         jac = np.zeros((U.size, d))
@@ -485,8 +484,8 @@ class _CompiledEvaluator(CostEvaluator):
         return Gradient(float(cost), grad, U, pos, dpos, jac, total, worst)
 
     def _smooth_checked(self, x: np.ndarray, repair: bool, jac: bool) -> SmoothValues:
-        from ._kernel import gradient_row, smooth_constraints_row
-
+        kernel = kernel_modules()[0]
+        gradient_row, smooth_constraints_row = kernel.gradient_row, kernel.smooth_constraints_row
         if jac:
             # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
             # and the strict test come from it, as everywhere results are reported

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ._checks import number
+from ._checks import instance, number
 from .errors import GlobalcoopError
 from .evaluator import VIOLATION_COLUMNS, CostEvaluator, kernel_modules
 from .montecarlo import MonteCarloObjective
@@ -128,8 +128,7 @@ class TrajectoryProblem(BatchProblem):
         seed: int | None = None,
     ) -> None:
         super().__init__()
-        if not isinstance(scenario, Scenario):
-            raise GlobalcoopError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+        instance(scenario, "scenario", Scenario, "a Scenario")
         if objective not in OBJECTIVES:
             raise GlobalcoopError(f"objective: unknown {objective!r}; choose one of {', '.join(OBJECTIVES)}")
         mc = {"trials": trials, "filter": filter, "tracking": tracking, "seed": seed}
@@ -167,6 +166,8 @@ class TrajectoryProblem(BatchProblem):
         self.ineq_tol = ineq_tol
         self.eq_tol = eq_tol
         self.evaluator = CostEvaluator(scenario, backend)
+        if objective == "perturbed":  # on this problem's evaluator, so that its backend is used
+            self.perturbed = PerturbedObjective(scenario, self.evaluator)
         self.name = scenario.name
         sc = scenario
         free = sc.n_segments - (1 if constraints == "repair" else 0)
@@ -230,9 +231,7 @@ class TrajectoryProblem(BatchProblem):
         f = self.evaluator.forward(X, repair=self.constraints == "repair")
         if self.monte_carlo is not None:
             cost = self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))
-        elif self.objective == "perturbed":
-            if self.perturbed is None:
-                self.perturbed = PerturbedObjective(self.scenario, self.evaluator)
+        elif self.perturbed is not None:
             cost = self.perturbed(np.where(np.isfinite(f.cost)[:, None], f.inputs, 0.0), f.cost)
         else:
             cost = f.cost

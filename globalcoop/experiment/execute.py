@@ -37,7 +37,6 @@ from ..optimize import minimize, start_point
 from ..optimize.ecosystem import CocoProblem
 from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
-from ..perturbed import PerturbedObjective
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
 from .plugins import Plugin, import_plugins
@@ -190,7 +189,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
             base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
             base["initial_cost"] = jsonable(float(mc(U0[None])[0]))
         elif objective:  # the perturbed criterion at the start
-            base["initial_cost"] = jsonable(float(PerturbedObjective(scenario)(U0[None])[0]))
+            base["initial_cost"] = jsonable(float(prob.perturbed(U0[None])[0]))
         r = minimize(
             prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
             catch=(Exception,), timeout_s=timeout_s,
