@@ -45,8 +45,10 @@ def plan_then_refine(
         On the objective to refine on (``"monte-carlo"`` or ``"perturbed"``); the planning problem is
         the same scenario, constraint mode, tolerances and penalty on the planned cost.
     budget : int
-        Evaluations of both runs together: ``round(plan_share * budget)`` planned ones, the rest on
-        ``problem``'s objective. A planned evaluation counts as one, as a refined one does.
+        Evaluations of both runs together: at most ``round(plan_share * budget)`` planned ones and at
+        most the rest on ``problem``'s objective. A planned evaluation counts as one, as a refined one
+        does; planned evaluations the planning run leaves unspent (CMA-ES stops short of its budget by up
+        to a generation, or on its own criteria) are not handed to the dearer refinement.
     seed : int or SeedSequence
         Split into one seed for each run.
     plan_share : float
@@ -89,7 +91,8 @@ def plan_then_refine(
     if refine_options is None and refine_method == "cmaes":
         refine_options = {"sigma0": 0.02}
     start = problem.from_full(plan.x)
-    refined = minimize(problem, refine_method, budget=budget - plan.nfev, seed=refine_seed, x0=start,
+    # the complement of the share, not what the plan left: unspent cheap evaluations are not turned into dear ones
+    refined = minimize(problem, refine_method, budget=budget - plan_budget, seed=refine_seed, x0=start,
                        options=refine_options)  # fmt: skip
     history = tuple(plan.history) + tuple((plan.nfev + n, f) for n, f in refined.history)
     return dataclasses.replace(

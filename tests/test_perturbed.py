@@ -115,6 +115,18 @@ def test_plan_then_refine_spends_one_budget_and_ends_strictly_feasible(objective
         assert r.fun == pytest.approx(PerturbedObjective(sc)(r.x[None])[0], abs=1e-12)
 
 
+def test_plan_then_refine_spends_at_most_the_shares_complement_on_the_dear_objective():
+    """A planning run that stops short (CMA-ES converged, or a generation did not fit) leaves its unspent
+    planned evaluations unspent: the dear objective gets ``budget - round(plan_share * budget)`` at most."""
+    sc = gc.get_scenario("case1")
+    prob = gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", trials=20, seed=0)
+    budget, share = 2000, 0.99  # CMA-ES's generations of 12 do not divide 1,980: the plan stops short of it
+    r = gc.plan_then_refine(prob, budget=budget, seed=3, plan_share=share)
+    plan_nfev = int(r.message.split("(")[1].split(" ")[0])
+    assert plan_nfev < round(share * budget)
+    assert 0 < prob.nfev <= budget - round(share * budget) and r.nfev == plan_nfev + prob.nfev
+
+
 def test_plan_then_refine_refuses_what_it_cannot_do():
     sc = gc.get_scenario("case1")
     with pytest.raises(gc.GlobalcoopError, match="planned cost"):
