@@ -21,6 +21,20 @@ variance: a flat minimum keeps its value, a sharp one pays. One evaluation is
 ``4nm + 1`` rows of the same batched evaluator (49 for the paper's cases,
 about 2% of a Monte-Carlo evaluation's time), deterministic (no draws), and
 :meth:`globalcoop.TrajectoryProblem` minimises it with ``objective="perturbed"``.
+
+That form is an unscented mean whose centre weight is ``1 - 2nm``, negative:
+where ``C`` has a cusp (a ranging geometry at the edge of singular, as
+co-linear robots are, where any offset gains information), every one of the
+``2nm`` curvature terms is strongly negative and ``C_pert`` runs far below any
+value ``C`` takes near ``U`` (on ``line-test-3``'s straight guess -397 against
+``C = -70``), and an optimiser settles there (``results/robust``). The
+*unscented plan* (``objective="unscented"``) is the same idea with positive
+weights, the unscented transform with ``kappa = 0``::
+
+    C_ut(U) = 1/(2L) sum_k [C(U + sqrt(L) s_k e_k) + C(U - sqrt(L) s_k e_k)],   L = 2nm
+
+a mean of ``C`` over its ``2L`` sigma points, so it lies between their least
+and largest values; it is exact, as ``C_pert`` is, when ``C`` is quadratic.
 """
 
 from __future__ import annotations
@@ -46,18 +60,21 @@ def input_sigmas(scenario: Scenario) -> np.ndarray:
 
 
 class PerturbedObjective:
-    """``C_pert`` of full decision vectors (see the module): ``objective(U (N, 2nm)) -> (N,)``.
+    """``C_pert`` (or ``C_ut``) of full decision vectors (see the module): ``objective(U (N, 2nm)) -> (N,)``.
 
     Parameters
     ----------
     scenario : Scenario
     evaluator : CostEvaluator, optional
         The evaluator of ``C`` (the problem's own, so that its backend is used).
+    unscented : bool
+        ``C_ut``, the mean over the sigma points ``U +- sqrt(2nm) s_k e_k``, instead of ``C_pert``.
     """
 
-    def __init__(self, scenario: Scenario, evaluator: CostEvaluator | None = None) -> None:
+    def __init__(self, scenario: Scenario, evaluator: CostEvaluator | None = None, *, unscented: bool = False) -> None:
         self.scenario = scenario
         self.evaluator = evaluator if evaluator is not None else CostEvaluator(scenario)
+        self.unscented = bool(unscented)
         self.sigmas = input_sigmas(scenario)
         #: evaluator rows one evaluation costs: the point and two offsets per input
         self.rows_per_evaluation = 2 * scenario.dim + 1
@@ -67,11 +84,17 @@ class PerturbedObjective:
         U = np.asarray(U, dtype=float)
         N, L = U.shape
         c0 = self.evaluator.cost_batch(U) if nominal is None else np.asarray(nominal, dtype=float)
-        steps = np.diag(self.sigmas)
+        # the unscented transform's sigma points with kappa = 0 lie sqrt(L) standard deviations out
+        steps = np.diag(self.sigmas * (np.sqrt(L) if self.unscented else 1.0))
         # U + s_k e_k and U - s_k e_k for every k, (N, 2, L, L) -> (2 N L, L) rows
         rows = np.stack([U[:, None, :] + steps[None], U[:, None, :] - steps[None]], axis=1).reshape(-1, L)
         with np.errstate(invalid="ignore"):
             c = self.evaluator.cost_batch(rows).reshape(N, 2, L)
-            # C(U) + 1/2 sum_k [C(U + s_k e_k) + C(U - s_k e_k) - 2 C(U)]
-            out = c0 + 0.5 * (c[:, 0] + c[:, 1] - 2.0 * c0[:, None]).sum(axis=1)
+            if self.unscented:
+                # 1/(2L) sum_k [C(U + sqrt(L) s_k e_k) + C(U - sqrt(L) s_k e_k)]
+                out = (c[:, 0] + c[:, 1]).sum(axis=1) / (2 * L)
+                out = np.where(np.isfinite(c0), out, np.inf)  # a nominal path that breaks down is refused
+            else:
+                # C(U) + 1/2 sum_k [C(U + s_k e_k) + C(U - s_k e_k) - 2 C(U)]
+                out = c0 + 0.5 * (c[:, 0] + c[:, 1] - 2.0 * c0[:, None]).sum(axis=1)
         return np.where(np.isfinite(out), out, np.inf)

@@ -47,7 +47,7 @@ CONSTRAINT_MODES = ("repair", "penalty")
 
 #: What a trajectory problem minimises: the planned ``ln det P_m``, its Monte-Carlo (filter-run) estimate, or
 #: the planned cost averaged over the inputs' noise to second order (:mod:`globalcoop.perturbed`).
-OBJECTIVES = ("planned", "monte-carlo", "perturbed")
+OBJECTIVES = ("planned", "monte-carlo", "perturbed", "unscented")
 
 
 class TrajectoryProblem(BatchProblem):
@@ -73,13 +73,15 @@ class TrajectoryProblem(BatchProblem):
         Strict feasibility: the largest goal miss any robot may have [m].
     backend : {"auto", "numba", "numpy"}
         The evaluator's (:class:`CostEvaluator`); the values agree to rounding.
-    objective : {"planned", "monte-carlo", "perturbed"}
+    objective : {"planned", "monte-carlo", "perturbed", "unscented"}
         ``"planned"``: the cost is ``C(U) = ln det P_m`` of the noise-free
         EKF. ``"perturbed"``: ``C`` averaged over the inputs' per-segment
         noise to second order (:class:`~globalcoop.perturbed.PerturbedObjective`,
         ``4nm + 1`` evaluator rows an evaluation, deterministic; no exact
-        gradients). ``"monte-carlo"``: the cost is the empirical ``ln det`` of the
-        final errors of ``trials`` simulated runs of ``filter`` on ``U``
+        gradients); ``"unscented"``: the same average as the mean over the
+        unscented transform's sigma points (positive weights; docs/model.md).
+        ``"monte-carlo"``: the cost is the empirical ``ln det`` of the final
+        errors of ``trials`` simulated runs of ``filter`` on ``U``
         (:class:`~globalcoop.montecarlo.MonteCarloObjective`, what
         :func:`~globalcoop.validate` measures), on draws fixed by ``seed``
         (common random numbers: deterministic, and every candidate sees the
@@ -138,7 +140,7 @@ class TrajectoryProblem(BatchProblem):
             if given:
                 raise GlobalcoopError(f"{given[0]}: only for objective='monte-carlo', not {objective!r}")
             self.monte_carlo = None
-            if objective == "perturbed":
+            if objective in ("perturbed", "unscented"):
                 self.has_smooth_constraints = False  # exact gradients are the planned cost's, not this one's
         else:
             self.monte_carlo = MonteCarloObjective(scenario, trials, filter, tracking, seed)
@@ -166,8 +168,8 @@ class TrajectoryProblem(BatchProblem):
         self.ineq_tol = ineq_tol
         self.eq_tol = eq_tol
         self.evaluator = CostEvaluator(scenario, backend)
-        if objective == "perturbed":  # on this problem's evaluator, so that its backend is used
-            self.perturbed = PerturbedObjective(scenario, self.evaluator)
+        if objective in ("perturbed", "unscented"):  # on this problem's evaluator, so that its backend is used
+            self.perturbed = PerturbedObjective(scenario, self.evaluator, unscented=objective == "unscented")
         self.name = scenario.name
         sc = scenario
         free = sc.n_segments - (1 if constraints == "repair" else 0)

@@ -30,7 +30,7 @@ def plan_then_refine(
     *,
     budget: int,
     seed: int | np.random.SeedSequence | None,
-    plan_share: float = 0.5,
+    plan_share: float = 0.99,
     plan_method: str = "cmaes",
     refine_method: str = "cmaes",
     plan_options: dict[str, Any] | None = None,
@@ -42,7 +42,7 @@ def plan_then_refine(
     Parameters
     ----------
     problem : TrajectoryProblem
-        On the objective to refine on (``"monte-carlo"`` or ``"perturbed"``); the planning problem is
+        On the objective to refine on (``"monte-carlo"``, ``"perturbed"`` or ``"unscented"``); the planning problem is
         the same scenario, constraint mode, tolerances and penalty on the planned cost.
     budget : int
         Evaluations of both runs together: at most ``round(plan_share * budget)`` planned ones and at
@@ -52,13 +52,18 @@ def plan_then_refine(
     seed : int or SeedSequence
         Split into one seed for each run.
     plan_share : float
-        The planning run's share of the budget, in ``(0, 1)``. Not tuned: ``0.5`` until a study tunes
-        it on training instances.
+        The planning run's share of the budget, in ``(0, 1)``. The default leaves 200 of 20,000
+        evaluations to the refinement: chosen by ``experiments/robust.py`` on the five training
+        instances (``*-train-0``, never the test ones it reports on), from three splits of one cost in
+        filter runs (200 evaluations of 32 trials, 100 of 64, 50 of 128) and two steps. The six were
+        within 0.24 nats of validated ``ln det`` of each other, and the best two within 0.001
+        (``results/robust/training.csv``): it is a cheap split, not a sharply better one. With a
+        Monte-Carlo objective, ``trials=32`` is the matching choice.
     plan_method, refine_method : str
         Registered methods for the two runs.
     plan_options, refine_options : dict, optional
-        Their options. The refinement's default is ``{"sigma0": 0.02}`` for ``cmaes`` (steps of 2% of
-        the box around the planned optimum); not tuned either.
+        Their options. The refinement's default is ``{"sigma0": 0.05}`` for ``cmaes`` (steps of 5% of
+        the box around the planned optimum), chosen with ``plan_share`` from 0.02 and 0.05.
     x0 : ndarray, optional
         The planning run's start (the problem's own start by default).
 
@@ -89,7 +94,7 @@ def plan_then_refine(
     )  # fmt: skip
     plan = minimize(planned, plan_method, budget=plan_budget, seed=plan_seed, x0=x0, options=plan_options)
     if refine_options is None and refine_method == "cmaes":
-        refine_options = {"sigma0": 0.02}
+        refine_options = {"sigma0": 0.05}
     start = problem.from_full(plan.x)
     # the complement of the share, not what the plan left: unspent cheap evaluations are not turned into dear ones
     refined = minimize(problem, refine_method, budget=budget - plan_budget, seed=refine_seed, x0=start,

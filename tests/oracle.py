@@ -88,6 +88,25 @@ def oracle_perturbed(sc, U):
     return total
 
 
+def oracle_unscented(sc, U):
+    """The unscented plan, term by term (docs/model.md): the plain mean of C over the 2L sigma points
+    U +- sqrt(L) s_k e_k, L = 2nm, s_k = sigma / sqrt(K_j), one input at a time."""
+    U = np.asarray(U, dtype=float)
+    n, m = sc.n_robots, sc.n_segments
+    L = 2 * n * m
+    costs = []
+    for j in range(m):
+        for r in range(n):
+            for which, sigma in ((0, sc.sigma_v), (1, sc.sigma_w)):
+                k = 2 * (j * n + r) + which
+                for sign in (1.0, -1.0):
+                    V = U.copy()
+                    V[k] += sign * np.sqrt(L) * sigma / np.sqrt(sc.steps[j])
+                    costs.append(oracle_cost(sc, V))
+    assert len(costs) == 2 * L
+    return sum(costs) / len(costs)
+
+
 def oracle_worst_violations(sc, U):
     """Per kind (speed, turning, separation, goal), the largest single violation, step by step.
 

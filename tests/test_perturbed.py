@@ -1,23 +1,53 @@
-"""The noise-aware planning criterion (``objective="perturbed"``): its value, its determinism, and runs on it."""
+"""The noise-aware planning criteria (``objective="perturbed"`` and ``"unscented"``): their values, their
+determinism, and runs on them."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from oracle import oracle_perturbed
+from oracle import oracle_perturbed, oracle_unscented
 
 import globalcoop as gc
 from globalcoop.perturbed import PerturbedObjective, input_sigmas
 
+CRITERIA = [("perturbed", False, oracle_perturbed), ("unscented", True, oracle_unscented)]
+
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
-def test_the_criterion_at_the_straight_guess_is_the_step_by_step_sum(name):
+@pytest.mark.parametrize(("kind", "unscented", "oracle"), CRITERIA)
+def test_the_criterion_at_the_straight_guess_is_the_step_by_step_sum(name, kind, unscented, oracle):
     sc = gc.get_scenario(name)
     U = sc.initial_guess("straight")
-    value = PerturbedObjective(sc)(U[None])[0]
-    assert value == pytest.approx(oracle_perturbed(sc, U), abs=1e-7)
+    value = PerturbedObjective(sc, unscented=unscented)(U[None])[0]
+    assert value == pytest.approx(oracle(sc, U), abs=1e-7)
     # not the planned cost: the curvature term is there
     assert abs(value - gc.CostEvaluator(sc).cost(U)) > 1e-3
+
+
+def test_the_unscented_plan_lies_between_its_sigma_points_and_the_second_order_form_need_not():
+    """Where C has a cusp (line-test-3's straight guess: five robots on a line, every offset gains
+    information), the second-order form runs far below every value C takes near U; the unscented one is a
+    mean of C at its sigma points, so it stays within them. Closed form for a quadratic: both are exact."""
+    sc = gc.get_scenario("line-test-3")
+    U = sc.initial_guess("straight")
+    ev = gc.CostEvaluator(sc)
+    L = sc.dim
+    s = input_sigmas(sc) * np.sqrt(L)
+    sigma_points = ev.cost_batch(np.concatenate([U + np.diag(s), U - np.diag(s)]))
+    ut = PerturbedObjective(sc, unscented=True)(U[None])[0]
+    assert sigma_points.min() <= ut <= sigma_points.max()
+    assert PerturbedObjective(sc)(U[None])[0] < sigma_points.min() - 100.0
+
+    class Quadratic:  # C(U) = sum a_k U_k^2: E[C(U + d)] = C(U) + sum a_k s_k^2 exactly
+        a = np.linspace(0.5, 2.0, L)
+
+        def cost_batch(self, X):
+            return (self.a * np.asarray(X) ** 2).sum(axis=1)
+
+    q, s0 = Quadratic(), input_sigmas(sc)
+    exact = q.cost_batch(U[None])[0] + (q.a * s0**2).sum()
+    for unscented in (False, True):
+        assert PerturbedObjective(sc, q, unscented=unscented)(U[None])[0] == pytest.approx(exact, rel=1e-12)
 
 
 def test_the_offsets_are_the_segment_means_of_the_step_noises():
@@ -28,25 +58,26 @@ def test_the_offsets_are_the_segment_means_of_the_step_noises():
         np.testing.assert_allclose(s[j, :, 1], sc.sigma_w / np.sqrt(K))
 
 
-def test_the_criterion_is_deterministic_and_batch_independent():
+@pytest.mark.parametrize("unscented", [False, True])
+def test_the_criterion_is_deterministic_and_batch_independent(unscented):
     sc = gc.get_scenario("case1")
     U = sc.initial_guess() + np.random.default_rng(0).normal(0, 0.01, (5, sc.dim))
-    a = PerturbedObjective(sc)(U)
-    b = np.concatenate([PerturbedObjective(sc)(U[i : i + 1]) for i in range(5)])
+    a = PerturbedObjective(sc, unscented=unscented)(U)
+    b = np.concatenate([PerturbedObjective(sc, unscented=unscented)(U[i : i + 1]) for i in range(5)])
     assert (a == b).all() and np.isfinite(a).all()
     U[2, 0] = np.nan
-    assert np.isinf(PerturbedObjective(sc)(U)[2])
+    assert np.isinf(PerturbedObjective(sc, unscented=unscented)(U)[2])
 
 
-@pytest.mark.parametrize("method", ["cmaes", "slsqp"])
-def test_a_run_on_the_criterion_respects_the_budget_and_the_tolerances(method):
+@pytest.mark.parametrize(("method", "kind"), [("cmaes", "perturbed"), ("slsqp", "perturbed"), ("cmaes", "unscented")])
+def test_a_run_on_the_criterion_respects_the_budget_and_the_tolerances(method, kind):
     sc = gc.get_scenario("case1")
-    prob = gc.TrajectoryProblem(sc, "repair", objective="perturbed")
+    prob = gc.TrajectoryProblem(sc, "repair", objective=kind)
     assert not prob.has_smooth_constraints  # the exact gradients are the planned cost's
     r = gc.minimize(prob, method, budget=600, seed=0)
     assert r.nfev <= 600 and r.feasible
-    assert r.fun == pytest.approx(PerturbedObjective(sc)(r.x[None])[0], abs=1e-12)
-    again = gc.minimize(gc.TrajectoryProblem(sc, "repair", objective="perturbed"), method, budget=600, seed=0)
+    assert r.fun == pytest.approx(PerturbedObjective(sc, unscented=kind == "unscented")(r.x[None])[0], abs=1e-12)
+    again = gc.minimize(gc.TrajectoryProblem(sc, "repair", objective=kind), method, budget=600, seed=0)
     assert again.fun == r.fun and (again.x == r.x).all()
 
 
@@ -55,21 +86,23 @@ def test_monte_carlo_settings_are_refused_for_it():
         gc.TrajectoryProblem(gc.get_scenario("case1"), objective="perturbed", trials=50)
 
 
-def test_an_experiment_on_the_criterion_records_and_reports_it(tmp_path):
+@pytest.mark.parametrize(("kind", "unscented"), [("perturbed", False), ("unscented", True)])
+def test_an_experiment_on_the_criterion_records_and_reports_it(tmp_path, kind, unscented):
     from globalcoop.cli import main
     from globalcoop.experiment import read_runs
 
     exp = tmp_path / "e.toml"
     exp.write_text('[experiment]\nname = "pert"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 60\n'
-                   '[experiment.objective]\nkind = "perturbed"\n')  # fmt: skip
+                   f'[experiment.objective]\nkind = "{kind}"\n')  # fmt: skip
     assert main(["run", str(exp), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     recs = read_runs(tmp_path / "o" / "runs.jsonl")
     sc = gc.get_scenario("case1")
     for r in recs:
-        assert r["objective"] == "perturbed" and r["objective_options"] == {} and r["feasible"]
-        assert r["fun"] == pytest.approx(PerturbedObjective(sc)(np.array([r["x"]]))[0], abs=1e-12)
+        crit = PerturbedObjective(sc, unscented=unscented)
+        assert r["objective"] == kind and r["objective_options"] == {} and r["feasible"]
+        assert r["fun"] == pytest.approx(crit(np.array([r["x"]]))[0], abs=1e-12)
         assert r["planned_cost"] == pytest.approx(gc.CostEvaluator(sc).cost(np.array(r["x"])), abs=1e-12)
-        assert r["initial_cost"] == pytest.approx(PerturbedObjective(sc)(sc.initial_guess()[None])[0], abs=1e-12)
+        assert r["initial_cost"] == pytest.approx(crit(sc.initial_guess()[None])[0], abs=1e-12)
     assert main(["report", str(tmp_path / "o")]) == 0
     exp.write_text(exp.read_text() + "trials = 50\n")
     assert main(["run", str(exp), "--out", str(tmp_path / "p"), "--quiet"]) == 2
@@ -99,7 +132,7 @@ def test_plan_then_refine_starts_from_a_run_directorys_best_trajectory(tmp_path)
         gc.best_run(tmp_path, "case1")
 
 
-@pytest.mark.parametrize("objective", ["perturbed", "monte-carlo"])
+@pytest.mark.parametrize("objective", ["perturbed", "unscented", "monte-carlo"])
 def test_plan_then_refine_spends_one_budget_and_ends_strictly_feasible(objective):
     sc = gc.get_scenario("case1")
     settings = {"trials": 20, "seed": 0} if objective == "monte-carlo" else {}
@@ -111,8 +144,9 @@ def test_plan_then_refine_spends_one_budget_and_ends_strictly_feasible(objective
     again = gc.plan_then_refine(gc.TrajectoryProblem(sc, "repair", objective=objective, **settings),
                                 budget=budget, seed=3, plan_share=0.5)  # fmt: skip
     assert again.fun == r.fun and (again.x == r.x).all()
-    if objective == "perturbed":
-        assert r.fun == pytest.approx(PerturbedObjective(sc)(r.x[None])[0], abs=1e-12)
+    if objective != "monte-carlo":
+        crit = PerturbedObjective(sc, unscented=objective == "unscented")
+        assert r.fun == pytest.approx(crit(r.x[None])[0], abs=1e-12)
 
 
 def test_plan_then_refine_spends_at_most_the_shares_complement_on_the_dear_objective():

@@ -528,7 +528,7 @@ def _objective(r: _Reading) -> dict[str, Any]:
         return {}
     if r.checked["problems"] or not r.checked["scenarios"]:
         raise fail("objective", f"kind = {kind!r} is for trajectory problems only (scenarios)")
-    if kind == "perturbed":
+    if kind in ("perturbed", "unscented"):
         return {"objective": kind}
     need = max(3 * sc.n_robots + 1 for sc in r.checked["scenarios"].values())
     try:  # the trials bound of the largest scenario holds for every one

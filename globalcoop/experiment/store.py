@@ -395,7 +395,8 @@ def best_run(directory: str | Path, scenario: str | Scenario, *, objective: str 
         The scenario's name, or the scenario itself: then the directory's definition of that name
         (its manifest's) must be the same scenario, number for number.
     objective : str
-        The objective the run minimised: ``"planned"`` (the default), ``"monte-carlo"`` or ``"perturbed"``.
+        The objective the run minimised: ``"planned"`` (the default), ``"monte-carlo"``, ``"perturbed"``
+        or ``"unscented"``.
 
     Returns
     -------
