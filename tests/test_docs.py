@@ -99,7 +99,7 @@ def test_the_results_schema_names_every_field_of_a_record_and_of_the_manifest(tm
 
 def _numbers_of_the_results() -> set[str]:
     """Every number written in the committed results (reports, tables, validation, bench), as it could be quoted:
-    rounded to 0 to 4 decimals, with and without its sign, and as a percentage."""
+    rounded to 0 to 4 decimals, with and without its sign, to 1 to 3 significant digits, and as a percentage."""
     import math
     import re
 
@@ -116,6 +116,7 @@ def _numbers_of_the_results() -> set[str]:
                 continue
             for d in range(5):
                 out |= {f"{y:.{d}f}" for y in (x, abs(x))} | {f"{x:+.{d}f}"}
+            out |= {f"{x:.{k}g}" for k in (1, 2, 3)}  # small p-values, to significant digits
             out |= {f"{100 * x:.0f}", f"{100 * x:.1f}"}
     return out
 
