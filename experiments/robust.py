@@ -1,7 +1,7 @@
 """Plans that survive the noise: which criterion, optimised, gives the best localisation a real filter achieves?
 
-    python experiments/robust.py             # train (if not done), run, validate, report: about 45 min on 2 cores
-    python experiments/robust.py --quick     # a 3-minute rehearsal of every step, into /tmp/robust-quick
+    python experiments/robust.py             # train (if not done), run, validate, report: about 57 min on 2 cores
+    python experiments/robust.py --quick     # a 1-minute rehearsal of every step, into /tmp/robust-quick
 
 Writes ``results/robust/``: ``training.csv`` and ``training.json`` (the hybrid's settings, chosen on training
 instances), ``runs.jsonl`` (one record per optimisation run, with its ``x``), ``validation.jsonl`` (one record

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._checks import boolean
 from .evaluator import CostEvaluator
 from .scenario import Scenario
 
@@ -74,7 +75,7 @@ class PerturbedObjective:
     def __init__(self, scenario: Scenario, evaluator: CostEvaluator | None = None, *, unscented: bool = False) -> None:
         self.scenario = scenario
         self.evaluator = evaluator if evaluator is not None else CostEvaluator(scenario)
-        self.unscented = bool(unscented)
+        self.unscented = boolean(unscented, "unscented")
         self.sigmas = input_sigmas(scenario)
         #: evaluator rows one evaluation costs: the point and two offsets per input
         self.rows_per_evaluation = 2 * scenario.dim + 1

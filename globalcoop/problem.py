@@ -46,7 +46,8 @@ CONSTRAINT_MODES = ("repair", "penalty")
 
 
 #: What a trajectory problem minimises: the planned ``ln det P_m``, its Monte-Carlo (filter-run) estimate, or
-#: the planned cost averaged over the inputs' noise to second order (:mod:`globalcoop.perturbed`).
+#: the planned cost averaged over the inputs' noise, to second order or over unscented sigma points
+#: (:mod:`globalcoop.perturbed`).
 OBJECTIVES = ("planned", "monte-carlo", "perturbed", "unscented")
 
 
