@@ -248,17 +248,24 @@ def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums,
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
-def _workspace(n, dtype):
-    """Scratch arrays for one row, allocated once per call: allocation, not arithmetic, is what small rows cost."""
-    D = 3 * n
-    npairs = n * (n - 1) // 2
-    k = min(npairs, 2 * n)
-    pairs = np.empty((2, npairs), dtype=np.int64)
+def pair_table(n):
+    """The unordered robot pairs ``(r, s)``, ``r < s``, in ranging order: (2, n(n-1)/2) indices."""
+    pairs = np.empty((2, n * (n - 1) // 2), dtype=np.int64)
     c = 0
     for r in range(n):
         for s in range(r + 1, n):
             pairs[0, c], pairs[1, c] = r, s
             c += 1
+    return pairs
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def _workspace(n, dtype):
+    """Scratch arrays for one row, allocated once per call: allocation, not arithmetic, is what small rows cost."""
+    D = 3 * n
+    npairs = n * (n - 1) // 2
+    k = min(npairs, 2 * n)
+    pairs = pair_table(n)
     return (
         np.empty((n, 2), dtype=dtype),  # 0: displacements
         np.empty((n, 6), dtype=dtype),  # 1: process-noise entries

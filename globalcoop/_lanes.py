@@ -38,6 +38,7 @@ from ._kernel import (
     dims,
     finish_sums,
     noise_terms,
+    pair_table,
     refused_row,
     unpack_params,
     violation_sums,
@@ -296,12 +297,7 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
     total = np.empty((N, 4))
     worst = np.empty((N, 4))
     U = np.empty((N, full))
-    pairs = np.empty((2, npairs), dtype=np.int64)
-    c = 0
-    for r in range(n):
-        for s in range(r + 1, n):
-            pairs[0, c], pairs[1, c] = r, s
-            c += 1
+    pairs = pair_table(n)
     # blocks of equal width, at most LANES: the last one pads fewer lanes than the number of blocks
     blocks = max(1, (N + LANES - 1) // LANES)
     L = max(1, (N + blocks - 1) // blocks)
