@@ -314,6 +314,24 @@ class _Split:
         spec = mod.method_spec
         mod.method_spec = lambda name: dataclasses.replace(spec(name), solve=timed("solve", spec(name).solve))
 
+    def run_function(self, problem, method: str, budget: int) -> dict:
+        """:meth:`run` on a vectorised function, its calls timed as the evaluator."""
+        f = problem.f
+        acc = self.acc
+
+        def timed_f(X):
+            t = time.perf_counter()
+            try:
+                return f(X)
+            finally:
+                acc["evaluator"] += time.perf_counter() - t
+
+        problem.f = timed_f
+        try:
+            return self.run(problem, method, budget)
+        finally:
+            problem.f = f
+
     def run(self, sc: gc.Scenario, method: str, budget: int) -> dict:
         gc.minimize(sc, method, budget=min(budget, 300), seed=1)  # imports and first calls, not timed
         for k in self.acc:
@@ -343,6 +361,58 @@ def whole_runs(budget: int, peer_budget: int) -> list[dict]:
             continue
         rows.append(split.run(sc, method, budget if ":" not in method else peer_budget))
     return rows
+
+
+def _rastrigin20(X):
+    return 10 * X.shape[1] + (X**2 - 10 * np.cos(2 * np.pi * X)).sum(axis=1)
+
+
+def methods_only(methods: list[str], out: Path, repeat: int) -> int:
+    """The whole-run split of ``methods`` (each the run with the smallest harness share of ``repeat``), in one run.
+
+    Two problems: case1 in repair mode (the batched trajectory evaluator, 20,000 evaluations) and a vectorised
+    20-D Rastrigin function (20,000 evaluations; a user's batched function, no smooth constraints). The harness
+    is what the run's ``Objective`` and ``minimize`` spend outside the evaluator (case1) or the function
+    (Rastrigin), and outside the method's own work.
+    """
+    t0 = time.perf_counter()
+    split = _Split()
+    sc = gc.get_scenario("case1")
+    box = ([-5.0] * 20, [5.0] * 20)
+    rows = []
+    with threadpool_limits(1):
+        for method in methods:
+            for label, problem in (("case1", sc), ("rastrigin 20-D", gc.FunctionProblem(_rastrigin20, box))):
+                runs = []
+                for _ in range(repeat):
+                    if label == "case1":
+                        runs.append(split.run(problem, method, 20000))
+                    else:
+                        runs.append(split.run_function(problem, method, 20000))
+                best = min(runs, key=lambda r: r["harness"] / r["wall"])
+                rows.append({"problem": label, **best})
+    L = [
+        "# Whole runs of the project's methods, split three ways",
+        "",
+        f"`python experiments/bench.py --methods {','.join(methods)}` ({time.strftime('%Y-%m-%d')}, "
+        f"{time.perf_counter() - t0:.0f} s, one core, BLAS threads pinned to 1; each row the run with the "
+        f"smallest harness share of {repeat}). `evaluator`: inside the compiled evaluator (case1) or the "
+        "vectorised function (Rastrigin); `method / library`: inside the method outside the evaluations; "
+        "`harness`: the rest (the budgeted objective's bookkeeping, the problem's judgement of a batch, "
+        "`minimize`'s start, restoration and end).",
+        "",
+        "| problem | method | evaluations | wall [s] | evaluator | method / library | harness | fun |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    L += [
+        f"| {r['problem']} | {r['method']} | {r['nfev']} | {r['wall']:.2f} | {r['evaluator'] / r['wall']:.0%} "
+        f"| {r['library'] / r['wall']:.0%} | **{r['harness'] / r['wall']:.0%}** | {r['fun']:.4f} |"
+        for r in rows
+    ]
+    text = "\n".join(L) + "\n"
+    (out / "bench-methods.md").write_text(text)
+    print(text)
+    return 0
 
 
 def paper_total(commit: str) -> dict:
@@ -431,7 +501,11 @@ def main(argv=None) -> int:
         help="the commit whose figures the targets table puts beside this tree's (default: %(default)s)",
     )
     ap.add_argument("--paper", metavar="COMMIT", help="also time the paper experiment here and at COMMIT")
+    ap.add_argument("--methods", metavar="NAMES", help="only the whole-run split of these comma-separated "
+                    "methods, on case1 and on a batched 20-D function, into OUT/bench-methods.md")  # fmt: skip
     args = ap.parse_args(argv)
+    if args.methods:
+        return methods_only(args.methods.split(","), args.out, 3 if args.quick else 5)
     repeat = 3 if args.quick else 7
     t0 = time.perf_counter()
     figures = targets(args.before, 1 if args.quick else 2)

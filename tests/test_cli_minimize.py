@@ -23,8 +23,11 @@ def test_minimize_prints_a_strictly_feasible_result_and_writes_its_record(tmp_pa
 
 
 def test_minimize_takes_options_as_toml_values(capsys):
-    assert main(["minimize", "pymoo:g6", "de", "--budget", "600", "--option", "popsize=8",
+    assert main(["minimize", "pymoo:g6", "de-best1bin", "--budget", "600", "--option", "popsize=8",
                  "--option", "strategy='rand1bin'"]) == 0  # fmt: skip
+    assert "feasible = True" in capsys.readouterr().out
+    assert main(["minimize", "pymoo:g6", "de", "--budget", "1500", "--option", "variant='jso'",
+                 "--option", "init_size=3.5"]) == 0  # fmt: skip
     assert "feasible = True" in capsys.readouterr().out
 
 
@@ -47,12 +50,16 @@ def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys):
 def test_methods_name_lists_options_defaults_and_their_sources(capsys):
     assert main(["methods", "cmaes"]) == 0
     text = capsys.readouterr().out
-    for name, default in (("popsize", "None"), ("sigma0", "0.055"), ("restarts", "'ipop'")):
+    for name, default in (("popsize", "None"), ("sigma0", "0.055"), ("restarts", "'bipop'"), ("active", "True")):
         assert f"  {name} (" in text and f"= {default}" in text
     assert "tuned on training instances" in text  # where sigma0's default comes from
     info = {o.name: o for o in gc.method_options("cmaes")}
     assert info["sigma0"].default == 0.055 and info["sigma0"].allowed == "(0, 1]"
-    assert info["restarts"].allowed == "one of 'ipop', 'none'"
+    assert info["restarts"].allowed == "one of 'bipop', 'ipop', 'none'"
+    assert gc.method_options("cmaes-ipop")[2].default == "ipop"  # the former cmaes, by name
+    for name in ("de", "ga", "sa"):  # the defaults chosen on data say on which: bbob's training instances
+        assert main(["methods", name]) == 0
+        assert "bbob" in capsys.readouterr().out
 
 
 def test_every_method_has_its_options_listed():

@@ -74,7 +74,7 @@ def test_the_findings_gains_table_is_the_committed_summarys():
                 value = round(gain[(scen, guess, method, mode)], 2) + 0.0  # -0.00 is quoted as 0.00
                 assert value == float(quoted), (method, scen, guess, mode, value, quoted)
                 checked += 1
-    assert checked == 13 * 3 * 2
+    assert checked == len(table) * 3 * 2 and len(table) >= 17  # every method of the paper grid
 
 
 def test_the_results_schema_names_every_field_of_a_record_and_of_the_manifest(tmp_path):

@@ -51,10 +51,13 @@ def rosenbrock(X):
 
 
 # what each method reaches at 10,000 evaluations from the centre (f = 2 and 9 there), with margin
-SPHERE_TOL = dict.fromkeys(OWN, 1e-8) | {"sa": 1e-2, "ga": 1e-3}
-# with sigma0 = 0.055, seed 0 ends cmaes at 0.254 (still in the curved valley) and cmaes+slsqp in the 10-D
-# local minimum at 3.9866; seeds 1-5 reach 0 with both
-ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {"de": 3.0, "ga": 8.95, "sa": 8.5, "cmaes": 0.3, "cmaes+slsqp": 3.99}
+SPHERE_TOL = dict.fromkeys(OWN, 1e-8) | {"sa-metropolis": 1e-2, "ga-sbx": 1e-3, "de-rand1bin": 1e-3}
+# with sigma0 = 0.055, seed 0 ends cmaes (BIPOP and IPOP) at 0.254 (still in the curved valley) and cmaes+slsqp
+# in the 10-D local minimum at 3.9866; seeds 1-5 reach 0 with both
+# cmaes-single stays in it (3.9866); de (L-SHADE) reaches 0.0014
+ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {"de-best1bin": 3.0, "de-rand1bin": 7.0, "ga-sbx": 8.95, "sa-metropolis": 8.5,
+                                        "cmaes-ipop": 0.3, "cmaes": 0.3, "cmaes-single": 3.99, "cmaes+slsqp": 3.99,
+                                        "de": 0.01, "ga": 9.0}  # fmt: skip
 
 
 def test_registry_lists_the_required_methods(capsys):
@@ -222,7 +225,7 @@ def test_problem_objects_and_x0_are_accepted():
     assert r.constraints == "penalty"
 
 
-@pytest.mark.parametrize("method", ["cmaes", "de", "sa", "ga"])
+@pytest.mark.parametrize("method", ["cmaes", "de", "sa", "ga", "cmaes-ipop", "de-best1bin", "sa-metropolis", "ga-sbx"])
 @pytest.mark.parametrize("mode", ["repair", "penalty"])
 def test_restoration_makes_a_soft_penalty_run_strictly_feasible(method, mode):
     # a weak penalty lets the search end outside the feasible set; the shared restoration must bring it back
@@ -230,7 +233,8 @@ def test_restoration_makes_a_soft_penalty_run_strictly_feasible(method, mode):
     soft = TrajectoryProblem(sc, mode, penalty_weight=1.0)
     fixed = gc.minimize(soft, method, budget=6000, seed=4)
     assert fixed.nfev <= 6000 and fixed.feasible and oracle_strictly_feasible(sc, fixed.x)
-    assert fixed.fun <= gc.CostEvaluator(sc).cost(sc.initial_guess("straight"))
+    # to rounding: a method that keeps the start point sees it through the unit cube's affine map
+    assert fixed.fun <= gc.CostEvaluator(sc).cost(sc.initial_guess("straight")) + 1e-12
 
 
 @pytest.mark.parametrize("mode", ["repair", "penalty"])

@@ -303,11 +303,13 @@ def test_deeply_nested_toml_is_one_line(tmp_path, capsys):
 
 
 BAD_EXPERIMENTS = [
-    ('methods = ["sa"]', '[experiment.methods.de]\nstrategy = "bogus"', "strategy"),
-    ('methods = ["sa"]', '[experiment.methods.de]\npopsize = "five"', "popsize"),
-    ('methods = ["sa"]', "[experiment.methods.de]\npopsize = -3", "popsize"),
+    ('methods = ["sa"]', '[experiment.methods.de]\nvariant = "bogus"', "variant"),
+    ('methods = ["sa"]', '[experiment.methods.de]\ninit_size = "five"', "init_size"),
+    ('methods = ["sa"]', "[experiment.methods.de]\ninit_size = -3", "init_size"),
+    ('methods = ["sa"]', '[experiment.methods.de-best1bin]\nstrategy = "bogus"', "strategy"),
     ('methods = ["sa"]', '[experiment.methods.slsqp]\nftol = "tiny"', "ftol"),
-    ('methods = ["sa"]', '[experiment.methods.ga]\neta_crossover = "x"', "eta_crossover"),
+    ('methods = ["sa"]', '[experiment.methods.ga-sbx]\neta_crossover = "x"', "eta_crossover"),
+    ('methods = ["sa"]', "[experiment.methods.ga]\npop_size = 2", "pop_size"),
     ('methods = ["sa"]', "[experiment.methods.sa]\nchains = true", "chains"),
     ('methods = ["sa"]', "[experiment.methods.cmaes]\nsigma0 = 0.0", "sigma0"),
     ("seeds = 3", "seeds = [-1]", "seeds"),

@@ -39,10 +39,10 @@ def test_a_string_where_a_list_is_expected_is_a_list_of_one_for_every_list_field
 
 def test_methods_may_mix_names_and_option_tables(tmp_path):
     f = tmp_path / "m.toml"
-    f.write_text(BASE + 'methods = ["sa", {name = "de", popsize = 8}]\n')
+    f.write_text(BASE + 'methods = ["sa", {name = "de", init_size = 8}]\n')
     mixed = gc.load_experiment(f)
-    assert mixed.methods == {"sa": {}, "de": {"popsize": 8}}
-    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30, methods={"sa": {}, "de": {"popsize": 8}})
+    assert mixed.methods == {"sa": {}, "de": {"init_size": 8}}
+    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30, methods={"sa": {}, "de": {"init_size": 8}})
     assert mixed.fingerprint == tables.fingerprint
 
 

@@ -10,14 +10,15 @@ The bottom of the optimiser layer: it imports nothing of the robots' domain
 - :mod:`~globalcoop.optimize.space`, :mod:`~globalcoop.optimize.restoration`: shared by the methods;
 - :mod:`~globalcoop.optimize.constraints`: scipy's constraint forms;
 - :mod:`~globalcoop.optimize.ecosystem`: pymoo's and COCO's problems in, any problem out to pymoo;
-- the methods: :mod:`~globalcoop.optimize.evolution`, :mod:`~globalcoop.optimize.annealing`,
+- the methods: :mod:`~globalcoop.optimize.evolution`, :mod:`~globalcoop.optimize.shade`,
+  :mod:`~globalcoop.optimize.annealing`,
   :mod:`~globalcoop.optimize.gradient`, :mod:`~globalcoop.optimize.peers`.
 
 Importing this package registers every built-in method, so the registry is
 complete before any lookup.
 """
 
-from . import annealing, evolution, gradient, peers  # noqa: F401  (registration)
+from . import annealing, evolution, gradient, peers, shade  # noqa: F401  (registration)
 from .base import (
     GRADIENT_COST,
     BudgetExhausted,

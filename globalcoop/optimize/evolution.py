@@ -1,4 +1,4 @@
-"""Population methods on their libraries: CMA-ES (``cma``), a GA (``pymoo``), DE (``scipy``).
+"""Population methods on their libraries: CMA-ES (``cma``), GAs (``pymoo``), DE (``scipy``; ``de`` is in :mod:`.shade`).
 
 All three search the unit cube mapped affinely onto the problem's bounds, so
 one step size fits every coordinate (speeds and turn rates have different
@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
 from .registry import register
-from .space import UnitCube, finite
+from .space import UnitCube, finite, reflect
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
 
@@ -23,9 +23,9 @@ __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
 # ------------------------------------------------------------------- CMA-ES
 @dataclass(frozen=True)
 class CMAOptions(Options):
-    """Options of ``cmaes``.
+    """Options of ``cmaes`` (and of ``cmaes-ipop`` and ``cmaes-single``, which differ in ``restarts``).
 
-    popsize : initial population (default: cma's own, ``4 + 3 ln d``).
+    popsize : population of the first run (default: cma's own, ``4 + 3 ln d``).
     sigma0 : initial step, as a fraction of each coordinate's range. The
         default, 0.055, was tuned on training instances only
         (``experiments/tune.py``: 14 TPE trials on ``<family>-train-0`` of
@@ -34,69 +34,125 @@ class CMAOptions(Options):
         0.05, flat from 0.01 to 0.09, and 2.9 at 0.16. Small, because the
         feasible region around a trajectory is narrow next to the bounds
         (the turning limit allows ``|w| <= |V| / r_min``).
-    restarts : ``"ipop"`` doubles the population at every restart from a
-        random point while budget remains (the IPOP rule of Auger & Hansen
-        2005); ``"none"`` runs once.
+    restarts : ``"bipop"`` (the default of ``cmaes``): Hansen's BI-population
+        restarts (2009), as pycma's ``fmin(..., bipop=True)`` schedules them:
+        runs with a doubling large population alternate with runs of a small
+        population and a smaller step, each regime given the same share of
+        evaluations; ``"ipop"`` doubles the population at every restart
+        (Auger & Hansen 2005; the default of ``cmaes-ipop``, the former
+        ``cmaes``); ``"none"`` runs once (``cmaes-single``). Every restart
+        starts from a uniform random point.
+    active : pycma's active covariance update (``CMA_active``, Jastrebski &
+        Arnold 2006), pycma's default.
     """
 
     popsize: int | None = None
     sigma0: float = 0.055
-    restarts: str = "ipop"
+    restarts: str = "bipop"
+    active: bool = True
 
     _ranges: ClassVar[dict] = {"popsize": (2, None), "sigma0": (0, 1)}
     _open: ClassVar[frozenset] = frozenset({"sigma0"})
-    _choices: ClassVar[dict] = {"restarts": ("ipop", "none")}
+    _choices: ClassVar[dict] = {"restarts": ("bipop", "ipop", "none")}
 
 
 def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions) -> tuple[int, str]:
-    """CMA-ES with IPOP restarts until ``obj``'s budget is spent."""
+    """CMA-ES with BIPOP or IPOP restarts (or none) until ``obj``'s budget is spent.
+
+    The restart schedule is pycma's own ``fmin`` loop written out, because
+    that loop draws the small regime's population and step from numpy's
+    global random state; here they come from ``rng``. The runs themselves
+    are pycma's ask/tell with its bound handling.
+    """
     import cma
 
     cube = UnitCube(obj.lower, obj.upper)
     d = cube.d
     z0 = cube.to_cube(x0)
-    popsize = opts.popsize or 4 + int(3 * np.log(d))
-    nit, runs = 0, 0
+    popsize0 = opts.popsize or 4 + int(3 * np.log(d))
+    nit, runs, n_large = 0, 0, 0
+    small_evals, large_evals = 0, 0
+    maxiter0: float | None = None
+    popsize, sigma, maxiter = popsize0, opts.sigma0, None
     while not obj.exhausted:
-        if runs:  # IPOP: a larger population from a random point
-            popsize *= 2
+        regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
+        if runs:
             z0 = rng.uniform(0.0, 1.0, d)
+            if opts.restarts == "ipop":
+                n_large += 1
+                popsize, sigma = popsize0 * 2**n_large, opts.sigma0
+            elif small_evals < max(1, large_evals):  # bipop: an interleaved small run
+                u1, u2 = rng.random(2)
+                sigma = opts.sigma0 * 0.01**u1
+                popsize = max(2, int(popsize0 * (2**n_large) ** (u2**2)))
+                maxiter = min(maxiter0, 0.5 * large_evals / popsize)
+            else:
+                regime = "large"
+                n_large += 1
+                popsize, sigma, maxiter = popsize0 * 2**n_large, opts.sigma0, maxiter0
         runs += 1
-        es = cma.CMAEvolutionStrategy(
-            z0,
-            opts.sigma0,
-            {
-                "bounds": [0.0, 1.0],
-                "popsize": popsize,
-                # our generator, not numpy's global state (seed=nan: cma seeds nothing)
-                "randn": lambda *shape: rng.standard_normal(shape),
-                "seed": np.nan,
-                "verbose": -9,
-                "verb_log": 0,
-                "verb_disp": 0,
-                "tolflatfitness": 10,
-                "maxfevals": obj.remaining,
-            },
-        )
+        settings = {
+            "bounds": [0.0, 1.0],
+            "popsize": popsize,
+            "CMA_active": opts.active,
+            # our generator, not numpy's global state (seed=nan: cma seeds nothing)
+            "randn": lambda *shape: rng.standard_normal(shape),
+            "seed": np.nan,
+            "verbose": -9,
+            "verb_log": 0,
+            "verb_disp": 0,
+            "tolflatfitness": 10,
+            "maxfevals": obj.remaining,
+        }
+        if maxiter is not None:
+            settings["maxiter"] = max(1.0, maxiter)
+        es = cma.CMAEvolutionStrategy(z0, sigma, settings)
+        if maxiter0 is None:
+            maxiter0 = float(es.opts["maxiter"])
+        before = obj.nfev
         while not es.stop() and not obj.exhausted:
             Z = np.array(es.ask())
             f = obj(cube.from_cube(Z))
             es.tell(list(Z), finite(f).tolist())
             nit += 1
+        if regime == "small":
+            small_evals += obj.nfev - before
+        else:
+            large_evals += obj.nfev - before
         if opts.restarts == "none":
             break
     return nit, f"{runs} CMA-ES run(s), last population {popsize}"
 
 
-@register("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, cma's bound handling) with IPOP restarts")
-def _cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions):
-    return run_cmaes(obj, x0, rng, opts)
+
+
+@dataclass(frozen=True)
+class CMAIPOPOptions(CMAOptions):
+    """Options of ``cmaes-ipop``: those of :class:`CMAOptions`, IPOP restarts by default (the former ``cmaes``)."""
+
+    restarts: str = "ipop"
+
+
+@dataclass(frozen=True)
+class CMASingleOptions(CMAOptions):
+    """Options of ``cmaes-single``: those of :class:`CMAOptions`, one run by default."""
+
+    restarts: str = "none"
+
+
+# one solver, three names: the options class sets the restart rule (the former default keeps its behaviour)
+for _name, _options, _summary in (
+    ("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, active update, cma's bound handling) with BIPOP restarts"),
+    ("cmaes-ipop", CMAIPOPOptions, "CMA-ES (cma) with IPOP restarts: the former default cmaes"),
+    ("cmaes-single", CMASingleOptions, "CMA-ES (cma), one run without restarts"),
+):
+    register(_name, _options, _summary)(run_cmaes)
 
 
 # ---------------------------------------------------------------------- GA
 @dataclass(frozen=True)
 class GAOptions(Options):
-    """Options of ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
+    """Options of ``ga-sbx``, the former ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
 
     pop_size, eta_crossover, eta_mutation : pymoo's parameters; the defaults
         are pymoo's SBX/PM defaults (15, 20) and a population of 64, not tuned.
@@ -114,8 +170,8 @@ class GAOptions(Options):
     _open: ClassVar[frozenset] = frozenset({"eta_crossover", "eta_mutation"})
 
 
-@register("ga", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation)")
-def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOptions):
+@register("ga-sbx", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation): the former ga")
+def _ga_sbx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOptions):
     from pymoo.algorithms.soo.nonconvex.ga import GA
     from pymoo.core.problem import Problem
     from pymoo.operators.crossover.sbx import SBX
@@ -157,10 +213,117 @@ def _ga(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOption
     return int(res.algorithm.n_gen or 0), "pymoo GA finished"
 
 
+@dataclass(frozen=True)
+class G3PCXOptions(Options):
+    """Options of ``ga``: G3PCX (Deb, Anand & Joshi 2002), a batch of families at a time, with restarts.
+
+    pop_size : the population. Deb et al. use 100; the default, 300, was
+        chosen on COCO's ``bbob`` instances 4 and 5 only
+        (``experiments/tune_methods.py ga``, ``results/tuning/ga-*.csv``),
+        never on those reported: in 2 / 5 / 10 / 20-D, 100 reached 0.64 /
+        0.37 / 0.35 / 0.32 of the targets, 200 0.73 / 0.44 / 0.35 / 0.33,
+        300 0.72 / 0.43 / 0.36 / 0.36 and 400 0.69 / 0.41 / 0.36 / 0.35;
+        below 100 it stalls (30: 0.16 in all).
+    families : G3 families bred from the same population and evaluated as
+        one batch, then replaced one after the other. Deb et al. breed one
+        family at a time, and so does the default: on ``bbob``'s training
+        instances 4-5, two families a batch reached 0.32 of the targets
+        against 0.42 for one (``results/tuning/ga-i04-05.csv``), as the best
+        point, every family's centre, then moves half as often.
+    eta, zeta : PCX's spreads across and along the parents' centroid
+        direction (Deb et al.'s 0.1 both, not tuned).
+    restarts : start again from a fresh random population when the current
+        one has stagnated (``patience x pop_size`` evaluations without an
+        improvement of its best by more than 1e-12 relative, or values equal
+        to rounding), while budget remains (not in the paper, which runs once).
+    patience : as above (not tuned: 10).
+    pop_growth : the population of each restart over the previous one (default 1: as large again;
+        doubling it from 100, as IPOP-CMA-ES does, reached 0.415 of the targets on instances 4 and 5,
+        against 0.421 without).
+    init_spread : None (the default): the first population uniform in the box, as Deb et al. and every
+        restart; a number: Gaussian around the start point with this std as a fraction of each
+        coordinate's range (reflected into the box). 0.055 (``cmaes``'s step) narrows G3PCX's gap on
+        the families' training instances from 0.50 to 0.24 nats (``ga-sbx``: 0.17;
+        ``experiments/ga_trajectories_train.py``) but costs ``bbob`` instances 4 and 5 in 2-D
+        (0.51 of the targets against 0.72), so it is not the default.
+
+    Defaults compared on COCO's ``bbob`` instances 4 to 15 only
+    (``experiments/tune_methods.py ga``), never on those reported.
+    """
+
+    pop_size: int = 300
+    families: int = 1
+    eta: float = 0.1
+    zeta: float = 0.1
+    restarts: bool = True
+    patience: int = 10
+    pop_growth: float = 1.0
+    init_spread: float | None = None
+
+    _ranges: ClassVar[dict] = {"pop_size": (4, None), "families": (1, None), "eta": (0, None), "zeta": (0, None),
+                               "patience": (1, None), "pop_growth": (1, None), "init_spread": (0, None)}  # fmt: skip
+    _open: ClassVar[frozenset] = frozenset({"eta", "zeta"})
+
+
+def _g3_generation(obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: np.ndarray, f: np.ndarray,
+                   k: int, opts: G3PCXOptions) -> None:  # fmt: skip
+    """``k`` G3 families from ``(Z, f)``, evaluated as one batch, replaced in place one family after another."""
+    from pymoo.operators.crossover.pcx import pcx
+
+    n, d = Z.shape
+    best = int(np.argmin(f))
+    # parents of each family: the best (PCX's index parent) and two distinct others at random
+    others = np.stack([rng.choice(n - 1, 2, replace=False) for _ in range(k)])
+    others = others + (others >= best)
+    P = np.stack([np.broadcast_to(Z[best], (k, d)), Z[others[:, 0]], Z[others[:, 1]]])  # (3, k, d)
+    eta, zeta = np.full((k, 1), opts.eta), opts.zeta
+    kids = np.vstack([pcx(P, eta, zeta, index=0, random_state=rng) for _ in range(2)])  # two offspring a family
+    kids = reflect(kids)
+    fk = finite(obj(cube.from_cube(kids)))
+    for j in range(k):  # the best two of two random members and the family's two offspring replace those members
+        r = rng.choice(n, 2, replace=False)
+        pool_Z = np.vstack([Z[r], kids[[j, k + j]]])
+        pool_f = np.concatenate([f[r], fk[[j, k + j]]])
+        keep = np.argsort(pool_f, kind="stable")[:2]
+        Z[r], f[r] = pool_Z[keep], pool_f[keep]
+
+
+@register("ga", G3PCXOptions, "real-coded GA: G3PCX (generalised generation gap, pymoo's parent-centric "
+          "crossover), one family a batch, restarts")  # fmt: skip
+def _g3pcx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOptions):
+    cube = UnitCube(obj.lower, obj.upper)
+    d = cube.d
+    runs, nit = 0, 0
+    while not obj.exhausted:
+        n = min(round(opts.pop_size * opts.pop_growth**runs), max(obj.remaining, 4))
+        if opts.init_spread is None or runs:
+            Z = rng.uniform(0.0, 1.0, (n, d))
+        else:  # the first population around the start point
+            Z = reflect(cube.to_cube(x0) + opts.init_spread * rng.standard_normal((n, d)))
+        if runs == 0:
+            Z[0] = cube.to_cube(x0)
+        runs += 1
+        f = finite(obj(cube.from_cube(Z)))
+        k = opts.families
+        best, since = float(f.min()), obj.nfev
+        while not obj.exhausted:
+            _g3_generation(obj, cube, rng, Z, f, k, opts)
+            nit += 1
+            fbest = float(f.min())
+            if fbest < best - 1e-12 * max(1.0, abs(best)):
+                best, since = fbest, obj.nfev
+            flat = float(f.max() - f.min()) <= 1e-12 * max(1.0, abs(fbest))
+            if opts.restarts and (obj.nfev - since >= opts.patience * n or flat):
+                break
+        if not opts.restarts:
+            break
+    return nit, f"{runs} G3PCX run(s), {nit} batches of families"
+
+
 # ---------------------------------------------------------------------- DE
 @dataclass(frozen=True)
 class DEOptions(Options):
-    """Options of ``de`` (scipy's ``differential_evolution``, vectorised).
+    """Options of ``de-best1bin``, the former ``de`` (scipy's ``differential_evolution``, vectorised).
 
     popsize : population = ``popsize * d`` (scipy's convention); 5 rather
         than scipy's 15 so that a 20,000-evaluation budget allows about 50
@@ -186,8 +349,14 @@ class DEOptions(Options):
             raise GlobalcoopError(f"mutation must be (low, high) with 0 <= low <= high < 2, got {self.mutation!r}")
 
 
-@register("de", DEOptions, "differential evolution (scipy, vectorized=True, deferred updating)")
-def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOptions):
+@dataclass(frozen=True)
+class DERand1Options(DEOptions):
+    """Options of ``de-rand1bin``: those of ``de-best1bin``, with Storn & Price's classic DE/rand/1/bin."""
+
+    strategy: str = "rand1bin"
+
+
+def _scipy_de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOptions):
     from scipy.optimize import differential_evolution
 
     cube = UnitCube(obj.lower, obj.upper)
@@ -216,3 +385,10 @@ def _de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DEOption
     )
     # scipy says "callback function requested stop early" when the budget stops it: say it in the project's words
     return int(res.nit), "evaluation budget spent" if obj.exhausted else str(res.message)
+
+
+for _name, _options, _summary in (
+    ("de-best1bin", DEOptions, "differential evolution (scipy, best1bin, vectorized, deferred): the former de"),
+    ("de-rand1bin", DERand1Options, "differential evolution (scipy, the classic rand1bin, vectorized, deferred)"),
+):
+    register(_name, _options, _summary)(_scipy_de)

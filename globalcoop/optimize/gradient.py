@@ -22,7 +22,7 @@ from .registry import register
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite, reflect
 
-__all__ = ["SLSQPOptions"]
+__all__ = ["SLSQPOptions", "slsqp_local"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,17 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
         options={"maxiter": opts.maxiter, "ftol": opts.ftol},
     )
     return int(res.nit), str(res.message)
+
+
+def slsqp_local(obj: Objective, x0: np.ndarray, exact: bool = False, opts: SLSQPOptions | None = None) -> int:
+    """One SLSQP local search from ``x0`` on ``obj`` (constraints as constraints), within its budget.
+
+    The local phase other methods share (``sa``'s on smoothly constrained
+    problems): exact gradients if ``exact``, else scipy's forward
+    differences. Returns SLSQP's iterations; what it reached is in
+    ``obj``'s trackers.
+    """
+    return _slsqp(obj, x0, opts or SLSQPOptions(), exact)[0]
 
 
 @register(

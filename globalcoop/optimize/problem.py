@@ -306,6 +306,9 @@ class BatchProblem:
     def evaluation(self, F: np.ndarray, G: np.ndarray, H: np.ndarray) -> BatchEvaluation:
         """The :class:`BatchEvaluation` of checked functions ``F`` (N,), ``G`` (N, k), ``H`` (N, l)."""
         cost = np.where(np.isnan(F), np.inf, F)
+        if G.shape[1] == 0 and H.shape[1] == 0:  # unconstrained: the same values, without a dozen empty-array ops
+            n = len(cost)
+            return BatchEvaluation(cost, np.zeros(n), cost, np.zeros((n, 0)), known_feasible=np.isfinite(cost))
         G = np.where(np.isnan(G), np.inf, G)
         absH = np.where(np.isnan(H), np.inf, np.abs(H))
         violation = np.maximum(G, 0.0).sum(axis=1) + absH.sum(axis=1)
@@ -321,6 +324,8 @@ class BatchProblem:
         parts += [None] * (3 - len(parts))
         N = X.shape[0]
         F = _as_rows(parts[0], (N,), "objective f(X)", self.name)
+        if parts[1] is None and parts[2] is None and self.n_ieq == 0 and self.n_eq == 0:
+            return F, np.zeros((N, 0)), np.zeros((N, 0))
         G = _as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
         H = _as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
         return F, G, H

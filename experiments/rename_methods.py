@@ -1,0 +1,65 @@
+"""Give the committed records of the replaced methods their new names (issue 33), so that nothing runs twice.
+
+``de``, ``ga``, ``sa`` and ``cmaes`` now name the strong variants; the
+algorithms that made the committed records stay registered under explicit
+names, unchanged to the bit: ``de-best1bin``, ``ga-sbx``, ``sa-metropolis``
+and ``cmaes-ipop``. This script renames those records in a run directory's
+``runs.jsonl`` and rebuilds their cell identifiers, after checking that the
+rebuild gives every other record its stored identifier (so the rule it
+uses is the runner's). The file is replaced atomically (git keeps the old one).
+
+Usage::
+
+    python experiments/rename_methods.py results/bbob results/paper results/heldout
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from globalcoop.experiment.execute import record_cell
+
+RENAMES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
+
+
+def rename(directory: Path) -> int:
+    runs = directory / "runs.jsonl"
+    manifest = json.loads((directory / "experiment.json").read_text())
+    defined = manifest.get("scenarios") or {}
+    lines = runs.read_text().splitlines()
+    out, renamed = [], 0
+    for no, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        r = json.loads(line)
+        if r.get("method") in RENAMES:
+            r["method"] = RENAMES[r["method"]]
+            if "cell" in r:
+                stored = r.pop("cell")
+                r["cell"] = record_cell(r, defined)
+                assert r["cell"] != stored
+            renamed += 1
+        elif "cell" in r:
+            stored = r.pop("cell")
+            rebuilt = record_cell(r, defined)
+            if rebuilt != stored:
+                raise SystemExit(f"{runs}:{no}: the rebuilt cell differs from the stored one; nothing renamed")
+            r["cell"] = stored
+        out.append(json.dumps(r))
+    tmp = runs.with_name("runs.jsonl.tmp")
+    tmp.write_text("\n".join(out) + "\n")
+    os.replace(tmp, runs)
+    return renamed
+
+
+def main(argv: list[str]) -> int:
+    for d in argv:
+        print(f"{d}: {rename(Path(d))} record(s) renamed")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

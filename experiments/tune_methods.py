@@ -1,0 +1,137 @@
+"""Choose the new methods' defaults on COCO's ``bbob`` training instances (4 to 15), never on those reported (1 to 3).
+
+Each candidate configuration runs once on every ``bbob`` function, in the
+given dimensions and training instances, at 1,000 x d evaluations, and is
+scored as ``results/bbob`` scores a method: the share of (run, target) pairs
+reached, over COCO's 51 targets ``f_opt + 10^k``, ``k`` from 2 to -8. The
+printed table is the record of the choice; ``--out`` keeps it as CSV.
+
+Usage::
+
+    python experiments/tune_methods.py de --instances 4-6 --dims 2,5,10,20
+    python experiments/tune_methods.py sa --instances 4-6 --dims 2,5,10,20 --out results/tuning/sa.csv
+
+The candidates of each method are listed in :data:`CANDIDATES`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import joblib
+import numpy as np
+
+import globalcoop as gc
+
+#: method -> label -> (registered method, options): the configurations compared for each choice of a default
+CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
+    "de": {
+        "lshade": ("de", {"variant": "lshade"}),
+        "jso": ("de", {"variant": "jso"}),
+        "lshade, no restarts": ("de", {"variant": "lshade", "restarts": False}),
+        "jso, init 3d": ("de", {"variant": "jso", "init_size": 3}),
+        "jso, init 5d": ("de", {"variant": "jso", "init_size": 5}),
+        "jso, init 8d": ("de", {"variant": "jso", "init_size": 8}),
+        "lshade, init 5d": ("de", {"variant": "lshade", "init_size": 5}),
+        "lshade, init 8d": ("de", {"variant": "lshade", "init_size": 8}),
+        "lshade, init 5d, floor 25": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 25}),
+        "jso, init 5d, floor 25": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25}),
+        "jso, init 5d, floor 25, p 0.11, arc 2.6": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25,
+                                                           "p_best": 0.11, "archive_rate": 2.6}),
+        "jso, init 5d, floor 25, arc 2.6": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25,
+                                                    "archive_rate": 2.6}),
+        "lshade, init 5d, floor 25, cr floor": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 25,
+                                                       "cr_floor": True}),
+        "lshade, init 5d, floor 25, patience 30": ("de", {"patience": 30}),
+        "lshade, init 5d, floor 25, patience 60": ("de", {"patience": 60}),
+        "lshade, init 5d, floor 25, patience 120": ("de", {"patience": 120}),
+        "lshade, init 5d, floor 40": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 40}),
+    },
+    "ga": {
+        "g3pcx, 1 family a batch": ("ga", {"families": 1}),
+        "g3pcx, 2 families a batch": ("ga", {"families": 2}),
+        "g3pcx, 1 family, pop 50": ("ga", {"families": 1, "pop_size": 50}),
+        "g3pcx, 1 family, pop 30": ("ga", {"families": 1, "pop_size": 30}),
+        "g3pcx, 1 family, pop 200": ("ga", {"families": 1, "pop_size": 200}),
+        "g3pcx, 1 family, pop 300": ("ga", {"families": 1, "pop_size": 300}),
+        "g3pcx, 1 family, pop 400": ("ga", {"families": 1, "pop_size": 400}),
+        "g3pcx, 1 family, no restarts": ("ga", {"families": 1, "restarts": False}),
+        "g3pcx, pop 300, spread 0.055": ("ga", {"init_spread": 0.055}),
+        "g3pcx, pop 300": ("ga", {}),
+        "g3pcx, 1 family, pop growth 2": ("ga", {"families": 1, "pop_growth": 2.0}),
+        "g3pcx, 1 family, pop 50, growth 2": ("ga", {"families": 1, "pop_size": 50, "pop_growth": 2.0}),
+    },
+    "sa": {
+        "chains 1": ("sa", {"chains": 1}),
+        "chains 2": ("sa", {"chains": 2}),
+        "chains 4": ("sa", {"chains": 4}),
+        "chains 8": ("sa", {"chains": 8}),
+        "scipy's dual annealing (reference)": ("scipy:dual_annealing", {}),
+    },
+    "cmaes": {
+        "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
+        "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),
+    },
+}
+
+TARGETS = 10.0 ** np.linspace(2, -8, 51)
+
+
+def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tuple[str, str, int, float, float]:
+    from threadpoolctl import threadpool_limits
+
+    p = gc.get_problem(problem)
+    d = p.n_var
+    with threadpool_limits(1):
+        r = gc.minimize(p, method, budget=1000 * d, seed=seed, options=options)
+    share = float(np.mean(r.fun - p.target <= TARGETS))
+    return label, problem, d, share, r.wall_time
+
+
+def _range(text: str) -> list[int]:
+    a, _, b = text.partition("-")
+    return list(range(int(a), int(b or a) + 1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("method", choices=sorted(CANDIDATES))
+    ap.add_argument("--instances", default="4-6", help="bbob instances, a range within 4-15 (default 4-6)")
+    ap.add_argument("--dims", default="2,5,10,20")
+    ap.add_argument("--functions", default="1-24")
+    ap.add_argument("--only", default=None, help="candidate labels separated by semicolons (default: all)")
+    ap.add_argument("--n-jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    instances = _range(args.instances)
+    if min(instances) < 4 or max(instances) > 15:
+        print("tune_methods: --instances must lie within 4-15 (1-3 are reported, never tuned on)", file=sys.stderr)
+        return 2
+    dims = [int(x) for x in args.dims.split(",")]
+    cands = CANDIDATES[args.method]
+    if args.only:
+        cands = {k: cands[k] for k in args.only.split(";")}
+    functions = _range(args.functions)
+    problems = [f"coco:bbob_f{f:03d}_i{i:02d}_d{d:02d}" for d in dims for f in functions for i in instances]
+    t0 = time.perf_counter()
+    jobs = [(label, m, o, p, args.seed + k) for label, (m, o) in cands.items() for k, p in enumerate(problems)]
+    rows = joblib.Parallel(n_jobs=args.n_jobs)(joblib.delayed(_one)(*j) for j in jobs)
+    import pandas as pd
+
+    df = pd.DataFrame(rows, columns=["candidate", "problem", "dim", "share", "wall_time"])
+    table = df.pivot_table(index="candidate", columns="dim", values="share", aggfunc="mean")
+    table["all"] = df.groupby("candidate")["share"].mean()
+    table["time [s]"] = df.groupby("candidate")["wall_time"].sum()
+    print(f"{args.method} on bbob instances {args.instances}, dims {args.dims}, 1,000 x d evaluations "
+          f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    print(table.round(3).to_string())
+    if args.out:
+        df.to_csv(args.out, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
