@@ -91,7 +91,7 @@ def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
             goal = float(ref[f"{d}-D"].iloc[0]) if not ref.empty else np.nan
         else:
             goal = target[k]
-        marks.append(f"{row[f'{d}-D']:.2f} {'>=' if row[f'{d}-D'] >= goal - 1e-12 else '<'} {goal:.2f}")
+        marks.append(f"{row[f'{d}-D']:.3f} {'>=' if row[f'{d}-D'] >= goal - 1e-12 else '<'} {goal:.3f}")
     return "; ".join(marks)
 
 
@@ -109,12 +109,14 @@ def main() -> int:
     for _, r in bb.iterrows():
         times = " / ".join(f"{r[f'time {d}-D [s]']:.0f}" for d in DIMS)
         verdict = _verdict(r.method, r, bb) if r.method in TARGETS else ""
-        lines.append(f"| `{r.method}` | " + " | ".join(f"{r[f'{d}-D']:.2f}" for d in DIMS) + f" | {times} | {verdict} |")
+        shares = " | ".join(f"{r[f'{d}-D']:.2f}" for d in DIMS)
+        lines.append(f"| `{r.method}` | {shares} | {times} | {verdict} |")
     lines += ["", "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
               "", "Per cell, the median over seeds of `C - C_best-known` (nats; lower is better), new against "
               "replaced, with the median wall time of a run.", "",
               "| study | scenario | guess | mode | method | gap | replaced | its gap | new - old | not worse? | "
-              "all feasible | wall [s] new / old |", "|---|---|---|---|---|---:|---|---:|---:|---|---|---:|"]  # fmt: skip
+              "all feasible | wall [s] new / old |",
+              "|---|---|---|---|---|---:|---|---:|---:|---|---|---:|"]  # fmt: skip
     for _, r in tr.iterrows():
         better = "yes" if r.new_median_gap <= r.old_median_gap + 1e-12 else "**no**"
         feas = "yes" if r.new_feasible and r.old_feasible else "**no**"

@@ -42,7 +42,8 @@ def test_methods_may_mix_names_and_option_tables(tmp_path):
     f.write_text(BASE + 'methods = ["sa", {name = "de", init_size = 8}]\n')
     mixed = gc.load_experiment(f)
     assert mixed.methods == {"sa": {}, "de": {"init_size": 8}}
-    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30, methods={"sa": {}, "de": {"init_size": 8}})
+    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30,
+                           methods={"sa": {}, "de": {"init_size": 8}})  # fmt: skip
     assert mixed.fingerprint == tables.fingerprint
 
 
