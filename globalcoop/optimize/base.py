@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import functools
 import math
 import time
 import typing
@@ -375,7 +376,7 @@ class Options:
     _choices: ClassVar[dict[str, tuple]] = {}
 
     def __post_init__(self) -> None:
-        hints = typing.get_type_hints(type(self))
+        hints = _type_hints(type(self))
         for f in dataclasses.fields(self):
             v = _coerce(f.name, getattr(self, f.name), hints[f.name])
             object.__setattr__(self, f.name, v)
@@ -391,6 +392,12 @@ class Options:
 
     def _check(self) -> None:
         """Cross-field rules of a subclass."""
+
+
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """An options class's resolved field types, once per class (``typing.get_type_hints`` takes about 1 ms)."""
+    return typing.get_type_hints(cls)
 
 
 def _coerce(name: str, v, hint):
