@@ -30,6 +30,8 @@ CANDIDATES = {
     "G3PCX pop 100": ("ga", {"pop_size": 100}),
     "G3PCX spread 0.055": ("ga", {"init_spread": 0.055}),
     "G3PCX pop 100 spread 0.055": ("ga", {"pop_size": 100, "init_spread": 0.055}),
+    "G3PCX no restarts": ("ga", {"restarts": False}),
+    "G3PCX spread 0.055, no restarts": ("ga", {"init_spread": 0.055, "restarts": False}),
 }
 
 

@@ -60,6 +60,7 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "g3pcx, 1 family, no restarts": ("ga", {"families": 1, "restarts": False}),
         "g3pcx, pop 300, spread 0.055": ("ga", {"init_spread": 0.055}),
         "g3pcx, pop 300": ("ga", {}),
+        "g3pcx, pop 300, no restarts": ("ga", {"restarts": False}),
         "g3pcx, 1 family, pop growth 2": ("ga", {"families": 1, "pop_growth": 2.0}),
         "g3pcx, 1 family, pop 50, growth 2": ("ga", {"families": 1, "pop_size": 50, "pop_growth": 2.0}),
     },

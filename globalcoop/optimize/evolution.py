@@ -236,6 +236,9 @@ class G3PCXOptions(Options):
         one has stagnated (``patience x pop_size`` evaluations without an
         improvement of its best by more than 1e-12 relative, or values equal
         to rounding), while budget remains (not in the paper, which runs once).
+        On ``bbob``'s training instances 4 and 5 they add a little (0.466 of
+        the targets against 0.460 without); on the trajectories' training
+        instances they change nothing (``results/tuning/``).
     patience : as above (not tuned: 10).
     pop_growth : the population of each restart over the previous one (default 1: as large again;
         doubling it from 100, as IPOP-CMA-ES does, reached 0.415 of the targets on instances 4 and 5,
