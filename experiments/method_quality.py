@@ -18,7 +18,6 @@ Usage::
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 import globalcoop as gc
+from globalcoop.report import load_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 #: new default -> the method it replaces
@@ -36,15 +36,10 @@ TARGETS = {"de": (0.90, 0.70, 0.48, 0.30), "ga": (0.68, 0.40, 0.34, 0.34), "sa":
 DIMS = (2, 5, 10, 20)
 
 
-def _runs(directory: Path) -> pd.DataFrame:
-    rows = [json.loads(line) for line in (directory / "runs.jsonl").read_text().splitlines() if line.strip()]
-    return pd.DataFrame(rows)
-
-
 def bbob_table() -> pd.DataFrame:
     suite = pd.read_csv(ROOT / "results" / "bbob" / "suite.csv")
     suite = suite[suite.suite == "bbob"]
-    runs = _runs(ROOT / "results" / "bbob")
+    runs = load_runs(ROOT / "results" / "bbob")
     runs = runs[runs.scenario.str.startswith("coco:bbob_")]
     runs["dim"] = runs.scenario.str.extract(r"_d(\d+)$")[0].astype(int)
     out = []
@@ -64,7 +59,7 @@ def bbob_table() -> pd.DataFrame:
 def trajectory_table() -> pd.DataFrame:
     out = []
     for study in ("paper", "heldout"):
-        runs = _runs(ROOT / "results" / study)
+        runs = load_runs(ROOT / "results" / study)
         runs = runs[runs.method.isin(list(REPLACES) + list(REPLACES.values()))]
         best = {s: gc.best_known(s)[0] for s in runs.scenario.unique()}
         runs["gap"] = runs.fun - runs.scenario.map(best)

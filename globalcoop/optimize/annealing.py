@@ -22,6 +22,7 @@ as much as ~100 rows in a batch of 256, see ``results/bench.md``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -285,12 +286,10 @@ class _GSARun:
     def _slsqp(self, z: np.ndarray, e: float) -> tuple[float, np.ndarray]:
         from .gradient import slsqp_local
 
-        x = self.cube.from_cube(z / self.S)
-        with self.obj.tracking() as t:  # the best strictly feasible point the local step evaluated
-            slsqp_local(self.obj, x, exact=False)
-        if t.best is None or not t.best[1] < e:
+        best, _ = slsqp_local(self.obj, self.cube.from_cube(z / self.S), exact=False)
+        if best is None or not best[1] < e:
             return float(e), z.copy()
-        return float(t.best[1]), np.clip(self.cube.to_cube(t.best[0]) * self.S, 0.0, self.S)
+        return float(best[1]), np.clip(self.cube.to_cube(best[0]) * self.S, 0.0, self.S)
 
     def _lbfgsb(self, z: np.ndarray, e: float) -> tuple[float, np.ndarray]:
         from scipy.optimize import minimize as scipy_minimize
@@ -335,7 +334,7 @@ def _gsa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GSAOpti
     t1 = np.exp((opts.visit - 1) * np.log(2.0)) - 1.0
     nit, reannealings = 0, 0
     while not obj.exhausted:
-        for i in range(10**9):
+        for i in itertools.count():
             t2 = np.exp((opts.visit - 1) * np.log(i + 2.0)) - 1.0
             temperature = opts.initial_temp * t1 / t2
             if temperature < t_restart:

@@ -358,6 +358,29 @@ class _Tracker:
             self.best = (x.copy(), cost)
 
 
+# ------------------------------------------------------------------ restart rules
+class Stall:
+    """How long a run's best value has gone without improving by more than 1e-12 relative.
+
+    The restart rules of ``de`` and ``ga`` share it; ``at`` is the run's own
+    clock (generations or evaluations).
+    """
+
+    def __init__(self, best: float, at: int) -> None:
+        self.best, self.since = float(best), at
+
+    def update(self, value: float, at: int) -> int:
+        """Offer the run's best ``value`` at clock ``at``; returns the clock's advance since the last improvement."""
+        if value < self.best - 1e-12 * max(1.0, abs(self.best)):
+            self.best, self.since = float(value), at
+        return at - self.since
+
+
+def flat(f: np.ndarray) -> bool:
+    """Values ``f`` (N,) equal to rounding: their spread within 1e-12 of the best, relative (at least 1)."""
+    return float(f.max() - f.min()) <= 1e-12 * max(1.0, abs(float(f.min())))
+
+
 # ------------------------------------------------------------------ options
 class Options:
     """Base of every method's options: a frozen dataclass whose fields are checked on construction.

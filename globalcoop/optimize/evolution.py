@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .base import BudgetExhausted, Objective, Options
+from .base import BudgetExhausted, Objective, Options, Stall, flat
 from .registry import register
 from .space import UnitCube, finite, reflect
 
@@ -308,15 +308,12 @@ def _g3pcx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCX
         runs += 1
         f = finite(obj(cube.from_cube(Z)))
         k = opts.families
-        best, since = float(f.min()), obj.nfev
+        stall = Stall(f.min(), obj.nfev)
         while not obj.exhausted:
             _g3_generation(obj, cube, rng, Z, f, k, opts)
             nit += 1
-            fbest = float(f.min())
-            if fbest < best - 1e-12 * max(1.0, abs(best)):
-                best, since = fbest, obj.nfev
-            flat = float(f.max() - f.min()) <= 1e-12 * max(1.0, abs(fbest))
-            if opts.restarts and (obj.nfev - since >= opts.patience * n or flat):
+            stalled = stall.update(f.min(), obj.nfev)
+            if opts.restarts and (stalled >= opts.patience * n or flat(f)):
                 break
         if not opts.restarts:
             break

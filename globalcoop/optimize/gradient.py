@@ -63,15 +63,24 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
     return int(res.nit), str(res.message)
 
 
-def slsqp_local(obj: Objective, x0: np.ndarray, exact: bool = False, opts: SLSQPOptions | None = None) -> int:
+def slsqp_local(
+    obj: Objective, x0: np.ndarray, exact: bool = False, opts: SLSQPOptions | None = None
+) -> tuple[tuple[np.ndarray, float] | None, int]:
     """One SLSQP local search from ``x0`` on ``obj`` (constraints as constraints), within its budget.
 
-    The local phase other methods share (``sa``'s on smoothly constrained
-    problems): exact gradients if ``exact``, else scipy's forward
-    differences. Returns SLSQP's iterations; what it reached is in
-    ``obj``'s trackers.
+    The local step ``mbh`` (exact gradients) and ``sa`` (on smoothly
+    constrained problems, scipy's forward differences) share.
+
+    Returns
+    -------
+    best : (ndarray (d,), float) or None
+        The best strictly feasible point the step evaluated and its cost; None if it evaluated none.
+    nit : int
+        SLSQP's iterations.
     """
-    return _slsqp(obj, x0, opts or SLSQPOptions(), exact)[0]
+    with obj.tracking() as t:
+        nit, _ = _slsqp(obj, x0, opts or SLSQPOptions(), exact)
+    return t.best, nit
 
 
 @register(
@@ -186,9 +195,8 @@ def _mbh(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: BasinHo
 
     def local(x: np.ndarray) -> tuple[tuple[np.ndarray, float], int]:
         # the local minimum: the best strictly feasible point this local step evaluated
-        with obj.tracking() as t:
-            it, _ = _slsqp(obj, x, sopts, exact=True)
-        return (t.best if t.best is not None else (x, np.inf)), it
+        best, it = slsqp_local(obj, x, exact=True, opts=sopts)
+        return (best if best is not None else (x, np.inf)), it
 
     nit, hops, restarts, fails = 0, 0, 0, 0
     (cur, fcur), it = local(x0)

@@ -324,8 +324,6 @@ class BatchProblem:
         parts += [None] * (3 - len(parts))
         N = X.shape[0]
         F = _as_rows(parts[0], (N,), "objective f(X)", self.name)
-        if parts[1] is None and parts[2] is None and self.n_ieq == 0 and self.n_eq == 0:
-            return F, np.zeros((N, 0)), np.zeros((N, 0))
         G = _as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
         H = _as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
         return F, G, H

@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .base import Objective, Options
+from .base import Objective, Options, Stall, flat
 from .registry import register
 from .space import UnitCube, finite
 
@@ -140,9 +140,7 @@ class _Run:
         return min(1.0, (self.obj.nfev - self.start_nfev) / self.budget)
 
     def collapsed(self) -> bool:
-        f, Z = self.f, self.Z
-        spread = float(f.max() - f.min())
-        return spread <= 1e-12 * max(1.0, abs(float(f.min()))) or float(np.ptp(Z, axis=0).max()) <= 1e-12
+        return flat(self.f) or float(np.ptp(self.Z, axis=0).max()) <= 1e-12
 
     def generation(self) -> None:
         st, rng, Z, f = self.st, self.rng, self.Z, self.f
@@ -239,15 +237,12 @@ def _shade(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SHADE
             Z[0] = cube.to_cube(x0)
         runs += 1
         run = _Run(obj, cube, rng, st, Z, obj.remaining)
-        best, since = float(run.f.min()), nit
+        stall = Stall(run.f.min(), nit)
         while not obj.exhausted:
             run.generation()
             nit += 1
-            fb = float(run.f.min())
-            if fb < best - 1e-12 * max(1.0, abs(best)):
-                best, since = fb, nit
-            stalled = opts.patience is not None and nit - since >= opts.patience
-            if opts.restarts and (run.collapsed() or stalled):
+            stalled = stall.update(run.f.min(), nit)
+            if opts.restarts and (run.collapsed() or (opts.patience is not None and stalled >= opts.patience)):
                 break
         if not opts.restarts:
             break
