@@ -10,10 +10,12 @@ Writes ``results/tuning/ga-trajectories-train.csv`` (every run) and
 Usage::
 
     python experiments/ga_trajectories_train.py
+    python experiments/ga_trajectories_train.py --only "ga-sbx;G3PCX spread 0.055, share 0.5" --tag -2
 """
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import joblib
@@ -32,6 +34,21 @@ CANDIDATES = {
     "G3PCX pop 100 spread 0.055": ("ga", {"pop_size": 100, "init_spread": 0.055}),
     "G3PCX no restarts": ("ga", {"restarts": False}),
     "G3PCX spread 0.055, no restarts": ("ga", {"init_spread": 0.055, "restarts": False}),
+    "G3PCX spread 0.055, share 0.5": ("ga", {"init_spread": 0.055, "init_share": 0.5}),
+    "G3PCX spread 0.055, share 0.25": ("ga", {"init_spread": 0.055, "init_share": 0.25}),
+    "G3PCX spread 0.055, pop 600": ("ga", {"init_spread": 0.055, "pop_size": 600}),
+    "G3PCX spread 0.02": ("ga", {"init_spread": 0.02}),
+    "G3PCX spread 0.055, eta zeta 0.3": ("ga", {"init_spread": 0.055, "eta": 0.3, "zeta": 0.3}),
+    "G3PCX spread 0.055, 4 families": ("ga", {"init_spread": 0.055, "families": 4}),
+    "G3PCX eta zeta 0.05": ("ga", {"eta": 0.05, "zeta": 0.05}),
+    "G3PCX spread 0.02, eta zeta 0.05": ("ga", {"init_spread": 0.02, "eta": 0.05, "zeta": 0.05}),
+    "G3PCX spread 0.055, eta zeta 0.03": ("ga", {"init_spread": 0.055, "eta": 0.03, "zeta": 0.03}),
+    "G3PCX eta 0.05": ("ga", {"eta": 0.05}),
+    "G3PCX + SBX": ("ga", {"sbx": True}),
+    "G3PCX + SBX, spread 0.02": ("ga", {"sbx": True, "init_spread": 0.02}),
+    "G3PCX + SBX, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
+    "G3PCX + SBX, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
+    "G3PCX + SBX, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
 }
 
 
@@ -41,15 +58,20 @@ def one(label, method, options, name, seed):
     return label, name, seed, r.fun, r.feasible
 
 
-def main() -> None:
-    jobs = [(lab, m, o, n, s) for lab, (m, o) in CANDIDATES.items() for n in NAMES for s in (0, 1)]
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="candidate labels separated by semicolons (default: all)")
+    ap.add_argument("--tag", default="", help="suffix of the output files' names")
+    args = ap.parse_args(argv)
+    cands = CANDIDATES if args.only is None else {k: CANDIDATES[k] for k in args.only.split(";")}
+    jobs = [(lab, m, o, n, s) for lab, (m, o) in cands.items() for n in NAMES for s in (0, 1)]
     rows = joblib.Parallel(n_jobs=2)(joblib.delayed(one)(*j) for j in jobs)
     df = pd.DataFrame(rows, columns=["cand", "scen", "seed", "fun", "feas"])
     df["gap"] = df.fun - df.scen.map(df.groupby("scen").fun.min())
     print(df.pivot_table(index="cand", columns="scen", values="gap", aggfunc="median").round(3).to_string())
-    df.to_csv(OUT / "ga-trajectories-train.csv", index=False)
+    df.to_csv(OUT / f"ga-trajectories-train{args.tag}.csv", index=False)
     summary = df.groupby("cand").gap.median().rename("median_gap").reset_index()
-    summary.to_csv(OUT / "ga-trajectories-train-summary.csv", index=False)
+    summary.to_csv(OUT / f"ga-trajectories-train{args.tag}-summary.csv", index=False)
     print(summary.to_string(), "all feasible:", bool(df.feas.all()))
 
 

@@ -8,8 +8,9 @@ Reads the committed studies, runs nothing:
   default has to reach (issue 33) and the wall time its runs took;
 - ``results/paper`` and ``results/heldout``: per cell (scenario, guess,
   constraint mode), the median over seeds of each run's gap to the
-  best-known cost, new against replaced, with the wall time, and whether
-  every run is strictly feasible.
+  best-known cost, new against replaced (and ``de`` and ``ga`` against
+  issue 33's first versions, ``de-lshade`` and ``ga-g3pcx``), with the
+  wall time, and whether every run is strictly feasible.
 
 Usage::
 
@@ -30,6 +31,9 @@ from globalcoop.report import load_runs
 ROOT = Path(__file__).resolve().parent.parent
 #: new default -> the method it replaces
 REPLACES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
+#: new default -> issue 33's first version of it, renamed when the default moved on (its records kept)
+FIRST = {"de": "de-lshade", "ga": "ga-g3pcx"}
+PAIRS = list(REPLACES.items()) + list(FIRST.items())
 #: the issue's targets at 2, 5, 10, 20-D: a share, or the method the new default must match
 TARGETS = {"de": (0.90, 0.70, 0.48, 0.30), "ga": (0.68, 0.40, 0.34, 0.34), "sa": "raw:dual_annealing",
            "cmaes": "raw:bipop"}  # fmt: skip
@@ -43,7 +47,7 @@ def bbob_table() -> pd.DataFrame:
     runs = runs[runs.scenario.str.startswith("coco:bbob_")]
     runs["dim"] = runs.scenario.str.extract(r"_d(\d+)$")[0].astype(int)
     out = []
-    for method in [m for pair in REPLACES.items() for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma"]:
+    for method in dict.fromkeys([m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma"]):
         s = suite[suite.method == method]
         if s.empty:
             continue
@@ -60,11 +64,11 @@ def trajectory_table() -> pd.DataFrame:
     out = []
     for study in ("paper", "heldout"):
         runs = load_runs(ROOT / "results" / study)
-        runs = runs[runs.method.isin(list(REPLACES) + list(REPLACES.values()))]
+        runs = runs[runs.method.isin({m for pair in PAIRS for m in pair})]
         best = {s: gc.best_known(s)[0] for s in runs.scenario.unique()}
         runs["gap"] = runs.fun - runs.scenario.map(best)
         for (scen, guess, mode), cell in runs.groupby(["scenario", "guess", "constraints"]):
-            for new, old in REPLACES.items():
+            for new, old in PAIRS:
                 a, b = cell[cell.method == new], cell[cell.method == old]
                 if a.empty or b.empty:
                     continue
@@ -123,9 +127,9 @@ def main() -> int:
         lines += ["", "Over the cells: how often the new default's median gap is at most the replaced one's.", "",
                   "| method | cells | not worse | median over cells of the gap difference (new - old) |",
                   "|---|---:|---:|---:|"]  # fmt: skip
-        for m, g in tr.groupby("method", sort=False):
+        for (m, old), g in tr.groupby(["method", "replaces"], sort=False):
             diff = g.new_median_gap - g.old_median_gap
-            lines.append(f"| `{m}` | {len(g)} | {int((diff <= 1e-12).sum())} | {diff.median():+.3f} |")
+            lines.append(f"| `{m}` against `{old}` | {len(g)} | {int((diff <= 1e-12).sum())} | {diff.median():+.3f} |")
     text = "\n".join(lines) + "\n"
     (ROOT / "results" / "methods.md").write_text(text)
     bb.to_csv(ROOT / "results" / "methods_bbob.csv", index=False)

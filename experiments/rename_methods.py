@@ -8,9 +8,14 @@ and ``cmaes-ipop``. This script renames those records in a run directory's
 rebuild gives every other record its stored identifier (so the rule it
 uses is the runner's). The file is replaced atomically (git keeps the old one).
 
+Later renames give ``--map`` (``old=new`` pairs separated by commas): the
+second, when ``de`` took jSO's archive rate and ``ga`` its SBX offspring,
+moved their records to ``de-lshade`` and ``ga-g3pcx``.
+
 Usage::
 
     python experiments/rename_methods.py results/bbob results/paper results/heldout
+    python experiments/rename_methods.py --map de=de-lshade,ga=ga-g3pcx results/bbob results/paper results/heldout
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from globalcoop.experiment.execute import record_cell
 RENAMES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
 
 
-def rename(directory: Path) -> int:
+def rename(directory: Path, renames: dict[str, str] = RENAMES) -> int:
     runs = directory / "runs.jsonl"
     manifest = json.loads((directory / "experiment.json").read_text())
     defined = manifest.get("scenarios") or {}
@@ -35,8 +40,8 @@ def rename(directory: Path) -> int:
         if not line.strip():
             continue
         r = json.loads(line)
-        if r.get("method") in RENAMES:
-            r["method"] = RENAMES[r["method"]]
+        if r.get("method") in renames:
+            r["method"] = renames[r["method"]]
             if "cell" in r:
                 stored = r.pop("cell")
                 r["cell"] = record_cell(r, defined)
@@ -56,8 +61,12 @@ def rename(directory: Path) -> int:
 
 
 def main(argv: list[str]) -> int:
+    renames = RENAMES
+    if argv[:1] == ["--map"]:
+        renames = dict(pair.split("=", 1) for pair in argv[1].split(","))
+        argv = argv[2:]
     for d in argv:
-        print(f"{d}: {rename(Path(d))} record(s) renamed")
+        print(f"{d}: {rename(Path(d), renames)} record(s) renamed")
     return 0
 
 

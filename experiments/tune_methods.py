@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import joblib
 import numpy as np
@@ -48,6 +49,11 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "lshade, init 5d, floor 25, patience 60": ("de", {"patience": 60}),
         "lshade, init 5d, floor 25, patience 120": ("de", {"patience": 120}),
         "lshade, init 5d, floor 40": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 40}),
+        "lshade (default)": ("de", {}),
+        "lshade, p 0.25": ("de", {"p_best": 0.25}),
+        "lshade, archive 1.0": ("de", {"archive_rate": 1.0}),
+        "lshade, memory 5": ("de", {"memory": 5}),
+        "lshade, memory 20": ("de", {"memory": 20}),
     },
     "ga": {
         "g3pcx, 1 family a batch": ("ga", {"families": 1}),
@@ -63,17 +69,33 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "g3pcx, pop 300, no restarts": ("ga", {"restarts": False}),
         "g3pcx, 1 family, pop growth 2": ("ga", {"families": 1, "pop_growth": 2.0}),
         "g3pcx, 1 family, pop 50, growth 2": ("ga", {"families": 1, "pop_size": 50, "pop_growth": 2.0}),
+        "g3pcx + sbx, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
+        "g3pcx + sbx, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
+        "g3pcx + sbx, pop 300": ("ga", {"sbx": True}),
     },
     "sa": {
         "chains 1": ("sa", {"chains": 1}),
         "chains 2": ("sa", {"chains": 2}),
         "chains 4": ("sa", {"chains": 4}),
         "chains 8": ("sa", {"chains": 8}),
+        "chains 16": ("sa", {"chains": 16}),
+        "visit 2.4": ("sa", {"visit": 2.4}),
+        "visit 2.8": ("sa", {"visit": 2.8}),
+        "restart ratio 1e-3": ("sa", {"restart_temp_ratio": 1e-3}),
+        "restart ratio 1e-2": ("sa", {"restart_temp_ratio": 1e-2}),
+        "restart ratio 3e-2": ("sa", {"restart_temp_ratio": 3e-2}),
+        "initial temp 500": ("sa", {"initial_temp": 500.0}),
+        "scale 20": ("sa", {"scale": 20.0}),
         "scipy's dual annealing (reference)": ("scipy:dual_annealing", {}),
     },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
         "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),
+        "bipop": ("cmaes", {}),
+        "bipop, restart sigma 0.2": ("cmaes", {"restart_sigma": 0.2}),
+        "bipop, restart sigma 0.3": ("cmaes", {"restart_sigma": 0.3}),
+        "bipop, sigma0 0.2, restart sigma 0.2": ("cmaes", {"sigma0": 0.2, "restart_sigma": 0.2}),
+        "pycma's own bipop (reference)": ("raw:bipop", {}),
     },
 }
 
@@ -82,6 +104,10 @@ TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tuple[str, str, int, float, float]:
     from threadpoolctl import threadpool_limits
+
+    if method == "raw:bipop":  # the plugin registers it (in each worker process)
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import raw_bipop  # noqa: F401
 
     p = gc.get_problem(problem)
     d = p.n_var

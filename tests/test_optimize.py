@@ -52,12 +52,12 @@ def rosenbrock(X):
 
 # what each method reaches at 10,000 evaluations from the centre (f = 2 and 9 there), with margin
 SPHERE_TOL = dict.fromkeys(OWN, 1e-8) | {"sa-metropolis": 1e-2, "ga-sbx": 1e-3, "de-rand1bin": 1e-3}
-# with sigma0 = 0.055, seed 0 ends cmaes (BIPOP and IPOP) at 0.254 (still in the curved valley) and cmaes+slsqp
+# with sigma0 = 0.055, seed 0 ends cmaes-ipop at 0.254 (still in the curved valley), cmaes at 0.040, and cmaes+slsqp
 # in the 10-D local minimum at 3.9866; seeds 1-5 reach 0 with both
-# cmaes-single stays in it (3.9866); de (L-SHADE) reaches 0.0014
+# cmaes-single stays in it (3.9866); de (L-SHADE, jSO's archive) reaches 4e-5, de-lshade 0.0014; the G3 GAs 1e-16
 ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {"de-best1bin": 3.0, "de-rand1bin": 7.0, "ga-sbx": 8.95, "sa-metropolis": 8.5,
                                         "cmaes-ipop": 0.3, "cmaes": 0.3, "cmaes-single": 3.99, "cmaes+slsqp": 3.99,
-                                        "de": 0.01, "ga": 9.0}  # fmt: skip
+                                        "de": 1e-4, "de-lshade": 0.01}  # fmt: skip
 
 
 def test_registry_lists_the_required_methods(capsys):

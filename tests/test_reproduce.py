@@ -31,8 +31,10 @@ CELLS = [
     ("paper", "case1", "straight", "de-best1bin", "penalty", 2),
     ("paper", "case2", "straight", "de-best1bin", "repair", 7),
     ("paper", "case1", "straight", "ga-sbx", "penalty", 0),
-    ("paper", "case2", "straight", "de", "repair", 3),
-    ("paper", "case1", "straight", "ga", "repair", 6),
+    ("paper", "case2", "straight", "de-lshade", "repair", 3),
+    ("paper", "case1", "straight", "ga-g3pcx", "repair", 6),
+    ("paper", "case2", "straight", "ga", "repair", 2),
+    ("paper", "case1", "straight", "de", "penalty", 5),
     ("paper", "case2", "straight", "pygmo:pso", "repair", 5),
     ("heldout", "line-test-0", "straight", "pygmo:pso", "repair", 2),
     ("heldout", "rendezvous-test-1", "straight", "pygmo:pso", "repair", 0),
@@ -44,15 +46,20 @@ def _records(name: str) -> list[dict]:
         return [json.loads(line) for line in fh]
 
 
-#: the methods issue 33 added to the committed grids (the strong defaults, and former ones a grid had not run)
-ADDED = {"paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin"},
-         "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis"}}  # fmt: skip
+#: the methods issue 33 added to the committed grids (the strong defaults, and former ones a grid had not run);
+#: ga-g3pcx and de-lshade hold its first ga and de records, renamed when those defaults moved on
+ADDED = {"paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade"},
+         "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx",
+                     "de-lshade"}}  # fmt: skip
+#: the methods whose cells the last growth ran (the newest fingerprint)
+NEWEST = {"ga", "de"}
 
 
 def test_the_paper_experiment_is_the_committed_one():
-    """Grown by issue 33 (the four strong defaults, then two more variants): the records of the methods it
-    added carry the grown experiments' fingerprints, every other record (the former methods' under their new
-    names among them) the one of the experiment before it."""
+    """Grown by issue 33 (the four strong defaults, then two more variants, then the new ga and de, their first
+    records renamed): the records of the methods it added carry the grown experiments' fingerprints, the newest
+    on the last two's, every other record (the former methods' under their new names among them) the one of
+    the experiment before it."""
     exp = load_experiment(ROOT / "experiments" / "paper.toml")
     manifest = json.loads((ROOT / "results" / "paper" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
@@ -60,8 +67,8 @@ def test_the_paper_experiment_is_the_committed_one():
     assert len(records) == len(exp.grid())
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
-    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown twice: four, then two more
-    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} <= ADDED["paper"]
+    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown three times
+    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
 
 
 def test_the_heldout_experiment_is_the_committed_one():
@@ -69,16 +76,19 @@ def test_the_heldout_experiment_is_the_committed_one():
     ``crossing-test-0`` one ulp off the correctly rounded value that the families now use everywhere. Grown
     into the same directory, the experiment set those 45 cells aside as changed and ran them again: the other
     records carry the fingerprint of the experiment with the one-ulp heading, and nothing else differs. Grown
-    again by issue 33, the records of the seven methods it added carry the newest fingerprint."""
+    again by issue 33, the records of the seven methods it added carry a newer fingerprint, and those of the
+    new ga and de, run after their first records were renamed ga-g3pcx and de-lshade, the newest."""
     exp = load_experiment(ROOT / "experiments" / "heldout.toml")
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
     assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
     records = _records("heldout")
-    assert len(records) == len(exp.grid()) == 800  # 450, and 7 methods x 50 added by issue 33
-    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == ADDED["heldout"]
+    assert len(records) == len(exp.grid()) == 900  # 450, and 9 methods x 50 added by issue 33
+    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
+    issue33 = {r["fingerprint"] for r in records if r["method"] in ADDED["heldout"] - NEWEST}
+    assert len(issue33) == 1 and exp.fingerprint not in issue33
     grown = {r["fingerprint"] for r in records if r["scenario"] == "crossing-test-0" and r["method"] == "mbh"}
-    older = [r for r in records if r["fingerprint"] not in grown | {exp.fingerprint}]
+    older = [r for r in records if r["fingerprint"] not in grown | issue33 | {exp.fingerprint}]
     assert len({r["fingerprint"] for r in older}) <= 1
     assert not [r for r in older if r["scenario"] == "crossing-test-0" or r["method"] == "scipy:dual_annealing"]
     (aside,) = (ROOT / "results" / "heldout").glob("runs.jsonl.changed-*")

@@ -113,12 +113,29 @@ def test_cmaes_bipop_doubles_large_populations_and_interleaves_small_ones():
     assert small and all(lam0 <= s <= max(large) for s in small)
 
 
-def test_ga_breeds_one_family_of_two_a_batch():
+@pytest.mark.parametrize(("method", "pop"), [("ga", 200), ("ga-g3pcx", 300)])
+def test_ga_breeds_one_family_of_two_a_batch(method, pop):
     rec = Recorder(lambda X: (X**2).sum(axis=1))
-    r = gc.minimize(rec, "ga", bounds=([-1.0] * 3, [1.0] * 3), budget=1000, seed=0)
+    r = gc.minimize(rec, method, bounds=([-1.0] * 3, [1.0] * 3), budget=1000, seed=0)
     sizes = [len(b) for b in rec.batches[1:]]
-    assert sizes[0] == 300 and set(sizes[1:-1]) <= {2, 300}  # 300: a restart's population
+    assert sizes[0] == pop and set(sizes[1:-1]) <= {2, pop}  # pop: a restart's population
     assert r.nfev == 1000
+
+
+@pytest.mark.parametrize(("method", "sbx"), [("ga", True), ("ga-g3pcx", False)])
+def test_ga_second_offspring_is_sbx_of_the_best(method, sbx):
+    """SBX copies about half of the best parent's coordinates exactly (PM changes about one in d); PCX none."""
+    rec = Recorder(lambda X: ((X - 0.3) ** 2).sum(axis=1))
+    gc.minimize(rec, method, bounds=([-1.0] * 5, [1.0] * 5), budget=1500, seed=2, restore=False)
+    seen = np.vstack(rec.batches[:2])
+    shares = []
+    for B in rec.batches[2:-1]:
+        best = seen[np.argmin(rec.f(seen))]
+        shares.append([bool(np.any(row == best)) for row in B])
+        seen = np.vstack([seen, B])
+    shares = np.array(shares)
+    assert not shares[:, 0].any()  # the PCX child never repeats a coordinate of the best
+    assert bool(shares[:, 1].mean() > 0.8) is sbx
 
 
 @pytest.mark.parametrize("budget", [50, 777, 3001])
@@ -129,3 +146,15 @@ def test_strong_methods_spend_their_budget_exactly(method, budget):
     assert r.nfev == budget
     r = gc.minimize(rastrigin, method, bounds=([-5.0] * 4, [5.0] * 4), budget=budget, seed=3)
     assert r.nfev == budget
+
+
+def test_cmaes_restarts_from_a_random_point_take_the_restart_step():
+    d = 4
+    rec = Recorder(lambda X: np.round((X**2).sum(axis=1), 1))  # plateaus: each run stops on a flat fitness
+    gc.minimize(rec, "cmaes", bounds=([-3.0] * d, [3.0] * d), x0=np.zeros(d), budget=3_000, seed=1)
+    lam0 = 4 + int(3 * np.log(d))
+    sizes = [len(b) for b in rec.batches]
+    second = next(i for i, s in enumerate(sizes) if i > 1 and s == 2 * lam0)  # the first large restart
+    spread = [np.std(rec.batches[i] / 6.0, axis=0).mean() for i in (1, second)]  # in units of the range
+    # the first run around x0 at sigma0 = 0.055 of the range, the restart at restart_sigma = 0.2
+    assert spread[0] < 0.08 < 0.12 < spread[1] < 0.3

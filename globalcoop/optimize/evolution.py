@@ -44,14 +44,27 @@ class CMAOptions(Options):
         starts from a uniform random point.
     active : pycma's active covariance update (``CMA_active``, Jastrebski &
         Arnold 2006), pycma's default.
+    restart_sigma : the step of a restart from a uniform random point, as a
+        fraction of each coordinate's range (BIPOP's small regime scales it
+        down as it scales ``sigma0``); None: ``sigma0``. A restart has no
+        guess to stay near, so the default is 0.2, the "fifth of the range"
+        pycma and COCO's BIPOP entries start from, checked on ``bbob``'s
+        training instances only (``experiments/tune_methods.py cmaes``,
+        ``results/tuning/cmaes-*.csv``): over instances 4 to 6 in 2 / 5 /
+        10 / 20-D it reached 0.838 / 0.663 / 0.642 / 0.551 of the targets
+        against 0.777 / 0.648 / 0.609 / 0.546 with restarts at ``sigma0``
+        (0.3: 0.787 / 0.681 / 0.623 / 0.545), and over instances 4 to 15 in
+        2-D 0.811 against 0.793. ``sigma0`` itself stays the trajectories'
+        choice: a first step of 0.2 as well reached 0.802 there.
     """
 
     popsize: int | None = None
     sigma0: float = 0.055
     restarts: str = "bipop"
     active: bool = True
+    restart_sigma: float | None = 0.2
 
-    _ranges: ClassVar[dict] = {"popsize": (2, None), "sigma0": (0, 1)}
+    _ranges: ClassVar[dict] = {"popsize": (2, None), "sigma0": (0, 1), "restart_sigma": (0, 1)}
     _open: ClassVar[frozenset] = frozenset({"sigma0"})
     _choices: ClassVar[dict] = {"restarts": ("bipop", "ipop", "none")}
 
@@ -74,22 +87,23 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     small_evals, large_evals = 0, 0
     maxiter0: float | None = None
     popsize, sigma, maxiter = popsize0, opts.sigma0, None
+    sigma_r = opts.sigma0 if opts.restart_sigma is None else opts.restart_sigma
     while not obj.exhausted:
         regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
         if runs:
             z0 = rng.uniform(0.0, 1.0, d)
             if opts.restarts == "ipop":
                 n_large += 1
-                popsize, sigma = popsize0 * 2**n_large, opts.sigma0
+                popsize, sigma = popsize0 * 2**n_large, sigma_r
             elif small_evals < max(1, large_evals):  # bipop: an interleaved small run
                 u1, u2 = rng.random(2)
-                sigma = opts.sigma0 * 0.01**u1
+                sigma = sigma_r * 0.01**u1
                 popsize = max(2, int(popsize0 * (2**n_large) ** (u2**2)))
                 maxiter = min(maxiter0, 0.5 * large_evals / popsize)
             else:
                 regime = "large"
                 n_large += 1
-                popsize, sigma, maxiter = popsize0 * 2**n_large, opts.sigma0, maxiter0
+                popsize, sigma, maxiter = popsize0 * 2**n_large, sigma_r, maxiter0
         runs += 1
         settings = {
             "bounds": [0.0, 1.0],
@@ -128,9 +142,10 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
 
 @dataclass(frozen=True)
 class CMAIPOPOptions(CMAOptions):
-    """Options of ``cmaes-ipop``: those of :class:`CMAOptions`, IPOP restarts by default (the former ``cmaes``)."""
+    """Options of ``cmaes-ipop``: those of :class:`CMAOptions`, IPOP restarts at ``sigma0`` (the former ``cmaes``)."""
 
     restarts: str = "ipop"
+    restart_sigma: float | None = None
 
 
 @dataclass(frozen=True)
@@ -215,28 +230,50 @@ def _ga_sbx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOp
 
 @dataclass(frozen=True)
 class G3PCXOptions(Options):
-    """Options of ``ga``: G3PCX (Deb, Anand & Joshi 2002), a batch of families at a time, with restarts.
+    """Options of ``ga``: a G3 GA (Deb, Anand & Joshi 2002) with PCX and SBX offspring, one family a batch, restarts.
 
-    pop_size : the population. Deb et al. use 100; the default, 300, was
-        chosen on COCO's ``bbob`` instances 4 and 5 only
-        (``experiments/tune_methods.py ga``, ``results/tuning/ga-*.csv``),
-        never on those reported: in 2 / 5 / 10 / 20-D, 100 reached 0.64 /
-        0.37 / 0.35 / 0.32 of the targets, 200 0.73 / 0.44 / 0.35 / 0.33,
-        300 0.72 / 0.43 / 0.36 / 0.36 and 400 0.69 / 0.41 / 0.36 / 0.35;
-        below 100 it stalls (30: 0.16 in all).
+    Each generation breeds one family from the best point and two others
+    chosen at random: one offspring by Deb et al.'s parent-centric crossover
+    (PCX, rotation invariant), one by simulated binary crossover of the best
+    and the second parent followed by polynomial mutation (SBX + PM, the
+    coordinate-wise operators of ``ga-sbx``); both are pymoo's. The two
+    offspring and two random members compete for those members' places (G3).
+    ``sbx=False`` breeds two PCX offspring: Deb et al.'s G3PCX.
+
+    sbx : the second offspring from SBX + PM (eta 15 and 20, pymoo's SBX/PM
+        probabilities) rather than PCX. Chosen on training data only: on
+        ``bbob``'s instances 4 and 5 (``experiments/tune_methods.py ga``,
+        ``results/tuning/ga-i04-05-sbx.csv``) G3 with PCX + SBX at a
+        population of 200 reached 0.80 / 0.54 / 0.41 / 0.36 of the targets
+        in 2 / 5 / 10 / 20-D against G3PCX's 0.72 / 0.43 / 0.36 / 0.36; on
+        the families' training instances (``experiments/ga_trajectories_train.py``,
+        ``results/tuning/ga-trajectories-train-5.csv``) its median gap was
+        0.12 nats against 0.20 for ``ga-sbx`` and 0.46-0.57 for G3PCX
+        (``-4``, ``-3``), which no population, spread or start of G3PCX's
+        own closed (``-2``, ``-3``: 0.22 at best).
+    pop_size : the population. Deb et al. use 100; the default, 200, chosen
+        with ``sbx`` on the same training data: with PCX + SBX, 100 / 200 /
+        300 reached 0.48 / 0.53 / 0.53 of the ``bbob`` targets (instances 4
+        and 5, all four dimensions) and median gaps of 0.14 / 0.12 / 0.22
+        nats on the trajectories' training instances (150: 0.05 there, not
+        run on ``bbob``). G3PCX alone (``sbx=False``) at 100 / 200 / 300 /
+        400 reached 0.64 / 0.37 / 0.35 / 0.32, 0.73 / 0.44 / 0.35 / 0.33,
+        0.72 / 0.43 / 0.36 / 0.36 and 0.69 / 0.41 / 0.36 / 0.35 in 2 / 5 /
+        10 / 20-D; below 100 it stalls (30: 0.16 in all).
     families : G3 families bred from the same population and evaluated as
         one batch, then replaced one after the other. Deb et al. breed one
         family at a time, and so does the default: on ``bbob``'s training
         instances 4-5, two families a batch reached 0.32 of the targets
-        against 0.42 for one (``results/tuning/ga-i04-05.csv``), as the best
+        against 0.42 for one (G3PCX, ``results/tuning/ga-i04-05.csv``), as the best
         point, every family's centre, then moves half as often.
     eta, zeta : PCX's spreads across and along the parents' centroid
-        direction (Deb et al.'s 0.1 both, not tuned).
+        direction (Deb et al.'s 0.1 both; 0.03, 0.05 and 0.3 did worse on the
+        trajectories' training instances, ``results/tuning/ga-trajectories-train-2.csv``, ``-3``).
     restarts : start again from a fresh random population when the current
         one has stagnated (``patience x pop_size`` evaluations without an
         improvement of its best by more than 1e-12 relative, or values equal
         to rounding), while budget remains (not in the paper, which runs once).
-        On ``bbob``'s training instances 4 and 5 they add a little (0.466 of
+        On ``bbob``'s training instances 4 and 5 they add a little to G3PCX (0.466 of
         the targets against 0.460 without); on the trajectories' training
         instances they change nothing (``results/tuning/``).
     patience : as above (not tuned: 10).
@@ -249,12 +286,16 @@ class G3PCXOptions(Options):
         the families' training instances from 0.50 to 0.24 nats (``ga-sbx``: 0.17;
         ``experiments/ga_trajectories_train.py``) but costs ``bbob`` instances 4 and 5 in 2-D
         (0.51 of the targets against 0.72), so it is not the default.
+    init_share : with ``init_spread``, the share of the first population drawn around the start point
+        (the rest uniform in the box; 0.25 and 0.5 did not help G3PCX on the trajectories' training
+        instances).
 
-    Defaults compared on COCO's ``bbob`` instances 4 to 15 only
-    (``experiments/tune_methods.py ga``), never on those reported.
+    Defaults compared on COCO's ``bbob`` instances 4 to 15 and the families'
+    ``-train-0`` instances only (``experiments/tune_methods.py ga``,
+    ``experiments/ga_trajectories_train.py``), never on those reported.
     """
 
-    pop_size: int = 300
+    pop_size: int = 200
     families: int = 1
     eta: float = 0.1
     zeta: float = 0.1
@@ -262,9 +303,12 @@ class G3PCXOptions(Options):
     patience: int = 10
     pop_growth: float = 1.0
     init_spread: float | None = None
+    init_share: float = 1.0
+    sbx: bool = True
 
     _ranges: ClassVar[dict] = {"pop_size": (4, None), "families": (1, None), "eta": (0, None), "zeta": (0, None),
-                               "patience": (1, None), "pop_growth": (1, None), "init_spread": (0, None)}  # fmt: skip
+                               "patience": (1, None), "pop_growth": (1, None), "init_spread": (0, None),
+                               "init_share": (0, 1)}  # fmt: skip
     _open: ClassVar[frozenset] = frozenset({"eta", "zeta"})
 
 
@@ -280,8 +324,18 @@ def _g3_generation(obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: 
     others = others + (others >= best)
     P = np.stack([np.broadcast_to(Z[best], (k, d)), Z[others[:, 0]], Z[others[:, 1]]])  # (3, k, d)
     eta, zeta = np.full((k, 1), opts.eta), opts.zeta
-    kids = np.vstack([pcx(P, eta, zeta, index=0, random_state=rng) for _ in range(2)])  # two offspring a family
-    kids = reflect(kids)
+    if opts.sbx:  # one PCX child, one SBX + PM child a family
+        from pymoo.operators.crossover.sbx import cross_sbx
+        from pymoo.operators.mutation.pm import mut_pm
+
+        lo, hi = np.zeros(d), np.ones(d)
+        child = cross_sbx(P[:2], lo, hi, np.full((k, 1), 15.0), np.full((k, 1), 0.5), np.full((k, 1), 0.5),
+                          random_state=rng)[0]  # fmt: skip
+        child = mut_pm(child, lo, hi, np.full(k, 20.0), np.full(k, min(0.5, 1.0 / d)), False, random_state=rng)
+        kids = np.vstack([reflect(pcx(P, eta, zeta, index=0, random_state=rng)), child])
+    else:
+        kids = np.vstack([pcx(P, eta, zeta, index=0, random_state=rng) for _ in range(2)])  # two offspring a family
+        kids = reflect(kids)
     fk = finite(obj(cube.from_cube(kids)))
     for j in range(k):  # the best two of two random members and the family's two offspring replace those members
         r = rng.choice(n, 2, replace=False)
@@ -291,9 +345,19 @@ def _g3_generation(obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: 
         Z[r], f[r] = pool_Z[keep], pool_f[keep]
 
 
-@register("ga", G3PCXOptions, "real-coded GA: G3PCX (generalised generation gap, pymoo's parent-centric "
-          "crossover), one family a batch, restarts")  # fmt: skip
-def _g3pcx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOptions):
+@dataclass(frozen=True)
+class G3PCXPureOptions(G3PCXOptions):
+    """Options of ``ga-g3pcx``: those of :class:`G3PCXOptions`, two PCX offspring a family, a population of 300.
+
+    Deb et al.'s G3PCX (with restarts), the ``ga`` of issue 33 before the SBX offspring joined it: it made
+    the committed ``ga`` records of that issue, which are now this method's.
+    """
+
+    pop_size: int = 300
+    sbx: bool = False
+
+
+def _g3(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOptions):
     cube = UnitCube(obj.lower, obj.upper)
     d = cube.d
     runs, nit = 0, 0
@@ -301,8 +365,10 @@ def _g3pcx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCX
         n = min(round(opts.pop_size * opts.pop_growth**runs), max(obj.remaining, 4))
         if opts.init_spread is None or runs:
             Z = rng.uniform(0.0, 1.0, (n, d))
-        else:  # the first population around the start point
-            Z = reflect(cube.to_cube(x0) + opts.init_spread * rng.standard_normal((n, d)))
+        else:  # the first population (or a share of it) around the start point
+            Z = rng.uniform(0.0, 1.0, (n, d))
+            m = round(opts.init_share * n)
+            Z[:m] = reflect(cube.to_cube(x0) + opts.init_spread * rng.standard_normal((m, d)))
         if runs == 0:
             Z[0] = cube.to_cube(x0)
         runs += 1
@@ -317,7 +383,16 @@ def _g3pcx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCX
                 break
         if not opts.restarts:
             break
-    return nit, f"{runs} G3PCX run(s), {nit} batches of families"
+    return nit, f"{runs} G3 run(s), {nit} batches of families"
+
+
+for _name, _options, _summary in (
+    ("ga", G3PCXOptions, "real-coded GA: generalised generation gap (G3) with pymoo's parent-centric and simulated "
+     "binary crossovers, one family a batch, restarts"),
+    ("ga-g3pcx", G3PCXPureOptions, "real-coded GA: G3PCX (Deb et al. 2002, pymoo's PCX), one family a batch, "
+     "restarts: the ga of issue 33"),
+):  # fmt: skip
+    register(_name, _options, _summary)(_g3)
 
 
 # ---------------------------------------------------------------------- DE

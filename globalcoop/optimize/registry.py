@@ -216,7 +216,7 @@ def method_options(name: str) -> tuple[OptionInfo, ...]:
     --------
     >>> import globalcoop as gc
     >>> [(o.name, o.default) for o in gc.method_options("cmaes")]
-    [('popsize', None), ('sigma0', 0.055), ('restarts', 'bipop'), ('active', True)]
+    [('popsize', None), ('sigma0', 0.055), ('restarts', 'bipop'), ('active', True), ('restart_sigma', 0.2)]
     """
     instance(name, "name", str, "a method name (str)")
     spec = _spec(name)

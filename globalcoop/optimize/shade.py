@@ -44,7 +44,11 @@ class SHADEOptions(Options):
         default, 25, chosen on ``bbob``'s training instances 4 to 10 (below).
     min_size : final population of the linear size reduction (both papers': 4).
     memory : success-history size H (None: the variant's own, 6 for L-SHADE, 5 for jSO).
-    archive_rate : external archive size over the population size (None: 2.6 for L-SHADE, 1.0 for jSO).
+    archive_rate : external archive size over the population size (None: the variant's own, 2.6 for
+        L-SHADE, 1.0 for jSO). The default, 1.0 (jSO's), chosen on ``bbob``'s training instances: in 2-D
+        over instances 4 to 15 it reached 0.905 of the targets against 0.873 with L-SHADE's 2.6; in 5 /
+        10 / 20-D over instances 4 to 6, 0.717 / 0.523 / 0.363 against 0.707 / 0.527 / 0.349
+        (``results/tuning/de-i04-15-d2.csv``, ``de-i04-06-archive.csv``).
     p_best : share of the population the ``pbest`` is drawn from (L-SHADE 0.11;
         jSO decreases it linearly from this value to half of it; None: 0.11 or 0.25).
     cr_floor : jSO's floors on CR (at least 0.7 in the first quarter of the
@@ -59,8 +63,8 @@ class SHADEOptions(Options):
         where L-SHADE is weakest: 60 and 120 generations changed nothing
         (0.874 of the targets), 30 lost (0.842).
 
-    Where the defaults come from: ``min_size``, ``memory``, ``archive_rate``,
-    ``p_best`` are the papers'. ``variant``, ``init_size = 5`` and
+    Where the defaults come from: ``min_size``, ``memory`` and ``p_best`` are
+    the papers'; ``archive_rate`` as above. ``variant``, ``init_size = 5`` and
     ``init_floor = 25`` were chosen on COCO's ``bbob`` training instances
     only (4 to 10, all 24 functions, d = 2, 5, 10, 20, 1,000 x d evaluations;
     ``experiments/tune_methods.py de``, ``results/tuning/``): the papers'
@@ -75,7 +79,7 @@ class SHADEOptions(Options):
     init_floor: int = 25
     min_size: int = 4
     memory: int | None = None
-    archive_rate: float | None = None
+    archive_rate: float | None = 1.0
     p_best: float | None = None
     cr_floor: bool | None = None
     restarts: bool = True
@@ -223,8 +227,17 @@ def _distinct(rng: np.random.Generator, high: int, n: int, avoid: list[np.ndarra
     return out
 
 
-@register("de", SHADEOptions, "success-history adaptive DE (L-SHADE, or jSO): current-to-pbest/1, archive, "
-          "linear population reduction, restarts")  # fmt: skip
+@dataclass(frozen=True)
+class LSHADEOptions(SHADEOptions):
+    """Options of ``de-lshade``: those of :class:`SHADEOptions`, the variant's own archive (2.6 for L-SHADE).
+
+    The ``de`` of issue 33 before its archive was set to 1.0: it made the committed ``de`` records of that
+    issue, which are now this method's.
+    """
+
+    archive_rate: float | None = None
+
+
 def _shade(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SHADEOptions):
     cube = UnitCube(obj.lower, obj.upper)
     d = cube.d
@@ -247,3 +260,12 @@ def _shade(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SHADE
         if not opts.restarts:
             break
     return nit, f"{runs} {opts.variant} run(s), {nit} generations"
+
+
+for _name, _options, _summary in (
+    ("de", SHADEOptions, "success-history adaptive DE (L-SHADE, or jSO): current-to-pbest/1, archive, "
+     "linear population reduction, restarts"),
+    ("de-lshade", LSHADEOptions, "success-history adaptive DE (L-SHADE with its own archive rate 2.6): the de of "
+     "issue 33"),
+):  # fmt: skip
+    register(_name, _options, _summary)(_shade)
