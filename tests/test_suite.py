@@ -4,6 +4,7 @@ report's, subsets of a grid, counterparts, and the suite tables."""
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -17,7 +18,16 @@ from globalcoop.cli import main
 from globalcoop.optimize.ecosystem import bbob_fopt
 from globalcoop.report import load_runs
 from globalcoop.report.stats import reference_costs, runtimes
-from globalcoop.report.suite import BBOB_GROUPS, counterparts_table, suite_table
+from globalcoop.report.suite import (
+    BBOB_GROUPS,
+    BEST_2009,
+    _best_2009,
+    best_2009_rows,
+    best_2009_runtimes,
+    counterparts_table,
+    suite_markdown,
+    suite_table,
+)
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
@@ -159,6 +169,39 @@ def test_suite_and_counterparts_tables_on_known_runs():
     assert cp.loc["a", "ties"] == 3 and cp.loc["a", "p_value"] == 1.0 and cp.loc["a", "verdict"] == "indistinguishable"
     assert cp.loc["c", "higher"] == 3 and cp.loc["c", "lower"] == 0  # c ends farther from f_opt on every pair
     assert BBOB_GROUPS[1] == cp.loc["a", "group"]
+
+
+def test_best_2009_is_cocos_published_ceiling():
+    """COCO's own ECDFs of its best-2009 virtual best at 1,000 x d: 0.95 / 0.77 / 0.73 / 0.68 of the pairs."""
+    pytest.importorskip("cocopp")
+    art = best_2009_runtimes([2, 5, 10, 20])
+    assert art.groupby("dimension").function.nunique().tolist() == [24] * 4
+    # targets are nested: a smaller precision never takes fewer evaluations
+    for _, g in art.groupby(["function", "dimension"]):
+        a = g.sort_values("precision", ascending=False)["art"].to_numpy()
+        assert np.all(np.diff(a[np.isfinite(a)]) >= 0) and np.all(np.isinf(a[np.argmax(np.isinf(a)):])) | (
+            not np.isinf(a).any())  # fmt: skip
+    rows = best_2009_rows(art, {d: 1000 * d for d in (2, 5, 10, 20)}).set_index(["dimension", "group"])
+    assert [round(rows.loc[(d, "all"), "solved"], 2) for d in (2, 5, 10, 20)] == [0.95, 0.77, 0.73, 0.68]
+    assert all(rows.loc[(d, "all"), "solved_early"] < rows.loc[(d, "all"), "solved"] for d in (2, 5, 10, 20))
+    assert (rows.runs == 0).all() and set(rows.method) == {BEST_2009}
+
+
+def test_the_reference_row_comes_first_and_without_cocopp_there_is_none(monkeypatch):
+    pytest.importorskip("cocopp")
+    df = gc.report.runs_frame(_records("a", [1e-9, 1e-9, 1e-9]))
+    ref = best_2009_rows(best_2009_runtimes([2]), {2: 100}, functions={2: {1}})
+    assert list(ref.group) == ["1 separable"]  # the functions run, and no total of one group
+    t = pd.concat([suite_table(df), ref], ignore_index=True)
+    table = suite_markdown(t)
+    rows = [line for line in table.splitlines() if line.startswith("| ") and not line.startswith("| method")]
+    assert rows[0].startswith(f"| *{BEST_2009}* |") and rows[1].startswith("| a |")  # first, though a is ahead
+    monkeypatch.setitem(sys.modules, "cocopp", None)  # as if the optional extra were not installed
+    _best_2009.cache_clear()
+    try:
+        assert best_2009_runtimes([2]) is None
+    finally:
+        _best_2009.cache_clear()
 
 
 def test_the_committed_study_loads_with_its_plugin():

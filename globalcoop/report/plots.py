@@ -12,7 +12,7 @@ import pandas as pd
 from .._io import atomic_path
 from ..evaluator import CostEvaluator
 from .stats import DELTAS, best_so_far, reference_costs, runtimes
-from .suite import ECDF_PRECISIONS, coco_columns
+from .suite import BEST_2009, ECDF_PRECISIONS, coco_columns
 
 __all__ = ["plot_convergence", "plot_ecdf", "plot_suite_ecdf", "plot_trajectories"]
 
@@ -113,11 +113,15 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
     return path
 
 
-def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None) -> Path | None:
+def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None,
+                    best: pd.DataFrame | None = None) -> Path | None:  # fmt: skip
     """COCO's runtime ECDFs: one panel per function group (rows) and dimension (columns), and every group together.
 
     Each curve is a method's share of (run, target) pairs reached, over the
     51 :data:`ECDF_PRECISIONS`, against evaluations divided by the dimension.
+    ``best``: :func:`~globalcoop.report.suite.best_2009_runtimes`, drawn as a
+    dashed black line in the ``bbob`` panels (COCO's best-2009 virtual best,
+    its (function, target) pairs at their aRT).
     """
     import matplotlib.pyplot as plt
 
@@ -139,6 +143,12 @@ def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None) 
                 hits = runtimes(g, ref, ECDF_PRECISIONS).ravel()
                 ax.plot(grid / dim, (hits[:, None] <= grid[None, :]).mean(axis=0), color=colour[method],
                         label=method)  # fmt: skip
+            if best is not None and "bbob" in set(sub["suite"]):
+                b = best[(best.dimension == dim) & ((best.group == grp) | (grp == "all"))]
+                if len(b):
+                    art = b["art"].to_numpy(dtype=float)
+                    ax.plot(grid / dim, (art[:, None] <= grid[None, :]).mean(axis=0), color="black", ls="--",
+                            lw=1.2, label=BEST_2009)  # fmt: skip
             ax.set_xscale("log")
             ax.set_ylim(0, 1)
             ax.grid(alpha=0.3)

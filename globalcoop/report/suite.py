@@ -10,7 +10,11 @@ precisions ``10^k``, COCO's, and a run reaches one at the evaluation its
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import io
 import math
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -21,8 +25,11 @@ from .stats import holm, reference_costs, runtimes
 
 __all__ = [
     "BBOB_GROUPS",
+    "BEST_2009",
     "ECDF_PRECISIONS",
     "FINAL_PRECISION",
+    "best_2009_rows",
+    "best_2009_runtimes",
     "coco_columns",
     "counterparts_markdown",
     "counterparts_table",
@@ -116,6 +123,89 @@ def suite_table(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None =
                            ascending=[True, True, True, False, True]).reset_index(drop=True)  # fmt: skip
 
 
+#: The name of COCO's reference row and line: the best-2009 virtual best of bbob (``cocopp.bestalg``).
+BEST_2009 = "COCO best 2009"
+
+
+@functools.cache
+def _best_2009(dims: tuple[int, ...]) -> pd.DataFrame | None:
+    try:
+        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+            warnings.simplefilter("ignore")  # cocopp looks for its online archive on import, and says it failed
+            from cocopp import bestalg
+
+            data = bestalg.load_reference_algorithm("refalgs/best2009-bbob.tar.gz")
+    except (ImportError, OSError, ValueError):  # cocopp is an optional extra (globalcoop[coco])
+        return None
+    rows = []
+    for d in dims:
+        for f in range(1, 25):
+            entry = data.get((d, f))
+            if entry is None:
+                continue
+            evals, _, _ = entry.detEvals(list(ECDF_PRECISIONS))
+            for p, e in zip(ECDF_PRECISIONS, evals, strict=True):
+                art = float(np.asarray(e, dtype=float).ravel()[0])
+                rows.append((f, d, BBOB_GROUPS[f], p, art if np.isfinite(art) else math.inf))
+    return pd.DataFrame(rows, columns=["function", "dimension", "group", "precision", "art"]) if rows else None
+
+
+def best_2009_runtimes(dims) -> pd.DataFrame | None:
+    """COCO's best-2009 virtual best on ``bbob``: its aRT to each of the 51 targets, per function and dimension.
+
+    From the reference data that ships inside cocopp (``cocopp.bestalg``,
+    ``refalgs/best2009-bbob.tar.gz``; no download): for each function,
+    dimension and target, the average runtime (evaluations) of the best of
+    the 31 algorithms of BBOB 2009 on it, chosen after the fact. COCO draws
+    its reference ECDF from these aRTs, one (function, target) pair each.
+
+    Parameters
+    ----------
+    dims : iterable of int
+        Dimensions (COCO's reference has 2, 3, 5, 10, 20 and 40).
+
+    Returns
+    -------
+    DataFrame or None
+        Columns ``function``, ``dimension``, ``group``, ``precision`` and
+        ``art`` (``inf`` where no algorithm reached the target); None
+        without cocopp (the optional extra ``globalcoop[coco]``) or data for
+        those dimensions.
+    """
+    return _best_2009(tuple(sorted({int(d) for d in dims})))
+
+
+def best_2009_rows(art: pd.DataFrame, budgets: dict[int, float], fraction: float = 0.1,
+                   functions: dict[int, set[int]] | None = None) -> pd.DataFrame:  # fmt: skip
+    """:func:`suite_table` rows of the best-2009 reference: share of (function, target) pairs with aRT within a budget.
+
+    ``budgets`` maps a dimension to the study's budget there (evaluations);
+    ``solved`` is the share within it, ``solved_early`` within ``fraction``
+    of it; ``runs`` is 0 (no run here) and ``problems`` the functions.
+    ``functions`` (dimension -> bbob function numbers): only those, as the
+    study ran them (default: all 24). As in :func:`suite_table`, a group
+    ``"all"`` only where a dimension has several groups.
+    """
+    rows = []
+    art = art[art.dimension.isin(budgets)]
+    if functions is not None:
+        art = art[[f in functions.get(d, ()) for f, d in zip(art.function, art.dimension, strict=True)]]
+    several = art.groupby("dimension")["group"].nunique() > 1
+    for whole in (False, True):
+        keys = ["dimension"] if whole else ["dimension", "group"]
+        for key, g in art.groupby(keys, sort=True):
+            key = key if isinstance(key, tuple) else (key,)
+            if whole and not several[key[0]]:
+                continue
+            budget = budgets[int(key[0])]
+            rows.append({"suite": "bbob", "dimension": int(key[0]), "group": "all" if whole else key[1],
+                         "method": BEST_2009, "problems": int(g.function.nunique()), "runs": 0,
+                         "solved": float((g.art <= budget).mean()),
+                         "solved_early": float((g.art <= fraction * budget).mean()),
+                         "median_log10_precision": math.nan})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
 def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
     """:func:`suite_table` as Markdown: per dimension, methods by their share of (run, target) pairs reached."""
     lines = []
@@ -124,9 +214,13 @@ def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
         total = "all" if (g.group == "all").any() else groups[0]
         groups += ["all"] if total == "all" else []
         methods = g[g.group == total].sort_values("solved", ascending=False)["method"].tolist()
+        if BEST_2009 in methods:  # the reference first, whatever its share
+            methods = [BEST_2009] + [m for m in methods if m != BEST_2009]
         lines += [
             f"**{suite}, {dim}-D**: share of (run, target) pairs reached at the end of the budget "
-            f"(in brackets: by {fraction:g} of it)",
+            f"(in brackets: by {fraction:g} of it)"
+            + (f"; *{BEST_2009}*: COCO's virtual best of 31 algorithms (its aRT to each function's targets, "
+               "from `cocopp.bestalg`), the field's ceiling, not a run here" if BEST_2009 in methods else ""),
             "",
             "| method | " + " | ".join(groups) + " |",
             "|---|" + "---:|" * len(groups),
@@ -136,7 +230,7 @@ def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
             for grp in groups:
                 r = g[(g.group == grp) & (g.method == m)]
                 cells.append(f"{r.solved.iloc[0]:.0%} ({r.solved_early.iloc[0]:.0%})" if len(r) else "")
-            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+            lines.append((f"| *{m}* | " if m == BEST_2009 else f"| {m} | ") + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 

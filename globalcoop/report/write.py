@@ -16,6 +16,8 @@ from .stats import TARGET_GAP, TIE, reference_costs
 from .suite import (
     ECDF_PRECISIONS,
     FINAL_PRECISION,
+    best_2009_rows,
+    best_2009_runtimes,
     coco_columns,
     counterparts_markdown,
     counterparts_table,
@@ -107,9 +109,15 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     suite_md: list[str] = []
     if len(coco):
         suite = suite_table(df, ref=refs["reference"])
+        on_bbob = coco[coco.suite == "bbob"]
+        budgets = pd.to_numeric(on_bbob["budget"]).groupby(on_bbob["dimension"]).max().to_dict()
+        best = best_2009_runtimes(budgets) if budgets else None
+        if best is not None:  # COCO's ceiling beside the methods
+            ran = on_bbob.groupby("dimension")["function"].agg(set).to_dict()
+            suite = pd.concat([suite, best_2009_rows(best, budgets, functions=ran)], ignore_index=True)
         atomic_write(directory / "suite.csv", suite.to_csv(index=False, float_format="%.17g"))
         written.append(directory / "suite.csv")
-        pics.append(plot_suite_ecdf(df, directory / "ecdf_suite.png", ref=refs["reference"]))
+        pics.append(plot_suite_ecdf(df, directory / "ecdf_suite.png", ref=refs["reference"], best=best))
         sources = sorted(set(refs.loc[coco["scenario"].unique(), "source"]))
         suite_md = [
             "## Suites",
