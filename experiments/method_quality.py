@@ -1,6 +1,9 @@
 """The strong methods beside the ones they replace and the issue's targets: ``results/methods.md`` and ``.csv``.
 
-Reads the committed studies, runs nothing:
+Reads the committed studies, runs nothing (and, for issue 34, ``auto``
+against HCMA's shares, the best single method on ``bbob-constrained``, and
+the best single method's median gap in every paper and held-out cell;
+``results/methods_auto.csv``):
 
 - ``results/bbob``: the share of (run, target) pairs each method reaches on
   ``bbob`` instances 1 to 3 at 1,000 x d evaluations (the report's suite
@@ -36,26 +39,31 @@ FIRST = {"de": "de-lshade", "ga": "ga-g3pcx"}
 PAIRS = list(REPLACES.items()) + list(FIRST.items())
 #: the issue's targets at 2, 5, 10, 20-D: a share, or the method the new default must match
 TARGETS = {"de": (0.90, 0.70, 0.48, 0.30), "ga": (0.68, 0.40, 0.34, 0.34), "sa": "raw:dual_annealing",
-           "cmaes": "raw:bipop"}  # fmt: skip
+           "cmaes": "raw:bipop", "auto": (0.85, 0.73, 0.71, 0.69)}  # fmt: skip
+#: issue 34: the project's own methods, the singles ``auto`` is measured against
+SINGLES = ("cmaes", "ga", "de", "sa", "mbh", "slsqp-multistart", "cmaes+slsqp", "slsqp", "cmaes-ipop", "ga-sbx",
+           "de-best1bin", "sa-metropolis", "ga-g3pcx", "de-lshade", "cmaes-single", "de-rand1bin", "slsqp-fd")
 DIMS = (2, 5, 10, 20)
 
 
 def bbob_table() -> pd.DataFrame:
     suite = pd.read_csv(ROOT / "results" / "bbob" / "suite.csv")
-    suite = suite[suite.suite == "bbob"]
     runs = load_runs(ROOT / "results" / "bbob")
     runs = runs[runs.scenario.str.startswith("coco:bbob_")]
     runs["dim"] = runs.scenario.str.extract(r"_d(\d+)$")[0].astype(int)
     out = []
-    for method in dict.fromkeys([m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma"]):
-        s = suite[suite.method == method]
+    for method in dict.fromkeys([m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma",
+                                                                       "auto", "COCO best 2009"]):  # fmt: skip
+        s = suite[(suite.method == method) & (suite.suite == "bbob") & (suite.group == "all")]
         if s.empty:
             continue
         row = {"method": method}
         for d in DIMS:
             g = s[s.dimension == d]
-            row[f"{d}-D"] = float((g.solved * g.runs).sum() / g.runs.sum())
+            row[f"{d}-D"] = float(g.solved.iloc[0]) if len(g) else np.nan
             row[f"time {d}-D [s]"] = float(runs[(runs.method == method) & (runs.dim == d)].wall_time.sum())
+        constrained = suite[(suite.method == method) & (suite.suite == "bbob-constrained")]
+        row["bbob-constrained"] = float(constrained.solved.iloc[0]) if len(constrained) else np.nan
         out.append(row)
     return pd.DataFrame(out)
 
@@ -81,6 +89,26 @@ def trajectory_table() -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def auto_table() -> pd.DataFrame:
+    """Per paper and held-out cell: ``auto``'s median gap against the best single project method's (issue 34)."""
+    out = []
+    for study in ("paper", "heldout"):
+        runs = load_runs(ROOT / "results" / study)
+        runs = runs[runs.method.isin(("auto", *SINGLES))]
+        best = {s: gc.best_known(s)[0] for s in runs.scenario.unique()}
+        runs["gap"] = runs.fun - runs.scenario.map(best)
+        for (scen, guess, mode), cell in runs.groupby(["scenario", "guess", "constraints"]):
+            a = cell[cell.method == "auto"]
+            if a.empty:
+                continue
+            medians = cell[cell.method != "auto"].groupby("method").gap.median()
+            out.append({"study": study, "scenario": scen, "guess": guess, "constraints": mode,
+                        "auto_median_gap": float(a.gap.median()), "best_single": medians.idxmin(),
+                        "best_single_median_gap": float(medians.min()), "auto_feasible": bool(a.feasible.all()),
+                        "auto_median_wall_time": float(a.wall_time.median())})  # fmt: skip
+    return pd.DataFrame(out)
+
+
 def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
     target = TARGETS[method]
     marks = []
@@ -101,15 +129,17 @@ def main() -> int:
              "`python experiments/method_quality.py`, from the committed `results/bbob`, `results/paper` and "
              "`results/heldout` (nothing is run). Issue 33's targets: `de` and `ga` a share of COCO's (run, target) "
              "pairs in each dimension, `sa` scipy's dual annealing called directly, `cmaes` pycma's BIPOP called "
-             "directly, on `bbob` instances 1 to 3 at 1,000 x d evaluations.", "",
+             "directly, on `bbob` instances 1 to 3 at 1,000 x d evaluations; issue 34's: `auto` at HCMA's level "
+             "(0.85 / 0.73 / 0.71 / 0.69). *COCO best 2009* is COCO's virtual best (not a run).", "",
              "## bbob, instances 1-3, 1,000 x d: share of (run, target) pairs, and the runs' wall time", "",
-             "| method | 2-D | 5-D | 10-D | 20-D | wall time 2 / 5 / 10 / 20-D [s] | against the target |",
-             "|---|---:|---:|---:|---:|---:|---|"]  # fmt: skip
+             "| method | 2-D | 5-D | 10-D | 20-D | bbob-constrained, 5-D | wall time 2 / 5 / 10 / 20-D [s] | against the target |",
+             "|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
     for _, r in bb.iterrows():
-        times = " / ".join(f"{r[f'time {d}-D [s]']:.0f}" for d in DIMS)
+        times = "" if r.method == "COCO best 2009" else " / ".join(f"{r[f'time {d}-D [s]']:.0f}" for d in DIMS)
         verdict = _verdict(r.method, r, bb) if r.method in TARGETS else ""
         shares = " | ".join(f"{r[f'{d}-D']:.2f}" for d in DIMS)
-        lines.append(f"| `{r.method}` | {shares} | {times} | {verdict} |")
+        constrained = "" if np.isnan(r["bbob-constrained"]) else f"{r['bbob-constrained']:.2f}"
+        lines.append(f"| `{r.method}` | {shares} | {constrained} | {times} | {verdict} |")
     lines += ["", "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
               "", "Per cell, the median over seeds of `C - C_best-known` (nats; lower is better), new against "
               "replaced, with the median wall time of a run.", "",
@@ -130,6 +160,32 @@ def main() -> int:
         for (m, old), g in tr.groupby(["method", "replaces"], sort=False):
             diff = g.new_median_gap - g.old_median_gap
             lines.append(f"| `{m}` against `{old}` | {len(g)} | {int((diff <= 1e-12).sum())} | {diff.median():+.3f} |")
+    au = auto_table()
+    if not au.empty:
+        suite = pd.read_csv(ROOT / "results" / "bbob" / "suite.csv")
+        singles = suite[(suite.suite == "bbob-constrained") & suite.method.isin(SINGLES)]
+        best_c = singles.loc[singles.solved.idxmax()].rename({"solved": "bbob-constrained"})
+        a = bb[bb.method == "auto"]
+        lines += ["", "## `auto` (issue 34)", "",
+                  "On `bbob` (above): its shares against HCMA's 0.85 / 0.73 / 0.71 / 0.69 and, in 20-D, COCO's "
+                  "best-2009 virtual best. On `bbob-constrained`, 5-D: "
+                  + (f"`auto` {float(a['bbob-constrained'].iloc[0]):.3f} against the best single project method, "
+                     f"`{best_c.method}`, {best_c['bbob-constrained']:.3f}." if len(a) else "no runs."),
+                  "", "Paper cases and held-out instances at 20,000 evaluations: `auto`'s median gap to the "
+                  "best-known cost against the best single project method's median in the same cell (issue 34: "
+                  "within 0.05 nats, and every run strictly feasible).", "",
+                  "| study | scenario | guess | mode | `auto` | best single | its gap | auto - best | within 0.05? "
+                  "| all feasible | wall [s] |", "|---|---|---|---|---:|---|---:|---:|---|---|---:|"]  # fmt: skip
+        for _, r in au.iterrows():
+            diff = r.auto_median_gap - r.best_single_median_gap
+            lines.append(f"| {r.study} | {r.scenario} | {r.guess} | {r.constraints} | {r.auto_median_gap:.3f} | "
+                         f"`{r.best_single}` | {r.best_single_median_gap:.3f} | {diff:+.3f} | "
+                         f"{'yes' if diff <= 0.05 + 1e-12 else '**no**'} | {'yes' if r.auto_feasible else '**no**'} | "
+                         f"{r.auto_median_wall_time:.1f} |")  # fmt: skip
+        within = int((au.auto_median_gap - au.best_single_median_gap <= 0.05 + 1e-12).sum())
+        lines += ["", f"Within 0.05 nats in {within} of {len(au)} cells; every run strictly feasible: "
+                  f"{'yes' if au.auto_feasible.all() else '**no**'}."]  # fmt: skip
+        au.to_csv(ROOT / "results" / "methods_auto.csv", index=False)
     text = "\n".join(lines) + "\n"
     (ROOT / "results" / "methods.md").write_text(text)
     bb.to_csv(ROOT / "results" / "methods_bbob.csv", index=False)

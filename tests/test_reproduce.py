@@ -48,11 +48,13 @@ def _records(name: str) -> list[dict]:
 
 #: the methods issue 33 added to the committed grids (the strong defaults, and former ones a grid had not run);
 #: ga-g3pcx and de-lshade hold its first ga and de records, renamed when those defaults moved on
-ADDED = {"paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade"},
+ADDED = {"paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade", "auto"},
          "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx",
-                     "de-lshade"}}  # fmt: skip
-#: the methods whose cells the last growth ran (the newest fingerprint)
-NEWEST = {"ga", "de"}
+                     "de-lshade", "auto"}}  # fmt: skip
+#: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto
+NEWEST = {"auto"}
+#: the growth before it: issue 33's new ga and de
+BEFORE = {"ga", "de"}
 
 
 def test_the_paper_experiment_is_the_committed_one():
@@ -67,8 +69,10 @@ def test_the_paper_experiment_is_the_committed_one():
     assert len(records) == len(exp.grid())
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
-    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown three times
+    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown four times
     assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
+    (before,) = {r["fingerprint"] for r in records if r["method"] in BEFORE}
+    assert {r["method"] for r in records if r["fingerprint"] == before} == BEFORE
 
 
 def test_the_heldout_experiment_is_the_committed_one():
@@ -83,12 +87,14 @@ def test_the_heldout_experiment_is_the_committed_one():
     assert exp.fingerprint == manifest["fingerprint"]
     assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
     records = _records("heldout")
-    assert len(records) == len(exp.grid()) == 900  # 450, and 9 methods x 50 added by issue 33
+    assert len(records) == len(exp.grid()) == 950  # 450, 9 methods x 50 added by issue 33, auto's 50 by issue 34
     assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
-    issue33 = {r["fingerprint"] for r in records if r["method"] in ADDED["heldout"] - NEWEST}
-    assert len(issue33) == 1 and exp.fingerprint not in issue33
+    (before,) = {r["fingerprint"] for r in records if r["method"] in BEFORE}
+    assert {r["method"] for r in records if r["fingerprint"] == before} == BEFORE
+    issue33 = {r["fingerprint"] for r in records if r["method"] in ADDED["heldout"] - NEWEST - BEFORE}
+    assert len(issue33) == 1 and not issue33 & {exp.fingerprint, before}
     grown = {r["fingerprint"] for r in records if r["scenario"] == "crossing-test-0" and r["method"] == "mbh"}
-    older = [r for r in records if r["fingerprint"] not in grown | issue33 | {exp.fingerprint}]
+    older = [r for r in records if r["fingerprint"] not in grown | issue33 | {exp.fingerprint, before}]
     assert len({r["fingerprint"] for r in older}) <= 1
     assert not [r for r in older if r["scenario"] == "crossing-test-0" or r["method"] == "scipy:dual_annealing"]
     (aside,) = (ROOT / "results" / "heldout").glob("runs.jsonl.changed-*")

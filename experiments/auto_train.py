@@ -1,0 +1,76 @@
+"""Which method ``auto`` hands a constrained problem to, chosen on training data only.
+
+Two kinds of constrained problem, neither of them reported:
+
+- COCO's ``bbob-constrained``, the nine objectives with one constraint that
+  ``results/bbob`` reports on instance 1 in 5-D, here on instances 2 to 4 in
+  5-D (and 2-D), 1,000 x d evaluations; a run is scored as the report scores
+  that suite: the share of COCO's 51 targets its final precision reaches
+  over the best run any candidate made on the problem (infeasible: none);
+- the families' training instances (``<family>-train-0``), seeds 0 and 1,
+  20,000 evaluations, repair mode; a run's gap is its cost above the best
+  any candidate reached on the instance.
+
+Writes ``results/tuning/auto-constrained.csv`` (every run) and prints the
+mean share and the median gap of each candidate.
+
+Usage::
+
+    python experiments/auto_train.py
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pandas as pd
+from threadpoolctl import threadpool_limits
+
+import globalcoop as gc
+
+OUT = Path(__file__).resolve().parent.parent / "results" / "tuning"
+CANDIDATES = ("mbh", "slsqp-multistart", "sa", "cmaes", "de")
+COCO = [f"coco:bbob-constrained_f{f:03d}_i{i:02d}_d{d:02d}" for d in (2, 5) for f in range(1, 50, 6)
+        for i in (2, 3, 4)]  # fmt: skip
+FAMILIES = [f"{f}-train-0" for f in ("translate", "line", "crossing", "rendezvous", "disperse")]
+TARGETS = 10.0 ** np.linspace(2, -8, 51)
+
+
+def _one(method: str, name: str, seed: int) -> tuple:
+    with threadpool_limits(1):
+        if name.startswith("coco:"):
+            p = gc.get_problem(name)
+            r = gc.minimize(p, method, budget=1000 * p.n_var, seed=seed)
+            kind = "bbob-constrained"
+        else:
+            r = gc.minimize(gc.get_scenario(name), method, budget=20_000, seed=seed)
+            kind = "trajectories"
+    return kind, method, name, seed, r.fun if r.feasible else np.inf, r.feasible, r.wall_time
+
+
+def main() -> int:
+    jobs = [(m, n, s) for m in CANDIDATES for n in COCO for s in (0,)]
+    jobs += [(m, n, s) for m in CANDIDATES for n in FAMILIES for s in (0, 1)]
+    rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)
+    df = pd.DataFrame(rows, columns=["kind", "method", "problem", "seed", "fun", "feasible", "wall_time"])
+    df["best"] = df.problem.map(df[np.isfinite(df.fun)].groupby("problem").fun.min())
+    df["gap"] = df.fun - df.best
+    coco = df[df.kind == "bbob-constrained"].copy()
+    coco["share"] = [float(np.mean(g <= TARGETS)) for g in np.maximum(coco.gap, 1e-8)]
+    coco["dim"] = coco.problem.str.extract(r"_d(\d+)$")[0].astype(int)
+    print("bbob-constrained, instances 2-4: share of (run, target) pairs over the best run here")
+    print(coco.pivot_table(index="method", columns="dim", values="share").round(3).to_string())
+    traj = df[df.kind == "trajectories"]
+    print("families' -train-0, 2 seeds: median gap to the best run here [nats]")
+    print(traj.groupby("method").gap.median().round(3).to_string())
+    print("all feasible:", bool(df.feasible.all()))
+    df.merge(coco[["problem", "method", "share"]], on=["problem", "method"], how="left").to_csv(
+        OUT / "auto-constrained.csv", index=False)  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""``auto`` picks by the problem's constraints and dimension, and its run is the picked method's, to the bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import globalcoop as gc
+from globalcoop.optimize.portfolio import AutoOptions, auto_choice
+
+
+def sphere(X):
+    return ((X - 0.3) ** 2).sum(axis=1)
+
+
+def _same(a, b) -> None:
+    assert (a.fun, a.nfev, a.feasible) == (b.fun, b.nfev, b.feasible)
+    assert np.array_equal(a.x, b.x) and a.history == b.history
+
+
+@pytest.mark.parametrize(("d", "picked"), [(2, "de"), (7, "de"), (8, "cmaes"), (12, "cmaes")])
+def test_unconstrained_problems_go_to_de_up_to_seven_variables_and_to_cmaes_above(d, picked):
+    box = ([-2.0] * d, [2.0] * d)
+    assert auto_choice(gc.FunctionProblem(sphere, box)) == picked
+    a = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5)
+    _same(a, gc.minimize(sphere, picked, bounds=box, budget=900, seed=5))
+    assert f"auto ran {picked}" in a.message
+
+
+def test_constrained_problems_go_to_mbh_trajectories_and_functions_alike():
+    a = gc.minimize(gc.get_scenario("case1"), "auto", budget=1500, seed=2)
+    _same(a, gc.minimize(gc.get_scenario("case1"), "mbh", budget=1500, seed=2))
+    assert a.feasible
+    ineq = lambda X: X.sum(axis=1, keepdims=True) - 1.0  # noqa: E731
+    kw = {"bounds": ([-2.0] * 3, [2.0] * 3), "ineq": ineq, "budget": 800, "seed": 1}
+    a = gc.minimize(sphere, "auto", **kw)
+    _same(a, gc.minimize(sphere, "mbh", **kw))
+    assert a.feasible and a.x.sum() <= 1 + 1e-8
+
+
+def test_the_rules_are_options_and_bad_ones_are_refused_naming_the_field():
+    box = ([-1.0] * 4, [1.0] * 4)
+    assert auto_choice(gc.FunctionProblem(sphere, box), AutoOptions(small_dim=3)) == "cmaes"
+    a = gc.minimize(sphere, "auto", bounds=box, budget=400, seed=0, options={"small": "sa"})
+    _same(a, gc.minimize(sphere, "sa", bounds=box, budget=400, seed=0))
+    with pytest.raises(ValueError, match="small: .*unknown 'nope'"):
+        gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"small": "nope"})
+    with pytest.raises(ValueError, match="large: auto cannot pick itself"):
+        gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"large": "auto"})
