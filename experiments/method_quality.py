@@ -132,7 +132,8 @@ def main() -> int:
              "directly, on `bbob` instances 1 to 3 at 1,000 x d evaluations; issue 34's: `auto` at HCMA's level "
              "(0.85 / 0.73 / 0.71 / 0.69). *COCO best 2009* is COCO's virtual best (not a run).", "",
              "## bbob, instances 1-3, 1,000 x d: share of (run, target) pairs, and the runs' wall time", "",
-             "| method | 2-D | 5-D | 10-D | 20-D | bbob-constrained, 5-D | wall time 2 / 5 / 10 / 20-D [s] | against the target |",
+             "| method | 2-D | 5-D | 10-D | 20-D | bbob-constrained, 5-D | wall time 2 / 5 / 10 / 20-D [s] "
+             "| against the target |",
              "|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
     for _, r in bb.iterrows():
         times = "" if r.method == "COCO best 2009" else " / ".join(f"{r[f'time {d}-D [s]']:.0f}" for d in DIMS)

@@ -43,7 +43,7 @@ def test_the_rules_are_options_and_bad_ones_are_refused_naming_the_field():
     assert auto_choice(gc.FunctionProblem(sphere, box), AutoOptions(small_dim=3)) == "cmaes"
     a = gc.minimize(sphere, "auto", bounds=box, budget=400, seed=0, options={"small": "sa"})
     _same(a, gc.minimize(sphere, "sa", bounds=box, budget=400, seed=0))
-    with pytest.raises(ValueError, match="small: .*unknown 'nope'"):
+    with pytest.raises(ValueError, match=r"small: .*unknown 'nope'"):
         gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"small": "nope"})
     with pytest.raises(ValueError, match="large: auto cannot pick itself"):
         gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"large": "auto"})
