@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options, Stall, flat
-from .registry import register
+from .registry import register, register_variants
 from .space import UnitCube, finite, reflect
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
@@ -156,12 +156,12 @@ class CMASingleOptions(CMAOptions):
 
 
 # one solver, three names: the options class sets the restart rule (the former default keeps its behaviour)
-for _name, _options, _summary in (
+register_variants(
+    run_cmaes,
     ("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, active update, cma's bound handling) with BIPOP restarts"),
     ("cmaes-ipop", CMAIPOPOptions, "CMA-ES (cma) with IPOP restarts: the former default cmaes"),
     ("cmaes-single", CMASingleOptions, "CMA-ES (cma), one run without restarts"),
-):
-    register(_name, _options, _summary)(run_cmaes)
+)
 
 
 # ---------------------------------------------------------------------- GA
@@ -386,13 +386,13 @@ def _g3(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOpt
     return nit, f"{runs} G3 run(s), {nit} batches of families"
 
 
-for _name, _options, _summary in (
+register_variants(
+    _g3,
     ("ga", G3PCXOptions, "real-coded GA: generalised generation gap (G3) with pymoo's parent-centric and simulated "
      "binary crossovers, one family a batch, restarts"),
     ("ga-g3pcx", G3PCXPureOptions, "real-coded GA: G3PCX (Deb et al. 2002, pymoo's PCX), one family a batch, "
      "restarts: the ga of issue 33"),
-):  # fmt: skip
-    register(_name, _options, _summary)(_g3)
+)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- DE
@@ -462,8 +462,8 @@ def _scipy_de(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: DE
     return int(res.nit), "evaluation budget spent" if obj.exhausted else str(res.message)
 
 
-for _name, _options, _summary in (
+register_variants(
+    _scipy_de,
     ("de-best1bin", DEOptions, "differential evolution (scipy, best1bin, vectorized, deferred): the former de"),
     ("de-rand1bin", DERand1Options, "differential evolution (scipy, the classic rand1bin, vectorized, deferred)"),
-):
-    register(_name, _options, _summary)(_scipy_de)
+)

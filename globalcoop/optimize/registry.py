@@ -148,6 +148,16 @@ def register_method(
 register = register_method
 
 
+def register_variants(solve: Callable[..., tuple[int, str]], *variants: tuple[str, type, str]) -> None:
+    """Register one solver under several names, each ``(name, options class, summary)``.
+
+    The options class is what tells the variants apart (their defaults), so
+    a former default stays registered, bit for bit, beside the new one.
+    """
+    for name, options, summary in variants:
+        register_method(name, options, summary)(solve)
+
+
 def methods() -> tuple[str, ...]:
     """Names of the registered methods (complete on import of :mod:`globalcoop`)."""
     return REGISTRY.names()

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options, Stall, flat
-from .registry import register
+from .registry import register_variants
 from .space import UnitCube, finite
 
 __all__ = ["SHADEOptions"]
@@ -262,10 +262,10 @@ def _shade(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SHADE
     return nit, f"{runs} {opts.variant} run(s), {nit} generations"
 
 
-for _name, _options, _summary in (
+register_variants(
+    _shade,
     ("de", SHADEOptions, "success-history adaptive DE (L-SHADE, or jSO): current-to-pbest/1, archive, "
      "linear population reduction, restarts"),
     ("de-lshade", LSHADEOptions, "success-history adaptive DE (L-SHADE with its own archive rate 2.6): the de of "
      "issue 33"),
-):  # fmt: skip
-    register(_name, _options, _summary)(_shade)
+)  # fmt: skip
