@@ -64,9 +64,11 @@ class AutoOptions(Options):
             if name == "auto":
                 raise GlobalcoopError(f"{field}: auto cannot pick itself")
             try:
-                method_spec(name)
+                spec = method_spec(name)
             except GlobalcoopError as exc:
                 raise GlobalcoopError(f"{field}: {exc}") from None
+            if not spec.available():
+                raise GlobalcoopError(f"{field}: {name} needs {spec.library}, which is not installed: {spec.install()}")
 
 
 def auto_choice(problem, opts: AutoOptions | None = None) -> str:
