@@ -363,13 +363,11 @@ def _g3(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOpt
     runs, nit = 0, 0
     while not obj.exhausted:
         n = min(round(opts.pop_size * opts.pop_growth**runs), max(obj.remaining, 4))
-        if opts.init_spread is None or runs:
-            Z = rng.uniform(0.0, 1.0, (n, d))
-        else:  # the first population (or a share of it) around the start point
-            Z = rng.uniform(0.0, 1.0, (n, d))
-            m = round(opts.init_share * n)
-            Z[:m] = reflect(cube.to_cube(x0) + opts.init_spread * rng.standard_normal((m, d)))
+        Z = rng.uniform(0.0, 1.0, (n, d))
         if runs == 0:
+            if opts.init_spread is not None:  # the first population (or a share of it) around the start point
+                m = round(opts.init_share * n)
+                Z[:m] = reflect(cube.to_cube(x0) + opts.init_spread * rng.standard_normal((m, d)))
             Z[0] = cube.to_cube(x0)
         runs += 1
         f = finite(obj(cube.from_cube(Z)))
