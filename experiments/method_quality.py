@@ -109,6 +109,41 @@ def auto_table() -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def paired_table() -> pd.DataFrame:
+    """Issue 33's counterpart targets, paired by problem: per dimension, the mean difference of the runs' shares.
+
+    For ``sa`` against scipy's dual annealing and ``cmaes`` against pycma's
+    BIPOP, both run once on each of the 72 problems of a dimension (24
+    functions x instances 1-3): the mean over problems of (method's share -
+    counterpart's share), its 95% bootstrap interval (scipy's BCa, 9,999
+    resamples, a fixed generator) and the two-sided Wilcoxon signed-rank
+    p-value. An interval that holds 0 means the study cannot tell the two
+    apart at its size.
+    """
+    from scipy import stats
+
+    from globalcoop.report.suite import run_shares
+
+    runs = load_runs(ROOT / "results" / "bbob")
+    shares = run_shares(runs[runs.scenario.str.startswith("coco:bbob_")])
+    out = []
+    for method, counterpart in ((m, t) for m, t in TARGETS.items() if isinstance(t, str)):
+        for d in DIMS:
+            a = shares[(shares.method == method) & (shares.dimension == d)].set_index(["scenario", "seed"]).solved
+            b = shares[(shares.method == counterpart) & (shares.dimension == d)].set_index(["scenario", "seed"]).solved
+            shared = a.index.intersection(b.index)
+            if len(shared) < 2:
+                continue
+            diff = (a.loc[shared] - b.loc[shared]).to_numpy()
+            boot = stats.bootstrap((diff,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33))
+            ci = boot.confidence_interval
+            p = float(stats.wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
+            out.append({"method": method, "counterpart": counterpart, "dimension": d, "problems": len(diff),
+                        "mean_difference": float(diff.mean()), "ci_low": float(ci.low), "ci_high": float(ci.high),
+                        "wilcoxon_p": p, "wins": int((diff > 0).sum()), "losses": int((diff < 0).sum())})  # fmt: skip
+    return pd.DataFrame(out)
+
+
 def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
     target = TARGETS[method]
     marks = []
@@ -141,6 +176,20 @@ def main() -> int:
         shares = " | ".join(f"{r[f'{d}-D']:.2f}" for d in DIMS)
         constrained = "" if np.isnan(r["bbob-constrained"]) else f"{r['bbob-constrained']:.2f}"
         lines.append(f"| `{r.method}` | {shares} | {constrained} | {times} | {verdict} |")
+    pt = paired_table()
+    if not pt.empty:
+        lines += ["", "### The counterpart targets, paired by problem", "",
+                  "Each method and its counterpart ran once on the same 72 problems of a dimension; the difference "
+                  "of their shares, problem by problem (method - counterpart): its mean, a 95% bootstrap interval "
+                  "and the Wilcoxon signed-rank p-value. An interval that holds 0 is a difference this study "
+                  "cannot tell from seed noise.", "",
+                  "| method | counterpart | dim | mean difference | 95% interval | Wilcoxon p "
+                  "| problems better / worse |",
+                  "|---|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+        for r in pt.itertuples():
+            lines.append(f"| `{r.method}` | `{r.counterpart}` | {r.dimension} | {r.mean_difference:+.3f} | "
+                         f"[{r.ci_low:+.3f}, {r.ci_high:+.3f}] | {r.wilcoxon_p:.2f} | {r.wins} / {r.losses} |")
+        pt.to_csv(ROOT / "results" / "methods_paired.csv", index=False)
     lines += ["", "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
               "", "Per cell, the median over seeds of `C - C_best-known` (nats; lower is better), new against "
               "replaced, with the median wall time of a run.", "",

@@ -27,7 +27,15 @@ from .problem import TrajectoryProblem
 from .scenario import load_scenario, resolve_scenarios, scenario_names
 from .testbed import families
 
-__all__ = ["PREFIXES", "expand_problem_names", "get_problem", "problem_names", "register_problem"]
+__all__ = [
+    "COCO_RANGES",
+    "PREFIXES",
+    "PYMOO_SINGLE",
+    "expand_problem_names",
+    "get_problem",
+    "problem_names",
+    "register_problem",
+]
 
 #: Name prefixes that stand for a library's own catalogue.
 PREFIXES = ("coco:", "pymoo:")
@@ -54,8 +62,57 @@ def register_problem(name: str, factory: Callable[[], BatchProblem], *, replace:
     _PROBLEMS.add(name, factory, replace=replace)
 
 
-def problem_names() -> tuple[str, ...]:
-    """Registered problems and scenarios (:func:`get_problem` knows families, ``coco:``, ``pymoo:`` by pattern)."""
+#: pymoo's single-objective problems that :func:`get_problem` builds by name alone (``pymoo:<name>``); pymoo's
+#: other names are multi-objective or need arguments (``knp``)
+PYMOO_SINGLE = ("ackley", "cantilevered_beam", "griewank", "himmelblau", "pressure_vessel", "rastrigin", "rosenbrock",
+                "schwefel", "sphere", "zakharov", *(f"g{i}" for i in range(1, 25)))  # fmt: skip
+
+#: COCO's single-objective continuous suites, each as one range :func:`expand_problem_names` expands (instances
+#: 1-15 are COCO's usual trials; any instance number is a problem)
+COCO_RANGES = (
+    "coco:bbob_f001-024_i01-15_d02,03,05,10,20,40",
+    "coco:bbob-boxed_f001-024_i01-15_d02,03,05,10,20,40",
+    "coco:bbob-constrained_f001-054_i01-15_d02,03,05,10,20,40",
+)
+
+
+def problem_names(pattern: str | None = None) -> tuple[str, ...]:
+    """Every name :func:`get_problem` knows, or those that match ``pattern``.
+
+    In order: registered problems, scenarios, the first train and test
+    instances of every family (``crossing-train-0`` ... ``-9``; any index is
+    an instance), pymoo's single-objective problems (:data:`PYMOO_SINGLE`),
+    and COCO's single-objective suites as ranges (:data:`COCO_RANGES`).
+
+    Parameters
+    ----------
+    pattern : str, optional
+        Shell wildcards (``"pymoo:g*"``), case-insensitive; without a
+        wildcard, a substring (``"crossing"``).
+
+    Examples
+    --------
+    >>> import globalcoop as gc
+    >>> gc.problem_names("pymoo:g2*")
+    ('pymoo:g2', 'pymoo:g20', 'pymoo:g21', 'pymoo:g22', 'pymoo:g23', 'pymoo:g24')
+    >>> gc.problem_names("case")
+    ('case1', 'case2')
+    """
+    import fnmatch
+
+    names = (*_local_names(), *(f"{f}-{split}-{k}" for f in families() for split in ("train", "test")
+                                for k in range(10)),
+             *(f"pymoo:{n}" for n in PYMOO_SINGLE), *COCO_RANGES)  # fmt: skip
+    if pattern is None:
+        return names
+    if not isinstance(pattern, str):
+        raise GlobalcoopError(f"pattern: expected a string, got {pattern!r}")
+    glob = pattern.lower() if any(c in pattern for c in "*?[") else f"*{pattern.lower()}*"
+    return tuple(n for n in names if fnmatch.fnmatchcase(n.lower(), glob))
+
+
+def _local_names() -> tuple[str, ...]:
+    """Registered problems and scenarios: the names an unknown name's message lists."""
     return _PROBLEMS.names() + scenario_names()
 
 
@@ -105,7 +162,7 @@ def get_problem(name: str, constraints: str | None = None) -> BatchProblem:
     if name.startswith("pymoo:"):
         return _pymoo(name[len("pymoo:") :])
     raise GlobalcoopError(
-        f"problem: unknown {name!r}{did_you_mean(name, _spellings())}; known: {', '.join(problem_names())}, "
+        f"problem: unknown {name!r}{did_you_mean(name, _spellings())}; known: {', '.join(_local_names())}, "
         "a family instance such as "
         f"'crossing-test-0' (families: {', '.join(families())}), a scenario .toml file, 'coco:<id>' or 'pymoo:<name>'"
     )
@@ -113,7 +170,8 @@ def get_problem(name: str, constraints: str | None = None) -> BatchProblem:
 
 def _spellings() -> list[str]:
     """Names a misspelt one may have meant: the registered ones and each family's first instances."""
-    return [*problem_names(), *(f"{f}-{part}-0" for f in families() for part in ("train", "test"))]
+    return [*_local_names(), *(f"{f}-{part}-0" for f in families() for part in ("train", "test")),
+            *(f"pymoo:{n}" for n in PYMOO_SINGLE)]  # fmt: skip
 
 
 def _pymoo(name: str) -> BatchProblem:

@@ -83,6 +83,17 @@ def _methods(args: argparse.Namespace) -> int:
     return 0
 
 
+def _problems(args: argparse.Namespace) -> int:
+    from .catalogue import problem_names
+
+    names = problem_names(args.pattern)
+    if not names:
+        raise GlobalcoopError(f"nothing matches {args.pattern!r} (globalcoop problems lists every name)")
+    for name in names:
+        print(name)
+    return 0
+
+
 def _minimize(args: argparse.Namespace) -> int:
     import json
     import tomllib
@@ -197,6 +208,10 @@ def _build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("methods", help="list the registered optimisation methods, or one method's options")
     m.add_argument("name", nargs="?", help="a method: list its options, defaults and where they come from")
     m.set_defaults(func=_methods)
+
+    pr = sub.add_parser("problems", help="list the problems gc.get_problem knows, or those matching PATTERN")
+    pr.add_argument("pattern", nargs="?", help="shell wildcards ('pymoo:g*'), or a substring ('crossing')")
+    pr.set_defaults(func=_problems)
 
     mz = sub.add_parser("minimize", help="run one method on one problem and print the result")
     mz.add_argument("problem", help="any name gc.get_problem knows: case1, crossing-test-0, coco:..., pymoo:...")

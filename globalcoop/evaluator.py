@@ -415,24 +415,27 @@ class CostEvaluator:
         raise NotImplementedError
 
 
-#: Whether this process has said that it compiles the kernel (it says so once).
-_COMPILE_NOTICE = {"given": False}
+#: The kernels each kind of call needs, and whether this process has said that it compiles them (once each).
+_KERNELS = {"evaluations": ("_kernel.forward_real", "_lanes.forward_lanes"), "gradients": ("_kernel.gradient_row",)}
+_COMPILE_NOTICE = dict.fromkeys(_KERNELS, False)
 
 
-def _notice_compilation() -> None:
-    """One line on stderr when this process is about to compile the kernels (numba's on-disk cache is empty)."""
-    if _COMPILE_NOTICE["given"]:
+def _notice_compilation(kind: str) -> None:
+    """One line on stderr when this process is about to compile ``kind``'s kernels (numba's cache lacks them).
+
+    Said once a process for each kind, and only when a kernel it needs is not
+    in numba's on-disk cache: a process that finds them compiled says nothing.
+    """
+    if _COMPILE_NOTICE[kind]:
         return
-    _COMPILE_NOTICE["given"] = True
+    _COMPILE_NOTICE[kind] = True
     from . import _kernel
 
     # numba keeps compiled code beside the module (``__pycache__``), or in ``NUMBA_CACHE_DIR``
     folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
-    names = ("_kernel.forward_real", "_kernel.gradient_row", "_lanes.forward_lanes")
-    if not all(any(folder.rglob(f"{f}-*.nbi")) for f in names):
-        print("globalcoop: compiling the evaluator's kernels (numba) for this environment, once: about 10 s for "
-              "evaluations, 10 s for gradients (`globalcoop warmup` does it ahead of time)", file=sys.stderr,
-              flush=True)  # fmt: skip
+    if not all(any(folder.rglob(f"{f}-*.nbi")) for f in _KERNELS[kind]):
+        print(f"globalcoop: compiling the evaluator's kernels for {kind} (numba) for this environment, once: about "
+              "10 s (`globalcoop warmup` does it ahead of time)", file=sys.stderr, flush=True)  # fmt: skip
 
 
 #: The kernel's "keep no covariances" argument, per dtype (never written: it has no element).
@@ -461,7 +464,7 @@ class _CompiledEvaluator(CostEvaluator):
     def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
         from . import _kernel
 
-        _notice_compilation()
+        _notice_compilation("evaluations")
         self._arrays = _kernel.scenario_arrays(scenario)
         self._no_jac: tuple | None = None  # the values-only pass's empty Jacobians, made once
         self._cols: dict[bool, np.ndarray] = {}
@@ -474,6 +477,7 @@ class _CompiledEvaluator(CostEvaluator):
         return self._compiled(X, repair=True)[4]
 
     def _gradient_checked(self, x: np.ndarray, repair: bool) -> Gradient:
+        _notice_compilation("gradients")
         gradient_row = kernel_modules()[0].gradient_row
         cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)
         d = x.size
@@ -487,6 +491,7 @@ class _CompiledEvaluator(CostEvaluator):
         kernel = kernel_modules()[0]
         gradient_row, smooth_constraints_row = kernel.gradient_row, kernel.smooth_constraints_row
         if jac:
+            _notice_compilation("gradients")
             # the adjoint's forward pass is the evaluator's real pass, bit for bit (tested): cost, violation
             # and the strict test come from it, as everywhere results are reported
             cost, grad, U, pos, dpos, dlast, total, worst = gradient_row(_writable(x), *self._arrays, repair)

@@ -192,3 +192,22 @@ def test_the_findings_validation_gains_are_the_committed_validations():
         scen = parts[0].split(" (")[0]
         best, *numbers = expected[scen]
         assert f"`{best}`" in parts[0] and parts[1:] == numbers, (scen, parts, expected[scen])
+
+
+def test_the_seeds_of_the_quick_start_and_the_best_known_costs_the_docs_quote_are_current():
+    """Issue 35's stale figures: a ``--seeds K`` anywhere (docs, README, experiment files' comments) is the quick
+    start's, and a best-known cost quoted beside ``best_known("caseN")`` is the shipped one to its digits."""
+    import re
+
+    import globalcoop as gc
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    (k,) = set(re.findall(r"--seeds (\d+)", readme.split("## Quick start")[1].split("```")[1]))
+    texts = {p: p.read_text(encoding="utf-8") for p in [ROOT / "README.md", *DOCS.glob("*.md"),
+                                                         *(ROOT / "experiments").glob("*.toml")]}  # fmt: skip
+    for path, text in texts.items():
+        for m in re.finditer(r"--seeds (\d+)", text):
+            assert m.group(1) == k, f"{path.name}: '--seeds {m.group(1)}', the quick start runs --seeds {k}"
+        for m in re.finditer(r'best_known\("(case\d)"\)[^\n]*?\((-?\d+\.\d+)\)', text):
+            digits = len(m.group(2).split(".")[1])
+            assert m.group(2) == f"{gc.best_known(m.group(1))[0]:.{digits}f}", f"{path.name}: {m.group(0)}"

@@ -222,3 +222,19 @@ def test_exact_gradient_matches_central_differences(sc):
     c = ev.cost_batch(X).reshape(4, sc.dim)
     fd = (-c[0] + 8 * c[1] - 8 * c[2] + c[3]) / (12 * h)
     np.testing.assert_allclose(g, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+
+
+def test_the_compile_notice_is_said_only_for_kernels_not_yet_compiled(tmp_path, monkeypatch, capsys):
+    """Issue 35: the notice printed in every process, compiled or not (it asked for the gradient kernel too)."""
+    from globalcoop import evaluator
+
+    gc.CostEvaluator(gc.get_scenario("case1")).cost_batch(np.zeros((1, 24)))  # its evaluation kernels are cached
+    monkeypatch.setattr(evaluator, "_COMPILE_NOTICE", dict.fromkeys(evaluator._KERNELS, False))
+    evaluator._notice_compilation("evaluations")
+    assert capsys.readouterr().err == ""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # an empty cache: each kind said once
+    monkeypatch.setattr(evaluator, "_COMPILE_NOTICE", dict.fromkeys(evaluator._KERNELS, False))
+    for kind in ("evaluations", "evaluations", "gradients"):
+        evaluator._notice_compilation(kind)
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "for evaluations" in err[0] and "for gradients" in err[1]

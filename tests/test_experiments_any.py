@@ -127,3 +127,39 @@ def test_budgets_may_scale_with_the_dimension(tmp_path):
     assert all(r["nfev"] <= r["budget"] for r in recs.values())
     with pytest.raises(gc.ExperimentError, match="budget"):
         gc.Experiment(name="x", problems=["case1"], methods=["sa"], seeds=1, budget=10, budget_per_dim=2)
+
+
+def test_a_report_of_functions_alone_speaks_of_functions_not_robots(tmp_path):
+    """Issue 35: no nats, orders of magnitude of det P_m or ln det P_m where no problem is a trajectory's."""
+    f = tmp_path / "f.toml"
+    f.write_text('[experiment]\nname = "f"\nproblems = ["pymoo:ackley", "pymoo:g6"]\nmethods = ["de", "sa"]\n'
+                 "seeds = 2\nbudget = 300\n")  # fmt: skip
+    out = tmp_path / "o"
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    assert main(["report", str(out)]) == 0
+    md = (out / "report.md").read_text()
+    assert "nats" not in md and "OoM" not in md and "ln det" not in md and "the cost's own units" in md
+    assert "gain [OoM]" not in (out / "summary.md").read_text() or all(
+        not cell.strip() for cell in _column(out / "summary.md", "gain [OoM]"))  # fmt: skip
+
+
+def _column(path: Path, name: str) -> list[str]:
+    lines = [line for line in path.read_text().splitlines() if line.startswith("|")]
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    return [row.strip("|").split("|")[head.index(name)] for row in lines[2:]]
+
+
+def test_median_curves_only_fall_and_start_where_half_the_runs_are_feasible():
+    import numpy as np
+
+    from globalcoop.report.plots import _bands
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):  # runs that turn feasible late at a poor value, as a multistart's do
+        starts = rng.integers(0, 30, size=7)
+        curves = np.array([np.where(np.arange(40) < s, np.nan, np.minimum.accumulate(rng.uniform(0, 100, 40)))
+                           for s in starts])  # fmt: skip
+        med, lo, hi = _bands(curves)
+        ok = np.isfinite(med)
+        assert np.all(np.diff(med[ok]) <= 0) and np.all(ok[np.argmax(ok):])  # falls, once drawn always drawn
+        assert ok.sum() == (np.sort(starts)[3] <= np.arange(40)).sum()  # drawn once 4 of 7 runs are feasible

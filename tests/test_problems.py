@@ -242,3 +242,77 @@ def test_a_multi_objective_pymoo_problem_is_refused():
 
     with pytest.raises(gc.GlobalcoopError, match="2 objectives"):
         gc.from_pymoo(get_problem("zdt1"))
+
+
+# ------------------------------------------------------------------ issue 35: listing, per-point functions, failures
+def test_the_catalogue_lists_every_kind_of_name_and_each_listed_name_builds():
+    names = gc.problem_names()
+    assert {"case1", "case2", "crossing-test-0", "line-train-9", "pymoo:g6", "pymoo:rosenbrock"} <= set(names)
+    assert gc.problem_names("pymoo:g2*") == tuple(f"pymoo:g{k}" for k in ("2", "20", "21", "22", "23", "24"))
+    assert gc.problem_names("CROSSING-TEST-1") == ("crossing-test-1",)  # a substring, any case
+    for name in ("crossing-test-9", "pymoo:zakharov", "pymoo:g24"):
+        assert gc.get_problem(name).n_var >= 2
+    from globalcoop.catalogue import PYMOO_SINGLE, expand_problem_names
+
+    for name in PYMOO_SINGLE:  # each one single-objective and built by name alone (from_pymoo refuses the others)
+        gc.get_problem(f"pymoo:{name}")
+    for rng in gc.problem_names("coco:"):  # each range expands to ids COCO knows (its first and last checked)
+        pytest.importorskip("cocoex")
+        ids = expand_problem_names(rng)
+        assert len(ids) >= 24 * 15 * 6 and all(gc.get_problem(i).n_var >= 2 for i in (ids[0], ids[-1]))
+
+
+def test_the_problems_command_lists_and_refuses_in_one_line(capsys):
+    from globalcoop.cli import main
+
+    assert main(["problems", "rendezvous-test-"]) == 0
+    assert capsys.readouterr().out.split() == [f"rendezvous-test-{k}" for k in range(10)]
+    assert main(["problems", "no-such-thing"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "nothing matches 'no-such-thing'" in err
+
+
+def _rosen_point(x):
+    return float(np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2))
+
+
+def _rosen_batch(X):
+    return np.sum(100.0 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1.0 - X[:, :-1]) ** 2, axis=1)
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_a_per_point_objective_gives_the_vectorised_run_bit_for_bit(n_jobs):
+    box = ([-2.0] * 4, [2.0] * 4)
+    batch = gc.minimize(_rosen_batch, "de", budget=2000, seed=3, bounds=box, ineq=lambda X: X[:, :1] - 0.5)
+    point = gc.minimize(_rosen_point, "de", budget=2000, seed=3, bounds=box, ineq=lambda x: x[:1] - 0.5,
+                        vectorized=False, n_jobs=n_jobs)  # fmt: skip
+    assert (point.fun, point.nfev, point.x.tolist()) == (batch.fun, batch.nfev, batch.x.tolist())
+    assert point.feasible and point.x[0] <= 0.5 + 1e-8
+
+
+def test_a_per_point_objective_without_the_flag_is_told_what_to_do():
+    with pytest.raises(ValueError, match="vectorized=False"):
+        gc.minimize(_rosen_point, "de", budget=100, seed=0, bounds=([-2.0] * 3, [2.0] * 3))
+    with pytest.raises(ValueError, match="vectorized"):
+        gc.minimize(gc.get_scenario("case1"), "de", budget=100, seed=0, vectorized=False)
+
+
+def test_per_point_constraints_in_scipys_form_are_met():
+    r = gc.minimize(_rosen_point, "slsqp", budget=2000, seed=0, bounds=([-2.0] * 4, [2.0] * 4), vectorized=False,
+                    constraints=NonlinearConstraint(lambda x: x.sum(), -np.inf, 1.0))  # fmt: skip
+    assert r.feasible and r.x.sum() <= 1.0 + 1e-8
+
+
+@pytest.mark.parametrize("method", ["de", "slsqp", "sa", "cmaes"])
+def test_a_nan_objective_is_a_failure_said_as_one(method):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning leaks out of a run
+        r = gc.minimize(lambda X: np.full(len(X), np.nan), method, budget=300, seed=0, bounds=([-1.0] * 3, [1.0] * 3))
+    assert not r.success and not r.feasible and r.fun == np.inf
+    assert "successfully" not in r.message
+    assert r.message == f"no feasible point: the objective was NaN or infinite at all {r.nfev} point(s) evaluated"
+    r = gc.minimize(lambda X: X.sum(axis=1), method, budget=300, seed=0, bounds=([-1.0] * 3, [1.0] * 3),
+                    ineq=lambda X: np.full((len(X), 1), 5.0))  # fmt: skip
+    assert not r.success and r.message.startswith("no feasible point: none of the")

@@ -261,3 +261,22 @@ def test_best_known_is_only_for_its_own_definition_and_the_planned_objective():
     assert refs.loc["case1", "source"] == "best run" and not refs.loc["case1", "record"]
     mc = report.runs_frame([r | {"objective": "monte-carlo"} for r in hand_made()])
     assert report.reference_costs(mc).loc["case1", "source"] == "best run"
+
+
+def test_ties_are_shown_as_ties_with_the_digits_that_separate_the_rest(tmp_path):
+    """Issue 35: three medians printed 4.0844 and one of them marked best on digits nobody saw."""
+    from globalcoop.report.tables import separating_digits
+
+    assert separating_digits(np.array([4.08441, 4.08442, 5.0]), np.array([True, False, False])) == 5
+    assert separating_digits(np.array([1.0, 1.0, 2.0]), np.array([True, True, False])) == 4  # a tie may print alike
+    assert separating_digits(np.array([1.0, 1.0 + 1e-15]), np.array([True, False]), most=12) == 12  # capped
+    recs = [rec("de", s, -55.123458) for s in (1, 2, 3)] + [rec("sa", s, -55.123458) for s in (1, 2, 3)]
+    recs += [rec("cmaes", s, -55.123456) for s in (1, 2, 3)]  # -55.1235 and -55.12346 as the tie prints
+    write_runs(tmp_path, recs)
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "summary.md").read_text()
+    assert "**de** (best)" in md and "**sa** (best)" in md and "**cmaes**" not in md  # the tie, both marked
+    assert "-55.123458" in md and "-55.123456" in md  # six decimals tell the tie from cmaes
+    tex = (tmp_path / "summary.tex").read_text()
+    assert r"\toprule" in tex and r"\bottomrule" in tex and r"\hline" not in tex and r"\textbf{de}" in tex
+    assert tex.splitlines()[2].count("&") == 10  # the paper's eleven columns

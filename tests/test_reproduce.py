@@ -4,13 +4,24 @@ The oracle is the committed record itself (``results/<name>/runs.jsonl``),
 written by an earlier version of the code: a refactoring that changed a bit
 of any result, or an experiment's identity, fails here.
 
-The sample holds the cells whose arithmetic is the same on every x86-64
-machine: the evaluator and methods whose own work is elementwise (SA, DE, the
-GA, pygmo's PSO). Methods that call LAPACK or BLAS (CMA-ES's eigendecomposition,
-SLSQP's least squares) run kernels that OpenBLAS picks by CPU (AVX-512 or
-AVX2), which round differently; on another CPU their runs agree to about 1e-11
-at first and then part ways, so their records reproduce only on the CPU that
-made them.
+The sample holds cheap cells of the methods whose own work is elementwise
+(SA, DE, the GA, pygmo's PSO). Methods that call LAPACK or BLAS (CMA-ES's
+eigendecomposition, SLSQP's least squares) run kernels that OpenBLAS picks by
+CPU (AVX-512 or AVX2), which round differently; on another CPU their runs
+agree to about 1e-11 at first and then part ways, so their records reproduce
+only on the CPU that made them.
+
+Elementwise work is not CPU-proof either: numpy's float64 ``power``, ``exp``,
+``log`` and the trigonometric ufuncs have AVX-512 code of their own, which
+rounds some arguments one ulp away from the AVX2 path, and ``np.dot`` is
+BLAS. The committed records were made on AVX-512 machines (x86-64-v4), where
+every cell below reproduces. On an AVX2-only machine (AMD EPYC, x86-64-v3,
+2026-12-22) ten of the twelve did, and the other two (``de-lshade`` and
+``ga`` on case2, both ending at -57.330236562475...) part from their records
+at the 14th digit of one cost after 2,928 evaluations. So the cells split:
+:data:`PORTABLE`, seen to reproduce on both, run everywhere; the rest run
+where numpy has AVX-512, as on the machines that made the records, and are
+skipped elsewhere with the reason.
 """
 
 from __future__ import annotations
@@ -39,6 +50,24 @@ CELLS = [
     ("heldout", "line-test-0", "straight", "pygmo:pso", "repair", 2),
     ("heldout", "rendezvous-test-1", "straight", "pygmo:pso", "repair", 0),
 ]
+
+
+#: the cells that part from their records on x86-64-v3 (AVX2 only); the others reproduce there too
+AVX512_ONLY = {
+    ("paper", "case2", "straight", "de-lshade", "repair", 3),
+    ("paper", "case2", "straight", "ga", "repair", 2),
+}
+#: cells seen to reproduce bit for bit on x86-64-v4 (the records' machines) and on x86-64-v3
+PORTABLE = set(CELLS) - AVX512_ONLY
+
+
+def _avx512() -> bool:
+    """Whether numpy dispatches to its AVX-512 code here, as on the machines that made the records."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__
+    except ImportError:  # a numpy without the table: unknown, treated as not
+        return False
+    return bool(__cpu_features__.get("AVX512_SKX"))
 
 
 def _records(name: str) -> list[dict]:
@@ -107,6 +136,9 @@ def test_the_heldout_experiment_is_the_committed_one():
 @pytest.mark.parametrize(("name", "scenario", "guess", "method", "mode", "k"), CELLS)
 def test_committed_cell_reproduces(name, scenario, guess, method, mode, k):
     pytest.importorskip("pygmo") if method.startswith("pygmo:") else None
+    if (name, scenario, guess, method, mode, k) not in PORTABLE and not _avx512():
+        pytest.skip("made on an AVX-512 machine, where it reproduces; numpy here has no AVX-512 code, whose "
+                    "rounding this run follows (see the module's docstring)")  # fmt: skip
     exp = load_experiment(ROOT / "experiments" / f"{name}.toml")
     spec = RunSpec(scenario, guess, method, mode, exp.seeds[k])
     (old,) = [r for r in _records(name) if tuple(r[f] for f in ("scenario", "guess", "method", "constraints", "seed"))

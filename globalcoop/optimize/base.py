@@ -254,17 +254,22 @@ class Objective:
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]
-        if len(X) == 0:  # nothing to evaluate, nothing to count
+        n = len(X)
+        if n == 0:  # nothing to evaluate, nothing to count
             return self.problem._uncounted(X)
-        if self.exhausted:
+        remaining = self.remaining
+        if remaining <= 0:
             raise BudgetExhausted
-        self._check_deadline()
-        take = min(len(X), self.remaining)
-        ev = self._evaluate(X[:take])
+        if self.deadline is not None:
+            self._check_deadline()
+        if n > remaining:
+            X = X[:remaining]
+        take = len(X)
+        ev = self._evaluate(X)
         self.problem.charge(take)
-        self._record(X[:take], ev.objective, ev.cost, ev.violation, ev.feasible)
+        self._record(X, ev.objective, ev.cost, ev.violation, ev.feasible)
         self._after_batch()
-        return ev.pad(len(X) - take)
+        return ev.pad(n - take)
 
     def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost and smooth constraints at ``x`` (with exact Jacobians if ``jac``), charged to the budget."""
@@ -314,6 +319,11 @@ class Objective:
         oj = float(objective[j])
         if math.isfinite(oj) and (self._best_objective is None or oj < self._best_objective[0]):
             self._best_objective = (oj, X[j].copy(), float(cost[j]))
+        if objective is cost and math.isfinite(oj) and feasible[j]:
+            # the objective is the cost (no penalty) and its first minimum is feasible: that row is also the
+            # first feasible minimum, which the general rule below would pick
+            self._record_one(X[j], None, oj, float(violation[j]), True)
+            return
         # feasible first, then the lower true cost; while none is feasible, the lower violation
         i = int(np.where(feasible, cost, np.inf).argmin()) if feasible.any() else int(violation.argmin())
         self._record_one(X[i], None, float(cost[i]), float(violation[i]), bool(feasible[i]))

@@ -22,7 +22,7 @@ from .base import (
     StopRun,
     TimeLimitReached,
 )
-from .problem import as_problem
+from .problem import BatchProblem, as_problem
 from .registry import method_spec, parse_options
 from .restoration import restoration_reserve, restore_feasibility
 
@@ -73,6 +73,7 @@ def minimize(
     callback: Callable[[IntermediateResult], Any] | None = None,
     catch: tuple[type[BaseException], ...] = (),
     timeout_s: float | None = None,
+    vectorized: bool = True,
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
@@ -137,6 +138,11 @@ def minimize(
         interrupts a method that stops evaluating (a sleep, a hang in Python
         code). A run that overruns is failed (status 3), with the best point
         it found.
+    vectorized : bool
+        For a plain callable: True (the default) if ``f``, ``ineq`` and ``eq``
+        take a batch ``X (N, d)``; False if they take one point ``x (d,)``
+        (scipy's convention), each row then evaluated in turn, and ``n_jobs``
+        workers sharing a batch's rows (:class:`FunctionProblem`).
 
     Returns
     -------
@@ -159,6 +165,11 @@ def minimize(
     n_jobs = integer(n_jobs, "n_jobs", 1)
     opts = parse_options(method, options)
     tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
+    if not boolean(vectorized, "vectorized"):
+        if not callable(problem) or isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
+            raise GlobalcoopError("vectorized: False is for a plain callable f(x); a problem object says how it "
+                                  "evaluates")  # fmt: skip
+        tolerances["vectorized"] = False
     prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
     ss = seed_sequence(seed)
     if x0 is None or isinstance(x0, str):
@@ -234,6 +245,16 @@ def minimize(
     return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
 
 
+def _no_feasible_point(obj: Objective, prob, violation: float) -> str:
+    """What happened in a run that ended without a strictly feasible point with a finite objective."""
+    n = obj.nfev
+    if obj.best_objective is None:  # no finite (penalised) objective was ever seen
+        what = "the objective or a constraint" if prob.n_constraints else "the objective"
+        return f"no feasible point: {what} was NaN or infinite at all {n} point(s) evaluated"
+    return (f"no feasible point: none of the {n} point(s) evaluated is strictly feasible (the least violating "
+            f"has a total violation of {violation:.3g})")  # fmt: skip
+
+
 class _alarm:
     """SIGALRM after ``seconds``, raising :class:`TimeLimitReached` in the main thread (a no-op elsewhere, or
     without a limit); :meth:`close` cancels it and restores the caller's handler."""
@@ -275,6 +296,8 @@ def _result(obj, prob, method, seed, nit, message, ok, wall, x0, status) -> Resu
     if feasible and (not hist or hist[-1][0] != obj.nfev):
         hist.append((obj.nfev, cost))
     x.setflags(write=False)
+    if ok and not feasible:  # said as a failure, whatever the library said ("terminated successfully")
+        message = _no_feasible_point(obj, prob, viol)
     return Result(
         x=x,
         fun=float(cost),

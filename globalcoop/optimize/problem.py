@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import check_name, number
+from .._checks import boolean, check_name, number
 from ..errors import GlobalcoopError
 from .constraints import from_scipy
 
@@ -305,12 +305,12 @@ class BatchProblem:
     # ------------------------------------------------------------------ internals
     def evaluation(self, F: np.ndarray, G: np.ndarray, H: np.ndarray) -> BatchEvaluation:
         """The :class:`BatchEvaluation` of checked functions ``F`` (N,), ``G`` (N, k), ``H`` (N, l)."""
-        cost = np.where(np.isnan(F), np.inf, F)
+        cost = np.fmin(F, math.inf)  # NaN -> inf, in a copy (fmin returns the argument that is not NaN)
         if G.shape[1] == 0 and H.shape[1] == 0:  # unconstrained: the same values, without a dozen empty-array ops
             n = len(cost)
             return BatchEvaluation(cost, np.zeros(n), cost, np.zeros((n, 0)), known_feasible=np.isfinite(cost))
-        G = np.where(np.isnan(G), np.inf, G)
-        absH = np.where(np.isnan(H), np.inf, np.abs(H))
+        G = np.fmin(G, math.inf)
+        absH = np.fmin(np.abs(H), math.inf)
         violation = np.maximum(G, 0.0).sum(axis=1) + absH.sum(axis=1)
         excess = np.concatenate([G - self.ineq_tol, absH - self.eq_tol], axis=1)
         return BatchEvaluation(self.penalised_value(cost, violation), violation, cost, excess)
@@ -318,11 +318,14 @@ class BatchProblem:
     def _functions(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`functions` of ``X`` (N, d), checked: ``F`` (N,), ``G`` (N, n_ieq), ``H`` (N, n_eq), floats."""
         out = self.functions(X)
+        N = X.shape[0]
+        if type(out) is tuple and len(out) == 3 and out[1] is None and out[2] is None and not self.n_constraints:
+            # an unconstrained problem's (F, None, None): F checked alone, the rest empty
+            return _as_rows(out[0], (N,), "objective f(X)", self.name), np.zeros((N, 0)), np.zeros((N, 0))
         parts = list(out) if isinstance(out, tuple) else [out]
         if not 1 <= len(parts) <= 3:
             raise GlobalcoopError(f"{self.name}: functions(X) must return F, (F, G) or (F, G, H), got {len(parts)}")
         parts += [None] * (3 - len(parts))
-        N = X.shape[0]
         F = _as_rows(parts[0], (N,), "objective f(X)", self.name)
         G = _as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
         H = _as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
@@ -340,14 +343,21 @@ class BatchProblem:
 
 def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
     """``a`` as a float array of ``shape`` ((N,) for F, (N, k) for G and H; None is no constraint)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape:  # the common case, checked first
+        return a
     if a is None:
-        if len(shape) == 2 and shape[1] > 0:
+        if len(shape) == 1:
+            raise GlobalcoopError(f"{name}: {what} returned None, expected numbers of shape {shape}")
+        if shape[1] > 0:
             raise GlobalcoopError(f"{name}: {what} missing: the problem declares {shape[1]}")
         return np.zeros(shape)
     try:
         a = np.asarray(a, dtype=float)
     except (TypeError, ValueError):
         raise GlobalcoopError(f"{name}: {what} must return numbers, got {type(a).__name__}") from None
+    if a.ndim == 0 and len(shape) == 1:
+        raise GlobalcoopError(f"{name}: {what} returned a single number for a batch of {shape[0]}, expected shape "
+                              f"{shape}: a per-point function f(x) -> float needs vectorized=False")  # fmt: skip
     if len(shape) == 1 and a.shape in ((shape[0], 1),):
         a = a[:, 0]
     if len(shape) == 2 and a.ndim == 1 and shape[1] == 1 and a.shape == (shape[0],):
@@ -358,7 +368,7 @@ def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
 
 
 class FunctionProblem(BatchProblem):
-    """Vectorised callables on a box: ``f(X (N, d)) -> (N,)``, with optional constraints.
+    """Callables on a box, vectorised ``f(X (N, d)) -> (N,)`` or per point (``vectorized=False``), with constraints.
 
     Parameters
     ----------
@@ -376,6 +386,11 @@ class FunctionProblem(BatchProblem):
     name : str, optional
     ineq_tol, eq_tol, penalty_weight : float, optional
         As :class:`BatchProblem` (1e-8, 1e-4, 100).
+    vectorized : bool
+        True (the default): ``f``, ``ineq`` and ``eq`` take a batch ``X (N, d)``.
+        False (scipy's word): they take one point ``x (d,)`` and return a
+        number (``f``) or ``k`` numbers; each row of a batch is evaluated
+        in turn, on a copy of it, and ``n_jobs`` workers share a batch's rows.
 
     Notes
     -----
@@ -405,8 +420,10 @@ class FunctionProblem(BatchProblem):
         ineq_tol: float | None = None,
         eq_tol: float | None = None,
         penalty_weight: float | None = None,
+        vectorized: bool = True,
     ) -> None:
         super().__init__()
+        self.vectorized = boolean(vectorized, "vectorized")
         if not callable(f):
             raise GlobalcoopError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
         try:
@@ -425,8 +442,8 @@ class FunctionProblem(BatchProblem):
                 raise GlobalcoopError(f"{what}: expected a vectorised callable {what}(X) -> (N, k), got {g!r}")
         self.ineq, self.eq = ineq, eq
         centre = 0.5 * (lower + upper)[None]
-        self.n_ieq = _width(ineq, centre, "ineq") if ineq is not None else 0
-        self.n_eq = _width(eq, centre, "eq") if eq is not None else 0
+        self.n_ieq = _width(self._rows(ineq), centre, "ineq") if ineq is not None else 0
+        self.n_eq = _width(self._rows(eq), centre, "eq") if eq is not None else 0
         for attr, v, low in (
             ("ineq_tol", ineq_tol, 0.0),
             ("eq_tol", eq_tol, 0.0),
@@ -444,10 +461,26 @@ class FunctionProblem(BatchProblem):
             self.x0 = np.clip(x0, lower, upper)
 
     def functions(self, X: np.ndarray):
+        if not self.vectorized:
+            return tuple(None if g is None else self._rows(g)(X) for g in (self.f, self.ineq, self.eq))
         F = self.f(X)
         G = self.ineq(X) if self.ineq is not None else None
         H = self.eq(X) if self.eq is not None else None
         return F, G, H
+
+    def _rows(self, g: Callable | None) -> Callable | None:
+        """``g`` as a batch function: itself if vectorised, else called on each row (a copy), results stacked."""
+        if g is None or self.vectorized:
+            return g
+
+        def rows(X: np.ndarray) -> np.ndarray:
+            out = [g(x.copy()) for x in X]
+            try:
+                return np.array(out, dtype=float)
+            except (TypeError, ValueError):  # ragged or not numbers: the shape check names the function
+                return np.array(out, dtype=object)
+
+        return rows
 
 
 def _width(g: Callable, X: np.ndarray, what: str) -> int:
@@ -573,7 +606,9 @@ def as_problem(problem, constraints=None, *, bounds=None, ineq=None, eq=None, **
         if constraints is not None:
             if ineq is not None or eq is not None:
                 raise GlobalcoopError("constraints: give either scipy's constraints= or ineq=/eq=, not both")
-            ineq, eq = from_scipy(constraints)
+            ineq, eq = from_scipy(constraints)  # batch functions; per point beside a per-point objective
+            if options.get("vectorized", True) is False:
+                ineq, eq = (None if g is None else (lambda x, g=g: g(x[None])[0]) for g in (ineq, eq))
         return FunctionProblem(problem, bounds, ineq=ineq, eq=eq, **options)
     raise GlobalcoopError(
         f"problem: expected a BatchProblem, a problem description such as a Scenario, or a vectorised "

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +17,17 @@ __all__ = ["plot_convergence", "plot_ecdf", "plot_suite_ecdf", "plot_trajectorie
 
 
 def _bands(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Median and quartiles across runs at each grid point, NaN where no run is feasible yet."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: before the first feasible point
-        q = np.nanquantile(curves, [0.5, 0.25, 0.75], axis=0)
+    """Median and quartiles across runs at each grid point; NaN where they are not defined yet.
+
+    A run with no feasible point yet counts as the worst (``inf``), not as
+    missing: each run's curve only falls, so their median only falls too
+    (leaving such runs out lets a median rise when a poor run turns
+    feasible). A quantile that lies among the ``inf`` is NaN: not drawn.
+    """
+    big = np.where(np.isnan(curves), np.inf, curves)
+    with np.errstate(invalid="ignore"):
+        q = np.quantile(big, [0.5, 0.25, 0.75], axis=0, method="inverted_cdf")  # order statistics: no inf - inf
+    q = np.where(np.isfinite(q), q, np.nan)
     return q[0], q[1], q[2]
 
 
@@ -37,11 +43,26 @@ def _styles(df: pd.DataFrame) -> dict:
     return {m: colours(i % colours.N) for i, m in enumerate(methods)}
 
 
-def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
-    """Best feasible cost against evaluations and against wall time: median and quartile band."""
+def plot_convergence(df: pd.DataFrame, scenario: str, path: Path, ref: float | None = None) -> Path:
+    """Best feasible value against evaluations and against wall time: median and quartile band.
+
+    For a trajectory problem, ``ln det P_m`` itself; for any other problem
+    with a finite reference ``ref`` (:func:`reference_costs`), the gap to
+    it on a log scale, COCO's convention (gaps below ``1e-8`` drawn at it);
+    without one, ``f``. A run with no feasible point yet is the worst run at
+    that count, so the median only falls; it is drawn from where half the
+    runs have one (a tick marks that point).
+    """
     import matplotlib.pyplot as plt
 
+    from ..experiment.spec import OWN
+    from .suite import FINAL_PRECISION
+
     sub = df[df.scenario == scenario]
+    trajectory = set(sub["constraints"]) != {OWN}
+    gap = not trajectory and ref is not None and math.isfinite(ref)
+    ylabel = "best feasible ln det P_m" if trajectory else (
+        "best feasible f - reference (log)" if gap else "best feasible f")  # fmt: skip
     guesses = sorted(sub["guess"].unique())
     colour = _styles(df)
     budget = max(int(sub["nfev"].max()), 2)
@@ -50,21 +71,31 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path) -> Path:
     for row, guess in zip(axes, guesses, strict=True):
         for (method, mode), g in sub[sub.guess == guess].groupby(["method", "constraints"]):
             curves = np.array([best_so_far(h, grid) for h in g["history"]])
+            if gap:
+                curves = np.maximum(curves - ref, FINAL_PRECISION)
             med, lo, hi = _bands(curves)
             ls = "-" if mode == "repair" else "--"
             # wall time at an evaluation count: the run's wall time, spread evenly over its evaluations
             rate = float(np.median(g["wall_time"] / g["nfev"].clip(lower=1)))
             # failed runs spend no time: their curves have no place on a log time axis
             axes_xs = [(row[0], grid)] + ([(row[1], grid * rate)] if rate > 0 else [])
+            first = np.flatnonzero(np.isfinite(med))
             for ax, xs in axes_xs:
                 ax.plot(xs, med, ls, color=colour[method], label=_label(method, mode))
                 ax.fill_between(xs, lo, hi, color=colour[method], alpha=0.12)
+                if len(first) and first[0] > 0:  # where half the runs have a feasible point
+                    ax.plot(xs[first[0]], med[first[0]], "|", color=colour[method], ms=10)
         c0 = float(sub[sub.guess == guess]["initial_cost"].iloc[0])
+        start = max(c0 - ref, FINAL_PRECISION) if gap else c0
         for ax, xl in ((row[0], "cost evaluations"), (row[1], "wall time [s]")):
-            ax.axhline(c0, color="grey", lw=0.8, ls=":", label=f"initial guess ({guess})")
+            if math.isfinite(start):
+                what = "initial guess" if trajectory else "start point"
+                ax.axhline(start, color="grey", lw=0.8, ls=":", label=f"{what} ({guess})")
             ax.set_xscale("log")
+            if gap:
+                ax.set_yscale("log")
             ax.set_xlabel(xl)
-            ax.set_ylabel("best feasible ln det P_m")
+            ax.set_ylabel(ylabel)
             ax.set_title(f"{scenario}, from {guess}")
             ax.grid(alpha=0.3)
         # fixed ranges: a panel whose runs all failed has no data for a log axis to scale to

@@ -33,6 +33,7 @@ __all__ = [
     "coco_columns",
     "counterparts_markdown",
     "counterparts_table",
+    "run_shares",
     "suite_markdown",
     "suite_table",
 ]
@@ -79,6 +80,28 @@ def _precision(df: pd.DataFrame, ref: pd.Series) -> np.ndarray:
     return np.where(np.isfinite(p), np.maximum(p, FINAL_PRECISION), np.inf)
 
 
+def run_shares(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None = None) -> pd.DataFrame:
+    """The runs of COCO problems (:func:`coco_columns`), each with the share of the 51 targets it reached.
+
+    Adds ``solved`` (share of :data:`ECDF_PRECISIONS` reached within the
+    run's budget), ``solved_early`` (within ``fraction`` of it) and
+    ``log10_precision`` (of the final precision). :func:`suite_table` is
+    their mean per group; pairing two methods' rows by problem and seed
+    gives a paired comparison of the same quantity.
+    """
+    coco = coco_columns(df)
+    if coco.empty:
+        return coco
+    ref = reference_costs(df)["reference"] if ref is None else ref
+    hits = runtimes(coco, ref, ECDF_PRECISIONS)
+    budget = pd.to_numeric(coco["budget"]).to_numpy(dtype=float)[:, None]
+    return coco.assign(
+        solved=(hits <= budget).mean(axis=1),
+        solved_early=(hits <= fraction * budget).mean(axis=1),
+        log10_precision=np.log10(_precision(coco, ref)),
+    )
+
+
 def suite_table(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None = None) -> pd.DataFrame:
     """Per suite, dimension, function group and method: how many (run, target) pairs were reached.
 
@@ -89,17 +112,9 @@ def suite_table(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None =
     ``"all"`` aggregates a dimension's groups where it has several. ``ref``:
     the problems' references (:func:`reference_costs`), if computed already.
     """
-    coco = coco_columns(df)
+    coco = run_shares(df, fraction, ref)
     if coco.empty:
         return pd.DataFrame()
-    ref = reference_costs(df)["reference"] if ref is None else ref
-    hits = runtimes(coco, ref, ECDF_PRECISIONS)
-    budget = pd.to_numeric(coco["budget"]).to_numpy(dtype=float)[:, None]
-    coco = coco.assign(
-        solved=(hits <= budget).mean(axis=1),
-        solved_early=(hits <= fraction * budget).mean(axis=1),
-        log10_precision=np.log10(_precision(coco, ref)),
-    )
     rows = []
     several = coco.groupby(["suite", "dimension"])["group"].nunique() > 1  # "all" only where it sums groups up
     for whole in (False, True):

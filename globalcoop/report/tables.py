@@ -14,6 +14,7 @@ import pandas as pd
 from scipy import stats
 
 from ..errors import GlobalcoopError
+from ..experiment.spec import OWN
 from ..experiment.store import MANIFEST, RUNS_FILE, read_manifest, read_runs
 from .stats import (
     DELTAS,
@@ -141,7 +142,8 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str | N
                 "feasible_rate": float(g["ok"].mean()),
                 "median_gap": float(np.median(g["gap"])),
                 "median_instance_gap": float(np.median(per)),
-                "within": float(np.mean(g["gap"] <= gap)),
+                # an infeasible or failed run is never within (its gap can be NaN or compare against inf)
+                "within": float(np.mean(g["ok"].to_numpy(dtype=bool) & (g["gap"] <= gap).to_numpy())),
                 "best_on": int(((winners.method == method) & (winners.constraints == mode)).sum()),
                 "median_wall_time": float(np.median(g["wall_time"])),
                 "lower_than_baseline": lower,
@@ -200,11 +202,12 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
             "median": float(med),
             "iqr": float(q3 - q1) if np.isfinite(q3) else math.inf,
             "initial_cost": c0,
-            "improvement_om": (c0 - med) / LN10 if np.isfinite(med) else -math.inf,
+            # orders of magnitude of det P_m: a trajectory's quantity, none for a problem of its own ("own" mode)
+            "improvement_om": math.nan if mode == OWN else (c0 - med) / LN10 if np.isfinite(med) else -math.inf,
             "median_nfev": float(np.median(g["nfev"])),
             "median_wall_time": float(np.median(g["wall_time"])),
             "gap_to_reference": float(med - ref[scen]) if np.isfinite(med) else math.inf,
-            "success_rate": float(np.mean(c <= ref[scen] + gap)),
+            "success_rate": float(np.mean(g["ok"].to_numpy(dtype=bool) & (c <= ref[scen] + gap))),
         }
         base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
         if method != baseline and len(base):
@@ -221,8 +224,9 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
     out["best_in_scenario"] = False
     for _, g in out.groupby("scenario"):
         finite = g[np.isfinite(g["median"])]
-        if len(finite):
-            out.loc[finite["median"].idxmin(), "best_in_scenario"] = True
+        if len(finite):  # the lowest median, and every median tied with it (within TIE): all best
+            low = finite["median"].min()
+            out.loc[finite.index[finite["median"] <= low + TIE], "best_in_scenario"] = True
     return out
 
 
@@ -264,18 +268,43 @@ def _interval(lo: float, hi: float) -> str:
     return "" if lo != lo else f"[{end(lo)}, {end(hi)}]"
 
 
-def _cells(table: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
-    """The header and the rows of a summary table; a column that is empty in every row is left out."""
+def separating_digits(values: np.ndarray, best: np.ndarray, least: int = 4, most: int = 12) -> int:
+    """Decimals that tell each ``best`` value from every other finite value (at least ``least``, at most ``most``).
+
+    Values tied with the best (``best`` true) may print the same; a value
+    that is not tied must not print as the best does.
+    """
+    values = np.asarray(values, dtype=float)
+    ok = np.isfinite(values)
+    tops, rest = values[ok & best], values[ok & ~best]
+    for k in range(least, most + 1):
+        shown = {f"{v:.{k}f}" for v in tops}
+        if not any(f"{v:.{k}f}" in shown for v in rest):
+            return k
+    return most
+
+
+def _cells(table: pd.DataFrame, show=None) -> tuple[list[str], list[list[str]]]:
+    """The header and the rows of a summary table; a column that is empty in every row is left out.
+
+    Costs (``best``, ``median``) are shown per scenario to as many decimals
+    as tell its best medians (ties within :data:`TIE`, all marked best) from
+    the others (:func:`separating_digits`), at least four.
+    """
+    show = _SHOW if show is None else show
     baseline = table.attrs.get("baseline", "slsqp")
     rows = []
     table = table.assign(diff_interval=[_interval(a, b) for a, b in zip(table["diff_lo"], table["diff_hi"])])
+    digits = {scen: separating_digits(g["median"].to_numpy(), g["best_in_scenario"].to_numpy(dtype=bool))
+              for scen, g in table.groupby("scenario")}  # fmt: skip
     for _, r in table.iterrows():
-        cells = [fmt(r[c]) for c, _, fmt in _SHOW]
+        k = digits[r["scenario"]]
+        cells = [_num(r[c], k) if c in ("best", "median") else fmt(r[c]) for c, _, fmt in show]
         if r["best_in_scenario"]:
             cells[2] = f"**{cells[2]}** (best)"
         rows.append(cells)
-    keep = [i for i in range(len(_SHOW)) if i < 4 or any(row[i] for row in rows)]
-    head = [_SHOW[i][1].format(baseline=baseline) for i in keep]
+    keep = [i for i in range(len(show)) if i < 4 or any(row[i] for row in rows)]
+    head = [show[i][1].format(baseline=baseline) for i in keep]
     return head, [[row[i] for i in keep] for row in rows]
 
 
@@ -302,17 +331,33 @@ def to_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def to_latex(table: pd.DataFrame) -> str:
-    """:func:`summary_table` as a LaTeX tabular."""
-    esc = tex_cell
+#: summary.tex's columns: the table a paper shows (the Markdown and the CSV keep every figure)
+_TEX = ("scenario", "guess", "method", "constraints", "runs", "feasible_rate", "median", "iqr", "gap_to_reference",
+        "success_rate", "median_wall_time")  # fmt: skip
 
-    head, rows = _cells(table)
+
+def to_latex(table: pd.DataFrame) -> str:
+    """:func:`summary_table` as a LaTeX ``tabular`` with booktabs rules (``\\usepackage{booktabs}``).
+
+    A paper's columns (:data:`_TEX`); the best medians of a scenario in
+    bold, a rule between scenarios.
+    """
+    esc = tex_cell
+    head, rows = _cells(table, [c for c in _SHOW if c[0] in _TEX])
     head = [esc(h) for h in head]
-    out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\hline", " & ".join(head) + r" \\", r"\hline"]
+    out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\toprule", " & ".join(head) + r" \\",
+           r"\midrule"]  # fmt: skip
+    previous = None
     for c in rows:
-        c = [esc(x.replace("**", "")) for x in c]
+        if previous is not None and c[0] != previous:
+            out.append(r"\midrule")
+        previous = c[0]
+        bold = c[2].endswith("(best)")
+        c = [esc(x.replace("**", "").replace(" (best)", "")) for x in c]
+        if bold:
+            c[2] = r"\textbf{" + c[2] + "}"
         out.append(" & ".join(c) + r" \\")
-    out += [r"\hline", r"\end{tabular}"]
+    out += [r"\bottomrule", r"\end{tabular}"]
     return "\n".join(out) + "\n"
 
 

@@ -96,7 +96,8 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     pics = []
     defined = directory_scenarios(directory)
     for scen in sorted(one_by_one["scenario"].unique()):
-        pics.append(plot_convergence(df, scen, directory / f"convergence_{file_part(scen)}.png"))
+        ref = float(refs.loc[scen, "reference"]) if scen in refs.index else None
+        pics.append(plot_convergence(df, scen, directory / f"convergence_{file_part(scen)}.png", ref=ref))
         if set(df.loc[df.scenario == scen, "constraints"]) == {OWN}:
             continue  # not a trajectory problem: no paths to draw
         try:
@@ -166,6 +167,10 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
         ]
     written += pics
     failed = df[~df["ok"]]
+    # the unit of a cost difference, in the problems' own words: nats only where every problem is a trajectory's
+    own = df["constraints"] == OWN
+    unit = ("nats" if not own.any() else "the cost's own units" if own.all()
+            else "nats for trajectory problems, the cost's own units for the others")  # fmt: skip
     shown = table[~table["scenario"].isin(set(coco["scenario"]))]
     md = [f"# Report: {directory.name}", "", "## Headline", ""]
     md += headline(shown, baseline) if len(shown) else ["Every problem is a COCO problem: see Suites.", ""]
@@ -182,7 +187,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             else f". Baseline: `{baseline}`"
             + (" (SLSQP from the initial guess, exact gradients)" if baseline == "slsqp" else "")
             + ". p-values: two-sided Wilcoxon signed-rank paired by seed (Mann-Whitney U when unpaired), "
-            f"Holm-corrected across the table, differences within {TIE:g} nats counting as ties; none where both "
+            f"Holm-corrected across the table, differences within {TIE:g} ({unit}) counting as ties; none where both "
             "methods ignore their seeds (deterministic: the difference is exact). '[95%]': percentile bootstrap "
             f"interval of the median difference, resampling seeds. With {int(table['runs'].max())} seeds per cell "
             f"the smallest attainable Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction "
@@ -204,7 +209,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             "",
             "## Over all scenarios",
             "",
-            "Per method and mode, every run of every scenario and guess: gaps in nats to each scenario's best-known "
+            f"Per method and mode, every run of every scenario and guess: gaps ({unit}) to each scenario's best-known "
             "cost (infeasible runs count as infinite gaps); 'lowest median on': the scenario-guess pairs where its "
             "median is the lowest (ties count for each)"
             + (
@@ -215,15 +220,14 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
                 "instances is 2 / 2^k)."
             ),
             "",
-            instances_markdown(instances_table(one_by_one, baseline=baseline), baseline),
+            instances_markdown(instances_table(df, baseline=baseline), baseline),  # as instances.csv: every problem
             "## Summary",
             "",
             to_markdown(shown),
             "## Fixed targets",
             "",
             "Expected running time (aRT, COCO's definition: evaluations of all runs, each up to its success or in "
-            "full, over the number of successes) to reach best-known + delta (nats for trajectory problems, the "
-            "cost's own units for others), with successes/runs. "
+            f"full, over the number of successes) to reach best-known + delta ({unit}), with successes/runs. "
             "Over all scenarios and guesses:",
             "",
             targets_markdown(overall, ["method", "constraints"]),
