@@ -88,6 +88,14 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "scale 20": ("sa", {"scale": 20.0}),
         "scipy's dual annealing (reference)": ("scipy:dual_annealing", {}),
     },
+    "auto": {
+        "cmaes alone": ("auto", {"small_dim": 0}),
+        "de 0.1, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.1}),
+        "de 0.2, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.2}),
+        "de 0.3, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.3}),
+        "de 0.5, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.5}),
+        "de alone": ("de", {}),
+    },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
         "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),

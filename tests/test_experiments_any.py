@@ -160,6 +160,8 @@ def test_median_curves_only_fall_and_start_where_half_the_runs_are_feasible():
         curves = np.array([np.where(np.arange(40) < s, np.nan, np.minimum.accumulate(rng.uniform(0, 100, 40)))
                            for s in starts])  # fmt: skip
         med, lo, hi = _bands(curves)
+        both = np.isfinite(lo) & np.isfinite(med) & np.isfinite(hi)
+        assert np.all(lo[both] <= med[both]) and np.all(med[both] <= hi[both])
         ok = np.isfinite(med)
         assert np.all(np.diff(med[ok]) <= 0) and np.all(ok[np.argmax(ok):])  # falls, once drawn always drawn
         assert ok.sum() == (np.sort(starts)[3] <= np.arange(40)).sum()  # drawn once 4 of 7 runs are feasible

@@ -47,3 +47,24 @@ def test_the_rules_are_options_and_bad_ones_are_refused_naming_the_field():
         gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"small": "nope"})
     with pytest.raises(ValueError, match="large: auto cannot pick itself"):
         gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"large": "auto"})
+
+
+def test_a_schedule_spends_the_budget_exactly_and_is_the_same_whatever_n_jobs():
+    """``lead``: de on a share of the budget, then cmaes from the best point de found, one budget in all."""
+
+    def rastrigin(X):
+        return 10 * X.shape[1] + (X**2 - 10 * np.cos(2 * np.pi * X)).sum(axis=1)
+
+    box = ([-5.0] * 10, [5.0] * 10)
+    options = {"lead": "de", "lead_share": 0.25}
+    one = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box, options=options)
+    two = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box, options=options, n_jobs=2)
+    assert one.nfev == 4000 and (one.fun, one.x.tolist()) == (two.fun, two.x.tolist())
+    assert "auto ran de (999 evaluations), then cmaes" in one.message
+    assert one.fun == pytest.approx(float(rastrigin(one.x[None])[0]), rel=1e-12, abs=1e-300)
+    alone = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box)
+    assert alone.message.startswith("evaluation budget spent; auto ran cmaes:")  # no lead: cmaes alone
+    with pytest.raises(ValueError, match="lead"):
+        AutoOptions(lead="no-such-method")
+    with pytest.raises(ValueError, match="lead_share"):
+        AutoOptions(lead="de", lead_share=1.0)

@@ -316,3 +316,28 @@ def test_a_nan_objective_is_a_failure_said_as_one(method):
     r = gc.minimize(lambda X: X.sum(axis=1), method, budget=300, seed=0, bounds=([-1.0] * 3, [1.0] * 3),
                     ineq=lambda X: np.full((len(X), 1), 5.0))  # fmt: skip
     assert not r.success and r.message.startswith("no feasible point: none of the")
+
+
+@pytest.mark.parametrize(("f", "match"), [
+    (lambda X: X.sum(axis=1) + 0j, "real numbers, got complex"),
+    (lambda X: np.array([str(v) for v in X.sum(axis=1)]), "real numbers, got values of type <U"),
+    (lambda X: None, "returned None"),
+    (lambda X: X.sum(axis=1)[None], r"returned shape \(1, "),
+])  # fmt: skip
+def test_a_function_that_returns_what_is_not_a_batch_of_reals_is_refused(f, match):
+    """Issue 36: complex values lost their imaginary part, strings were parsed, None became zeros."""
+    with pytest.raises(ValueError, match=match):
+        gc.minimize(f, "de", budget=100, seed=0, bounds=([-1.0] * 3, [1.0] * 3))
+
+
+def test_a_function_cannot_write_into_the_batch_it_is_given():
+    def sneaky(X):
+        out = X.sum(axis=1)
+        X[:, 0] = 0.0  # after computing: the method would hold points other than those evaluated
+        return out
+
+    with pytest.raises(ValueError, match="read-only"):
+        gc.minimize(sneaky, "de", budget=100, seed=0, bounds=([-1.0] * 3, [1.0] * 3))
+    r = gc.minimize(lambda X: [float(v) for v in (X**2).sum(axis=1)], "de", budget=300, seed=0,
+                    bounds=([-1.0] * 3, [1.0] * 3))  # fmt: skip  (a list of floats is numbers of the right shape)
+    assert r.fun == pytest.approx(float((r.x**2).sum()), rel=1e-12, abs=1e-300)

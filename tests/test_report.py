@@ -280,3 +280,22 @@ def test_ties_are_shown_as_ties_with_the_digits_that_separate_the_rest(tmp_path)
     tex = (tmp_path / "summary.tex").read_text()
     assert r"\toprule" in tex and r"\bottomrule" in tex and r"\hline" not in tex and r"\textbf{de}" in tex
     assert tex.splitlines()[2].count("&") == 10  # the paper's eleven columns
+
+
+def test_a_median_below_the_known_optimum_is_flagged_not_best(tmp_path):
+    """Issue 35: on pymoo's g6 a tolerance-used result (-6961.813883 < -6961.813876) was ranked first."""
+    opt = -6961.81387558015
+
+    def g6(method, seed, fun):
+        r = rec(method, seed, fun)
+        r |= {"scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": opt, "initial_cost": 0.0,
+              "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]]}  # fmt: skip
+        return r
+
+    recs = [g6("slsqp-multistart", s, -6961.813883) for s in (1, 2, 3)] + [g6("de", s, -6961.8138) for s in (1, 2, 3)]
+    df = report.load_runs(write_runs(tmp_path, recs))
+    t = report.summary_table(df, baseline=None).set_index("method")
+    assert t.loc["slsqp-multistart"].below_optimum == 3 and bool(t.loc["slsqp-multistart"].median_below_optimum)
+    assert bool(t.loc["de"].best_in_scenario) and not bool(t.loc["slsqp-multistart"].best_in_scenario)
+    md = report.to_markdown(report.summary_table(df, baseline=None))
+    assert "slsqp-multistart (below the optimum: uses the tolerance)" in md and "**de** (best)" in md

@@ -1,9 +1,11 @@
 """``auto``: one method that picks, for a user who does not know which to pick.
 
-This first version chooses from what is known before the run (whether the
-problem has constraints, its dimension) and hands the whole budget, the
-generator and the start point to the method it picks: its run is that
-method's run, evaluation for evaluation. Every rule, and the training data
+It chooses from what is known before the run (whether the problem has
+constraints, its dimension) and hands the whole budget, the generator and
+the start point to the method it picks: its run is that method's run,
+evaluation for evaluation. A schedule (``lead``: one method on a share of
+the budget, then the chosen one from the best point) is an option, not the
+default, which the training runs did not support. Every rule, and the training data
 it was read from, is in :class:`AutoOptions`; nothing was chosen on what the
 findings report (``bbob`` instances 1 to 3, the paper cases, the test
 instances).
@@ -17,7 +19,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import GlobalcoopError
-from .base import Objective, Options
+from .base import BudgetExhausted, Objective, Options
 from .registry import method_spec, register
 
 __all__ = ["AutoOptions", "auto_choice"]
@@ -49,18 +51,38 @@ class AutoOptions(Options):
     small_dim : the largest dimension given to ``small``: 7, between the 5
         where L-SHADE still led on the training instances and the 10 where it
         no longer did (no dimension between them was run).
+
+    lead : a method run first, on ``lead_share`` of the budget, before
+        ``large`` (which then starts from the best point found so far) on a
+        problem that ``large`` gets; ``"none"`` (the default): ``large``
+        alone, on the whole budget. On ``bbob`` instances 4 to 6 in 10-D and
+        20-D at 1,000 x d (``experiments/tune_methods.py auto``,
+        ``results/tuning/auto-lead-i04-06.csv``), ``de`` first on a tenth of
+        the budget changed CMA-ES's share of the targets by +0.018 / +0.014
+        (95% bootstrap intervals over the 72 problems [-0.016, +0.063] and
+        [-0.023, +0.053]: not told from noise), and on a fifth to a half by
+        -0.011 to -0.130; so no lead is the default.
+    lead_share : the share of the budget ``lead`` gets, in (0, 1).
     """
 
     constrained: str = "mbh"
     small: str = "de"
     large: str = "cmaes"
     small_dim: int = 7
+    lead: str = "none"
+    lead_share: float = 0.2
 
-    _ranges: ClassVar[dict] = {"small_dim": (0, None)}
+    _ranges: ClassVar[dict] = {"small_dim": (0, None), "lead_share": (0, 1)}
+    _open: ClassVar[frozenset] = frozenset({"lead_share"})
 
     def _check(self) -> None:
-        for field in ("constrained", "small", "large"):
+        if self.lead_share >= 1:
+            raise GlobalcoopError(f"lead_share: must be below 1 (the rest is the chosen method's), got "
+                                  f"{self.lead_share}")
+        for field in ("constrained", "small", "large", "lead"):
             name = getattr(self, field)
+            if field == "lead" and name == "none":
+                continue
             if name == "auto":
                 raise GlobalcoopError(f"{field}: auto cannot pick itself")
             try:
@@ -84,5 +106,20 @@ def auto_choice(problem, opts: AutoOptions | None = None) -> str:
 def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions):
     name = auto_choice(obj.problem, opts)
     spec = method_spec(name)
-    nit, message = spec.solve(obj, x0, rng, spec.options())
-    return nit, f"auto ran {name}: {message}" if message else f"auto ran {name}"
+    if opts.lead == "none" or name != opts.large:
+        nit, message = spec.solve(obj, x0, rng, spec.options())
+        return nit, f"auto ran {name}: {message}" if message else f"auto ran {name}"
+    # a schedule: the lead on its share, then the large problem's method from the best point, on the rest
+    lead = method_spec(opts.lead)
+    first, second = rng.spawn(2)
+    share = max(1, int(opts.lead_share * obj.remaining))
+    nit = 0
+    with obj.limit(obj.nfev + share):
+        try:
+            nit, _ = lead.solve(obj, x0, first, lead.options())
+        except BudgetExhausted:  # the lead's share is spent: the schedule goes on
+            pass
+    best = obj.best
+    start = x0 if best is None else best[0]  # a point of the decision space, as evaluated
+    more, message = spec.solve(obj, np.clip(start, obj.lower, obj.upper), second, spec.options())
+    return nit + more, f"auto ran {opts.lead} ({share} evaluations), then {name}: {message}"

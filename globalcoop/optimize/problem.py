@@ -352,9 +352,14 @@ def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
             raise GlobalcoopError(f"{name}: {what} missing: the problem declares {shape[1]}")
         return np.zeros(shape)
     try:
-        a = np.asarray(a, dtype=float)
-    except (TypeError, ValueError):
+        raw = np.asarray(a)
+    except (TypeError, ValueError):  # ragged nested sequences
         raise GlobalcoopError(f"{name}: {what} must return numbers, got {type(a).__name__}") from None
+    # real numbers only: numpy would drop an imaginary part, or parse strings, without a word
+    if raw.dtype.kind not in "biuf" and not (raw.dtype.kind == "O" and _all_real(raw)):
+        kind = "complex numbers" if raw.dtype.kind == "c" else f"values of type {raw.dtype}"
+        raise GlobalcoopError(f"{name}: {what} must return real numbers, got {kind}")
+    a = raw.astype(float, copy=False)
     if a.ndim == 0 and len(shape) == 1:
         raise GlobalcoopError(f"{name}: {what} returned a single number for a batch of {shape[0]}, expected shape "
                               f"{shape}: a per-point function f(x) -> float needs vectorized=False")  # fmt: skip
@@ -365,6 +370,13 @@ def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
     if a.shape != shape:
         raise GlobalcoopError(f"{name}: {what} returned shape {a.shape} for a batch of {shape[0]}, expected {shape}")
     return a
+
+
+def _all_real(a: np.ndarray) -> bool:
+    """Whether an object array holds real numbers only (Python's or numpy's ints, floats and bools)."""
+    import numbers
+
+    return all(isinstance(v, numbers.Real) for v in a.flat)
 
 
 class FunctionProblem(BatchProblem):
@@ -463,6 +475,8 @@ class FunctionProblem(BatchProblem):
     def functions(self, X: np.ndarray):
         if not self.vectorized:
             return tuple(None if g is None else self._rows(g)(X) for g in (self.f, self.ineq, self.eq))
+        X = X.view()
+        X.flags.writeable = False  # a function that writes into its batch would change what the method holds
         F = self.f(X)
         G = self.ineq(X) if self.ineq is not None else None
         H = self.eq(X) if self.eq is not None else None

@@ -182,14 +182,22 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
     ``gap`` of it), ``vs_baseline_median_diff`` and its 95% bootstrap
     interval ``diff_lo``, ``diff_hi`` (:func:`median_difference_interval`),
     ``p_value`` (two-sided), ``test``, ``p_holm`` (Holm across the table),
-    ``best_in_scenario``.
+    ``below_optimum`` (runs whose cost lies more than :data:`BELOW`,
+    relative, under the problem's known optimum: reached through the
+    feasibility tolerance), ``median_below_optimum``, and
+    ``best_in_scenario`` (the lowest median of the scenario that is not
+    below its optimum, and every median within :data:`TIE` of it).
     """
-    ref = reference_costs(df)["reference"]
+    refs = reference_costs(df)
+    ref = refs["reference"]
+    # a known optimum (COCO's, pymoo's): a feasible cost below it was reached through the feasibility tolerance
+    optimum = refs["best_known"].where(refs["source"] == "optimum")
     rows = []
     for key, g in df.groupby(GROUP, sort=True):
         scen, guess, method, mode = key
         c = g["cost"].to_numpy()
         q1, med, q3 = quartiles(c)
+        floor = optimum.get(scen, math.nan) - BELOW * max(1.0, abs(optimum.get(scen, 0.0)))
         c0 = float(pd.to_numeric(g["initial_cost"]).iloc[0])
         row = {
             "scenario": scen,
@@ -208,6 +216,8 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
             "median_wall_time": float(np.median(g["wall_time"])),
             "gap_to_reference": float(med - ref[scen]) if np.isfinite(med) else math.inf,
             "success_rate": float(np.mean(g["ok"].to_numpy(dtype=bool) & (c <= ref[scen] + gap))),
+            "below_optimum": int(np.sum(c < floor)) if floor == floor else 0,
+            "median_below_optimum": bool(floor == floor and med < floor),
         }
         base = df[(df.scenario == scen) & (df.guess == guess) & (df.constraints == mode) & (df.method == baseline)]
         if method != baseline and len(base):
@@ -223,7 +233,7 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
     out["p_holm"] = holm(out["p_value"].to_numpy())
     out["best_in_scenario"] = False
     for _, g in out.groupby("scenario"):
-        finite = g[np.isfinite(g["median"])]
+        finite = g[np.isfinite(g["median"]) & ~g["median_below_optimum"]]  # below the optimum: flagged, not best
         if len(finite):  # the lowest median, and every median tied with it (within TIE): all best
             low = finite["median"].min()
             out.loc[finite.index[finite["median"] <= low + TIE], "best_in_scenario"] = True
@@ -268,6 +278,10 @@ def _interval(lo: float, hi: float) -> str:
     return "" if lo != lo else f"[{end(lo)}, {end(hi)}]"
 
 
+#: a cost this far below a known optimum (relative, at least absolute) was reached through the tolerance
+BELOW = 1e-9
+
+
 def separating_digits(values: np.ndarray, best: np.ndarray, least: int = 4, most: int = 12) -> int:
     """Decimals that tell each ``best`` value from every other finite value (at least ``least``, at most ``most``).
 
@@ -302,6 +316,8 @@ def _cells(table: pd.DataFrame, show=None) -> tuple[list[str], list[list[str]]]:
         cells = [_num(r[c], k) if c in ("best", "median") else fmt(r[c]) for c, _, fmt in show]
         if r["best_in_scenario"]:
             cells[2] = f"**{cells[2]}** (best)"
+        elif r.get("median_below_optimum", False):
+            cells[2] = f"{cells[2]} (below the optimum: uses the tolerance)"
         rows.append(cells)
     keep = [i for i in range(len(show)) if i < 4 or any(row[i] for row in rows)]
     head = [show[i][1].format(baseline=baseline) for i in keep]
