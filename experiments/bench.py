@@ -367,6 +367,35 @@ def _rastrigin20(X):
     return 10 * X.shape[1] + (X**2 - 10 * np.cos(2 * np.pi * X)).sum(axis=1)
 
 
+def objective_overhead(sizes=(1, 4, 21, 100), calls: int = 20000, repeat: int = 5) -> list[dict]:
+    """The budgeted objective's own time a call, beside the function's, for batches of ``sizes`` rows.
+
+    A vectorised 20-D Rastrigin function through ``Objective`` (counting,
+    the problem's checks and judgement, the best-point bookkeeping) against
+    the function called directly, in one run, alternating; the smallest of
+    ``repeat`` rounds of ``calls`` calls each.
+    """
+    from globalcoop.optimize.base import Objective
+
+    problem = gc.FunctionProblem(_rastrigin20, ([-5.0] * 20, [5.0] * 20))
+    rows = []
+    for n in sizes:
+        X = np.random.default_rng(0).uniform(-5.0, 5.0, (n, 20))
+        obj = Objective(problem, 10**12)
+        alone, through = [], []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            for _ in range(calls):
+                _rastrigin20(X)
+            alone.append((time.perf_counter() - t) / calls)
+            t = time.perf_counter()
+            for _ in range(calls):
+                obj(X)
+            through.append((time.perf_counter() - t) / calls)
+        rows.append({"rows": n, "function_us": 1e6 * min(alone), "harness_us": 1e6 * (min(through) - min(alone))})
+    return rows
+
+
 def methods_only(methods: list[str], out: Path, repeat: int) -> int:
     """The whole-run split of ``methods`` (each the run with the smallest harness share of ``repeat``), in one run.
 
@@ -409,6 +438,11 @@ def methods_only(methods: list[str], out: Path, repeat: int) -> int:
         f"| {r['library'] / r['wall']:.0%} | **{r['harness'] / r['wall']:.0%}** | {r['fun']:.4f} |"
         for r in rows
     ]
+    over = objective_overhead()
+    L += ["", "The budgeted objective's own time a call (`objective_overhead`: the same 20-D Rastrigin function "
+          "through it and alone, alternating, the best of 5 rounds of 20,000 calls):", "",
+          "| rows a call | the function [us] | the harness [us] |", "|---:|---:|---:|"]  # fmt: skip
+    L += [f"| {r['rows']} | {r['function_us']:.1f} | {r['harness_us']:.1f} |" for r in over]
     text = "\n".join(L) + "\n"
     (out / "bench-methods.md").write_text(text)
     print(text)

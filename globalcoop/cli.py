@@ -63,6 +63,8 @@ def _demo(args: argparse.Namespace) -> int:
 def _methods(args: argparse.Namespace) -> int:
     from .optimize import method_options, method_spec, methods
 
+    if args.name is not None and not args.name.strip():
+        raise GlobalcoopError("methods: expected a method's name, got an empty one (no name lists them all)")
     if args.name:  # one method: its options, defaults, allowed values and where each default comes from
         spec = method_spec(args.name)
         print(f"{spec.name}: {spec.summary} ({spec.library})")
@@ -103,11 +105,15 @@ def _minimize(args: argparse.Namespace) -> int:
     from .experiment.store import run_record
     from .optimize import minimize
 
+    if args.out is not None and not args.out.strip():
+        raise GlobalcoopError("--out: expected a file name, got an empty one")
     options = {}
     for item in args.option:
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
             raise GlobalcoopError(f"--option: expected KEY=VALUE, got {item!r}")
+        if key.strip() in options:  # the last would win without a word
+            raise GlobalcoopError(f"--option: {key.strip()!r} given twice")
         try:
             options[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:

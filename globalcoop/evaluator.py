@@ -421,11 +421,7 @@ _COMPILE_NOTICE = dict.fromkeys(_KERNELS, False)
 
 
 def _notice_compilation(kind: str) -> None:
-    """One line on stderr when this process is about to compile ``kind``'s kernels (numba's cache lacks them).
-
-    Said once a process for each kind, and only when a kernel it needs is not
-    in numba's on-disk cache: a process that finds them compiled says nothing.
-    """
+    """One line on stderr, once a process, when a kernel of ``kind`` is not in numba's on-disk cache yet."""
     if _COMPILE_NOTICE[kind]:
         return
     _COMPILE_NOTICE[kind] = True

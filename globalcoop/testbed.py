@@ -166,8 +166,7 @@ def instance(family: str, index: int, *, split: str = "test", seed: int = 0) -> 
     ValueError
         For an unknown family or split, or a negative index or seed.
     """
-    if family not in FAMILIES:
-        raise GlobalcoopError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
+    _family(family)
     if split not in SPLITS:
         raise GlobalcoopError(f"split: must be one of {', '.join(SPLITS)}, got {split!r}")
     index = integer(index, "index", 0)
@@ -212,7 +211,15 @@ def instances(family: str, count: int, *, seed: int = 0, split: str = "test") ->
     True
     """
     count = integer(count, "count", 0, 1000)  # as a range name: at most 1000 instances at once
+    _family(family)  # checked even when no instance is asked for
     return [instance(family, i, split=split, seed=seed) for i in range(count)]
+
+
+def _family(family) -> str:
+    """``family`` if it names one of :data:`FAMILIES`; else one clear error naming the argument."""
+    if not isinstance(family, str) or family not in FAMILIES:
+        raise GlobalcoopError(f"family: unknown {family!r}; known: {', '.join(FAMILIES)}")
+    return family
 
 
 def parse_instance_name(name: str) -> list[tuple[str, str, int, int]] | None:

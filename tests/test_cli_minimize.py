@@ -39,6 +39,10 @@ def test_minimize_takes_options_as_toml_values(capsys):
         (["minimize", "case1", "cmaes", "--budget", "10", "--option", "sigmaa=0.1"], "sigmaa"),
         (["minimize", "nothing-here", "cmaes", "--budget", "10"], "unknown"),
         (["methods", "cmaez"], "did you mean 'cmaes'"),
+        (["methods", ""], "expected a method's name"),  # issue 36: an empty name listed every method
+        (["minimize", "case1", "cmaes", "--budget", "10", "--option", "sigma0=0.1", "--option", "sigma0=0.2"],
+         "'sigma0' given twice"),
+        (["minimize", "case1", "cmaes", "--budget", "10", "--out", ""], "--out: expected a file name"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys):

@@ -165,3 +165,13 @@ def test_median_curves_only_fall_and_start_where_half_the_runs_are_feasible():
         ok = np.isfinite(med)
         assert np.all(np.diff(med[ok]) <= 0) and np.all(ok[np.argmax(ok):])  # falls, once drawn always drawn
         assert ok.sum() == (np.sort(starts)[3] <= np.arange(40)).sum()  # drawn once 4 of 7 runs are feasible
+
+
+def test_a_misspelt_key_of_an_experiment_file_gets_a_did_you_mean(tmp_path, capsys):
+    f = tmp_path / "typo.toml"
+    f.write_text('[experiment]\nname = "t"\nproblems = ["case1"]\nmethods = ["sa"]\nseeds = 1\nbuget = 10\n')
+    assert main(["run", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "field 'buget': unknown key (did you mean 'budget'?)" in err
+    with pytest.raises(gc.GlobalcoopError, match="did you mean 'methods'"):
+        gc.Experiment(name="t", problems=["case1"], method=["sa"], seeds=1, budget=10)

@@ -341,3 +341,10 @@ def test_a_function_cannot_write_into_the_batch_it_is_given():
     r = gc.minimize(lambda X: [float(v) for v in (X**2).sum(axis=1)], "de", budget=300, seed=0,
                     bounds=([-1.0] * 3, [1.0] * 3))  # fmt: skip  (a list of floats is numbers of the right shape)
     assert r.fun == pytest.approx(float((r.x**2).sum()), rel=1e-12, abs=1e-300)
+
+
+def test_problems_have_a_readable_repr():
+    assert repr(gc.FunctionProblem(f, BOX, ineq=ineq, name="quad")) == "FunctionProblem('quad', n_var=3, n_ieq=1, " \
+        "n_eq=0, nfev=0)"  # fmt: skip
+    assert repr(gc.get_problem("case1")) == "TrajectoryProblem('case1', constraints='repair', n_var=18, n_ieq=3, " \
+        "n_eq=1, nfev=0)"  # fmt: skip

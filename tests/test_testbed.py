@@ -77,6 +77,9 @@ def test_instance_names_and_ranges():
 def test_bad_arguments_are_value_errors():
     with pytest.raises(ValueError, match="family"):
         gc.instances("nosuch", 2)
+    for bad in (["line"], ("nosuch", 0)):  # issue 36: a list gave a TypeError, none asked for an empty list
+        with pytest.raises(ValueError, match="family: unknown"):
+            gc.instances(*(bad if isinstance(bad, tuple) else (bad, 1)))
     with pytest.raises(ValueError, match="split"):
         gc.instances("line", 2, split="validation")
     for bad in (-1, 1.5, True):

@@ -251,7 +251,7 @@ class Experiment:
         unknown = sorted(set(fields) - _KEYS)
         fail = field_error(ExperimentError, source)
         if unknown:
-            raise fail(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
+            raise fail(unknown[0], f"unknown key{did_you_mean(unknown[0], _KEYS)} (known: {', '.join(sorted(_KEYS))})")
         table = {k: v for k, v in fields.items() if v is not None}
         missing = [k for k in _REQUIRED if k not in table]
         if missing:
@@ -518,7 +518,8 @@ def _objective(r: _Reading) -> dict[str, Any]:
         raise fail("objective", f"expected a table (kind = 'monte-carlo', trials = ..., ...), got {table!r}")
     unknown = sorted(set(table) - {"kind", *MC_KEYS})
     if unknown:
-        raise fail("objective", f"unknown key {unknown[0]!r} (known: kind, {', '.join(MC_KEYS)})")
+        raise fail("objective", f"unknown key {unknown[0]!r}{did_you_mean(unknown[0], ('kind', *MC_KEYS))} "
+                   f"(known: kind, {', '.join(MC_KEYS)})")
     kind = table.get("kind", "planned")
     if kind not in OBJECTIVES:
         raise fail("objective", f"kind: must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
@@ -643,7 +644,8 @@ def load_experiment(path: str | Path) -> Experiment:
     table = dict(data["experiment"])
     unknown = sorted(set(table) - _KEYS)  # first: a misspelt key is also a missing one
     if unknown:
-        raise field_error(ExperimentError, src)(unknown[0], f"unknown key (known: {', '.join(sorted(_KEYS))})")
+        raise field_error(ExperimentError, src)(
+            unknown[0], f"unknown key{did_you_mean(unknown[0], _KEYS)} (known: {', '.join(sorted(_KEYS))})")
     if "name" not in table:
         table["name"] = path.stem
     return Experiment(source=src, folder=path.parent, **table)

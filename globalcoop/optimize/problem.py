@@ -170,6 +170,15 @@ class BatchProblem:
         """Dimension ``d`` of a decision vector."""
         return self.lower.shape[0]
 
+    def __repr__(self) -> str:
+        try:
+            cons = f", n_ieq={self.n_ieq}, n_eq={self.n_eq}" if self.n_constraints else ""
+            mode = getattr(self, "constraints", None)  # a trajectory problem's mode
+            mode = f", constraints={mode!r}" if isinstance(mode, str) else ""
+            return f"{type(self).__name__}({self.name!r}{mode}, n_var={self.n_var}{cons}, nfev={self.nfev})"
+        except (AttributeError, IndexError):  # a subclass caught half-built: the default
+            return object.__repr__(self)
+
     @property
     def n_constraints(self) -> int:
         """Columns of :attr:`BatchEvaluation.excess`: ``n_ieq + n_eq``."""
