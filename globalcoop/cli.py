@@ -283,8 +283,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"globalcoop {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"globalcoop {args.command}: interrupted; recorded runs are kept", file=sys.stderr)
+        print(f"globalcoop {args.command}: interrupted; {_resume_hint(args)}", file=sys.stderr)
         return 130
+
+
+def _resume_hint(args: argparse.Namespace) -> str:
+    """What an interrupted command keeps, and for ``run`` the command that goes on from there."""
+    if args.command != "run":
+        return "nothing half-written is left"
+    import shlex
+
+    again = ["globalcoop", "run", args.experiment, "--out", args.out] + (["--seeds", str(args.seeds)] if args.seeds
+                                                                          else [])  # fmt: skip
+    return f"recorded runs are kept; `{shlex.join(again)}` resumes with the runs not yet recorded"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -243,8 +243,9 @@ def test_a_terminated_or_killed_runner_leaves_no_workers(tmp_path, sig):
     while marked() and time.time() < deadline:
         time.sleep(0.2)
     assert not marked(), "loky workers outlived the runner"
-    if sig == signal.SIGTERM:
-        assert "interrupted" in p.stderr.read()
+    if sig == signal.SIGTERM:  # the line says how to go on (issue 35)
+        err = p.stderr.read()
+        assert "interrupted; recorded runs are kept;" in err and f"globalcoop run {exp} --out {out}" in err
 
 
 # ------------------------------------------------------ one clear line, exit 2
