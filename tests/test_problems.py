@@ -348,3 +348,45 @@ def test_problems_have_a_readable_repr():
         "n_eq=0, nfev=0)"  # fmt: skip
     assert repr(gc.get_problem("case1")) == "TrajectoryProblem('case1', constraints='repair', n_var=18, n_ieq=3, " \
         "n_eq=1, nfev=0)"  # fmt: skip
+
+
+class _NoInit(gc.BatchProblem):
+    def __init__(self):  # forgets super().__init__()
+        self.lower, self.upper = np.full(2, -1.0), np.full(2, 1.0)
+
+    def functions(self, X):
+        return X.sum(axis=1)
+
+
+class _Boxed(gc.BatchProblem):
+    def __init__(self, lower, upper, **attrs):
+        super().__init__()
+        self.lower, self.upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        self.__dict__.update(attrs)
+
+    def functions(self, X):
+        return X.sum(axis=1), np.zeros((len(X), self.n_ieq))
+
+
+@pytest.mark.parametrize(("problem", "match"), [
+    (_NoInit(), r"must call super\(\).__init__\(\)"),
+    (_Boxed([1.0, 0.0], [0.0, 1.0]), "lower < upper in every coordinate \\(not in coordinate 0\\)"),
+    (_Boxed([-np.inf, 0.0], [0.0, 1.0]), "bounds must be finite"),
+    (_Boxed([-1e308, 0.0], [1e308, 1.0]), "upper - lower"),
+    (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=1, ineq_tol=np.inf), "ineq_tol must be a finite number >= 0"),
+    (_Boxed([0.0, 0.0], [1.0, 1.0], penalty_weight=0.0), "penalty_weight must be a finite number > 0"),
+    (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=-1), "n_ieq must be a whole number"),
+])  # fmt: skip
+def test_a_problem_that_cannot_run_is_one_clear_error_before_any_evaluation(problem, match):
+    """Issue 36: library tracebacks (numpy's 'high - low < 0', 'Range exceeds valid bounds'), or an infinite
+    tolerance taken unchecked so that a violated constraint read feasible."""
+    with pytest.raises(ValueError, match=match):
+        gc.minimize(problem, "de", budget=100, seed=0)
+    assert getattr(problem, "nfev", 0) == 0
+
+
+@pytest.mark.parametrize("method", ["cmaes", "cmaes+slsqp", "cmaes-ipop"])
+def test_cma_es_runs_on_one_variable(method):
+    """pycma needs two coordinates ('not yet initialized (dimension needed)'): the second is read by nothing."""
+    r = gc.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1), method, budget=300, seed=0, bounds=([-1.0], [1.0]))
+    assert r.x.shape == (1,) and abs(r.x[0] - 0.3) < 1e-5 and r.nfev <= 300

@@ -83,6 +83,8 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     d = cube.d
     z0 = cube.to_cube(x0)
     popsize0 = opts.popsize or 4 + int(3 * np.log(d))
+    # pycma needs two coordinates: one variable searches beside a second that nothing reads
+    dim, z0 = (2, np.append(z0, 0.5)) if d == 1 else (d, z0)
     nit, runs, n_large = 0, 0, 0
     small_evals, large_evals = 0, 0
     maxiter0: float | None = None
@@ -91,7 +93,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     while not obj.exhausted:
         regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
         if runs:
-            z0 = rng.uniform(0.0, 1.0, d)
+            z0 = rng.uniform(0.0, 1.0, dim)
             if opts.restarts == "ipop":
                 n_large += 1
                 popsize, sigma = popsize0 * 2**n_large, sigma_r
@@ -126,7 +128,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         before = obj.nfev
         while not es.stop() and not obj.exhausted:
             Z = np.array(es.ask())
-            f = obj(cube.from_cube(Z))
+            f = obj(cube.from_cube(Z[:, :d]))
             es.tell(list(Z), finite(f).tolist())
             nit += 1
         if regime == "small":

@@ -171,6 +171,7 @@ def minimize(
                                   "evaluates")  # fmt: skip
         tolerances["vectorized"] = False
     prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
+    prob.check()
     ss = seed_sequence(seed)
     if x0 is None or isinstance(x0, str):
         x0 = _start(prob, x0, ss)

@@ -165,6 +165,37 @@ class BatchProblem:
     def __init__(self) -> None:
         self.nfev = 0
 
+    def check(self) -> None:
+        """Raise one clear error if the problem cannot be run: bounds, constraint counts, tolerances, counter.
+
+        :func:`~globalcoop.minimize` calls it before anything is evaluated, so a
+        subclass's mistake is said in its own words, not as a library's
+        traceback deep in a method.
+        """
+        who = type(self).__name__
+        if not isinstance(getattr(self, "nfev", None), (int, np.integer)):
+            raise GlobalcoopError(f"{who}: no evaluation counter: its __init__ must call super().__init__()")
+        lower, upper = getattr(self, "lower", None), getattr(self, "upper", None)
+        if not (isinstance(lower, np.ndarray) and isinstance(upper, np.ndarray)):
+            raise GlobalcoopError(f"{who}: lower and upper must be numpy arrays of shape (d,)")
+        if lower.ndim != 1 or lower.shape != upper.shape or lower.size == 0:
+            raise GlobalcoopError(f"{who}: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
+        with np.errstate(over="ignore", invalid="ignore"):
+            span = upper - lower
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(np.isfinite(span))):
+            raise GlobalcoopError(f"{who}: bounds must be finite, and so must upper - lower (no overflow)")
+        if not np.all(lower < upper):
+            raise GlobalcoopError(f"{who}: need lower < upper in every coordinate (not in coordinate {int(np.argmin(span))})")
+        for attr in ("n_ieq", "n_eq"):
+            v = getattr(self, attr)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise GlobalcoopError(f"{who}: {attr} must be a whole number >= 0, got {v!r}")
+        for attr, positive in (("ineq_tol", False), ("eq_tol", False), ("penalty_weight", True)):
+            v = getattr(self, attr)
+            ok = isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok or v < 0 or (positive and v == 0):
+                raise GlobalcoopError(f"{who}: {attr} must be a finite number {'>' if positive else '>='} 0, got {v!r}")
+
     @property
     def n_var(self) -> int:
         """Dimension ``d`` of a decision vector."""
