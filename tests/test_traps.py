@@ -305,3 +305,43 @@ def test_a_report_or_validation_killed_in_a_write_loses_nothing_and_is_cleaned_u
     assert main(args) == 0
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.name in whole} == whole
+
+
+@pytest.mark.parametrize("limit", [1e-9, 1e-6])
+def test_a_limit_that_passes_before_the_first_evaluation_is_a_failed_run_not_a_traceback(limit):
+    """Issue 36: the alarm rang before the block that catches it (``TimeLimitReached`` escaped from minimize)."""
+    import signal
+
+    before = signal.getsignal(signal.SIGALRM)
+    r = gc.minimize(_sphere(), "de", budget=10**6, seed=0, timeout_s=limit)
+    assert r.status == gc.Status.FAILED and f"timeout_s = {limit:g} s" in r.message and not r.success
+    assert signal.getsignal(signal.SIGALRM) == before  # the caller's handler is back
+
+
+def _hangs():
+    import time
+
+    def f(X):
+        time.sleep(30)
+        return X.sum(axis=1)
+
+    return gc.FunctionProblem(f, ([-1.0] * 2, [1.0] * 2), name="hangs")
+
+
+def test_an_experiment_stops_a_function_that_hangs_at_its_start_point(tmp_path):
+    """Issue 36: the runner evaluated the start point for the record outside the run's time limit."""
+    import time
+
+    gc.register_problem("hangs-at-start", _hangs, replace=True)
+    try:
+        exp = gc.Experiment(name="hang", problems=["hangs-at-start"], methods=["de"], seeds=1, budget=100,
+                            timeout_s=0.5)  # fmt: skip
+        t0 = time.perf_counter()
+        gc.run_experiment(exp, tmp_path / "o", quiet=True)
+        assert time.perf_counter() - t0 < 10
+        (rec,) = gc.report.load_runs(tmp_path / "o").to_dict("records")
+        assert "timed out" in rec["error"] and rec["initial_cost"] is None and rec["nfev"] == 0
+    finally:
+        from globalcoop.catalogue import _PROBLEMS
+
+        _PROBLEMS.remove("hangs-at-start")

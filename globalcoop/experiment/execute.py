@@ -212,9 +212,8 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
         for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
             setattr(prob, k, v)
         x0 = start_point(prob, spec.seed)
-        base["initial_cost"] = jsonable(float(prob._uncounted(x0[None]).cost[0]))
         logged = coco_log is not None and isinstance(prob, CocoProblem)
-        if logged:  # from here on: the initial cost above is no evaluation of the run's
+        if logged:
             prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
@@ -222,6 +221,9 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
         finally:
             if logged:
                 prob.close()
+        # the start point's cost from the run's own first evaluation, under its time limit (a function that
+        # hangs there is stopped by timeout_s; evaluated apart, before the run, it was not)
+        base["initial_cost"] = None if r.initial_cost is None else jsonable(r.initial_cost)
         rec = run_record(r)
         if getattr(prob, "target", None) is not None:
             rec["target"] = prob.target

@@ -141,6 +141,9 @@ class Result:
     status : int
         A :class:`Status` code: 0 converged, 1 budget exhausted, 2 stopped by
         the callback, 3 failed.
+    initial_cost : float or None
+        The true cost at the start point, its first evaluation (``inf`` where
+        it is not finite); None if the run ended before it (a time limit).
     """
 
     x: np.ndarray
@@ -160,6 +163,7 @@ class Result:
     error: str | None = None
     violations: dict[str, float] = dataclasses.field(default_factory=dict)
     status: int = Status.CONVERGED
+    initial_cost: float | None = None
 
     def __repr__(self) -> str:
         return (
@@ -207,6 +211,8 @@ class Objective:
         #: the objective at the start point ``x0``, which :func:`~globalcoop.minimize` evaluates (and counts)
         #: first: a library that wants it is told it without a second evaluation
         self.start_value: float | None = None
+        #: the true cost at ``x0`` from the same evaluation (:attr:`Result.initial_cost`)
+        self.start_cost: float | None = None
 
     @property
     def nfev(self) -> int:

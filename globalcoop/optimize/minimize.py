@@ -205,8 +205,10 @@ def minimize(
         if parallel is not None:
             parallel.__enter__()
         try:
+            alarm.arm()  # here, where a limit that has passed already is caught as one
             # every method starts by evaluating its start point: no result is worse than the guess
-            obj.start_value = float(obj.evaluate(x0[None]).objective[0])
+            start = obj.evaluate(x0[None])
+            obj.start_value, obj.start_cost = float(start.objective[0]), float(start.cost[0])
             with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
                 try:
                     nit, message = spec.solve(obj, x0, rng, opts)
@@ -257,8 +259,8 @@ def _no_feasible_point(obj: Objective, prob, violation: float) -> str:
 
 
 class _alarm:
-    """SIGALRM after ``seconds``, raising :class:`TimeLimitReached` in the main thread (a no-op elsewhere, or
-    without a limit); :meth:`close` cancels it and restores the caller's handler."""
+    """SIGALRM ``seconds`` after :meth:`arm`, raising :class:`TimeLimitReached` in the main thread (a no-op
+    elsewhere, or without a limit); :meth:`close` cancels it and restores the caller's handler."""
 
     def __init__(self, seconds: float | None) -> None:
         import signal
@@ -274,9 +276,14 @@ class _alarm:
         def ring(signum, frame):
             raise TimeLimitReached
 
-        self.previous = signal.signal(signal.SIGALRM, ring)
-        self.active = True
-        signal.setitimer(signal.ITIMER_REAL, seconds)
+        self.ring, self.seconds = ring, seconds
+
+    def arm(self) -> None:
+        """Start the clock: called inside the block that catches :class:`TimeLimitReached`, as it may ring at once."""
+        if hasattr(self, "ring") and not self.active:
+            self.previous = self.signal.signal(self.signal.SIGALRM, self.ring)
+            self.active = True
+            self.signal.setitimer(self.signal.ITIMER_REAL, self.seconds)
 
     def close(self) -> None:
         if self.active:
@@ -317,4 +324,5 @@ def _result(obj, prob, method, seed, nit, message, ok, wall, x0, status) -> Resu
         error=None if ok else message,
         violations=report,
         status=int(status),
+        initial_cost=obj.start_cost,
     )
