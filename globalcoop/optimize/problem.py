@@ -185,7 +185,8 @@ class BatchProblem:
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(np.isfinite(span))):
             raise GlobalcoopError(f"{who}: bounds must be finite, and so must upper - lower (no overflow)")
         if not np.all(lower < upper):
-            raise GlobalcoopError(f"{who}: need lower < upper in every coordinate (not in coordinate {int(np.argmin(span))})")
+            worst = int(np.argmin(span))
+            raise GlobalcoopError(f"{who}: need lower < upper in every coordinate (not in coordinate {worst})")
         for attr in ("n_ieq", "n_eq"):
             v = getattr(self, attr)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
