@@ -70,13 +70,18 @@ class Registry(Generic[T]):
         return len(self._items)
 
 
-def _origin(value) -> tuple[str, str] | None:
-    """Where a registered value was defined: its (or its ``solve``'s) module and qualified name."""
+def _origin(value) -> tuple[str, str, int] | None:
+    """Where a registered value was defined: its (or its ``solve``'s) module, qualified name and first line.
+
+    The line tells apart two functions of one module with one qualified name
+    (two lambdas); a module imported again defines them on the same lines.
+    """
     if isinstance(value, tuple) and value:  # (function, its companions), as a guess is kept
         value = value[0]
     fn = getattr(value, "solve", value)
     module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
-    return (module, qualname) if module and qualname else None
+    line = getattr(getattr(fn, "__code__", None), "co_firstlineno", -1)
+    return (module, qualname, line) if module and qualname else None
 
 
 def _same_origin(old, new) -> bool:

@@ -59,6 +59,10 @@ def register_problem(name: str, factory: Callable[[], BatchProblem], *, replace:
         raise GlobalcoopError(f"register_problem: factory for {name!r} must be callable, got {factory!r}")
     if isinstance(name, str) and name.startswith(PREFIXES):
         raise GlobalcoopError(f"register_problem: {name!r} starts with a library's prefix ({', '.join(PREFIXES)})")
+    if isinstance(name, str) and (name.endswith(".toml") or resolve_scenarios(name) is not None):
+        # a scenario's, a family instance's or a file's name: get_problem and experiments would disagree on it
+        raise GlobalcoopError(f"register_problem: {name!r} is a scenario's name already (a built-in scenario, a "
+                              "family instance or a scenario file); choose another")  # fmt: skip
     _PROBLEMS.add(name, factory, replace=replace)
 
 
@@ -205,14 +209,26 @@ def expand_problem_names(name: str) -> list[str]:
     if m is None or not any(c in name for c in ",-" if c in m.group("f") + m.group("i") + m.group("d")):
         return [name]
     f, i, d = (_numbers(m.group(k), name) for k in ("f", "i", "d"))
+    count = len(f) * len(i) * len(d)
+    if count > MAX_RANGE:  # counted before anything is expanded
+        raise GlobalcoopError(f"problem {name!r}: the range stands for {count:,} problems, more than {MAX_RANGE:,}")
     return [f"coco:{m.group('suite')}_f{a:03d}_i{b:02d}_d{c:02d}" for c in d for a in f for b in i]
 
 
-def _numbers(spec: str, name: str) -> list[int]:
-    out: list[int] = []
+#: The most problems one COCO range may stand for (bbob's whole suite, 24 x 15 x 6, is 2,160).
+MAX_RANGE = 100_000
+
+
+def _numbers(spec: str, name: str) -> range | list[int]:
+    """The numbers of one part of a range, a lazy ``range`` for ``a-b`` (its length known without expanding it)."""
+    parts = []
     for part in spec.split(","):
         lo, _, hi = part.partition("-")
         if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
             raise GlobalcoopError(f"problem {name!r}: {part!r} is not a number or a range a-b with a <= b")
-        out += list(range(int(lo), int(hi or lo) + 1))
-    return out
+        parts.append(range(int(lo), int(hi or lo) + 1))
+    if len(parts) == 1:
+        return parts[0]
+    if sum(len(p) for p in parts) > MAX_RANGE:
+        raise GlobalcoopError(f"problem {name!r}: {spec!r} stands for more than {MAX_RANGE:,} numbers")
+    return [n for p in parts for n in p]

@@ -175,3 +175,12 @@ def test_a_misspelt_key_of_an_experiment_file_gets_a_did_you_mean(tmp_path, caps
     assert len(err.splitlines()) == 1 and "field 'buget': unknown key (did you mean 'budget'?)" in err
     with pytest.raises(gc.GlobalcoopError, match="did you mean 'methods'"):
         gc.Experiment(name="t", problems=["case1"], method=["sa"], seeds=1, budget=10)
+
+
+def test_a_coco_range_is_counted_before_it_is_expanded():
+    """Issue 36: a range of 10^12 functions was expanded first and exhausted memory."""
+    with pytest.raises(gc.GlobalcoopError, match="999,999,999,999 problems, more than 100,000"):
+        expand_problem_names("coco:bbob_f1-999999999999_i01_d02")
+    with pytest.raises(gc.GlobalcoopError, match="more than 100,000 numbers"):
+        expand_problem_names("coco:bbob_f1-5,1-999999999999_i01_d02")
+    assert len(expand_problem_names("coco:bbob_f001-024_i01-15_d02,03,05,10,20,40")) == 2160

@@ -390,3 +390,21 @@ def test_cma_es_runs_on_one_variable(method):
     """pycma needs two coordinates ('not yet initialized (dimension needed)'): the second is read by nothing."""
     r = gc.minimize(lambda X: ((X - 0.3) ** 2).sum(axis=1), method, budget=300, seed=0, bounds=([-1.0], [1.0]))
     assert r.x.shape == (1,) and abs(r.x[0] - 0.3) < 1e-5 and r.nfev <= 300
+
+
+def test_a_registered_problem_cannot_take_a_scenarios_name_or_silently_replace_another():
+    """Issue 36: a plugin could register case1 (get_problem and experiments then disagreed), and a second
+    registration from the same module (two lambdas) replaced the first without a word."""
+    from globalcoop.catalogue import _PROBLEMS
+
+    for name in ("case1", "crossing-test-3", "mine.toml"):
+        with pytest.raises(ValueError, match="is a scenario's name already"):
+            gc.register_problem(name, lambda: gc.FunctionProblem(f, BOX))
+    gc.register_problem("test-twice", lambda: gc.FunctionProblem(f, BOX))
+    try:
+        with pytest.raises(ValueError, match="already registered"):
+            gc.register_problem("test-twice", lambda: gc.FunctionProblem(f, BOX, ineq=ineq))
+        gc.register_problem("test-twice", lambda: gc.FunctionProblem(f, BOX, ineq=ineq), replace=True)
+        assert gc.get_problem("test-twice").n_ieq == 1
+    finally:
+        _PROBLEMS.remove("test-twice")
