@@ -299,3 +299,25 @@ def test_a_median_below_the_known_optimum_is_flagged_not_best(tmp_path):
     assert bool(t.loc["de"].best_in_scenario) and not bool(t.loc["slsqp-multistart"].best_in_scenario)
     md = report.to_markdown(report.summary_table(df, baseline=None))
     assert "slsqp-multistart (below the optimum: uses the tolerance)" in md and "**de** (best)" in md
+
+
+def test_within_is_relative_for_a_problem_of_its_own_and_in_nats_for_trajectories(tmp_path):
+    """Issue 35: "within 0.05" was an absolute 0.05 on costs near 1,157 and -6,962."""
+    from globalcoop.report.stats import within
+
+    assert within(-6961.8138, -6961.81387558, True).item()  # 7.6e-5 below 1e-6 x 6961.8
+    assert not within(-6961.80, -6961.81387558, True).item()  # 0.014 above it
+    assert within(-57.80, -57.84, False).item() and not within(-57.70, -57.84, False).item()  # 0.05 nats
+    assert not within(np.inf, 0.0, True).item()
+    opt = -6961.81387558015
+    recs = []
+    for method, fun in (("de", -6961.8138), ("sa", -6961.80)):
+        for s in (1, 2):
+            r = rec(method, s, fun)
+            r |= {"scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": opt, "initial_cost": 0.0,
+                  "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]]}  # fmt: skip
+            recs.append(r)
+    df = report.load_runs(write_runs(tmp_path, recs))
+    t = report.summary_table(df, baseline=None)
+    assert dict(zip(t["method"], t["success_rate"], strict=True)) == {"de": 1.0, "sa": 0.0}
+    assert "| within 1e-06 (relative) |" in report.to_markdown(t)

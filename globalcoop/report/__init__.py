@@ -21,6 +21,7 @@ from .plots import plot_convergence, plot_ecdf, plot_suite_ecdf, plot_trajectori
 from .stats import (
     DELTAS,
     GROUP,
+    RELATIVE_GAP,
     TARGET_GAP,
     TIE,
     best_so_far,
@@ -52,6 +53,7 @@ __all__ = [
     "DELTAS",
     "GAPS",
     "GROUP",
+    "RELATIVE_GAP",
     "TARGET_GAP",
     "TIE",
     "best_so_far",

@@ -20,6 +20,7 @@ __all__ = [
     "DELTAS",
     "GROUP",
     "LN10",
+    "RELATIVE_GAP",
     "TARGET_GAP",
     "TIE",
     "best_so_far",
@@ -34,10 +35,26 @@ __all__ = [
     "rankable",
     "reference_costs",
     "runtimes",
+    "within",
 ]
 
 #: A run "succeeds" when it ends within this of its scenario's best-known cost (:func:`reference_costs`).
 TARGET_GAP = 0.05
+#: For a problem of its own (not a trajectory's, whose costs are nats): within this relative precision instead,
+#: ``f - reference <= RELATIVE_GAP * max(1, |reference|)`` (an absolute 0.05 means nothing on a cost of 6,962).
+RELATIVE_GAP = 1e-6
+
+
+def within(cost, reference, own, gap: float = TARGET_GAP) -> np.ndarray:
+    """Whether each cost is within the target of its reference: ``gap`` (nats), or :data:`RELATIVE_GAP` if ``own``.
+
+    ``cost``, ``reference`` and ``own`` broadcast; an infeasible run's cost
+    is ``inf`` (never within).
+    """
+    cost, reference, own = np.asarray(cost, dtype=float), np.asarray(reference, dtype=float), np.asarray(own)
+    with np.errstate(invalid="ignore"):
+        limit = np.where(own, RELATIVE_GAP * np.maximum(1.0, np.abs(reference)), gap)
+        return cost - reference <= limit
 
 
 GROUP = ["scenario", "guess", "method", "constraints"]

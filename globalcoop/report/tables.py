@@ -20,6 +20,7 @@ from .stats import (
     DELTAS,
     GROUP,
     LN10,
+    RELATIVE_GAP,
     TARGET_GAP,
     TIE,
     compare_to_baseline,
@@ -30,6 +31,7 @@ from .stats import (
     rankable,
     reference_costs,
     runtimes,
+    within,
 )
 
 __all__ = [
@@ -123,6 +125,8 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str | N
     cost = df.groupby(["method", "constraints", "scenario", "guess"])["cost"].median()
     for (method, mode), g in df.groupby(["method", "constraints"], sort=True):
         per = g.groupby(["scenario", "guess"])["gap"].median()
+        # an infeasible or failed run is never within (its gap can be NaN or compare against inf)
+        hit = g["ok"].to_numpy(dtype=bool) & within(g["cost"], g["scenario"].map(ref), mode == OWN, gap)
         lower, p = 0, math.nan
         if baseline is not None and method != baseline and (baseline, mode) in cost.index.droplevel([2, 3]):
             mine, base = cost.loc[(method, mode)], cost.loc[(baseline, mode)]
@@ -142,8 +146,7 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str | N
                 "feasible_rate": float(g["ok"].mean()),
                 "median_gap": float(np.median(g["gap"])),
                 "median_instance_gap": float(np.median(per)),
-                # an infeasible or failed run is never within (its gap can be NaN or compare against inf)
-                "within": float(np.mean(g["ok"].to_numpy(dtype=bool) & (g["gap"] <= gap).to_numpy())),
+                "within": float(np.mean(hit)),
                 "best_on": int(((winners.method == method) & (winners.constraints == mode)).sum()),
                 "median_wall_time": float(np.median(g["wall_time"])),
                 "lower_than_baseline": lower,
@@ -153,12 +156,22 @@ def instances_table(df: pd.DataFrame, gap: float = TARGET_GAP, baseline: str | N
     return pd.DataFrame(rows).sort_values(["median_gap", "method"]).reset_index(drop=True)
 
 
+def within_label(own, gap: float = TARGET_GAP) -> str:
+    """The heading of a "within" column whose rows are problems of their own (``own`` true) or trajectories."""
+    own = np.asarray(own, dtype=bool)
+    if own.size and own.all():
+        return f"within {RELATIVE_GAP:g} (relative)"
+    if own.any():
+        return f"within {gap} (nats) or {RELATIVE_GAP:g} (relative)"
+    return f"within {gap}"
+
+
 def instances_markdown(t: pd.DataFrame, baseline: str | None) -> str:
     """:func:`instances_table` as Markdown (without a baseline, without its two columns)."""
     vs_head = "" if baseline is None else f" lower than {baseline} on | p (over instances) |"
     lines = [
         "| method | mode | instances | runs | feasible | median gap | median of instance medians "
-        f"| within {TARGET_GAP} | lowest median on | time [s] |{vs_head}",
+        f"| {within_label(t['constraints'] == OWN)} | lowest median on | time [s] |{vs_head}",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|" + ("---:|---:|" if baseline is not None else ""),
     ]
     for r in t.itertuples():
@@ -215,7 +228,7 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
             "median_nfev": float(np.median(g["nfev"])),
             "median_wall_time": float(np.median(g["wall_time"])),
             "gap_to_reference": float(med - ref[scen]) if np.isfinite(med) else math.inf,
-            "success_rate": float(np.mean(g["ok"].to_numpy(dtype=bool) & (c <= ref[scen] + gap))),
+            "success_rate": float(np.mean(g["ok"].to_numpy(dtype=bool) & within(c, ref[scen], mode == OWN, gap))),
             "below_optimum": int(np.sum(c < floor)) if floor == floor else 0,
             "median_below_optimum": bool(floor == floor and med < floor),
         }
@@ -230,6 +243,7 @@ def summary_table(df: pd.DataFrame, baseline: str | None = "slsqp", gap: float =
         rows.append(row)
     out = pd.DataFrame(rows)
     out.attrs["baseline"] = baseline  # the tables' headings name it
+    out.attrs["within"] = within_label(out["constraints"] == OWN if len(out) else [], gap)
     out["p_holm"] = holm(out["p_value"].to_numpy())
     out["best_in_scenario"] = False
     for _, g in out.groupby("scenario"):
@@ -255,7 +269,7 @@ _SHOW = [
     ("median_nfev", "evals", lambda v: f"{v:.0f}"),
     ("median_wall_time", "time [s]", lambda v: f"{v:.1f}"),
     ("gap_to_reference", "median - best-known", lambda v: _num(v, 3, signed=True)),
-    ("success_rate", f"within {TARGET_GAP}", lambda v: f"{v:.0%}"),
+    ("success_rate", "{within}", lambda v: f"{v:.0%}"),
     ("vs_baseline_median_diff", "vs {baseline}", lambda v: _num(v, 3, signed=True)),
     ("diff_interval", "[95%]", lambda v: v),
     ("p_holm", "p (Holm)", lambda v: "" if v != v else f"{v:.3g}"),
@@ -320,7 +334,8 @@ def _cells(table: pd.DataFrame, show=None) -> tuple[list[str], list[list[str]]]:
             cells[2] = f"{cells[2]} (below the optimum: uses the tolerance)"
         rows.append(cells)
     keep = [i for i in range(len(show)) if i < 4 or any(row[i] for row in rows)]
-    head = [show[i][1].format(baseline=baseline) for i in keep]
+    label = table.attrs.get("within", f"within {TARGET_GAP}")
+    head = [show[i][1].format(baseline=baseline, within=label) for i in keep]
     return head, [[row[i] for i in keep] for row in rows]
 
 

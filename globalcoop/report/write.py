@@ -12,7 +12,7 @@ from ..experiment.spec import OWN
 from ..experiment.store import MANIFEST, RUNS_FILE, directory_scenarios, read_manifest
 from ..scenario import get_scenario
 from .plots import plot_convergence, plot_ecdf, plot_suite_ecdf, plot_trajectories
-from .stats import TARGET_GAP, TIE, reference_costs
+from .stats import RELATIVE_GAP, TARGET_GAP, TIE, reference_costs
 from .suite import (
     ECDF_PRECISIONS,
     FINAL_PRECISION,
@@ -171,6 +171,9 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     own = df["constraints"] == OWN
     unit = ("nats" if not own.any() else "the cost's own units" if own.all()
             else "nats for trajectory problems, the cost's own units for the others")  # fmt: skip
+    within_words = ([] if own.all() else [f"within {TARGET_GAP} nats of a trajectory problem's best-known cost"]) + (
+        [] if not own.any() else [f"within a relative precision of {RELATIVE_GAP:g} (f - reference <= "
+                                  f"{RELATIVE_GAP:g} max(1, |reference|)) of another problem's reference"])  # fmt: skip
     shown = table[~table["scenario"].isin(set(coco["scenario"]))]
     md = [f"# Report: {directory.name}", "", "## Headline", ""]
     md += headline(shown, baseline) if len(shown) else ["Every problem is a COCO problem: see Suites.", ""]
@@ -194,8 +197,8 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             f"over {int(table['p_value'].notna().sum())} comparisons."
         )
         + (
-            f" 'within {TARGET_GAP}': share of runs ending within {TARGET_GAP} of the scenario's best-known cost "
-            "(the shipped value of `gc.best_known`, or the best run here where none is shipped)."
+            " 'within': share of strictly feasible runs ending " + " or ".join(within_words)
+            + " (its known optimum, the shipped value of `gc.best_known`, or the best run here where there is neither)."
             if len(one_by_one)
             else ""
         ),
