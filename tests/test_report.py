@@ -321,3 +321,23 @@ def test_within_is_relative_for_a_problem_of_its_own_and_in_nats_for_trajectorie
     t = report.summary_table(df, baseline=None)
     assert dict(zip(t["method"], t["success_rate"], strict=True)) == {"de": 1.0, "sa": 0.0}
     assert "| within 1e-06 (relative) |" in report.to_markdown(t)
+
+
+def test_reports_of_a_directory_whose_runs_all_failed_or_whose_baseline_has_no_runs_yet(tmp_path, capsys):
+    """Issue 36: a TypeError traceback when every run failed, and an error blaming a --baseline never given."""
+    bad = [rec("de", s, None, feasible=False, error="RuntimeError: boom") | {"initial_cost": None} for s in (1, 2)]
+    failed = tmp_path / "failed"
+    failed.mkdir()
+    write_runs(failed, bad)
+    assert main(["report", str(failed)]) == 0
+    assert "2 failed or infeasible" in (failed / "report.md").read_text()
+    f = tmp_path / "bl.toml"
+    f.write_text('[experiment]\nname = "bl"\nproblems = ["pymoo:ackley"]\nmethods = ["de", "slsqp"]\nseeds = 1\n'
+                 'budget = 60\nbaseline = "slsqp"\n')  # fmt: skip
+    out = tmp_path / "bl"
+    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
+    runs = out / "runs.jsonl"
+    runs.write_text("".join(line + "\n" for line in runs.read_text().splitlines() if '"slsqp"' not in line))
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0  # the file's baseline has no runs yet: a warning, and no baseline
+    assert "baseline 'slsqp' has no runs" in capsys.readouterr().err

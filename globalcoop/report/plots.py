@@ -85,7 +85,8 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path, ref: float | N
                 ax.fill_between(xs, lo, hi, color=colour[method], alpha=0.12)
                 if len(first) and first[0] > 0:  # where half the runs have a feasible point
                     ax.plot(xs[first[0]], med[first[0]], "|", color=colour[method], ms=10)
-        c0 = float(sub[sub.guess == guess]["initial_cost"].iloc[0])
+        # unknown (None) where every run ended before its first evaluation: no start line then
+        c0 = float(pd.to_numeric(sub[sub.guess == guess]["initial_cost"], errors="coerce").iloc[0])
         start = max(c0 - ref, FINAL_PRECISION) if gap else c0
         for ax, xl in ((row[0], "cost evaluations"), (row[1], "wall time [s]")):
             if math.isfinite(start):

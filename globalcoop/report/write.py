@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -61,10 +62,14 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     df = load_runs(directory)
     remove_stale_temporaries(directory)  # of a report or validation killed half-way
     manifest = read_manifest(directory / MANIFEST) or {}
-    if baseline is None and manifest.get("baseline"):
-        baseline = manifest["baseline"]
     explicit = baseline is not None
-    if not explicit:
+    if not explicit and manifest.get("baseline"):
+        baseline = manifest["baseline"]  # the experiment file's: with no runs of it yet, the report has none
+        if baseline not in set(df["method"]):
+            warnings.warn(f"the experiment's baseline {baseline!r} has no runs in {directory / RUNS_FILE} yet: "
+                          "no baseline in this report", stacklevel=2)  # fmt: skip
+            baseline = None
+    elif not explicit:
         baseline = "slsqp" if "slsqp" in set(df["method"]) else None
     if explicit and baseline not in set(df["method"]):
         raise GlobalcoopError(
