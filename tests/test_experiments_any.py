@@ -184,3 +184,19 @@ def test_a_coco_range_is_counted_before_it_is_expanded():
     with pytest.raises(gc.GlobalcoopError, match="more than 100,000 numbers"):
         expand_problem_names("coco:bbob_f1-5,1-999999999999_i01_d02")
     assert len(expand_problem_names("coco:bbob_f001-024_i01-15_d02,03,05,10,20,40")) == 2160
+
+
+def test_problems_and_budgets_that_cannot_run_are_refused_when_the_experiment_is_made(tmp_path):
+    """Issue 36: a two-objective or mixed-integer COCO problem was accepted and failed (or ran as continuous);
+    budget_per_dim reached past the budget cap; a scheduler address was ignored without a backend."""
+    pytest.importorskip("cocoex")
+    for name, match in (("coco:bbob-biobj_f01_i01_d02", "2 objectives"),
+                        ("coco:bbob-mixint_f001_i01_d05", "integer variables")):  # fmt: skip
+        with pytest.raises(gc.GlobalcoopError, match=match):
+            gc.Experiment(name="x", problems=[name], methods=["de"], seeds=1, budget=50)
+    with pytest.raises(gc.GlobalcoopError, match=r"budget_per_dim.*more than 1e\+09 evaluations a run"):
+        gc.Experiment(name="x", problems=["pymoo:ackley"], methods=["de"], seeds=1, budget_per_dim=10**9)
+    exp = gc.Experiment(name="x", problems=["pymoo:ackley"], methods=["de"], seeds=1, budget=50)
+    with pytest.raises(gc.GlobalcoopError, match="expected an address like"):
+        gc.run_experiment(exp, tmp_path / "o", quiet=True, scheduler="bogus")
+    assert not (tmp_path / "o").exists()

@@ -307,6 +307,8 @@ def run_experiment(
             instance(v, what, str, "a string")
     if seeds is not None:
         seeds = integer(seeds, "--seeds (how many of the experiment's seeds to run)", 1)
+    if scheduler is not None and backend is None:  # as --scheduler does: an address means Dask
+        backend = "dask"
     backend = backend or exp.backend
     scheduler = scheduler or exp.scheduler
     n_jobs = n_jobs or exp.n_jobs

@@ -298,6 +298,12 @@ class Experiment:
         }
         for k, v in values.items():
             object.__setattr__(self, k, v)
+        if self.budget_per_dim is not None:  # the cap holds for the product too, checked before anything runs
+            sizes = [2 * sc.n_robots * sc.n_segments for sc in self.scenarios.values()]
+            sizes += [_dimension(p) for p in self.problems if p not in self.scenarios]
+            if sizes and self.budget_per_dim * max(sizes) > MAX_BUDGET:
+                raise fail("budget_per_dim", f"{self.budget_per_dim} x {max(sizes)} variables is more than "
+                           f"{MAX_BUDGET:.0e} evaluations a run")  # fmt: skip
         object.__setattr__(self, "_fields", dict(table))
         object.__setattr__(self, "fingerprint", fingerprint(self.identity()))
 

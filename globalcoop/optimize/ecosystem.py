@@ -264,6 +264,12 @@ def coco_problem(problem_id: str) -> CocoProblem:
             f"coco:{problem_id}: no such problem in the {suite_name} suite (its function, instance or dimension "
             "is out of the suite's range)"
         )
+    if problem.number_of_objectives != 1:
+        raise GlobalcoopError(f"coco:{problem_id}: has {problem.number_of_objectives} objectives; globalcoop's "
+                              "methods minimise one")  # fmt: skip
+    if getattr(problem, "number_of_integer_variables", 0):  # bbob-mixint: integers would be searched as reals
+        raise GlobalcoopError(f"coco:{problem_id}: has {problem.number_of_integer_variables} integer variables, "
+                              "which globalcoop's methods would search as real ones")  # fmt: skip
     prob = CocoProblem(problem)
     prob._suite = suite  # cocoex's observer needs the suite alive: without it the first logged call crashes
     return prob
