@@ -345,3 +345,27 @@ def test_an_experiment_stops_a_function_that_hangs_at_its_start_point(tmp_path):
         from globalcoop.catalogue import _PROBLEMS
 
         _PROBLEMS.remove("hangs-at-start")
+
+
+def _exits():
+    import sys
+
+    def f(X):
+        sys.exit(3)
+
+    return gc.FunctionProblem(f, ([-1.0] * 2, [1.0] * 2), name="exits")
+
+
+def test_a_function_that_calls_sys_exit_is_a_failed_run_and_the_grid_goes_on(tmp_path):
+    """Issue 36: sys.exit in a user's function ended the grid half-done, with exit status 0 and no message."""
+    gc.register_problem("exits-at-once", _exits, replace=True)
+    try:
+        exp = gc.Experiment(name="ex", problems=["exits-at-once", "pymoo:ackley"], methods=["de"], seeds=1,
+                            budget=60)  # fmt: skip
+        gc.run_experiment(exp, tmp_path / "o", quiet=True)
+        recs = {r["scenario"]: r for r in gc.report.load_runs(tmp_path / "o").to_dict("records")}
+        assert recs["exits-at-once"]["error"] == "SystemExit: 3" and recs["pymoo:ackley"]["feasible"]
+    finally:
+        from globalcoop.catalogue import _PROBLEMS
+
+        _PROBLEMS.remove("exits-at-once")

@@ -154,6 +154,11 @@ def run_one(
     return base | _recorded(body) | ({"cell": cell} if cell else {})
 
 
+#: What a run's code may raise that becomes a failed record: any error, and ``sys.exit`` in a user's function or
+#: plugin (which would end the grid half-done with exit status 0); Ctrl-C still stops the grid.
+USER_FAILURES = (Exception, SystemExit)
+
+
 def _recorded(body: Callable[[], dict]) -> dict:
     """The record fields ``body()`` returns, with the warnings it raised; an exception is recorded, never raised."""
     caught: list[warnings.WarningMessage] = []
@@ -163,7 +168,7 @@ def _recorded(body: Callable[[], dict]) -> dict:
         with threadpool_limits(1), warnings.catch_warnings(record=True) as caught:  # runs may be parallel
             warnings.simplefilter("always")
             rec = body()
-    except Exception as exc:  # recorded, and the batch carries on
+    except USER_FAILURES as exc:  # recorded, and the batch carries on
         rec = failed_record(exc)
     if caught:
         rec["warnings"] = warning_summary(caught)
@@ -192,7 +197,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
             base["initial_cost"] = jsonable(float(prob.perturbed(U0[None])[0]))
         r = minimize(
             prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
-            catch=(Exception,), timeout_s=timeout_s,
+            catch=USER_FAILURES, timeout_s=timeout_s,
         )  # fmt: skip
         rec = run_record(r)
         if objective:
@@ -217,7 +222,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
             prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
-                         catch=(Exception,), timeout_s=timeout_s)  # fmt: skip
+                         catch=USER_FAILURES, timeout_s=timeout_s)  # fmt: skip
         finally:
             if logged:
                 prob.close()
