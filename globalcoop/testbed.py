@@ -275,7 +275,10 @@ def _draw(fam: Family, rng: np.random.Generator, name: str) -> Scenario | None:
         return None
     U = sc.initial_guess("straight")
     for mode in ("penalty", "repair"):
-        pr = TrajectoryProblem(sc, mode)
+        try:  # the evaluator refuses a layout whose straight guess has no finite cost: drawn again, as any other
+            pr = TrajectoryProblem(sc, mode)
+        except ScenarioError:
+            return None
         if not pr.evaluate_full(pr.from_full(U)[None]).feasible[0]:
             return None
     return sc

@@ -187,3 +187,13 @@ def test_the_heldout_experiment_covers_ten_test_instances_with_five_seeds():
     instances = {k[0] for k in seeds}
     assert len(instances) >= 10 and all("-test-" in s for s in instances)
     assert min(len(s) for s in seeds.values()) >= 5
+
+
+def test_every_family_draws_twenty_instances_under_every_seed_from_0_to_9():
+    """Issue 36: crossing-test-3-s1 raised, blaming the noise levels, where its layout had no finite straight cost;
+    such a draw is now drawn again like any other refused one (draws that were accepted are unchanged)."""
+    for family in gc.families():
+        for seed in range(10):
+            names = [sc.name for sc in gc.instances(family, 20, seed=seed)]
+            assert len(set(names)) == 20
+    assert gc.instances("crossing", 5, seed=1)[3].name == "crossing-test-3-s1"
