@@ -11,7 +11,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write", "file_part", "remove_stale_temporaries"]
+__all__ = ["atomic_path", "atomic_write", "file_part", "follow_umask", "remove_stale_temporaries"]
 
 
 def file_part(name: str) -> str:
@@ -60,6 +60,27 @@ def atomic_write(path: str | Path, data: str | bytes) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
     return Path(path)
+
+
+def follow_umask(root: str | Path, recursive: bool = True) -> None:
+    """Give ``root`` (and what lies under it) the caller's umask where a library made them private (0700, 0600).
+
+    cocoex's observer makes its folders and files for the owner alone; under
+    ``umask 002`` a shared group folder could then not be read by the group.
+    """
+    mask = _umask()
+    for path in [Path(root), *(Path(root).rglob("*") if recursive else ())]:
+        try:
+            st = path.lstat()
+        except OSError:
+            continue
+        if path.is_symlink():
+            continue
+        mode = st.st_mode & 0o777
+        if path.is_dir() and mode == 0o700:
+            os.chmod(path, 0o777 & ~mask)
+        elif path.is_file() and mode == 0o600:
+            os.chmod(path, 0o666 & ~mask)
 
 
 def _umask() -> int:

@@ -369,3 +369,33 @@ def test_a_function_that_calls_sys_exit_is_a_failed_run_and_the_grid_goes_on(tmp
         from globalcoop.catalogue import _PROBLEMS
 
         _PROBLEMS.remove("exits-at-once")
+
+
+def test_a_records_file_that_is_a_symlink_is_refused_and_its_target_untouched(tmp_path, capsys):
+    """Issue 36: records were appended to the target of a runs.jsonl symlink, outside --out."""
+    victim = tmp_path / "elsewhere.txt"
+    victim.write_text("precious")
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "runs.jsonl").symlink_to(victim)
+    e = tmp_path / "e.toml"
+    e.write_text('[experiment]\nname = "e"\nproblems = ["pymoo:ackley"]\nmethods = ["de"]\nseeds = 1\nbudget = 30\n')
+    assert main(["run", str(e), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a symbolic link" in err[0] and victim.read_text() == "precious"
+
+
+def test_coco_logs_follow_the_callers_umask(tmp_path):
+    """Issue 36: cocoex makes its folders 0700, so a group folder under umask 002 could not be read by the group."""
+    import os
+
+    pytest.importorskip("cocoex")
+    old = os.umask(0o002)
+    try:
+        exp = gc.Experiment(name="u", problems=["coco:bbob_f001_i01_d02"], methods=["de"], seeds=1, budget=40,
+                            coco_log=True)  # fmt: skip
+        gc.run_experiment(exp, tmp_path / "o", quiet=True)
+    finally:
+        os.umask(old)
+    made = [p for p in (tmp_path / "o" / "coco").rglob("*")] + [tmp_path / "o" / "coco"]
+    assert made and all((p.stat().st_mode & 0o777) in (0o775, 0o664) for p in made)

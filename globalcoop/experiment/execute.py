@@ -29,7 +29,7 @@ from threadpoolctl import threadpool_limits
 
 from .._checks import boolean, instance, integer
 from .._checks import path as as_path
-from .._io import atomic_write, file_part
+from .._io import atomic_write, file_part, follow_umask
 from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..evaluator import CostEvaluator
@@ -219,13 +219,19 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
         x0 = start_point(prob, spec.seed)
         logged = coco_log is not None and isinstance(prob, CocoProblem)
         if logged:
-            prob.observe(Path(coco_log) / file_part(spec.method) / f"{file_part(name)}_seed{spec.seed}", spec.method)
+            folder = Path(coco_log) / file_part(spec.method)
+            before = set(os.listdir(folder)) if folder.is_dir() else set()
+            prob.observe(folder / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
                          catch=USER_FAILURES, timeout_s=timeout_s)  # fmt: skip
         finally:
             if logged:
                 prob.close()
+                for path in (Path(coco_log), folder):  # cocoex made them 0700: the caller's umask instead
+                    follow_umask(path, recursive=False)
+                for new in set(os.listdir(folder)) - before:  # this run's folder, and what is in it
+                    follow_umask(folder / new)
         # the start point's cost from the run's own first evaluation, under its time limit (a function that
         # hangs there is stopped by timeout_s; evaluated apart, before the run, it was not)
         base["initial_cost"] = None if r.initial_cost is None else jsonable(r.initial_cost)
@@ -332,6 +338,8 @@ def run_experiment(
         out.mkdir(parents=True, exist_ok=True)
         try:
             stack.enter_context(DirectoryLock(out))
+            if runs.is_symlink():  # records appended through a link would land outside --out
+                raise GlobalcoopError(f"{runs}: is a symbolic link; the records file must be a file in {out}")
             plan = _plan(exp, out, manifest, runs, force)
         except ValueError:
             if created:
@@ -362,7 +370,8 @@ def run_experiment(
         ran = 0
         best: dict[str, float] = {}
         bar = _Progress(len(grid), len(grid) - len(todo), quiet)
-        with open(runs, "a", encoding="utf-8") as fh, _terminate_cleanly(backend, n_jobs):
+        fd = os.open(runs, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        with open(fd, "a", encoding="utf-8") as fh, _terminate_cleanly(backend, n_jobs):
             for rec in _execute(exp, todo, n_jobs, backend, out.resolve()):
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
