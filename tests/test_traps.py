@@ -399,3 +399,9 @@ def test_coco_logs_follow_the_callers_umask(tmp_path):
         os.umask(old)
     made = [p for p in (tmp_path / "o" / "coco").rglob("*")] + [tmp_path / "o" / "coco"]
     assert made and all((p.stat().st_mode & 0o777) in (0o775, 0o664) for p in made)
+
+
+def test_a_problem_too_large_for_a_methods_memory_is_one_clear_error():
+    """Issue 36: 100,000 variables ended in numpy's MemoryError (CMA-ES asked for a 74.5 GiB covariance)."""
+    with pytest.raises(ValueError, match=r"cmaes: not enough memory for 100000 variables \(Unable to allocate"):
+        gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", budget=100, seed=0, bounds=([-1.0] * 100000, [1.0] * 100000))

@@ -228,6 +228,9 @@ def minimize(
         except MethodFailed as exc:  # the library failed, not the objective: always recorded
             ok, status = False, Status.FAILED
             message = str(exc)
+        except MemoryError as exc:  # numpy refuses an allocation at once: a problem too large for this method
+            raise GlobalcoopError(f"{method}: not enough memory for {prob.n_var} variables ({exc}); choose a "
+                                  "method that keeps less state per variable, or a smaller problem") from None
         except catch as exc:  # a failure the caller asked to record
             ok, status = False, Status.FAILED
             message = f"{type(exc).__name__}: {exc}"
