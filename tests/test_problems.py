@@ -408,3 +408,14 @@ def test_a_registered_problem_cannot_take_a_scenarios_name_or_silently_replace_a
         assert gc.get_problem("test-twice").n_ieq == 1
     finally:
         _PROBLEMS.remove("test-twice")
+
+
+@pytest.mark.parametrize(("constraint", "match"), [
+    (NonlinearConstraint(lambda x: x.sum(), np.nan, 1.0), "must not be NaN"),
+    (NonlinearConstraint(lambda x: x.sum(), 0.0, [1.0, np.nan]), "must not be NaN"),
+    (LinearConstraint(np.ones((1, 3)), 2.0, 1.0), "need lb <= ub"),
+])  # fmt: skip
+def test_scipy_constraints_with_bounds_that_mean_nothing_are_refused(constraint, match):
+    """Issue 36: a NaN side of a NonlinearConstraint was dropped without a word."""
+    with pytest.raises(ValueError, match=match):
+        gc.minimize(f, "de", budget=100, seed=0, bounds=BOX, constraints=constraint)

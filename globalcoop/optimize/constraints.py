@@ -55,8 +55,10 @@ def from_scipy(constraints) -> tuple[Vectorised | None, Vectorised | None]:
             else:
                 eq.append(rows)
         elif isinstance(c, NonlinearConstraint):
+            _check_bounds(c.lb, c.ub, where)
             _bounded(_rows(c.fun, (), where), c.lb, c.ub, ineq, eq)
         elif isinstance(c, LinearConstraint):
+            _check_bounds(c.lb, c.ub, where)
             A = np.atleast_2d(np.asarray(c.A, dtype=float))
             _bounded(lambda X, A=A: X @ A.T, c.lb, c.ub, ineq, eq)
         else:
@@ -77,6 +79,20 @@ def _rows(fun: Callable, args: tuple, where: str) -> Vectorised:
         return np.stack(out) if out else np.zeros((0, 0))
 
     return rows
+
+
+def _check_bounds(lb, ub, where: str) -> None:
+    """``lb`` and ``ub`` numbers, none NaN (a NaN side would be dropped without a word) and ``lb <= ub``."""
+    try:
+        lo, hi = np.asarray(lb, dtype=float), np.asarray(ub, dtype=float)
+        lo, hi = np.broadcast_arrays(lo, hi)
+    except (TypeError, ValueError):
+        raise GlobalcoopError(f"{where}: lb and ub must be numbers or arrays of one shape, got {lb!r} and "
+                              f"{ub!r}") from None
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise GlobalcoopError(f"{where}: lb and ub must not be NaN (use -inf or inf for a side without a bound)")
+    if np.any(lo > hi):
+        raise GlobalcoopError(f"{where}: need lb <= ub, got lb = {lb!r}, ub = {ub!r}")
 
 
 def _bounded(values: Vectorised, lb, ub, ineq: list, eq: list) -> None:
