@@ -405,3 +405,21 @@ def test_a_problem_too_large_for_a_methods_memory_is_one_clear_error():
     """Issue 36: 100,000 variables ended in numpy's MemoryError (CMA-ES asked for a 74.5 GiB covariance)."""
     with pytest.raises(ValueError, match=r"cmaes: not enough memory for 100000 variables \(Unable to allocate"):
         gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", budget=100, seed=0, bounds=([-1.0] * 100000, [1.0] * 100000))
+
+
+@pytest.mark.parametrize("kind", ["file", "dangling link"])
+def test_a_coco_folder_cocoex_cannot_use_is_one_line_before_anything_runs(tmp_path, capsys, kind):
+    """Issue 36: cocoex's fatal error ended the process, and no run was recorded."""
+    pytest.importorskip("cocoex")
+    out = tmp_path / "o"
+    out.mkdir()
+    if kind == "file":
+        (out / "coco").write_text("not a folder")
+    else:
+        (out / "coco").symlink_to(tmp_path / "nowhere")
+    e = tmp_path / "c.toml"
+    e.write_text('[experiment]\nname = "c"\nproblems = ["coco:bbob_f001_i01_d02"]\nmethods = ["de"]\nseeds = 1\n'
+                 "budget = 40\ncoco_log = true\n")  # fmt: skip
+    assert main(["run", str(e), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "coco" in err[0] and not (out / "runs.jsonl").exists()

@@ -154,6 +154,17 @@ def run_one(
     return base | _recorded(body) | ({"cell": cell} if cell else {})
 
 
+def _check_coco_folder(folder: Path) -> None:
+    """``folder`` a writable directory of its own (made if missing): cocoex ends the process on one it cannot use."""
+    if folder.is_symlink():
+        raise GlobalcoopError(f"{folder}: is a symbolic link; coco_log writes COCO's logs into a folder of its own")
+    if folder.exists() and not folder.is_dir():
+        raise GlobalcoopError(f"{folder}: exists and is not a folder; coco_log writes COCO's logs into one")
+    folder.mkdir(exist_ok=True)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise GlobalcoopError(f"{folder}: cannot be written; coco_log writes COCO's logs into it")
+
+
 #: What a run's code may raise that becomes a failed record: any error, and ``sys.exit`` in a user's function or
 #: plugin (which would end the grid half-done with exit status 0); Ctrl-C still stops the grid.
 USER_FAILURES = (Exception, SystemExit)
@@ -340,6 +351,8 @@ def run_experiment(
             stack.enter_context(DirectoryLock(out))
             if runs.is_symlink():  # records appended through a link would land outside --out
                 raise GlobalcoopError(f"{runs}: is a symbolic link; the records file must be a file in {out}")
+            if exp.coco_log:
+                _check_coco_folder(out / "coco")
             plan = _plan(exp, out, manifest, runs, force)
         except ValueError:
             if created:
