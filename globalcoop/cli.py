@@ -100,7 +100,7 @@ def _minimize(args: argparse.Namespace) -> int:
     import json
     import tomllib
 
-    from ._io import atomic_write
+    from ._io import atomic_write, remove_stale_temporaries
     from .catalogue import get_problem
     from .experiment.store import run_record
     from .optimize import minimize
@@ -127,6 +127,7 @@ def _minimize(args: argparse.Namespace) -> int:
     if args.out:
         rec = {"problem": args.problem, "method": args.method, "seed": args.seed, "budget": args.budget,
                "options": options} | run_record(r)  # fmt: skip
+        remove_stale_temporaries(Path(args.out).parent or ".")  # of a minimize --out killed while it wrote
         atomic_write(Path(args.out), json.dumps(rec) + "\n")
         print(f"wrote {args.out}")
     return 0

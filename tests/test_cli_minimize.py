@@ -13,7 +13,10 @@ from globalcoop.cli import main
 
 def test_minimize_prints_a_strictly_feasible_result_and_writes_its_record(tmp_path, capsys):
     out = tmp_path / "one.json"
+    stale = tmp_path / ".one.json.999999999.abc.tmp"  # what a minimize --out killed while writing leaves (issue 36)
+    stale.write_text("{")
     assert main(["minimize", "case1", "cmaes", "--budget", "2000", "--seed", "1", "--out", str(out)]) == 0
+    assert not stale.exists()  # swept: no process 999999999 is alive
     text = capsys.readouterr().out
     assert "feasible = True" in text and "nfev = " in text
     rec = json.loads(out.read_text())
