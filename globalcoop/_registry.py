@@ -71,16 +71,19 @@ class Registry(Generic[T]):
 
 
 def _origin(value) -> tuple[str, str, int] | None:
-    """Where a registered value was defined: its (or its ``solve``'s) module, qualified name and first line.
+    """Where a registered value was defined: its (or its ``solve``'s) module and qualified name.
 
-    The line tells apart two functions of one module with one qualified name
-    (two lambdas); a module imported again defines them on the same lines.
+    A lambda's qualified name names nothing (``<lambda>``), so its first line
+    tells two lambdas of one module apart; a named function is known by its
+    name alone, so that a module imported again after an edit (Dask's upload
+    imports, then reloads) registers what it registered before.
     """
     if isinstance(value, tuple) and value:  # (function, its companions), as a guess is kept
         value = value[0]
     fn = getattr(value, "solve", value)
     module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
-    line = getattr(getattr(fn, "__code__", None), "co_firstlineno", -1)
+    anonymous = isinstance(qualname, str) and qualname.endswith("<lambda>")
+    line = getattr(getattr(fn, "__code__", None), "co_firstlineno", -1) if anonymous else -1
     return (module, qualname, line) if module and qualname else None
 
 
