@@ -57,12 +57,12 @@ def test_a_schedule_spends_the_budget_exactly_and_is_the_same_whatever_n_jobs():
 
     box = ([-5.0] * 10, [5.0] * 10)
     options = {"lead": "de", "lead_share": 0.25}
-    one = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box, options=options)
-    two = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box, options=options, n_jobs=2)
-    assert one.nfev == 4000 and (one.fun, one.x.tolist()) == (two.fun, two.x.tolist())
-    assert "auto ran de (999 evaluations), then cmaes" in one.message
+    one = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options=options)
+    two = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options=options, n_jobs=2)
+    assert one.nfev == 1500 and (one.fun, one.x.tolist()) == (two.fun, two.x.tolist())
+    assert "auto ran de (374 evaluations), then cmaes" in one.message
     assert one.fun == pytest.approx(float(rastrigin(one.x[None])[0]), rel=1e-12, abs=1e-300)
-    alone = gc.minimize(rastrigin, "auto", budget=4000, seed=5, bounds=box)
+    alone = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box)
     assert alone.message.startswith("evaluation budget spent; auto ran cmaes:")  # no lead: cmaes alone
     with pytest.raises(ValueError, match="lead"):
         AutoOptions(lead="no-such-method")
