@@ -74,13 +74,19 @@ def test_coco_ranges_expand_in_coco_order():
         expand_problem_names("coco:bbob_f003-001_i01_d02")
 
 
-def test_a_report_without_slsqp_and_with_another_baseline_names_it_everywhere(tmp_path):
-    f = tmp_path / "e.toml"
-    f.write_text('[experiment]\nname = "e"\nproblems = ["case1"]\nmethods = ["cmaes", "sa"]\nseeds = 2\n'
-                 "budget = 200\n")  # fmt: skip
+def run_and_report(tmp_path: Path, name: str, body: str) -> Path:
+    """Run the experiment ``[experiment] name = ...`` + ``body`` from the command line and report it; its folder."""
+    f = tmp_path / f"{name}.toml"
+    f.write_text(f'[experiment]\nname = "{name}"\n{body}')
     out = tmp_path / "o"
     assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
-    assert main(["report", str(out)]) == 0  # no slsqp: no baseline, and nothing said of one
+    assert main(["report", str(out)]) == 0
+    return out
+
+
+def test_a_report_without_slsqp_and_with_another_baseline_names_it_everywhere(tmp_path):
+    # no slsqp: no baseline, and nothing said of one
+    out = run_and_report(tmp_path, "e", 'problems = ["case1"]\nmethods = ["cmaes", "sa"]\nseeds = 2\nbudget = 200\n')
     md = (out / "report.md").read_text()
     assert "slsqp" not in md and "No baseline" in md and "penalty" not in md
     assert main(["report", str(out), "--baseline", "cmaes"]) == 0
@@ -131,12 +137,8 @@ def test_budgets_may_scale_with_the_dimension(tmp_path):
 
 def test_a_report_of_functions_alone_speaks_of_functions_not_robots(tmp_path):
     """Issue 35: no nats, orders of magnitude of det P_m or ln det P_m where no problem is a trajectory's."""
-    f = tmp_path / "f.toml"
-    f.write_text('[experiment]\nname = "f"\nproblems = ["pymoo:ackley", "pymoo:g6"]\nmethods = ["de", "sa"]\n'
-                 "seeds = 2\nbudget = 300\n")  # fmt: skip
-    out = tmp_path / "o"
-    assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
-    assert main(["report", str(out)]) == 0
+    out = run_and_report(tmp_path, "f", 'problems = ["pymoo:ackley", "pymoo:g6"]\nmethods = ["de", "sa"]\nseeds = 2\n'
+                         "budget = 300\n")  # fmt: skip
     md = (out / "report.md").read_text()
     assert "nats" not in md and "OoM" not in md and "ln det" not in md and "the cost's own units" in md
     assert "gain [OoM]" not in (out / "summary.md").read_text() or all(

@@ -282,16 +282,20 @@ def test_ties_are_shown_as_ties_with_the_digits_that_separate_the_rest(tmp_path)
     assert tex.splitlines()[2].count("&") == 10  # the paper's eleven columns
 
 
+#: pymoo's g6 optimum, which its records carry as their target
+G6_OPTIMUM = -6961.81387558015
+
+
+def g6(method, seed, fun):
+    """A feasible record of ``pymoo:g6`` (a problem of its own, with a known optimum) ending at ``fun``."""
+    return rec(method, seed, fun) | {
+        "scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": G6_OPTIMUM, "initial_cost": 0.0,
+        "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]],
+    }  # fmt: skip
+
+
 def test_a_median_below_the_known_optimum_is_flagged_not_best(tmp_path):
     """Issue 35: on pymoo's g6 a tolerance-used result (-6961.813883 < -6961.813876) was ranked first."""
-    opt = -6961.81387558015
-
-    def g6(method, seed, fun):
-        r = rec(method, seed, fun)
-        r |= {"scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": opt, "initial_cost": 0.0,
-              "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]]}  # fmt: skip
-        return r
-
     recs = [g6("slsqp-multistart", s, -6961.813883) for s in (1, 2, 3)] + [g6("de", s, -6961.8138) for s in (1, 2, 3)]
     df = report.load_runs(write_runs(tmp_path, recs))
     t = report.summary_table(df, baseline=None).set_index("method")
@@ -309,14 +313,7 @@ def test_within_is_relative_for_a_problem_of_its_own_and_in_nats_for_trajectorie
     assert not within(-6961.80, -6961.81387558, True).item()  # 0.014 above it
     assert within(-57.80, -57.84, False).item() and not within(-57.70, -57.84, False).item()  # 0.05 nats
     assert not within(np.inf, 0.0, True).item()
-    opt = -6961.81387558015
-    recs = []
-    for method, fun in (("de", -6961.8138), ("sa", -6961.80)):
-        for s in (1, 2):
-            r = rec(method, s, fun)
-            r |= {"scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": opt, "initial_cost": 0.0,
-                  "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]]}  # fmt: skip
-            recs.append(r)
+    recs = [g6(method, s, fun) for method, fun in (("de", -6961.8138), ("sa", -6961.80)) for s in (1, 2)]
     df = report.load_runs(write_runs(tmp_path, recs))
     t = report.summary_table(df, baseline=None)
     assert dict(zip(t["method"], t["success_rate"], strict=True)) == {"de": 1.0, "sa": 0.0}

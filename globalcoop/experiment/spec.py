@@ -251,7 +251,7 @@ class Experiment:
         unknown = sorted(set(fields) - _KEYS)
         fail = field_error(ExperimentError, source)
         if unknown:
-            raise fail(unknown[0], f"unknown key{did_you_mean(unknown[0], _KEYS)} (known: {', '.join(sorted(_KEYS))})")
+            raise fail(unknown[0], _unknown_key(unknown[0]))
         table = {k: v for k, v in fields.items() if v is not None}
         missing = [k for k in _REQUIRED if k not in table]
         if missing:
@@ -299,11 +299,10 @@ class Experiment:
         for k, v in values.items():
             object.__setattr__(self, k, v)
         if self.budget_per_dim is not None:  # the cap holds for the product too, checked before anything runs
-            sizes = [2 * sc.n_robots * sc.n_segments for sc in self.scenarios.values()]
-            sizes += [_dimension(p) for p in self.problems if p not in self.scenarios]
-            if sizes and self.budget_per_dim * max(sizes) > MAX_BUDGET:
-                raise fail("budget_per_dim", f"{self.budget_per_dim} x {max(sizes)} variables is more than "
-                           f"{MAX_BUDGET:.0e} evaluations a run")  # fmt: skip
+            largest = max(map(self.budget_of, self.grid()), default=0)
+            if largest > MAX_BUDGET:
+                raise fail("budget_per_dim", f"{self.budget_per_dim} x {largest // self.budget_per_dim} variables "
+                           f"is more than {MAX_BUDGET:.0e} evaluations a run")  # fmt: skip
         object.__setattr__(self, "_fields", dict(table))
         object.__setattr__(self, "fingerprint", fingerprint(self.identity()))
 
@@ -376,6 +375,11 @@ class Experiment:
             if runs(m, p)
             for seed in self.seeds
         ]
+
+
+def _unknown_key(key: str) -> str:
+    """The message for a key an experiment does not have: the closest known ones, then every known key."""
+    return f"unknown key{did_you_mean(key, _KEYS)} (known: {', '.join(sorted(_KEYS))})"
 
 
 @functools.lru_cache(maxsize=4096)
@@ -650,8 +654,7 @@ def load_experiment(path: str | Path) -> Experiment:
     table = dict(data["experiment"])
     unknown = sorted(set(table) - _KEYS)  # first: a misspelt key is also a missing one
     if unknown:
-        raise field_error(ExperimentError, src)(
-            unknown[0], f"unknown key{did_you_mean(unknown[0], _KEYS)} (known: {', '.join(sorted(_KEYS))})")
+        raise field_error(ExperimentError, src)(unknown[0], _unknown_key(unknown[0]))
     if "name" not in table:
         table["name"] = path.stem
     return Experiment(source=src, folder=path.parent, **table)

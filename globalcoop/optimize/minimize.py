@@ -270,6 +270,7 @@ class _alarm:
         import threading
 
         self.active = False
+        self.ring = None  # the handler, where an alarm can be set at all
         if seconds is None or threading.current_thread() is not threading.main_thread():
             return
         if not hasattr(signal, "setitimer"):  # pragma: no cover - Windows: the per-batch check alone
@@ -283,7 +284,7 @@ class _alarm:
 
     def arm(self) -> None:
         """Start the clock: called inside the block that catches :class:`TimeLimitReached`, as it may ring at once."""
-        if hasattr(self, "ring") and not self.active:
+        if self.ring is not None and not self.active:
             self.previous = self.signal.signal(self.signal.SIGALRM, self.ring)
             self.active = True
             self.signal.setitimer(self.signal.ITIMER_REAL, self.seconds)

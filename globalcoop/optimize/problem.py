@@ -489,14 +489,16 @@ class FunctionProblem(BatchProblem):
             raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
         self.f = f
         self.lower, self.upper = lower, upper
-        self.name = check_name(name, "name") if name is not None else getattr(f, "__name__", "function")
+        self.name = check_name(name, "name") if name is not None else _name_of(f)
         for what, g in (("ineq", ineq), ("eq", eq)):
             if g is not None and not callable(g):
                 raise GlobalcoopError(f"{what}: expected a vectorised callable {what}(X) -> (N, k), got {g!r}")
         self.ineq, self.eq = ineq, eq
+        # the batch form of each function, made once: itself, or row by row for a function of one point
+        self._batch = tuple(g if g is None or self.vectorized else _per_row(g) for g in (f, ineq, eq))
         centre = 0.5 * (lower + upper)[None]
-        self.n_ieq = _width(self._rows(ineq), centre, "ineq") if ineq is not None else 0
-        self.n_eq = _width(self._rows(eq), centre, "eq") if eq is not None else 0
+        self.n_ieq = _width(self._batch[1], centre, "ineq") if ineq is not None else 0
+        self.n_eq = _width(self._batch[2], centre, "eq") if eq is not None else 0
         for attr, v, low in (
             ("ineq_tol", ineq_tol, 0.0),
             ("eq_tol", eq_tol, 0.0),
@@ -515,7 +517,7 @@ class FunctionProblem(BatchProblem):
 
     def functions(self, X: np.ndarray):
         if not self.vectorized:
-            return tuple(None if g is None else self._rows(g)(X) for g in (self.f, self.ineq, self.eq))
+            return tuple(None if g is None else g(X) for g in self._batch)
         X = X.view()
         X.flags.writeable = False  # a function that writes into its batch would change what the method holds
         F = self.f(X)
@@ -523,19 +525,24 @@ class FunctionProblem(BatchProblem):
         H = self.eq(X) if self.eq is not None else None
         return F, G, H
 
-    def _rows(self, g: Callable | None) -> Callable | None:
-        """``g`` as a batch function: itself if vectorised, else called on each row (a copy), results stacked."""
-        if g is None or self.vectorized:
-            return g
 
-        def rows(X: np.ndarray) -> np.ndarray:
-            out = [g(x.copy()) for x in X]
-            try:
-                return np.array(out, dtype=float)
-            except (TypeError, ValueError):  # ragged or not numbers: the shape check names the function
-                return np.array(out, dtype=object)
 
-        return rows
+def _name_of(f: Callable) -> str:
+    """A function's own name, as a problem made of it is called by default."""
+    return getattr(f, "__name__", "function")
+
+
+def _per_row(g: Callable) -> Callable:
+    """A function of one point as a batch function: called on each row (a copy), its results stacked."""
+
+    def rows(X: np.ndarray) -> np.ndarray:
+        out = [g(x.copy()) for x in X]
+        try:
+            return np.array(out, dtype=float)
+        except (TypeError, ValueError):  # ragged or not numbers: the shape check names the function
+            return np.array(out, dtype=object)
+
+    return rows
 
 
 def _width(g: Callable, X: np.ndarray, what: str) -> int:
@@ -661,9 +668,10 @@ def as_problem(problem, constraints=None, *, bounds=None, ineq=None, eq=None, **
         if constraints is not None:
             if ineq is not None or eq is not None:
                 raise GlobalcoopError("constraints: give either scipy's constraints= or ineq=/eq=, not both")
-            ineq, eq = from_scipy(constraints)  # batch functions; per point beside a per-point objective
-            if options.get("vectorized", True) is False:
-                ineq, eq = (None if g is None else (lambda x, g=g: g(x[None])[0]) for g in (ineq, eq))
+            ineq, eq = from_scipy(constraints)  # batch functions already
+            if options.get("vectorized", True) is False:  # so only a per-point objective needs its batch form
+                options = {**options, "vectorized": True, "name": options.get("name") or _name_of(problem)}
+                problem = _per_row(problem)
         return FunctionProblem(problem, bounds, ineq=ineq, eq=eq, **options)
     raise GlobalcoopError(
         f"problem: expected a BatchProblem, a problem description such as a Scenario, or a vectorised "

@@ -262,8 +262,8 @@ _SHOW = [
     ("constraints", "mode", str),
     ("runs", "runs", lambda v: f"{v:d}"),
     ("feasible_rate", "feasible", lambda v: f"{v:.0%}"),
-    ("best", "best", lambda v: _num(v, 4)),
-    ("median", "median", lambda v: _num(v, 4)),
+    ("best", "best", None),  # costs: to the scenario's separating digits (_cells)
+    ("median", "median", None),
     ("iqr", "IQR", lambda v: _num(v, 3)),
     ("improvement_om", "gain [OoM]", lambda v: _num(v, 2)),
     ("median_nfev", "evals", lambda v: f"{v:.0f}"),
@@ -327,7 +327,7 @@ def _cells(table: pd.DataFrame, show=None) -> tuple[list[str], list[list[str]]]:
               for scen, g in table.groupby("scenario")}  # fmt: skip
     for _, r in table.iterrows():
         k = digits[r["scenario"]]
-        cells = [_num(r[c], k) if c in ("best", "median") else fmt(r[c]) for c, _, fmt in show]
+        cells = [_num(r[c], k) if fmt is None else fmt(r[c]) for c, _, fmt in show]
         if r["best_in_scenario"]:
             cells[2] = f"**{cells[2]}** (best)"
         elif r.get("median_below_optimum", False):
