@@ -114,6 +114,9 @@ class TrajectoryProblem(BatchProblem):
     #: the excess columns are per kind: speed, turning and separation (inequalities), the goal (equality)
     n_ieq = len(VIOLATION_COLUMNS) - 1
     n_eq = 1
+    ineq_tol = INEQ_TOL
+    eq_tol = EQ_TOL
+    tolerance_source = "the trajectory model's rule: own units, goals in m"
 
     def __init__(
         self,

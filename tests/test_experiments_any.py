@@ -202,3 +202,47 @@ def test_problems_and_budgets_that_cannot_run_are_refused_when_the_experiment_is
     with pytest.raises(gc.GlobalcoopError, match="expected an address like"):
         gc.run_experiment(exp, tmp_path / "o", quiet=True, scheduler="bogus")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_cell_runs_under_its_problems_own_rule_and_its_identity_says_which():
+    """Issue 35: each kind keeps its rule; the cells of problems without constraints keep their identity."""
+    from globalcoop.experiment.execute import cell_tolerances
+    from globalcoop.experiment.spec import RunSpec
+
+    exp = gc.Experiment(name="t", problems=["case1", "pymoo:g6", "pymoo:ackley"], methods=["de"], seeds=1, budget=50)
+    tol = {s.scenario: cell_tolerances(exp, s) for s in exp.grid()}
+    assert tol["case1"] == {"ineq_tol": 1e-8, "eq_tol": 1e-4}  # the trajectory model's
+    assert tol["pymoo:g6"] == {"ineq_tol": 0.0, "eq_tol": 1e-4}  # pymoo's
+    assert tol["pymoo:ackley"] == {"ineq_tol": 1e-8, "eq_tol": 1e-4}  # no constraints: the identity it had
+    set_all = gc.Experiment(name="t", problems=["pymoo:g6"], methods=["de"], seeds=1, budget=50, ineq_tol=1e-6)
+    assert cell_tolerances(set_all, RunSpec("pymoo:g6", "start", "de", "own", set_all.seeds[0])) == {
+        "ineq_tol": 1e-6, "eq_tol": 1e-4}  # fmt: skip
+
+
+def test_a_report_says_the_feasibility_rule_of_each_problem(tmp_path):
+    out = run_and_report(tmp_path, "r", 'problems = ["pymoo:g6", "case1"]\nmethods = ["de"]\nseeds = 1\n'
+                         "budget = 300\n")  # fmt: skip
+    recs = read_runs(out / "runs.jsonl")
+    g6 = [r for r in recs if r["scenario"] == "pymoo:g6"]
+    assert g6 and all(r["tolerance_rule"] == "G <= 0 (pymoo's rule)" for r in g6)
+    assert all(max(r["violations"].values()) <= 0.0 for r in g6 if r["feasible"])
+    md = (out / "report.md").read_text()
+    assert "Strictly feasible: " in md and "G <= 0 (pymoo's rule) on `pymoo:g6`" in md
+    assert "G <= 1e-8, |H| <= 1e-4 (the trajectory model's rule: own units, goals in m) on `case1`" in md
+
+
+def test_records_made_before_records_stated_their_rule_are_read_by_the_rule_they_were_held_to():
+    from globalcoop.report.tables import runs_frame
+    from globalcoop.report.write import feasibility_rules
+
+    base = {"guess": "start", "method": "de", "constraints": "own", "seed": 1, "fun": 1.0, "feasible": True,
+            "error": None}  # fmt: skip
+    df = runs_frame([
+        {**base, "scenario": "coco:bbob_f001_i01_d02", "violations": {}},
+        {**base, "scenario": "pymoo:g6", "violations": {"ineq": 0.0}},
+        {**base, "scenario": "case1", "violations": {"goal": 0.0}},
+    ])  # fmt: skip
+    text = feasibility_rules(df)
+    assert "bbob_f001" not in text  # no constraints, no rule
+    assert "G <= 1e-8, |H| <= 1e-4 (every problem's rule when the run was recorded) on `pymoo:g6`" in text
+    assert "(the trajectory model's rule: own units, goals in m) on `case1`" in text

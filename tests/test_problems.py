@@ -148,7 +148,7 @@ def test_a_pymoo_problem_runs_with_every_project_method_and_pymoo_agrees():
         prob = gc.get_problem("pymoo:g6")
         r = gc.minimize(prob, method, budget=1500, seed=1)
         out = lib.evaluate(r.x[None], return_as_dictionary=True)
-        assert r.feasible and np.all(out["G"] <= 1e-8), method
+        assert r.feasible and np.all(out["G"] <= 0.0), method  # pymoo's own rule, no slack
         assert r.fun == pytest.approx(float(out["F"][0, 0]), rel=1e-12)
         assert r.fun >= prob.target - 1e-6 * abs(prob.target)
 
@@ -161,7 +161,7 @@ def test_a_coco_constrained_problem_runs_with_every_project_method_and_cocoex_ag
         r = gc.minimize(prob, method, budget=1500, seed=2)
         assert r.history[0][0] == 1 and r.feasible, method
         assert r.fun == prob.coco(r.x)  # cocoex's own value
-        assert np.max(prob.coco.constraint(r.x)) <= 1e-8
+        assert np.max(prob.coco.constraint(r.x)) <= 0.0  # COCO's own rule (coco_is_feasible), no slack
 
 
 def test_coco_starts_at_its_initial_solution():
@@ -419,3 +419,51 @@ def test_scipy_constraints_with_bounds_that_mean_nothing_are_refused(constraint,
     """Issue 36: a NaN side of a NonlinearConstraint was dropped without a word."""
     with pytest.raises(ValueError, match=match):
         gc.minimize(f, "de", budget=100, seed=0, bounds=BOX, constraints=constraint)
+
+
+# ------------------------------------------------------------------ tolerances that cannot be gamed
+def _rosen(X):
+    return (100.0 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1.0 - X[:, :-1]) ** 2).sum(axis=1)
+
+
+#: issue 35's 6-D Rosenbrock with sum(x^2) <= 0.14 and x0 + x1 = 0.5: its constrained optimum, by SLSQP from
+#: 200 starts with both constraints met to 1e-12 (experiments/tolerance_check.py; the issue quotes 4.358996)
+ROSEN_OPTIMUM = 4.358996161041515
+
+
+def _rosen_problem(**tols):
+    return gc.FunctionProblem(_rosen, ([-2.0] * 6, [2.0] * 6), ineq=lambda X: (X**2).sum(axis=1, keepdims=True) - 0.14,
+                              eq=lambda X: X[:, :1] + X[:, 1:2] - 0.5, **tols)  # fmt: skip
+
+
+@pytest.mark.parametrize("method", ["de", "cmaes"])
+def test_at_the_defaults_no_method_passes_a_users_constrained_optimum_through_the_tolerance(method):
+    r = gc.minimize(_rosen_problem(), method, budget=5000, seed=0)
+    assert r.feasible and r.violations["g1"] == 0.0 and r.violations["h1"] <= 1e-8
+    assert r.fun >= ROSEN_OPTIMUM - 1e-6 * ROSEN_OPTIMUM  # at most |multiplier| x 1e-8 below: rounding's order
+    # the former defaults, set by hand, let the same run pass the optimum by more than 1e-4 (the test can fail)
+    old = gc.minimize(_rosen_problem(ineq_tol=1e-8, eq_tol=1e-4), method, budget=5000, seed=0)
+    assert old.feasible and old.fun < ROSEN_OPTIMUM - 1e-4
+
+
+def test_each_kind_of_problem_keeps_its_own_feasibility_rule_and_says_it():
+    own = _rosen_problem()
+    assert (own.ineq_tol, own.eq_tol) == (gc.optimize.problem.GENERIC_INEQ_TOL, 1e-8)
+    assert own.tolerance_rule == "G <= 0, |H| <= 1e-8 (the generic rule)"
+    g6 = gc.get_problem("pymoo:g6")  # pymoo's Individual: cv_ieq eps 0, cv_eq eps 1e-4
+    assert (g6.ineq_tol, g6.eq_tol) == (0.0, 1e-4) and g6.tolerance_rule == "G <= 0 (pymoo's rule)"
+    coco = gc.get_problem("coco:bbob-constrained_f001_i01_d02")  # coco_is_feasible: every g <= 0.0
+    assert coco.ineq_tol == 0.0 and coco.tolerance_rule == "G <= 0 (COCO's rule)"
+    traj = gc.get_problem("case1")
+    assert traj.tolerance_rule == "G <= 1e-8, |H| <= 1e-4 (the trajectory model's rule: own units, goals in m)"
+    g6.ineq_tol = 2.5e-7
+    assert g6.tolerance_rule == "G <= 2.5e-7 (set for this run)"
+    assert gc.get_problem("pymoo:g1").ineq_tol == 0.0  # set on one problem, not on its kind
+
+
+def test_without_slack_a_gradient_method_ends_inside_g6_not_on_its_far_side():
+    lib_optimum = -6961.81387558015  # pymoo's
+    for method in ("slsqp-multistart", "mbh", "sa-metropolis"):
+        r = gc.minimize(gc.get_problem("pymoo:g6"), method, budget=1500, seed=1)
+        assert r.feasible and max(r.violations.values()) == 0.0, method
+        assert r.fun >= lib_optimum - 1e-9 * abs(lib_optimum), method

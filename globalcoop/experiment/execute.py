@@ -40,7 +40,7 @@ from ..optimize.registry import method_spec
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
 from .plugins import Plugin, import_plugins
-from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint
+from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint, problem_tolerances
 from .store import (
     MANIFEST,
     RUNS_FILE,
@@ -127,7 +127,7 @@ def run_one(
     """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
 
     ``feasible`` in the record is the strict test with ``tolerances``
-    (``ineq_tol``, ``eq_tol``; the defaults of :class:`TrajectoryProblem`), and
+    (``ineq_tol``, ``eq_tol``; those absent or None: the problem's own rule), and
     ``violations`` holds the largest violation of each constraint kind.
     ``objective``: :class:`TrajectoryProblem`'s ``objective`` and Monte-Carlo
     settings (empty: planned). Under the Monte-Carlo objective ``fun`` is its
@@ -141,7 +141,7 @@ def run_one(
     seconds a run's method may take (:func:`~globalcoop.minimize`'s).
     ``plugins``: the experiment's, whose versions the record keeps.
     """
-    tolerances = dict(tolerances or {})
+    tolerances = {k: v for k, v in (tolerances or {}).items() if v is not None}
     objective = dict(objective or {})
     if isinstance(scenario, str):
         base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, coco_log,
@@ -211,6 +211,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
             catch=USER_FAILURES, timeout_s=timeout_s,
         )  # fmt: skip
         rec = run_record(r)
+        rec["tolerance_rule"] = prob.tolerance_rule
         if objective:
             rec["simulations"] = prob.simulations
             rec["planned_cost"] = jsonable(CostEvaluator(scenario).cost(r.x))
@@ -225,7 +226,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
 
     def body() -> dict:
         prob = get_problem(name)
-        for k, v in tolerances.items():  # the experiment's strict tolerances hold for every problem
+        for k, v in tolerances.items():  # the experiment's strict tolerances, where set, hold for every problem
             setattr(prob, k, v)
         x0 = start_point(prob, spec.seed)
         logged = coco_log is not None and isinstance(prob, CocoProblem)
@@ -247,6 +248,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
         # hangs there is stopped by timeout_s; evaluated apart, before the run, it was not)
         base["initial_cost"] = None if r.initial_cost is None else jsonable(r.initial_cost)
         rec = run_record(r)
+        rec["tolerance_rule"] = prob.tolerance_rule
         if getattr(prob, "target", None) is not None:
             rec["target"] = prob.target
         return rec
@@ -483,9 +485,19 @@ def cell_id(exp: Experiment, spec: RunSpec) -> str:
     sc = exp.scenarios.get(spec.scenario)
     return _cell(
         sc.to_dict() if sc is not None else spec.scenario,
-        spec, exp.methods[spec.method], exp.budget_of(spec), {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol},
-        exp.objective, exp.timeout_s,
+        spec, exp.methods[spec.method], exp.budget_of(spec), cell_tolerances(exp, spec), exp.objective, exp.timeout_s,
     )  # fmt: skip
+
+
+def cell_tolerances(exp: Experiment, spec: RunSpec) -> dict[str, float]:
+    """The strict tolerances cell ``spec`` runs under: the experiment's where set, else its problem's own rule.
+
+    A cell's identity holds them, so a run made under another rule (the
+    rule of a problem's kind changed, or the experiment's) is run again.
+    """
+    own = (INEQ_TOL, EQ_TOL) if spec.scenario in exp.scenarios else problem_tolerances(spec.scenario)
+    return {"ineq_tol": own[0] if exp.ineq_tol is None else exp.ineq_tol,
+            "eq_tol": own[1] if exp.eq_tol is None else exp.eq_tol}  # fmt: skip
 
 
 def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:

@@ -45,6 +45,7 @@ __all__ = [
     "check_scheduler_address",
     "fingerprint",
     "load_experiment",
+    "problem_tolerances",
 ]
 
 _KEYS = {
@@ -109,8 +110,9 @@ _SCALARS: dict[str, tuple] = {
     "n_jobs": (lambda v: integer(v, "'n_jobs'", 1, 1024), 1),
     "backend": (lambda v: choice(v, "'backend'", ("loky", "dask")), "loky"),
     "scheduler": (_scheduler, None),
-    "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), INEQ_TOL),
-    "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), EQ_TOL),
+    # absent: each problem's own rule (BatchProblem.tolerance_source); set: the same for every problem
+    "ineq_tol": (lambda v: number(v, "'ineq_tol'", 0.0), None),
+    "eq_tol": (lambda v: number(v, "'eq_tol'", 0.0), None),
     "coco_log": (lambda v: _flag(v, "'coco_log'"), False),
     "timeout_s": (lambda v: number(v, "'timeout_s' (seconds a run)", 0.0, above=True), None),
 }
@@ -226,8 +228,10 @@ class Experiment:
     scheduler: str | None
     source: str
     fingerprint: str
-    ineq_tol: float = INEQ_TOL
-    eq_tol: float = EQ_TOL
+    #: Strict feasibility for every problem; None: each problem's own rule (the trajectory model's 1e-8 and
+    #: 1e-4 m, pymoo's, COCO's, the generic one: see :attr:`~globalcoop.BatchProblem.tolerance_source`).
+    ineq_tol: float | None = None
+    eq_tol: float | None = None
     plugins: tuple[Plugin, ...] = ()
     #: :class:`TrajectoryProblem`'s objective and its Monte-Carlo settings; empty for the planned objective.
     objective: dict[str, Any] = field(default_factory=dict)
@@ -327,8 +331,8 @@ class Experiment:
         }
         if self.budget_per_dim is not None:  # a fixed budget leaves older fingerprints as they were
             identity["budget_per_dim"] = self.budget_per_dim
-        tols = {"ineq_tol": self.ineq_tol, "eq_tol": self.eq_tol}
-        if tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # the defaults leave older fingerprints as they were
+        tols = {k: v for k, v in (("ineq_tol", self.ineq_tol), ("eq_tol", self.eq_tol)) if v is not None}
+        if tols and tols != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:  # each problem's own: older ones as they were
             identity |= tols
         if self.plugins:
             identity["plugins"] = [p.name for p in self.plugins]
@@ -386,6 +390,19 @@ def _unknown_key(key: str) -> str:
 def _dimension(name: str) -> int:
     """The number of variables of a catalogue problem (built once per name and process)."""
     return get_problem(name).n_var
+
+
+@functools.lru_cache(maxsize=4096)
+def problem_tolerances(name: str) -> tuple[float, float]:
+    """A catalogue problem's own strict tolerances ``(ineq_tol, eq_tol)``, by its kind's rule.
+
+    A tolerance on constraints the problem does not have changes nothing, so
+    it reads as the trajectory model's (:data:`INEQ_TOL`, :data:`EQ_TOL`): the
+    cells of unconstrained problems keep the identity they had before each
+    kind of problem had its own rule.
+    """
+    prob = get_problem(name)
+    return (prob.ineq_tol if prob.n_ieq else INEQ_TOL), (prob.eq_tol if prob.n_eq else EQ_TOL)
 
 
 @dataclass

@@ -35,7 +35,16 @@ class PymooProblem(BatchProblem):
         The problem wrapped; its own ``evaluate`` computes every value.
     target : float or None
         The optimum value where pymoo knows it (``pareto_front()``), else None.
+
+    Notes
+    -----
+    Strict feasibility is pymoo's own rule (its ``Individual``'s defaults):
+    ``G <= 0`` and ``|H| <= 1e-4``, the equality tolerance of CEC 2006.
     """
+
+    ineq_tol = 0.0
+    eq_tol = 1e-4
+    tolerance_source = "pymoo's rule"
 
     def __init__(self, problem, name: str | None = None) -> None:
         super().__init__()
@@ -103,7 +112,15 @@ class CocoProblem(BatchProblem):
     target : float or None
         The optimum value where the suite defines it by the BBOB-2009 rule
         (the ``bbob`` suite: :func:`bbob_fopt`), else None.
+
+    Notes
+    -----
+    Strict feasibility is COCO's own rule (``coco_is_feasible``): every
+    ``G <= 0``, no slack, so that a record's ``feasible`` and COCO's logger agree.
     """
+
+    ineq_tol = 0.0
+    tolerance_source = "COCO's rule"
 
     def __init__(self, problem) -> None:
         super().__init__()

@@ -8,8 +8,14 @@ A problem is a box ``lower <= x <= upper`` (shape (d,)) and, for a batch
 - the equalities ``H (N, l) = 0``.
 
 A point is strictly feasible when every inequality holds to ``ineq_tol``
-(``G <= ineq_tol``, default 1e-8: rounding) and every equality to ``eq_tol``
-(``|H| <= eq_tol``, default 1e-4, CEC 2006/2017's), one constraint at a time.
+(``G <= ineq_tol``) and every equality to ``eq_tol`` (``|H| <= eq_tol``), one
+constraint at a time. Each kind of problem keeps its own published rule
+(:attr:`BatchProblem.tolerance_source`): the trajectory model's 1e-8 and
+1e-4 m, pymoo's ``G <= 0`` and ``|H| <= 1e-4``, COCO's ``G <= 0``; a problem
+without one (a user's own) takes the generic rule, ``G <= 0`` and
+``|H| <= 1e-8`` (:data:`GENERIC_INEQ_TOL`, :data:`GENERIC_EQ_TOL`), under which
+a method cannot pass below the constrained optimum by using the tolerance
+(by more than about ``|multiplier| x 1e-8``).
 Every evaluation goes through :meth:`BatchProblem.evaluate_full`, which
 counts it; what a method sees is the :class:`BatchEvaluation`: the objective
 it minimises (``F + penalty_weight * violation`` when there are
@@ -40,6 +46,8 @@ from .constraints import from_scipy
 
 __all__ = [
     "EQ_TOL",
+    "GENERIC_EQ_TOL",
+    "GENERIC_INEQ_TOL",
     "INEQ_TOL",
     "PENALTY_WEIGHT",
     "BatchEvaluation",
@@ -49,10 +57,16 @@ __all__ = [
     "as_problem",
 ]
 
-#: Strict feasibility: the largest violation of any inequality, in its own unit (rounding).
+#: The trajectory model's strict feasibility (MODEL.md): an inequality's violation, in its own unit (rounding).
 INEQ_TOL = 1e-8
-#: Strict feasibility: the largest violation of any equality (CEC 2006/2017's equality tolerance).
+#: The trajectory model's strict feasibility: a goal's miss in m (CEC 2006/2017's equality tolerance).
 EQ_TOL = 1e-4
+#: The generic rule, for a problem without a suite's own: no slack on an inequality, so that no method can
+#: reach below the constrained optimum through it (1e-8 of slack let SLSQP pass pymoo's g6 optimum by 7e-6).
+GENERIC_INEQ_TOL = 0.0
+#: The generic rule on an equality: 1e-8 (1e-4 let ``de`` pass a 6-D Rosenbrock's optimum by 1.9e-3), which
+#: the shared restoration (SLSQP on the smooth constraints) reaches from any nearly feasible point.
+GENERIC_EQ_TOL = 1e-8
 #: The penalty's weight on the total violation: an exact (non-squared) penalty, whose minimisers are
 #: feasible once the weight exceeds the constraints' Lagrange multipliers. Not tuned.
 PENALTY_WEIGHT = 100.0
@@ -126,7 +140,12 @@ class BatchProblem:
     n_ieq, n_eq : int
         How many inequalities (columns of ``G``) and equalities (of ``H``).
     ineq_tol, eq_tol : float
-        Strict feasibility: ``G <= ineq_tol`` and ``|H| <= eq_tol``, each constraint.
+        Strict feasibility: ``G <= ineq_tol`` and ``|H| <= eq_tol``, each
+        constraint. By default the generic rule, ``0`` and ``1e-8``; a suite's
+        problems set their own.
+    tolerance_source : str
+        Where the default tolerances come from (``"the generic rule"``,
+        ``"pymoo's"``, ...); :attr:`tolerance_rule` says the rule in force.
     penalty_weight : float
         The objective a method minimises is ``F + penalty_weight * violation``.
     x0 : ndarray of shape (d,), or None
@@ -157,13 +176,29 @@ class BatchProblem:
     name: str = "problem"
     n_ieq: int = 0
     n_eq: int = 0
-    ineq_tol: float = INEQ_TOL
-    eq_tol: float = EQ_TOL
+    ineq_tol: float = GENERIC_INEQ_TOL
+    eq_tol: float = GENERIC_EQ_TOL
+    tolerance_source: str = "the generic rule"
     penalty_weight: float = PENALTY_WEIGHT
     x0: np.ndarray | None = None
 
     def __init__(self) -> None:
         self.nfev = 0
+
+    @property
+    def tolerance_rule(self) -> str:
+        """The strict-feasibility rule in force, in words: ``"G <= 0, |H| <= 1e-8 (the generic rule)"``.
+
+        The source is named when the tolerances are the kind's own defaults;
+        tolerances set on the problem or by an experiment read "(set for this run)".
+        """
+        kind = type(self)
+        own = (self.ineq_tol, self.eq_tol) == (kind.ineq_tol, kind.eq_tol)
+        parts = [f"G <= {_short(self.ineq_tol)}"] if self.n_ieq else []
+        parts += [f"|H| <= {_short(self.eq_tol)}"] if self.n_eq else []
+        if not parts:
+            return "no constraints"
+        return f"{', '.join(parts)} ({kind.tolerance_source if own else 'set for this run'})"
 
     def check(self) -> None:
         """Raise one clear error if the problem cannot be run: bounds, constraint counts, tolerances, counter.
@@ -438,7 +473,7 @@ class FunctionProblem(BatchProblem):
         random point of the box, drawn from its seed.
     name : str, optional
     ineq_tol, eq_tol, penalty_weight : float, optional
-        As :class:`BatchProblem` (1e-8, 1e-4, 100).
+        As :class:`BatchProblem`: the generic rule (``G <= 0``, ``|H| <= 1e-8``) and 100.
     vectorized : bool
         True (the default): ``f``, ``ineq`` and ``eq`` take a batch ``X (N, d)``.
         False (scipy's word): they take one point ``x (d,)`` and return a
@@ -525,6 +560,14 @@ class FunctionProblem(BatchProblem):
         H = self.eq(X) if self.eq is not None else None
         return F, G, H
 
+
+
+def _short(v: float) -> str:
+    """A tolerance as one writes it: ``0``, ``1e-8``, ``2.5e-7``, ``0.5``."""
+    if v == 0 or 1e-3 <= abs(v) < 1e4:
+        return f"{v:g}"
+    mantissa, exponent = f"{v:.6e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
 def _name_of(f: Callable) -> str:

@@ -14,7 +14,7 @@ from scipy.optimize import minimize as scipy_minimize
 from .base import BudgetExhausted, Objective
 from .problem import SmoothConstraints
 
-__all__ = ["RESTORATION_MARGINS", "SmoothView", "restoration_reserve", "restore_feasibility"]
+__all__ = ["NO_SLACK_MARGINS", "RESTORATION_MARGINS", "SmoothView", "restoration_reserve", "restore_feasibility"]
 
 
 class SmoothView:
@@ -63,6 +63,9 @@ class SmoothView:
 
 #: Margins on the smooth inequalities that the restoration tries in turn (their units: m^2/s^2 and m^2).
 RESTORATION_MARGINS = (0.0, 1e-10, 1e-8)
+#: The margins under a rule with no slack on an inequality (``ineq_tol = 0``: pymoo's, COCO's, the generic
+#: rule): aimed inside from the first try, since a projection onto ``G = 0`` lands on either side of it.
+NO_SLACK_MARGINS = (1e-9, 1e-7, 1e-5)
 
 
 def restoration_reserve(budget: int) -> int:
@@ -84,7 +87,8 @@ def restore_feasibility(obj: Objective, maxiter: int = 30) -> str:
     cost is lower than the best feasible one's. SLSQP then minimises the
     scaled distance ``||(x - x_c) / (upper - lower)||^2 / 2`` to it, subject
     to the smooth constraints with exact Jacobians, first as they are and
-    then tightened by each of :data:`RESTORATION_MARGINS` until the result
+    then tightened by each of :data:`RESTORATION_MARGINS` (:data:`NO_SLACK_MARGINS`
+    where ``ineq_tol`` is 0) until the result
     passes the strict test. Every point it evaluates goes through the
     budgeted objective, so a restored point that is better than the best
     feasible one becomes the result.
@@ -105,7 +109,7 @@ def restore_feasibility(obj: Objective, maxiter: int = 30) -> str:
     before = best[1] if best is not None and best[3] else np.inf
     tries = 0
     try:
-        for margin in RESTORATION_MARGINS:
+        for margin in RESTORATION_MARGINS if obj.problem.ineq_tol > 0 else NO_SLACK_MARGINS:
             tries += 1
             res = scipy_minimize(
                 lambda x: 0.5 * float(np.sum(((x - xc) / scale) ** 2)),

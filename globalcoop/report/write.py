@@ -201,6 +201,7 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
             f"the smallest attainable Wilcoxon p is {2 / 2 ** int(table['runs'].max()):.4g}, before the correction "
             f"over {int(table['p_value'].notna().sum())} comparisons."
         )
+        + feasibility_rules(df)
         + (
             " 'within': share of strictly feasible runs ending " + " or ".join(within_words)
             + " (its known optimum, the shipped value of `gc.best_known`, or the best run here where there is neither)."
@@ -258,3 +259,36 @@ def write_report(directory: str | Path, baseline: str | None = None) -> list[Pat
     atomic_write(directory / "report.md", "\n".join(md) + "\n")
     written.append(directory / "report.md")
     return written
+
+
+#: The strict-feasibility rule of a record without its own ``tolerance_rule``: the trajectory model's, and
+#: before each kind of problem had its own rule, every problem's.
+_MODEL_RULE = "G <= 1e-8, |H| <= 1e-4 (the trajectory model's rule: own units, goals in m)"
+_OLD_RULE = "G <= 1e-8, |H| <= 1e-4 (every problem's rule when the run was recorded)"
+
+
+def _unstated_rule(rec: pd.Series) -> str:
+    """The rule a record made before records stated theirs was held to.
+
+    Until then every problem was held to the trajectory model's tolerances; a
+    record without violations had no constraints, and a catalogue name (one
+    with a ``kind:`` prefix) is not a trajectory.
+    """
+    violations = rec.get("violations")
+    if not isinstance(violations, dict) or not violations:
+        return "no constraints"
+    return _OLD_RULE if ":" in str(rec.get("scenario", "")) else _MODEL_RULE
+
+
+def feasibility_rules(df: pd.DataFrame) -> str:
+    """The report's sentence on strict feasibility: each rule in force and the problems it held for."""
+    rules = df["tolerance_rule"] if "tolerance_rule" in df else pd.Series(None, index=df.index, dtype=object)
+    rules = rules.where(rules.notna(), df.apply(_unstated_rule, axis=1) if len(df) else rules)
+    parts = []
+    for rule, names in df.groupby(rules.to_numpy())["scenario"]:
+        names = sorted(set(names))
+        if rule == "no constraints":
+            continue
+        shown = ", ".join(f"`{n}`" for n in names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+        parts.append(f"{rule} on {shown}")
+    return (" Strictly feasible: " + "; ".join(parts) + ".") if parts else ""
