@@ -7,7 +7,8 @@ tolerances and prints both), and pymoo's ``g6`` (optimum
 -6961.81387558015, pymoo's). One seed a method; prints the result minus the
 optimum, the largest violation of each constraint, and whether the run is
 strictly feasible, so a result below the optimum shows how far the
-tolerance was used (``|h| <= 1e-4``, ``g <= 1e-8``).
+tolerance was used (at the defaults: the generic rule ``G <= 0``,
+``|H| <= 1e-8`` for the Rosenbrock function, pymoo's ``G <= 0`` for g6).
 
 Usage::
 

@@ -34,6 +34,7 @@ import numpy as np
 from scipy import stats
 
 from ._checks import boolean, choice, instance, integer, seed_sequence, vector
+from ._workers import loky_parallel
 from .errors import GlobalcoopError
 from .evaluator import CostEvaluator
 from .filters import UPDATES, predict, ranges
@@ -451,7 +452,7 @@ def validate(
     if n_jobs == 1:
         parts = [_chunk(*a) for a in calls]
     else:
-        parts = joblib.Parallel(n_jobs=n_jobs)(joblib.delayed(_chunk)(*a) for a in calls)
+        parts = loky_parallel(n_jobs)(joblib.delayed(_chunk)(*a) for a in calls)
     err, Pf, est = (np.concatenate([p[i] for p in parts]) for i in range(3))
     if trials < TRIALS_PER_DIMENSION * 3 * scenario.n_robots:
         D = 3 * scenario.n_robots

@@ -248,6 +248,126 @@ def test_a_terminated_or_killed_runner_leaves_no_workers(tmp_path, sig):
         assert "interrupted; recorded runs are kept;" in err and f"globalcoop run {exp} --out {out}" in err
 
 
+def _marked(marker: str, skip: int) -> list[int]:
+    """The processes whose environment carries ``marker``, but ``skip``."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and int(d.name) != skip:
+            try:
+                if marker.encode() in (d / "environ").read_bytes():
+                    pids.append(int(d.name))
+            except OSError:
+                continue
+    return pids
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_terminated_or_killed_minimize_leaves_no_workers(tmp_path, sig):
+    """Issue 36, class 5: ``globalcoop minimize --n-jobs 2``'s loky workers die with it."""
+    marker = f"gc-test-{os.getpid()}-{time.time_ns()}"
+    env = dict(os.environ, GLOBALCOOP_TEST_MARKER=marker)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "globalcoop.cli", "minimize", "case1", "de", "--budget", "100000000", "--n-jobs", "2"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 90
+    while len(_marked(marker, p.pid)) < 3 and time.time() < deadline:  # a resource tracker and two workers
+        time.sleep(0.1)
+    assert len(_marked(marker, p.pid)) >= 3, "no worker started"
+    time.sleep(1.0)
+    p.send_signal(sig)
+    p.wait(timeout=30)
+    deadline = time.time() + 8  # well inside loky's idle timeout: the watchdog, not the timeout, ends them
+    while _marked(marker, p.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not _marked(marker, p.pid), "loky workers outlived minimize"
+
+
+def test_a_runner_that_finds_a_fresh_directory_locked_leaves_it_to_its_owner(tmp_path, monkeypatch):
+    """Issue 36, class 5: two runners on one fresh --out; the one refused must not remove the owner's directory."""
+    exp = write(tmp_path / "e.toml", TINY)
+    out = tmp_path / "out"
+
+    class Taken:  # the other runner made the lock between this one's mkdir and its lock
+        def __init__(self, directory):
+            self.directory = directory
+
+        def __enter__(self):
+            (self.directory / "runs.jsonl").write_text('{"owner": "the other runner"}\n')
+            raise gc.GlobalcoopError(f"{self.directory}: another globalcoop run is writing into this directory")
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(execute, "DirectoryLock", Taken)
+    with pytest.raises(gc.GlobalcoopError, match="another globalcoop run"):
+        gc.run_experiment(gc.load_experiment(exp), out, quiet=True)
+    assert (out / "runs.jsonl").read_text() == '{"owner": "the other runner"}\n'
+
+
+@pytest.mark.parametrize("where", ["after the set-aside file", "before the set-aside file"])
+def test_a_set_aside_killed_half_way_is_finished_once_no_record_in_two_files(tmp_path, monkeypatch, where):
+    """Issue 36, class 5: a kill while changed cells are set aside leaves each old record in exactly one file."""
+    exp = write(tmp_path / "e.toml", TINY)
+    out = tmp_path / "out"
+    gc.run_experiment(gc.load_experiment(exp), out, quiet=True)
+    old = (out / "runs.jsonl").read_text().splitlines()
+    grown = write(tmp_path / "e.toml", TINY.replace("budget = 40", "budget = 41"))
+    real_write = store.atomic_write
+
+    def killed(path, data):
+        if Path(path).name == "runs.jsonl":  # the set-aside file is written; the runs file is not rewritten
+            raise KeyboardInterrupt
+        return real_write(path, data)
+
+    if where == "after the set-aside file":
+        monkeypatch.setattr(store, "atomic_write", killed)
+    else:
+        real_open = open
+
+        def no_file(file, mode="r", *a, **k):
+            if "x" in mode and ".changed-" in str(file):
+                raise KeyboardInterrupt
+            return real_open(file, mode, *a, **k)
+
+        monkeypatch.setattr("builtins.open", no_file)
+    with pytest.raises(KeyboardInterrupt):
+        gc.run_experiment(gc.load_experiment(grown), out, quiet=True)
+    monkeypatch.undo()
+    assert (out / "runs.jsonl.moving").exists()
+    gc.run_experiment(gc.load_experiment(grown), out, quiet=True)
+    aside = sorted(out.glob("runs.jsonl.changed-*"))
+    held = [ln for f in aside for ln in f.read_text().splitlines()]
+    assert sorted(held) == sorted(old)  # every old record once, in one file: none lost, none twice
+    assert len(aside) == 1 and not (out / "runs.jsonl.moving").exists()
+    now = read_runs(out / "runs.jsonl")
+    assert len(now) == len(old) and all(r["budget"] == 41 for r in now)
+
+
+def test_a_whole_file_set_aside_killed_between_link_and_unlink_is_finished(tmp_path):
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text('{"a": 1}\n{"a": 2}\n')
+    real_unlink = Path.unlink
+    dst = None
+
+    def killed(self, *a, **k):
+        if self == runs:
+            raise KeyboardInterrupt
+        return real_unlink(self, *a, **k)
+
+    Path.unlink = killed
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            store.set_aside(runs)
+    finally:
+        Path.unlink = real_unlink
+    (dst,) = [p for p in tmp_path.glob("runs.jsonl.2*")]
+    assert os.path.samefile(runs, dst)
+    assert store.finish_interrupted_move(runs) == 2
+    assert not runs.exists() and dst.read_text() == '{"a": 1}\n{"a": 2}\n'
+    assert not (tmp_path / "runs.jsonl.moving").exists()
+
+
 # ------------------------------------------------------ one clear line, exit 2
 ABSURD = [
     ("segment_duration = 10.0", "segment_duration = 1e308", "segment_duration"),

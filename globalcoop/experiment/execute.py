@@ -18,7 +18,6 @@ import os
 import shutil
 import sys
 import threading
-import time
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -30,6 +29,7 @@ from threadpoolctl import threadpool_limits
 from .._checks import boolean, instance, integer
 from .._checks import path as as_path
 from .._io import atomic_write, file_part, follow_umask
+from .._workers import LOKY_IDLE_TIMEOUT, loky_parallel
 from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..evaluator import CostEvaluator
@@ -47,6 +47,7 @@ from .store import (
     DirectoryLock,
     drop_partial_tail,
     failed_record,
+    finish_interrupted_move,
     jsonable,
     keep_rejected_aside,
     read_manifest,
@@ -61,10 +62,6 @@ from .store import (
 )
 
 __all__ = ["LOKY_IDLE_TIMEOUT", "SCHEDULER_TIMEOUT", "run_experiment", "run_one"]
-
-#: Seconds an idle loky worker waits for work before it exits (loky's default is 300).
-LOKY_IDLE_TIMEOUT = 10
-
 
 #: Seconds to reach a Dask scheduler before giving up.
 SCHEDULER_TIMEOUT = 10.0
@@ -84,30 +81,9 @@ def _versions(*extra: str) -> dict[str, str]:
     return out
 
 
-def _worker_init(coordinator: int, plugins: tuple[Plugin, ...]) -> None:
-    """loky's worker initializer: watch the coordinator, then import the experiment's plugins."""
-    _watch_coordinator(coordinator)
+def _worker_init(plugins: tuple[Plugin, ...]) -> None:
+    """loky's worker initializer, after the watch on the coordinator: import the experiment's plugins."""
     import_plugins(plugins)
-
-
-def _watch_coordinator(coordinator: int) -> None:
-    """loky's worker initializer: exit as soon as the coordinator that started the worker is gone.
-
-    A worker's parent is the coordinator; when the coordinator dies (SIGKILL
-    included) the worker is re-parented, which a daemon thread notices
-    within half a second. A worker that finishes starting up after its
-    coordinator died exits at once. Without this, workers would go on with
-    every run already dispatched to them.
-    """
-    if os.getppid() != coordinator:
-        os._exit(1)
-
-    def watch():
-        while os.getppid() == coordinator:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="globalcoop-watchdog", daemon=True).start()
 
 
 def run_one(
@@ -344,13 +320,18 @@ def run_experiment(
         raise GlobalcoopError(f"--out: {out} exists and is not a directory")
     manifest = out / MANIFEST
     runs = out / RUNS_FILE
-    created = not out.exists()
     with contextlib.ExitStack() as stack:
         if backend == "dask":  # reached before anything is written or moved
             stack.enter_context(_dask_backend(scheduler, exp.plugins))
-        out.mkdir(parents=True, exist_ok=True)
+        try:  # the one process whose mkdir made the directory may remove it again, and only under its lock
+            out.mkdir(parents=True)
+            created = True
+        except FileExistsError:
+            created = False
+        # a runner that finds the directory locked leaves it as it is: its owner is writing into it
+        stack.enter_context(DirectoryLock(out))
         try:
-            stack.enter_context(DirectoryLock(out))
+            finish_interrupted_move(runs)
             if runs.is_symlink():  # records appended through a link would land outside --out
                 raise GlobalcoopError(f"{runs}: is a symbolic link; the records file must be a file in {out}")
             if exp.coco_log:
@@ -579,17 +560,10 @@ def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str, ex
         return iter(())
     if backend == "loky" and n_jobs == 1:
         return (fn(*a, **k) for fn, a, k in calls)
-    kw = {"n_jobs": n_jobs if backend == "loky" else -1, "return_as": "generator_unordered"}
-    if backend == "loky":
-        # idle workers exit after this; it bounds how long they outlive a coordinator killed by SIGKILL
-        # and each worker watches its coordinator from the start, so that a SIGKILL of it ends them too
-        kw |= {
-            "backend": "loky",
-            "idle_worker_timeout": LOKY_IDLE_TIMEOUT,
-            "initializer": _worker_init,
-            "initargs": (os.getpid(), exp.plugins),
-        }
-    return joblib.Parallel(**kw)(calls)
+    if backend == "loky":  # each worker watches this coordinator: a SIGKILL of it ends them too
+        par = loky_parallel(n_jobs, initializer=_worker_init, initargs=(exp.plugins,), return_as="generator_unordered")
+        return par(calls)
+    return joblib.Parallel(n_jobs=-1, return_as="generator_unordered")(calls)
 
 
 class _Progress:

@@ -37,6 +37,7 @@ __all__ = [
     "best_run",
     "directory_scenarios",
     "failed_record",
+    "finish_interrupted_move",
     "read_manifest",
     "read_runs",
     "record_base",
@@ -241,15 +242,66 @@ def _archive_name(runs: Path, kind: str = "") -> Path:
     raise GlobalcoopError(f"{runs.parent}: cannot find a free archive name for {runs.name}")
 
 
+def _journal(runs: Path) -> Path:
+    """``runs.jsonl.moving``: which file records are being moved into, while they are."""
+    return runs.with_name(runs.name + ".moving")
+
+
+def _begin_move(runs: Path, dst: Path) -> None:
+    atomic_write(_journal(runs), json.dumps({"to": dst.name}) + "\n")
+
+
+def _end_move(runs: Path) -> None:
+    _journal(runs).unlink(missing_ok=True)
+
+
+def finish_interrupted_move(runs: Path) -> int:
+    """Complete a move of records out of ``runs`` that a kill interrupted; returns the lines it dropped.
+
+    Every move (:func:`set_aside`, :func:`set_lines_aside`,
+    :func:`keep_rejected_aside`) names its destination in a journal before it
+    writes, and removes the journal when the runs file no longer holds what
+    it moved. A journal found at the start of a run means the move may have
+    stopped half-way: the lines the destination holds already are dropped
+    from the runs file (a whole file set aside by a hard link is unlinked),
+    and the rest stay, so that no record is in two files and none is in
+    neither.
+    """
+    journal = _journal(runs)
+    if not journal.exists():
+        return 0
+    try:
+        dst = runs.with_name(json.loads(journal.read_text(encoding="utf-8"))["to"])
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
+        dst = None  # written atomically, so never half a journal; one that is not ours names nothing
+    dropped = 0
+    if dst is not None and dst.is_file() and runs.is_file():
+        if os.path.samefile(runs, dst):  # the hard link was made, the unlink was not
+            dropped = len(runs.read_bytes().splitlines())
+            runs.unlink()
+        else:
+            moved = {ln.rstrip("\r\n") for ln in dst.read_text(encoding="utf-8", errors="replace").splitlines()}
+            moved.discard("")
+            lines = runs.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
+            keep = [ln for ln in lines if ln.rstrip("\r\n") not in moved]
+            dropped = len(lines) - len(keep)
+            if dropped:
+                atomic_write(runs, "".join(keep))
+    journal.unlink()
+    return dropped
+
+
 def set_aside(src: Path) -> Path:
     """Move ``src`` to a fresh archive name; never replaces an existing file (a hard link fails if it exists)."""
     while True:
         dst = _archive_name(src)
+        _begin_move(src, dst)
         try:
             os.link(src, dst)
         except FileExistsError:
             continue  # taken between the check and the link: try the next name
         src.unlink()
+        _end_move(src)
         return dst
 
 
@@ -315,6 +367,7 @@ def read_manifest(manifest: Path) -> dict | None:
 def keep_rejected_aside(runs: Path, rejected: list[tuple[int, str, str]]) -> None:
     """Append the non-record lines to ``runs.jsonl.rejected`` and rewrite the runs file without them."""
     aside = runs.with_name(runs.name + ".rejected")
+    _begin_move(runs, aside)
     with open(aside, "a", encoding="utf-8") as fh:
         for no, line, why in rejected:
             fh.write(line if line.endswith("\n") else line + "\n")
@@ -324,6 +377,7 @@ def keep_rejected_aside(runs: Path, rejected: list[tuple[int, str, str]]) -> Non
     drop = {no for no, _, _ in rejected}
     lines = runs.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
     atomic_write(runs, "".join(line for no, line in enumerate(lines, start=1) if no not in drop))
+    _end_move(runs)
 
 
 def directory_scenarios(directory: str | Path) -> dict[str, Scenario]:
@@ -368,6 +422,7 @@ def set_lines_aside(runs: Path, numbers: list[int], kind: str = "changed-") -> P
     lines = runs.read_text(encoding="utf-8", errors="replace").splitlines(keepends=True)
     while True:
         dst = _archive_name(runs, kind)
+        _begin_move(runs, dst)
         try:
             with open(dst, "x", encoding="utf-8") as fh:
                 fh.writelines(line for no, line in enumerate(lines, start=1) if no in drop)
@@ -377,6 +432,7 @@ def set_lines_aside(runs: Path, numbers: list[int], kind: str = "changed-") -> P
         except FileExistsError:
             continue  # taken between the check and the open: try the next name
     atomic_write(runs, "".join(line for no, line in enumerate(lines, start=1) if no not in drop))
+    _end_move(runs)
     return dst
 
 

@@ -7,10 +7,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import joblib
 import numpy as np
 
 from .._checks import boolean, integer, number, seed_sequence
+from .._workers import loky_parallel
 from ..errors import GlobalcoopError
 from .base import (
     BudgetExhausted,
@@ -188,7 +188,7 @@ def minimize(
     seed_out = seed if isinstance(seed, (int, np.integer)) else None
 
     t0 = time.perf_counter()
-    parallel = joblib.Parallel(n_jobs=n_jobs, backend="loky") if n_jobs > 1 else None
+    parallel = loky_parallel(n_jobs) if n_jobs > 1 else None  # workers die with this process
     obj = Objective(prob, int(budget), parallel)
     restore = boolean(restore, "restore") and prob.has_smooth_constraints
     if callback is not None and not callable(callback):
