@@ -191,10 +191,10 @@ for _m in ("cmaes", "cmaes+slsqp"):
         return abs(r.x[0] - 0.3) < 1e-3, f"x={r.x}"
 
 
-@case(2, "a COCO mixed-integer problem in an experiment")
+@case(2, "a COCO mixed-integer problem (issue 37: its integers kept whole)")
 def _(tmp):
-    return clear_error(lambda: gc.Experiment(name="t", problems=["coco:bbob-mixint_f001_i01_d05"], methods=["de"],
-                                             seeds=1, budget=50).grid(), "mixint")  # fmt: skip
+    r = gc.minimize(gc.get_problem("coco:bbob-mixint_f001_i01_d05"), "de", budget=500, seed=0)
+    return bool(np.all(r.x[:4] == np.round(r.x[:4]))), f"x[:4] = {r.x[:4]}"
 
 
 # 3. Time limits

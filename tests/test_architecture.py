@@ -21,7 +21,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "globalcoop"
 
 #: module (dotted, without the package) -> layer; a module may import only modules of its layer or below
 LAYERS = {
-    "foundation": ("errors", "_checks", "_io", "_registry"),
+    "foundation": ("errors", "_checks", "_io", "_registry", "_workers"),
     "maths": ("model", "filters", "_kernel", "_lanes"),
     "optimize": ("optimize",),
     "domain": (

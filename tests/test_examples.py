@@ -18,6 +18,7 @@ RUNS = {
     "plugin_method.py": (["--budget", "300"], "random-search"),
     "validate_run.py": (["--budget", "1500", "--trials", "100"], "cmaes optimum"),
     "export_to_pymoo.py": (["--budget", "400"], "strictly feasible = True"),
+    "own_loop.py": (["--budget", "800"], "feasible = True"),
 }
 
 

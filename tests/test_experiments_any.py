@@ -192,10 +192,8 @@ def test_problems_and_budgets_that_cannot_run_are_refused_when_the_experiment_is
     """Issue 36: a two-objective or mixed-integer COCO problem was accepted and failed (or ran as continuous);
     budget_per_dim reached past the budget cap; a scheduler address was ignored without a backend."""
     pytest.importorskip("cocoex")
-    for name, match in (("coco:bbob-biobj_f01_i01_d02", "2 objectives"),
-                        ("coco:bbob-mixint_f001_i01_d05", "integer variables")):  # fmt: skip
-        with pytest.raises(gc.GlobalcoopError, match=match):
-            gc.Experiment(name="x", problems=[name], methods=["de"], seeds=1, budget=50)
+    with pytest.raises(gc.GlobalcoopError, match="2 objectives"):
+        gc.Experiment(name="x", problems=["coco:bbob-biobj_f01_i01_d02"], methods=["de"], seeds=1, budget=50)
     with pytest.raises(gc.GlobalcoopError, match=r"budget_per_dim.*more than 1e\+09 evaluations a run"):
         gc.Experiment(name="x", problems=["pymoo:ackley"], methods=["de"], seeds=1, budget_per_dim=10**9)
     exp = gc.Experiment(name="x", problems=["pymoo:ackley"], methods=["de"], seeds=1, budget=50)

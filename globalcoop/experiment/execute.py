@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -40,7 +41,7 @@ from ..optimize.registry import method_spec
 from ..problem import TrajectoryProblem
 from ..scenario import Scenario
 from .plugins import Plugin, import_plugins
-from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint, problem_tolerances
+from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint
 from .store import (
     MANIFEST,
     RUNS_FILE,
@@ -468,6 +469,19 @@ def cell_id(exp: Experiment, spec: RunSpec) -> str:
         sc.to_dict() if sc is not None else spec.scenario,
         spec, exp.methods[spec.method], exp.budget_of(spec), cell_tolerances(exp, spec), exp.objective, exp.timeout_s,
     )  # fmt: skip
+
+
+@functools.lru_cache(maxsize=4096)
+def problem_tolerances(name: str) -> tuple[float, float]:
+    """A catalogue problem's own strict tolerances ``(ineq_tol, eq_tol)``, by its kind's rule.
+
+    A tolerance on constraints the problem does not have changes nothing, so
+    it reads as the trajectory model's (:data:`INEQ_TOL`, :data:`EQ_TOL`): the
+    cells of unconstrained problems keep the identity they had before each
+    kind of problem had its own rule.
+    """
+    prob = get_problem(name)
+    return (prob.ineq_tol if prob.n_ieq else INEQ_TOL), (prob.eq_tol if prob.n_eq else EQ_TOL)
 
 
 def cell_tolerances(exp: Experiment, spec: RunSpec) -> dict[str, float]:

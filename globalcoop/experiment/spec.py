@@ -45,7 +45,6 @@ __all__ = [
     "check_scheduler_address",
     "fingerprint",
     "load_experiment",
-    "problem_tolerances",
 ]
 
 _KEYS = {
@@ -390,19 +389,6 @@ def _unknown_key(key: str) -> str:
 def _dimension(name: str) -> int:
     """The number of variables of a catalogue problem (built once per name and process)."""
     return get_problem(name).n_var
-
-
-@functools.lru_cache(maxsize=4096)
-def problem_tolerances(name: str) -> tuple[float, float]:
-    """A catalogue problem's own strict tolerances ``(ineq_tol, eq_tol)``, by its kind's rule.
-
-    A tolerance on constraints the problem does not have changes nothing, so
-    it reads as the trajectory model's (:data:`INEQ_TOL`, :data:`EQ_TOL`): the
-    cells of unconstrained problems keep the identity they had before each
-    kind of problem had its own rule.
-    """
-    prob = get_problem(name)
-    return (prob.ineq_tol if prob.n_ieq else INEQ_TOL), (prob.eq_tol if prob.n_eq else EQ_TOL)
 
 
 @dataclass

@@ -19,6 +19,7 @@ complete before any lookup.
 """
 
 from . import annealing, evolution, gradient, peers, portfolio, shade  # noqa: F401  (registration)
+from .asktell import Optimizer
 from .base import (
     GRADIENT_COST,
     BudgetExhausted,
@@ -57,6 +58,7 @@ __all__ = [
     "MethodFailed",
     "MethodSpec",
     "Objective",
+    "Optimizer",
     "Options",
     "Result",
     "SmoothConstraints",

@@ -24,6 +24,7 @@ import numpy as np
 from .._checks import choice, integer, number
 from ..errors import GlobalcoopError
 from .problem import BatchEvaluation, BatchProblem, SmoothConstraints
+from .rows import round_integers
 
 __all__ = [
     "GRADIENT_COST",
@@ -260,6 +261,8 @@ class Objective:
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]
+        if self.problem.integers:  # the points evaluated, and so the points recorded, are whole there
+            X = round_integers(X, self.problem)
         n = len(X)
         if n == 0:  # nothing to evaluate, nothing to count
             return self.problem._uncounted(X)
@@ -287,6 +290,8 @@ class Objective:
         if self.remaining < charge:
             raise BudgetExhausted
         self._check_deadline()
+        if self.problem.integers:
+            x = round_integers(np.asarray(x, dtype=float)[None], self.problem)[0]
         sm = self.problem.smooth_constraints(x, jac=jac)
         self.problem.charge(charge)
         self.njev += int(jac)

@@ -284,10 +284,10 @@ def coco_problem(problem_id: str) -> CocoProblem:
     if problem.number_of_objectives != 1:
         raise GlobalcoopError(f"coco:{problem_id}: has {problem.number_of_objectives} objectives; globalcoop's "
                               "methods minimise one")  # fmt: skip
-    if getattr(problem, "number_of_integer_variables", 0):  # bbob-mixint: integers would be searched as reals
-        raise GlobalcoopError(f"coco:{problem_id}: has {problem.number_of_integer_variables} integer variables, "
-                              "which globalcoop's methods would search as real ones")  # fmt: skip
     prob = CocoProblem(problem)
+    n_int = int(getattr(problem, "number_of_integer_variables", 0))
+    if n_int:  # bbob-mixint: its first coordinates take whole values, and every evaluation rounds them
+        prob.integers = tuple(range(n_int))
     prob._suite = suite  # cocoex's observer needs the suite alive: without it the first logged call crashes
     return prob
 

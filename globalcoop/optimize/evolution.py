@@ -79,12 +79,14 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     """
     import cma
 
-    cube = UnitCube(obj.lower, obj.upper)
+    integers = list(obj.problem.integers)
+    cube = UnitCube(obj.lower, obj.upper, integers)  # integer coordinates on their lattice, for pycma's handling
     d = cube.d
     z0 = cube.to_cube(x0)
     popsize0 = opts.popsize or 4 + int(3 * np.log(d))
     # pycma needs two coordinates: one variable searches beside a second that nothing reads
     dim, z0 = (2, np.append(z0, 0.5)) if d == 1 else (d, z0)
+    zlower, zupper = np.append(cube.zlower, 0.0)[:dim], np.append(cube.zupper, 1.0)[:dim]
     nit, runs, n_large = 0, 0, 0
     small_evals, large_evals = 0, 0
     maxiter0: float | None = None
@@ -93,7 +95,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     while not obj.exhausted:
         regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
         if runs:
-            z0 = rng.uniform(0.0, 1.0, dim)
+            z0 = rng.uniform(0.0, 1.0, dim) if not integers else rng.uniform(zlower, zupper)
             if opts.restarts == "ipop":
                 n_large += 1
                 popsize, sigma = popsize0 * 2**n_large, sigma_r
@@ -122,6 +124,9 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         }
         if maxiter is not None:
             settings["maxiter"] = max(1.0, maxiter)
+        if integers:  # pycma's own integer handling, on the lattice coordinates (steps scaled to each range)
+            settings |= {"bounds": [zlower.tolist(), zupper.tolist()], "integer_variables": integers,
+                         "CMA_stds": (zupper - zlower).tolist()}  # fmt: skip
         es = cma.CMAEvolutionStrategy(z0, sigma, settings)
         if maxiter0 is None:
             maxiter0 = float(es.opts["maxiter"])

@@ -26,7 +26,7 @@ from .problem import BatchProblem, as_problem
 from .registry import method_spec, parse_options
 from .restoration import restoration_reserve, restore_feasibility
 
-__all__ = ["minimize", "start_point"]
+__all__ = ["INTEGER_ROUNDS", "INTEGER_SHARE", "integer_reserve", "minimize", "polish_integers", "start_point"]
 
 
 def start_point(problem, seed: int | np.random.SeedSequence | None, how: str | None = None) -> np.ndarray:
@@ -74,6 +74,7 @@ def minimize(
     catch: tuple[type[BaseException], ...] = (),
     timeout_s: float | None = None,
     vectorized: bool = True,
+    integers=None,
 ) -> Result:
     """Minimise a problem with a registered method within an evaluation budget.
 
@@ -138,6 +139,14 @@ def minimize(
         interrupts a method that stops evaluating (a sleep, a hang in Python
         code). A run that overruns is failed (status 3), with the best point
         it found.
+    integers : sequence of int, optional
+        For a plain callable: indices of the coordinates that take whole
+        values. Every evaluation is at the point with those coordinates
+        rounded into the bounds (so ``x`` is integral there and ``fun`` is
+        ``f(x)``); ``cmaes`` also keeps its step size from vanishing in them
+        (pycma's ``integer_variables``), the other methods search the
+        rounded function as it is. A problem object carries its own
+        :attr:`~BatchProblem.integers`.
     vectorized : bool
         For a plain callable: True (the default) if ``f``, ``ineq`` and ``eq``
         take a batch ``X (N, d)``; False if they take one point ``x (d,)``
@@ -170,6 +179,11 @@ def minimize(
             raise GlobalcoopError("vectorized: False is for a plain callable f(x); a problem object says how it "
                                   "evaluates")  # fmt: skip
         tolerances["vectorized"] = False
+    if integers is not None:
+        if isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
+            raise GlobalcoopError(f"integers: set them on the problem object ({type(problem).__name__}.integers), "
+                                  "not in minimize; integers= is for a plain callable")  # fmt: skip
+        tolerances["integers"] = integers
     prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
     prob.check()
     ss = seed_sequence(seed)
@@ -209,7 +223,8 @@ def minimize(
             # every method starts by evaluating its start point: no result is worse than the guess
             start = obj.evaluate(x0[None])
             obj.start_value, obj.start_cost = float(start.objective[0]), float(start.cost[0])
-            with obj.limit(budget - (restoration_reserve(budget) if restore else 0)):
+            reserve = (restoration_reserve(budget) if restore else 0) + integer_reserve(budget, prob)
+            with obj.limit(budget - reserve):
                 try:
                     nit, message = spec.solve(obj, x0, rng, opts)
                 finally:
@@ -240,6 +255,10 @@ def minimize(
                       "problem outside its budgeted objective"  # fmt: skip
         obj.deadline = None  # the restoration is the harness's, not the method's: it runs to its end
         obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
+        if prob.integers and ok and obj.best is not None:
+            note = polish_integers(obj)
+            if note:
+                message = f"{message or 'done'}; {note}"
         if restore and ok:
             note = restore_feasibility(obj)
             if note:
@@ -249,6 +268,48 @@ def minimize(
         if parallel is not None:
             parallel.__exit__(None, None, None)
     return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
+
+
+#: Share of the budget kept for the descent over integer coordinates, and its cap in rounds of neighbours.
+INTEGER_SHARE, INTEGER_ROUNDS = 0.1, 50
+
+
+def integer_reserve(budget: int, prob) -> int:
+    """Evaluations kept back from the method for :func:`polish_integers` (none without integer coordinates)."""
+    if not prob.integers:
+        return 0
+    return min(int(INTEGER_SHARE * budget), INTEGER_ROUNDS * 2 * len(prob.integers))
+
+
+def polish_integers(obj: Objective) -> str:
+    """A descent over the integer coordinates from the run's best point: each round evaluates its ``+-1`` neighbours.
+
+    The rounded function is flat along an integer coordinate between two
+    whole values, so a method that follows gradients or small steps can end
+    one value off; this moves to the best neighbour (the run's own order:
+    strictly feasible first, then the lower cost) while one improves and the
+    budget lasts. Returns a note for the message, empty if nothing moved.
+    """
+    prob = obj.problem
+    idx = list(prob.integers)
+    lo, hi = np.ceil(prob.lower[idx]), np.floor(prob.upper[idx])
+    moves = 0
+    while obj.remaining > 0:
+        x = obj.best[0]
+        cands = []
+        for j, i in enumerate(idx):
+            for step in (-1.0, 1.0):
+                if lo[j] <= x[i] + step <= hi[j]:
+                    y = x.copy()
+                    y[i] += step
+                    cands.append(y)
+        if not cands:
+            break
+        obj.evaluate(np.array(cands[: obj.remaining]))
+        if np.array_equal(obj.best[0], x):
+            break
+        moves += 1
+    return f"{moves} integer step(s) from the best point" if moves else ""
 
 
 def _no_feasible_point(obj: Objective, prob, violation: float) -> str:

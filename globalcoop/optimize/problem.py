@@ -43,6 +43,7 @@ import numpy as np
 from .._checks import boolean, check_name, number
 from ..errors import GlobalcoopError
 from .constraints import from_scipy
+from .rows import as_rows, integer_indices, round_integers
 
 __all__ = [
     "EQ_TOL",
@@ -181,6 +182,8 @@ class BatchProblem:
     tolerance_source: str = "the generic rule"
     penalty_weight: float = PENALTY_WEIGHT
     x0: np.ndarray | None = None
+    #: indices of the coordinates that take whole values: every evaluation rounds them (see :func:`integer_indices`)
+    integers: tuple[int, ...] = ()
 
     def __init__(self) -> None:
         self.nfev = 0
@@ -226,6 +229,8 @@ class BatchProblem:
             v = getattr(self, attr)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise GlobalcoopError(f"{who}: {attr} must be a whole number >= 0, got {v!r}")
+        if self.integers:
+            self.integers = integer_indices(self.integers, self)
         for attr, positive in (("ineq_tol", False), ("eq_tol", False), ("penalty_weight", True)):
             v = getattr(self, attr)
             ok = isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
@@ -393,18 +398,20 @@ class BatchProblem:
 
     def _functions(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`functions` of ``X`` (N, d), checked: ``F`` (N,), ``G`` (N, n_ieq), ``H`` (N, n_eq), floats."""
+        if self.integers:  # every path (batches, differences, reports) evaluates at whole values
+            X = round_integers(X, self)
         out = self.functions(X)
         N = X.shape[0]
         if type(out) is tuple and len(out) == 3 and out[1] is None and out[2] is None and not self.n_constraints:
             # an unconstrained problem's (F, None, None): F checked alone, the rest empty
-            return _as_rows(out[0], (N,), "objective f(X)", self.name), np.zeros((N, 0)), np.zeros((N, 0))
+            return as_rows(out[0], (N,), "objective f(X)", self.name), np.zeros((N, 0)), np.zeros((N, 0))
         parts = list(out) if isinstance(out, tuple) else [out]
         if not 1 <= len(parts) <= 3:
             raise GlobalcoopError(f"{self.name}: functions(X) must return F, (F, G) or (F, G, H), got {len(parts)}")
         parts += [None] * (3 - len(parts))
-        F = _as_rows(parts[0], (N,), "objective f(X)", self.name)
-        G = _as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
-        H = _as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
+        F = as_rows(parts[0], (N,), "objective f(X)", self.name)
+        G = as_rows(parts[1], (N, self.n_ieq), "inequalities G(X) (ineq)", self.name)
+        H = as_rows(parts[2], (N, self.n_eq), "equalities H(X) (eq)", self.name)
         return F, G, H
 
     def _check(self, X) -> np.ndarray:
@@ -415,44 +422,6 @@ class BatchProblem:
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         return self.evaluation(*self._functions(X))
-
-
-def _as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
-    """``a`` as a float array of ``shape`` ((N,) for F, (N, k) for G and H; None is no constraint)."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape:  # the common case, checked first
-        return a
-    if a is None:
-        if len(shape) == 1:
-            raise GlobalcoopError(f"{name}: {what} returned None, expected numbers of shape {shape}")
-        if shape[1] > 0:
-            raise GlobalcoopError(f"{name}: {what} missing: the problem declares {shape[1]}")
-        return np.zeros(shape)
-    try:
-        raw = np.asarray(a)
-    except (TypeError, ValueError):  # ragged nested sequences
-        raise GlobalcoopError(f"{name}: {what} must return numbers, got {type(a).__name__}") from None
-    # real numbers only: numpy would drop an imaginary part, or parse strings, without a word
-    if raw.dtype.kind not in "biuf" and not (raw.dtype.kind == "O" and _all_real(raw)):
-        kind = "complex numbers" if raw.dtype.kind == "c" else f"values of type {raw.dtype}"
-        raise GlobalcoopError(f"{name}: {what} must return real numbers, got {kind}")
-    a = raw.astype(float, copy=False)
-    if a.ndim == 0 and len(shape) == 1:
-        raise GlobalcoopError(f"{name}: {what} returned a single number for a batch of {shape[0]}, expected shape "
-                              f"{shape}: a per-point function f(x) -> float needs vectorized=False")  # fmt: skip
-    if len(shape) == 1 and a.shape in ((shape[0], 1),):
-        a = a[:, 0]
-    if len(shape) == 2 and a.ndim == 1 and shape[1] == 1 and a.shape == (shape[0],):
-        a = a[:, None]
-    if a.shape != shape:
-        raise GlobalcoopError(f"{name}: {what} returned shape {a.shape} for a batch of {shape[0]}, expected {shape}")
-    return a
-
-
-def _all_real(a: np.ndarray) -> bool:
-    """Whether an object array holds real numbers only (Python's or numpy's ints, floats and bools)."""
-    import numbers
-
-    return all(isinstance(v, numbers.Real) for v in a.flat)
 
 
 class FunctionProblem(BatchProblem):
@@ -474,6 +443,10 @@ class FunctionProblem(BatchProblem):
     name : str, optional
     ineq_tol, eq_tol, penalty_weight : float, optional
         As :class:`BatchProblem`: the generic rule (``G <= 0``, ``|H| <= 1e-8``) and 100.
+    integers : sequence of int, optional
+        Indices of the coordinates that take whole values: every evaluation
+        is at ``x`` with those coordinates rounded into the bounds, so a
+        run's ``x`` is integral there and its ``fun`` is ``f(x)``.
     vectorized : bool
         True (the default): ``f``, ``ineq`` and ``eq`` take a batch ``X (N, d)``.
         False (scipy's word): they take one point ``x (d,)`` and return a
@@ -509,6 +482,7 @@ class FunctionProblem(BatchProblem):
         eq_tol: float | None = None,
         penalty_weight: float | None = None,
         vectorized: bool = True,
+        integers=None,
     ) -> None:
         super().__init__()
         self.vectorized = boolean(vectorized, "vectorized")
@@ -549,6 +523,8 @@ class FunctionProblem(BatchProblem):
             if x0.shape != lower.shape or not np.all(np.isfinite(x0)):
                 raise GlobalcoopError(f"x0: expected {lower.size} finite numbers, got shape {x0.shape}")
             self.x0 = np.clip(x0, lower, upper)
+        if integers is not None:
+            self.integers = integer_indices(integers, self)
 
     def functions(self, X: np.ndarray):
         if not self.vectorized:

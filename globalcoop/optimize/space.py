@@ -22,12 +22,25 @@ class UnitCube:
     Parameters
     ----------
     lower, upper : ndarray, shape (d,)
+    integers : sequence of int, optional
+        Coordinates kept on their whole values instead: shifted by
+        ``ceil(lower)`` and not scaled, so that the cube's integers are the
+        box's (a library's own integer handling works on the lattice). Their
+        range in the cube is ``[zlower, zupper]``, not ``[0, 1]``.
     """
 
-    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
-        self.lower = lower
+    def __init__(self, lower: np.ndarray, upper: np.ndarray, integers=()) -> None:
+        self.lower = np.array(lower, dtype=float)
         self.span = upper - lower
         self.d = len(lower)
+        self.zlower, self.zupper = np.zeros(self.d), np.ones(self.d)
+        idx = list(integers)
+        if idx:
+            self.lower[idx] = np.ceil(lower[idx])
+            self.span = np.array(self.span, dtype=float)
+            self.span[idx] = 1.0
+            self.zlower[idx] = lower[idx] - self.lower[idx]
+            self.zupper[idx] = upper[idx] - self.lower[idx]
 
     def to_cube(self, x: np.ndarray) -> np.ndarray:
         """Points ``x`` (..., d) of the box as points of the cube."""
