@@ -168,6 +168,20 @@ def test_a_closed_optimizer_ends_its_thread():
         opt.ask()
 
 
+def test_an_optimizer_dropped_unfinished_ends_its_thread():
+    import gc as garbage
+
+    opt = gc.Optimizer("de", bounds=BOUNDS, budget=1000, seed=0)
+    X = opt.ask()
+    opt.tell(X, f(X))
+    opt.ask()
+    thread = opt._thread
+    del opt
+    garbage.collect()
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+
+
 # ------------------------------------------------------------------ integers
 def fq(X):  # x0, x1 whole: the integer optimum is (1, -3), and x2 = 0.5, x3 = 0.25 are continuous
     return (X[:, 0] - 1.3) ** 2 + (X[:, 1] + 2.6) ** 2 + (X[:, 2] - 0.5) ** 2 + 0.5 * (X[:, 3] - 0.25) ** 2
@@ -221,3 +235,19 @@ def test_cocos_mixed_integer_problems_run_with_their_integers_whole():
     assert prob.integers == (0, 1, 2, 3)
     r = gc.minimize(prob, "cmaes", budget=500, seed=0)
     assert np.array_equal(r.x[:4], np.round(r.x[:4])) and np.all(r.x >= prob.lower) and np.all(r.x <= prob.upper)
+
+
+def test_a_pymoo_problem_of_integers_runs_with_them_whole():
+    from pymoo.core.problem import Problem
+
+    class Grid(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=1, xl=-4, xu=4, vtype=int)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            out["F"] = (X[:, 0] - 1.4) ** 2 + (X[:, 1] + 0.6) ** 2
+
+    prob = gc.from_pymoo(Grid())
+    assert prob.integers == (0, 1)
+    r = gc.minimize(prob, "de", budget=300, seed=0)
+    assert r.x.tolist() == [1.0, -1.0]

@@ -330,7 +330,10 @@ class Optimizer:
     def _advance(self) -> None:
         """Let the method run until it asks for a batch or ends."""
         if self._thread is None:
-            self._thread = threading.Thread(target=self._run, name="globalcoop-optimizer", daemon=True)
+            # the thread holds the problem, not the optimizer: an optimizer dropped unfinished is collected, and
+            # its __del__ ends the thread
+            self._thread = threading.Thread(target=_run, args=(self._problem, self._args), name="globalcoop-optimizer",
+                                            daemon=True)  # fmt: skip
             self._thread.start()
         kind, payload = self._problem.requests.get()
         if kind == "ask":
@@ -347,15 +350,20 @@ class Optimizer:
         if self._error is not None:
             raise self._error
 
-    def _run(self) -> None:
-        a = self._args
-        try:
-            r = minimize(self._problem, a["method"], budget=a["budget"], seed=a["seed"], options=a["options"],
-                         x0=None if a["x0"] is None else a["x0"] if isinstance(a["x0"], str) else
-                         np.asarray(a["x0"], dtype=float))  # fmt: skip
-        except _Closed:
-            return
-        except BaseException as exc:  # the caller's thread raises it at its ask or tell
-            self._problem.requests.put(("error", exc))
-            return
-        self._problem.requests.put(("done", r))
+    def __del__(self) -> None:
+        thread = getattr(self, "_thread", None)
+        if thread is not None and thread.is_alive() and self._pending is not None:
+            self._problem.replies.put(_CLOSE)
+
+
+def _run(problem: _Asked, a: dict[str, Any]) -> None:
+    """The method's thread: :func:`minimize` on the asking problem; its end (result or error) is the last request."""
+    x0 = a["x0"] if a["x0"] is None or isinstance(a["x0"], str) else np.asarray(a["x0"], dtype=float)
+    try:
+        r = minimize(problem, a["method"], budget=a["budget"], seed=a["seed"], options=a["options"], x0=x0)
+    except _Closed:
+        return
+    except BaseException as exc:  # the caller's thread raises it at its ask or tell
+        problem.requests.put(("error", exc))
+        return
+    problem.requests.put(("done", r))

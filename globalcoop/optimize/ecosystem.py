@@ -62,8 +62,14 @@ class PymooProblem(BatchProblem):
         upper = np.broadcast_to(np.asarray(problem.xu, dtype=float), (problem.n_var,)).copy()
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
             raise GlobalcoopError(f"from_pymoo: {type(problem).__name__} needs finite bounds xl < xu")
+        if getattr(problem, "vars", None) is not None:  # pymoo's mixed variables: X is an array of dicts
+            raise GlobalcoopError(f"from_pymoo: {type(problem).__name__} has mixed variables (vars=...), which "
+                                  "from_pymoo does not take; give integer coordinates with vtype=int instead")
         self.pymoo = problem
         self.lower, self.upper = lower, upper
+        vtype = getattr(problem, "vtype", None)
+        if isinstance(vtype, type) and issubclass(vtype, (int, np.integer)) and not issubclass(vtype, bool):
+            self.integers = tuple(range(problem.n_var))  # vtype=int: every coordinate whole
         self.n_ieq, self.n_eq = int(problem.n_ieq_constr), int(problem.n_eq_constr)
         self.name = name or f"pymoo:{type(problem).__name__.lower()}"
         self.target = _pymoo_optimum(problem)
