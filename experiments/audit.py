@@ -5,7 +5,7 @@ A case passes when the surface gives what the issue asks for: a clear
 of one line with exit status 2, a correct result, or a failed run that says
 why. Each case is run as a user would, in a fresh temporary directory.
 Class 5 (kills and races) needs processes killed at chosen moments; its
-cases are tests (``tests/test_reliability.py``), counted by process.
+cases are tests (``tests/experiment/test_reliability.py``), counted by process.
 
 Usage::
 

@@ -30,7 +30,7 @@ from oracle import oracle_cost  # noqa: E402
 
 import globalcoop as gc  # noqa: E402
 from globalcoop.optimize import Objective  # noqa: E402
-from globalcoop.problem import TrajectoryProblem  # noqa: E402
+from globalcoop.robots.problem import TrajectoryProblem  # noqa: E402
 
 
 def best_time(fn, repeat: int) -> float:

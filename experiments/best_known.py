@@ -32,8 +32,8 @@ import joblib
 
 import globalcoop as gc
 from globalcoop.experiment import read_runs
-from globalcoop.targets import BEST_KNOWN_FILE, best_known_table, check_record
-from globalcoop.testbed import instance_name, parse_instance_name
+from globalcoop.robots.targets import BEST_KNOWN_FILE, best_known_table, check_record
+from globalcoop.robots.testbed import instance_name, parse_instance_name
 
 DATA = Path(gc.__file__).parent / "data" / BEST_KNOWN_FILE
 METHODS = ("slsqp-multistart", "cmaes+slsqp", "mbh")

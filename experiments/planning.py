@@ -54,8 +54,8 @@ from threadpoolctl import threadpool_limits
 
 import globalcoop as gc
 from globalcoop._io import atomic_write
-from globalcoop.montecarlo import FILTERS, validation_row
 from globalcoop.report import GAPS, bootstrap_medians, percentile_interval
+from globalcoop.robots.montecarlo import FILTERS, validation_row
 
 #: (scenario, guess) pairs planned: the paper cases (case2 from both of the paper's guesses) and held-out instances.
 PROBLEMS = (

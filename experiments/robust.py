@@ -54,11 +54,11 @@ import pandas as pd
 from scipy import stats
 
 import globalcoop as gc
-from globalcoop.montecarlo import MonteCarloObjective, Noise, empirical_logdet, simulate
-from globalcoop.perturbed import PerturbedObjective
 from globalcoop.report.stats import bootstrap_medians, percentile_interval
 from globalcoop.report.stats import holm as stats_holm
-from globalcoop.testbed import families, instance_name
+from globalcoop.robots.montecarlo import MonteCarloObjective, Noise, empirical_logdet, simulate
+from globalcoop.robots.perturbed import PerturbedObjective
+from globalcoop.robots.testbed import families, instance_name
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTROPY = 2027

@@ -26,7 +26,7 @@ from scipy import stats
 
 import globalcoop as gc
 from globalcoop.experiment import directory_scenarios, read_runs
-from globalcoop.perturbed import PerturbedObjective
+from globalcoop.robots.perturbed import PerturbedObjective
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,10 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from ._moved import install as _install_moved
 from .errors import ExperimentError, GlobalcoopError, ScenarioError  # noqa: F401  (in __all__)
+
+_install_moved()  # the former module paths (globalcoop.scenario, globalcoop.runner, ...) still import, with a warning
 
 __version__ = "0.1.0"
 
@@ -41,10 +44,10 @@ _OPTIMIZE = (
 #: The domain's public names, by module: the first of them loads every module listed here.
 _DOMAIN = {
     "catalogue": ("get_problem", "problem_names", "register_problem"),
-    "evaluator": ("VIOLATION_COLUMNS", "CostEvaluator", "Gradient", "Rollout", "compiled_available"),
-    "montecarlo": ("Validation", "validate"),
-    "problem": ("TrajectoryProblem",),
-    "scenario": (
+    "robots.evaluator": ("VIOLATION_COLUMNS", "CostEvaluator", "Gradient", "Rollout", "compiled_available"),
+    "robots.montecarlo": ("Validation", "validate"),
+    "robots.problem": ("TrajectoryProblem",),
+    "robots.scenario": (
         "Scenario",
         "get_scenario",
         "load_scenario",
@@ -53,9 +56,9 @@ _DOMAIN = {
         "register_scenario",
         "scenario_names",
     ),
-    "targets": ("best_known",),
-    "refine": ("plan_then_refine",),
-    "testbed": ("families", "instances"),
+    "robots.targets": ("best_known",),
+    "robots.refine": ("plan_then_refine",),
+    "robots.testbed": ("families", "instances"),
 }
 #: The experiment's public names (the layer above the domain).
 _EXPERIMENT = ("Experiment", "best_run", "load_experiment", "run_experiment")
@@ -89,9 +92,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerly
     from .catalogue import get_problem, problem_names, register_problem  # noqa: F401
-    from .evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
     from .experiment import Experiment, best_run, load_experiment, run_experiment  # noqa: F401
-    from .montecarlo import Validation, validate  # noqa: F401
     from .optimize import (  # noqa: F401
         BatchEvaluation,
         BatchProblem,
@@ -112,9 +113,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
         register_method,
         to_pymoo,
     )
-    from .problem import TrajectoryProblem  # noqa: F401
-    from .refine import plan_then_refine  # noqa: F401
-    from .scenario import (  # noqa: F401
+    from .robots.evaluator import VIOLATION_COLUMNS, CostEvaluator, Gradient, Rollout, compiled_available  # noqa: F401
+    from .robots.montecarlo import Validation, validate  # noqa: F401
+    from .robots.problem import TrajectoryProblem  # noqa: F401
+    from .robots.refine import plan_then_refine  # noqa: F401
+    from .robots.scenario import (  # noqa: F401
         Scenario,
         get_scenario,
         load_scenario,
@@ -123,5 +126,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
         register_scenario,
         scenario_names,
     )
-    from .targets import best_known  # noqa: F401
-    from .testbed import families, instances  # noqa: F401
+    from .robots.targets import best_known  # noqa: F401
+    from .robots.testbed import families, instances  # noqa: F401

@@ -23,9 +23,9 @@ from .errors import GlobalcoopError
 from .optimize.ecosystem import coco_problem, from_pymoo
 from .optimize.problem import BatchProblem
 from .optimize.registry import did_you_mean
-from .problem import TrajectoryProblem
-from .scenario import load_scenario, resolve_scenarios, scenario_names
-from .testbed import families
+from .robots.problem import TrajectoryProblem
+from .robots.scenario import load_scenario, resolve_scenarios, scenario_names
+from .robots.testbed import families
 
 __all__ = [
     "COCO_RANGES",

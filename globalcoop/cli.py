@@ -43,9 +43,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .evaluator import CostEvaluator
-    from .scenario import get_scenario, load_scenario
-    from .testbed import families  # noqa: F401  (registers the families' instance names)
+    from .robots.evaluator import CostEvaluator
+    from .robots.scenario import get_scenario, load_scenario
+    from .robots.testbed import families  # noqa: F401  (registers the families' instance names)
 
     scenarios = (
         [load_scenario(p) for p in args.scenario] if args.scenario else [get_scenario(n) for n in ("case1", "case2")]
@@ -138,8 +138,8 @@ def _warmup(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from .evaluator import CostEvaluator
-    from .scenario import get_scenario
+    from .robots.evaluator import CostEvaluator
+    from .robots.scenario import get_scenario
 
     t0 = time.perf_counter()
     sc = get_scenario("case1")
@@ -195,8 +195,8 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from .montecarlo import FILTERS
     from .report import validate_runs
+    from .robots.montecarlo import FILTERS
 
     filters = FILTERS if args.filter == "all" else (args.filter,)
     table = validate_runs(args.directory, trials=args.trials, seed=args.seed, n_jobs=args.n_jobs, filter=filters)

@@ -4,7 +4,7 @@ Every function takes a state ``x`` of shape ``(..., d)`` with ``d = 3n``
 (``[x_1, y_1, phi_1, ..., x_n, y_n, phi_n]``) and a covariance ``P`` of shape
 ``(..., d, d)``; the leading dimensions (candidates, trials) are any and are
 kept. Nothing here draws random numbers or knows a scenario: the
-simulation in :mod:`globalcoop.montecarlo` calls these.
+simulation in :mod:`globalcoop.robots.montecarlo` calls these.
 
 Three filters share the EKF prediction (:func:`predict`) and differ in the
 ranging update (:data:`UPDATES`):

@@ -4,7 +4,7 @@ Every function here is written in real arithmetic with analytic operations
 only (no ``abs``, no ``conj``, no branch on a perturbed value), so that the
 same code evaluated at ``U + i h e_k`` yields the exact directional
 derivative in its imaginary part (complex-step differentiation). That is how
-:mod:`globalcoop.evaluator` gets exact gradients without a second
+:mod:`globalcoop.robots.evaluator` gets exact gradients without a second
 implementation.
 
 Notation: ``n`` robots, ``m`` segments, ``K`` Euler steps in a segment,

@@ -21,21 +21,11 @@ PACKAGE = Path(__file__).resolve().parent.parent / "globalcoop"
 
 #: module (dotted, without the package) -> layer; a module may import only modules of its layer or below
 LAYERS = {
-    "foundation": ("errors", "_checks", "_io", "_registry", "_workers"),
+    "foundation": ("errors", "_checks", "_io", "_registry", "_workers", "_moved"),
     "maths": ("model", "filters", "_kernel", "_lanes"),
     "optimize": ("optimize",),
-    "domain": (
-        "scenario",
-        "evaluator",
-        "montecarlo",
-        "perturbed",
-        "problem",
-        "refine",
-        "testbed",
-        "targets",
-        "catalogue",
-    ),
-    "experiment": ("experiment", "runner"),
+    "domain": ("robots", "catalogue"),
+    "experiment": ("experiment",),
     "report": ("report",),
     "cli": ("cli",),
     "face": ("__init__",),
@@ -43,7 +33,8 @@ LAYERS = {
 RANK = {layer: i for i, layer in enumerate(LAYERS)}
 #: the domain modules that ``import globalcoop.optimize`` must not load
 DOMAIN = (
-    "scenario", "evaluator", "model", "montecarlo", "problem", "filters", "_kernel", "_lanes", "testbed", "targets",
+    "robots", "robots.scenario", "robots.evaluator", "model", "robots.montecarlo", "robots.problem", "filters",
+    "_kernel", "_lanes", "robots.testbed", "robots.targets",
 )  # fmt: skip
 MAX_LINES = 700
 
@@ -195,3 +186,51 @@ def test_a_robot_name_loads_the_domain_with_its_registrations():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["crossing-test-0", "TrajectoryProblem"]
+
+
+def test_globalcoop_holds_few_public_modules_outside_its_packages():
+    loose = sorted(p.stem for p in PACKAGE.glob("*.py") if not p.stem.startswith("_"))
+    assert len(loose) <= 6, loose
+
+
+@pytest.mark.parametrize(("old", "new"), [
+    ("globalcoop.scenario", "globalcoop.robots.scenario"), ("globalcoop.evaluator", "globalcoop.robots.evaluator"),
+    ("globalcoop.problem", "globalcoop.robots.problem"), ("globalcoop.montecarlo", "globalcoop.robots.montecarlo"),
+    ("globalcoop.testbed", "globalcoop.robots.testbed"), ("globalcoop.runner", "globalcoop.experiment"),
+])  # fmt: skip
+def test_the_former_paths_import_the_same_module_with_a_deprecation_warning(old, new):
+    code = (
+        "import warnings, importlib, sys; warnings.simplefilter('error', DeprecationWarning)\n"
+        f"try:\n    importlib.import_module({old!r})\nexcept DeprecationWarning as w:\n    print('warned', w)\n"
+        "warnings.simplefilter('ignore')\n"
+        f"print(importlib.import_module({old!r}) is importlib.import_module({new!r}), "
+        f"importlib.import_module({new!r}).__spec__.name == {new!r})"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert f"warned {old} moved to {new}" in out and out.rstrip().endswith("True True")
+
+
+def test_the_former_optimiser_core_and_register_warn():
+    import importlib
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sys.modules.pop("globalcoop.optimize.core", None)
+        core = importlib.import_module("globalcoop.optimize.core")
+        from globalcoop.optimize import registry
+
+        assert registry.register is registry.register_method and core.minimize is not None
+    assert sum(issubclass(w.category, DeprecationWarning) for w in caught) == 2
+
+
+def test_no_function_is_a_giant():
+    """Issue 38: long bodies are split into run objects and builders; the compiled kernels are exempt."""
+    long = []
+    for m, p in MODULES.items():
+        if m in ("_kernel", "_lanes"):
+            continue
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 120:
+                long.append(f"{m}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert not long, long

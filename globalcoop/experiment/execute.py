@@ -33,13 +33,13 @@ from .._io import atomic_write, file_part, follow_umask
 from .._workers import LOKY_IDLE_TIMEOUT, loky_parallel
 from ..catalogue import get_problem
 from ..errors import GlobalcoopError
-from ..evaluator import CostEvaluator
 from ..optimize import minimize, start_point
 from ..optimize.ecosystem import CocoProblem
 from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
-from ..problem import TrajectoryProblem
-from ..scenario import Scenario
+from ..robots.evaluator import CostEvaluator
+from ..robots.problem import TrajectoryProblem
+from ..robots.scenario import Scenario
 from .plugins import Plugin, import_plugins
 from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint
 from .store import (

@@ -25,13 +25,13 @@ from .._checks import check_name, choice, field_error, integer, number
 from .._checks import path as as_path
 from ..catalogue import expand_problem_names, get_problem
 from ..errors import ExperimentError, GlobalcoopError
-from ..evaluator import CostEvaluator
-from ..montecarlo import check_settings
 from ..optimize.registry import did_you_mean, method_spec, parse_options
 from ..optimize.registry import methods as registered_methods
-from ..problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES
-from ..scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
-from ..testbed import families
+from ..robots.evaluator import CostEvaluator
+from ..robots.montecarlo import check_settings
+from ..robots.problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES
+from ..robots.scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
+from ..robots.testbed import families
 from .plugins import Plugin, load_plugin
 from .store import RUN_KEY
 

@@ -24,8 +24,8 @@ from .._checks import choice
 from .._checks import path as as_path
 from .._io import atomic_write
 from ..errors import GlobalcoopError
-from ..problem import OBJECTIVES
-from ..scenario import Scenario, scenario_from_dict
+from ..robots.problem import OBJECTIVES
+from ..robots.scenario import Scenario, scenario_from_dict
 from .plugins import Plugin, import_plugins
 
 __all__ = [

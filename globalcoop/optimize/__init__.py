@@ -41,7 +41,6 @@ from .registry import (
     method_spec,
     method_summary,
     methods,
-    register,
     register_method,
     register_prefix,
 )
@@ -73,9 +72,16 @@ __all__ = [
     "method_summary",
     "methods",
     "minimize",
-    "register",
     "register_method",
     "register_prefix",
     "start_point",
     "to_pymoo",
 ]
+
+
+def __getattr__(name: str):
+    if name == "register":  # the former name of register_method: warns, from the registry
+        from . import registry
+
+        return registry.register
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options
-from .registry import register
+from .registry import register_method
 from .space import LARGE, UnitCube, finite, reflect
 
 __all__ = ["GSAOptions", "SAOptions"]
@@ -66,7 +66,7 @@ class SAOptions(Options):
             raise GlobalcoopError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
 
 
-@register("sa-metropolis", SAOptions,
+@register_method("sa-metropolis", SAOptions,
           "simulated annealing: batched Metropolis chains, geometric cooling (the former sa)")  # fmt: skip
 def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
     cube = UnitCube(obj.lower, obj.upper)
@@ -325,7 +325,7 @@ def _forward_points(x: np.ndarray, upper: float) -> np.ndarray:
     return X
 
 
-@register("sa", GSAOptions, "generalised simulated annealing (dual annealing's rules), chains and local "
+@register_method("sa", GSAOptions, "generalised simulated annealing (dual annealing's rules), chains and local "
           "phase in batches")  # fmt: skip
 def _gsa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GSAOptions):
     cube = UnitCube(obj.lower, obj.upper)

@@ -6,7 +6,12 @@
 :mod:`globalcoop.optimize.minimize`.
 """
 
-from .base import (  # noqa: F401
+import warnings
+
+warnings.warn("globalcoop.optimize.core is gone in the next release: import from globalcoop.optimize (or its base, "
+              "registry and minimize modules)", DeprecationWarning, stacklevel=2)  # fmt: skip
+
+from .base import (  # noqa: E402, F401
     GRADIENT_COST,
     BudgetExhausted,
     IntermediateResult,
@@ -17,16 +22,16 @@ from .base import (  # noqa: F401
     Status,
     StopRun,
 )
-from .minimize import minimize  # noqa: F401
-from .registry import (  # noqa: F401
+from .minimize import minimize  # noqa: E402, F401
+from .registry import (  # noqa: E402, F401
     MethodSpec,
     method_spec,
     method_summary,
     methods,
     parse_options,
-    register,
     register_method,
     register_prefix,
 )
-from .restoration import restoration_reserve  # noqa: F401
-from .space import reflect  # noqa: F401
+from .registry import register_method as register  # noqa: E402, F401
+from .restoration import restoration_reserve  # noqa: E402, F401
+from .space import reflect  # noqa: E402, F401

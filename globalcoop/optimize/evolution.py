@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options, Stall, flat
-from .registry import register, register_variants
+from .registry import register_method, register_variants
 from .space import UnitCube, finite, reflect
 
 __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
@@ -192,7 +192,7 @@ class GAOptions(Options):
     _open: ClassVar[frozenset] = frozenset({"eta_crossover", "eta_mutation"})
 
 
-@register("ga-sbx", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation): the former ga")
+@register_method("ga-sbx", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation): the former ga")
 def _ga_sbx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOptions):
     from pymoo.algorithms.soo.nonconvex.ga import GA
     from pymoo.core.problem import Problem

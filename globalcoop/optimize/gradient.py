@@ -18,7 +18,7 @@ from scipy.optimize import minimize as scipy_minimize
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options
-from .registry import register
+from .registry import register_method
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite, reflect
 
@@ -83,7 +83,7 @@ def slsqp_local(
     return t.best, nit
 
 
-@register(
+@register_method(
     "slsqp",
     SLSQPOptions,
     "SLSQP (scipy) from the initial guess, exact gradients, constraints as constraints",
@@ -93,7 +93,7 @@ def _slsqp_exact(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts:
     return _slsqp(obj, x0, opts, exact=True)
 
 
-@register(
+@register_method(
     "slsqp-fd",
     SLSQPOptions,
     "SLSQP (scipy) with finite-difference gradients, as fmincon by default",
@@ -103,7 +103,7 @@ def _slsqp_fd(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SL
     return _slsqp(obj, x0, opts, exact=False)
 
 
-@register("slsqp-multistart", SLSQPOptions, "SLSQP restarted from random feasible guesses while budget remains")
+@register_method("slsqp-multistart", SLSQPOptions, "SLSQP restarted from random feasible guesses while budget remains")
 def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SLSQPOptions):
     nit, starts, x = 0, 0, x0
     while not obj.exhausted:
@@ -138,7 +138,7 @@ class HybridOptions(Options):
             raise GlobalcoopError(f"polish_fraction must be in (0, 1), got {self.polish_fraction!r}")
 
 
-@register("cmaes+slsqp", HybridOptions, "CMA-ES, then SLSQP (exact gradients) polishing its best point")
+@register_method("cmaes+slsqp", HybridOptions, "CMA-ES, then SLSQP (exact gradients) polishing its best point")
 def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: HybridOptions):
     from .evolution import CMAOptions, run_cmaes
 
@@ -184,7 +184,7 @@ def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np
     return X[np.argmin(np.where(ev.feasible, ev.cost, np.inf))] if ev.feasible.any() else X[np.argmin(ev.violation)]
 
 
-@register(
+@register_method(
     "mbh",
     BasinHoppingOptions,
     "monotonic basin hopping: SLSQP (exact gradients) from Gaussian hops off the current local minimum",

@@ -108,7 +108,6 @@ def minimize(
         for the centre of the box). It is the first point evaluated,
         whatever the method.
     bounds : (lower, upper), optional
-        For a plain callable.
     ineq, eq : callable, optional
         For a plain callable: vectorised ``ineq(X) -> (N, k)``, satisfied
         where ``<= 0``, and ``eq(X) -> (N, l)``, satisfied where ``= 0``.
@@ -140,13 +139,9 @@ def minimize(
         code). A run that overruns is failed (status 3), with the best point
         it found.
     integers : sequence of int, optional
-        For a plain callable: indices of the coordinates that take whole
-        values. Every evaluation is at the point with those coordinates
-        rounded into the bounds (so ``x`` is integral there and ``fun`` is
-        ``f(x)``); ``cmaes`` also keeps its step size from vanishing in them
-        (pycma's ``integer_variables``), the other methods search the
-        rounded function as it is. A problem object carries its own
-        :attr:`~BatchProblem.integers`.
+        For a plain callable: the coordinates that take whole values, each
+        evaluation rounding them into the bounds (docs/loop.md says how each
+        method searches them). A problem carries its own ``integers``.
     vectorized : bool
         For a plain callable: True (the default) if ``f``, ``ineq`` and ``eq``
         take a batch ``X (N, d)``; False if they take one point ``x (d,)``
@@ -170,23 +165,47 @@ def minimize(
     spec = method_spec(method)
     if not spec.available():
         raise GlobalcoopError(f"method {method!r} needs {spec.library}, which is not installed: {spec.install()}")
-    budget = integer(budget, "budget", 1)
-    n_jobs = integer(n_jobs, "n_jobs", 1)
+    budget, n_jobs = integer(budget, "budget", 1), integer(n_jobs, "n_jobs", 1)
     opts = parse_options(method, options)
-    tolerances = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
+    prob = _problem(problem, constraints, bounds, ineq, eq, ineq_tol, eq_tol, vectorized, integers)
+    ss = seed_sequence(seed)
+    x0 = _checked_start(prob, x0, ss)
+    run = _Run(spec, method, opts, prob, budget, x0, np.random.default_rng(ss), boolean(restore, "restore"),
+               *_hooks(callback, catch, timeout_s), n_jobs)  # fmt: skip
+    return run.result(seed if isinstance(seed, (int, np.integer)) else None)
+
+
+def _hooks(callback, catch, timeout_s) -> tuple:
+    """``catch``, ``timeout_s`` and ``callback``, checked."""
+    if callback is not None and not callable(callback):
+        raise GlobalcoopError(f"callback: expected a callable, got {callback!r}")
+    if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
+        raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
+    if timeout_s is not None:
+        timeout_s = number(timeout_s, "timeout_s (seconds)", 0.0, above=True)
+    return catch, timeout_s, callback
+
+
+def _problem(problem, constraints, bounds, ineq, eq, ineq_tol, eq_tol, vectorized, integers) -> BatchProblem:
+    """The checked :class:`BatchProblem` of :func:`minimize`'s arguments."""
+    extra: dict[str, Any] = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
     if not boolean(vectorized, "vectorized"):
         if not callable(problem) or isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
             raise GlobalcoopError("vectorized: False is for a plain callable f(x); a problem object says how it "
                                   "evaluates")  # fmt: skip
-        tolerances["vectorized"] = False
+        extra["vectorized"] = False
     if integers is not None:
         if isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
             raise GlobalcoopError(f"integers: set them on the problem object ({type(problem).__name__}.integers), "
                                   "not in minimize; integers= is for a plain callable")  # fmt: skip
-        tolerances["integers"] = integers
-    prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **tolerances)
+        extra["integers"] = integers
+    prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **extra)
     prob.check()
-    ss = seed_sequence(seed)
+    return prob
+
+
+def _checked_start(prob: BatchProblem, x0, ss: np.random.SeedSequence) -> np.ndarray:
+    """The run's start point, shape (d,): given, named, or the problem's own; finite, and clipped into the box."""
     if x0 is None or isinstance(x0, str):
         x0 = _start(prob, x0, ss)
     try:
@@ -197,77 +216,94 @@ def minimize(
         raise GlobalcoopError(f"x0: expected shape ({prob.n_var},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
         raise GlobalcoopError("x0: must be finite in every coordinate")
-    x0 = np.clip(x0, prob.lower, prob.upper)
-    rng = np.random.default_rng(ss)
-    seed_out = seed if isinstance(seed, (int, np.integer)) else None
+    return np.clip(x0, prob.lower, prob.upper)
 
-    t0 = time.perf_counter()
-    parallel = loky_parallel(n_jobs) if n_jobs > 1 else None  # workers die with this process
-    obj = Objective(prob, int(budget), parallel)
-    restore = boolean(restore, "restore") and prob.has_smooth_constraints
-    if callback is not None and not callable(callback):
-        raise GlobalcoopError(f"callback: expected a callable, got {callback!r}")
-    if not isinstance(catch, tuple) or not all(isinstance(c, type) and issubclass(c, BaseException) for c in catch):
-        raise GlobalcoopError(f"catch: expected a tuple of exception types, got {catch!r}")
-    obj.callback = callback
-    if timeout_s is not None:
-        timeout_s = number(timeout_s, "timeout_s (seconds)", 0.0, above=True)
-        obj.deadline = time.perf_counter() + timeout_s
-    nit, message, ok, status = 0, "", True, Status.CONVERGED
-    alarm = _alarm(timeout_s)
-    try:
-        if parallel is not None:
-            parallel.__enter__()
+
+class _Run:
+    """One checked run of :func:`minimize`: the worker pool, the time limit, the method, how it ended, the finish.
+
+    How a run ends maps to a :class:`Status` and a message in the project's
+    words; the integer descent and the feasibility restoration are the
+    harness's, after the method, with no callback and no time limit.
+    """
+
+    def __init__(self, spec, method, opts, prob, budget, x0, rng, restore, catch, timeout_s, callback, n_jobs):
+        self.spec, self.method, self.opts, self.prob = spec, method, opts, prob
+        self.budget, self.x0, self.rng, self.catch, self.timeout_s = budget, x0, rng, catch, timeout_s
+        self.restore = restore and prob.has_smooth_constraints
+        self.parallel = loky_parallel(n_jobs) if n_jobs > 1 else None  # workers die with this process
+        self.obj = Objective(prob, int(budget), self.parallel)
+        self.obj.callback = callback
+        self.nit, self.message, self.ok, self.status = 0, "", True, Status.CONVERGED
+
+    def result(self, seed: int | None) -> Result:
+        t0 = time.perf_counter()
+        if self.timeout_s is not None:
+            self.obj.deadline = t0 + self.timeout_s
+        alarm = _alarm(self.timeout_s)
+        try:
+            if self.parallel is not None:
+                self.parallel.__enter__()
+            self._solve(alarm)
+            self._finish()
+        finally:
+            alarm.close()
+            if self.parallel is not None:
+                self.parallel.__exit__(None, None, None)
+        return _result(self.obj, self.prob, self.method, seed, self.nit, self.message, self.ok,
+                       time.perf_counter() - t0, self.x0, self.status)  # fmt: skip
+
+    def _solve(self, alarm: _alarm) -> None:
+        """The start point, then the method within its share of the budget; how it ended, as status and message."""
+        obj, budget = self.obj, self.budget
         try:
             alarm.arm()  # here, where a limit that has passed already is caught as one
             # every method starts by evaluating its start point: no result is worse than the guess
-            start = obj.evaluate(x0[None])
+            start = obj.evaluate(self.x0[None])
             obj.start_value, obj.start_cost = float(start.objective[0]), float(start.cost[0])
-            reserve = (restoration_reserve(budget) if restore else 0) + integer_reserve(budget, prob)
+            reserve = (restoration_reserve(budget) if self.restore else 0) + integer_reserve(budget, self.prob)
             with obj.limit(budget - reserve):
                 try:
-                    nit, message = spec.solve(obj, x0, rng, opts)
+                    self.nit, self.message = self.spec.solve(obj, self.x0, self.rng, self.opts)
                 finally:
                     alarm.close()  # the method is done: nothing after it is interrupted
                 if obj.exhausted:  # the budget stopped it: said in the project's words, whatever the library said
-                    status = Status.BUDGET_EXHAUSTED
-                    if "budget" not in message:
-                        message = f"evaluation budget spent; {message}" if message else "evaluation budget spent"
+                    self.status = Status.BUDGET_EXHAUSTED
+                    if "budget" not in self.message:
+                        self.message = f"evaluation budget spent; {self.message}" if self.message else \
+                            "evaluation budget spent"  # fmt: skip
         except BudgetExhausted:
-            message, status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
+            self.message, self.status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
-            message, status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
+            self.message, self.status = "stopped by the callback", Status.STOPPED_BY_CALLBACK
         except TimeLimitReached:  # a run that overruns is a failed run, and the grid goes on
-            ok, status = False, Status.FAILED
-            message = f"timed out: the run took longer than timeout_s = {timeout_s:g} s"
+            self._failed(f"timed out: the run took longer than timeout_s = {self.timeout_s:g} s")
         except MethodFailed as exc:  # the library failed, not the objective: always recorded
-            ok, status = False, Status.FAILED
-            message = str(exc)
+            self._failed(str(exc))
         except MemoryError as exc:  # numpy refuses an allocation at once: a problem too large for this method
-            raise GlobalcoopError(f"{method}: not enough memory for {prob.n_var} variables ({exc}); choose a "
-                                  "method that keeps less state per variable, or a smaller problem") from None
-        except catch as exc:  # a failure the caller asked to record
-            ok, status = False, Status.FAILED
-            message = f"{type(exc).__name__}: {exc}"
-        if ok and obj.nfev > budget:  # evaluations charged past the objective (the problem evaluated directly)
-            ok, status = False, Status.FAILED
-            message = f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the " \
-                      "problem outside its budgeted objective"  # fmt: skip
-        obj.deadline = None  # the restoration is the harness's, not the method's: it runs to its end
-        obj.callback = None  # the restoration is not the method's: no callback, and it cannot be stopped
-        if prob.integers and ok and obj.best is not None:
-            note = polish_integers(obj)
+            raise GlobalcoopError(f"{self.method}: not enough memory for {self.prob.n_var} variables ({exc}); choose "
+                                  "a method that keeps less state per variable, or a smaller problem") from None
+        except self.catch as exc:  # a failure the caller asked to record
+            self._failed(f"{type(exc).__name__}: {exc}")
+        if self.ok and obj.nfev > budget:  # evaluations charged past the objective (the problem evaluated directly)
+            self._failed(f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the "
+                         "problem outside its budgeted objective")  # fmt: skip
+
+    def _failed(self, message: str) -> None:
+        self.ok, self.status, self.message = False, Status.FAILED, message
+
+    def _finish(self) -> None:
+        """The harness's steps after the method: the integer descent, then the feasibility restoration."""
+        obj = self.obj
+        obj.deadline = None  # the harness's steps, not the method's: they run to their end
+        obj.callback = None  # and no callback can stop them
+        if not self.ok:
+            return
+        notes = [polish_integers(obj) if self.prob.integers and obj.best is not None else "",
+                 restore_feasibility(obj) if self.restore else ""]  # fmt: skip
+        for note in notes:
             if note:
-                message = f"{message or 'done'}; {note}"
-        if restore and ok:
-            note = restore_feasibility(obj)
-            if note:
-                message = f"{message or 'done'}; {note}"
-    finally:
-        alarm.close()
-        if parallel is not None:
-            parallel.__exit__(None, None, None)
-    return _result(obj, prob, method, seed_out, nit, message, ok, time.perf_counter() - t0, x0, status)
+                self.message = f"{self.message or 'done'}; {note}"
 
 
 #: Share of the budget kept for the descent over integer coordinates, and its cap in rounds of neighbours.

@@ -33,7 +33,7 @@ import numpy as np
 
 from .base import BudgetExhausted, MethodFailed, Objective, Options, StopRun
 from .evolution import CMAOptions
-from .registry import MethodSpec, register, register_prefix
+from .registry import MethodSpec, register_method, register_prefix
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite
 
@@ -405,17 +405,18 @@ SCIPY = {
 
 def _register_all() -> None:
     for name, summary in NEVERGRAD.items():
-        register(f"nevergrad:{name}", NevergradOptions, summary, library="nevergrad", module="nevergrad",
+        register_method(f"nevergrad:{name}", NevergradOptions, summary, library="nevergrad", module="nevergrad",
                  extra="nevergrad")(_nevergrad(name))  # fmt: skip
     register_prefix("nevergrad", _nevergrad_spec)
     for name, (_, summary) in PYGMO.items():
-        register(f"pygmo:{name}", PygmoOptions, summary, library="pygmo", module="pygmo", extra="pygmo")(_pygmo(name))
+        register_method(f"pygmo:{name}", PygmoOptions, summary, library="pygmo", module="pygmo",
+                        extra="pygmo")(_pygmo(name))  # fmt: skip
     for name, (_, summary) in OPTUNA.items():
         ignores = () if name == "cmaes" else ("sigma0",)
-        register(f"optuna:{name}", OptunaOptions, summary, library="optuna", module="optuna", extra="optuna",
+        register_method(f"optuna:{name}", OptunaOptions, summary, library="optuna", module="optuna", extra="optuna",
                  deterministic=name == "qmc", ignores=ignores)(_optuna(name))  # fmt: skip
     for name, summary in SCIPY.items():
-        register(f"scipy:{name}", ScipyGlobalOptions, summary, library="scipy", module="scipy",
+        register_method(f"scipy:{name}", ScipyGlobalOptions, summary, library="scipy", module="scipy",
                  deterministic=name in ("direct", "shgo"))(_scipy(name))  # fmt: skip
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
-from .registry import method_spec, register
+from .registry import method_spec, register_method
 
 __all__ = ["AutoOptions", "auto_choice"]
 
@@ -101,7 +101,7 @@ def auto_choice(problem, opts: AutoOptions | None = None) -> str:
     return opts.small if problem.n_var <= opts.small_dim else opts.large
 
 
-@register("auto", AutoOptions, "picks a method from the problem's constraints and dimension (mbh, de or cmaes) "
+@register_method("auto", AutoOptions, "picks a method from the problem's constraints and dimension (mbh, de or cmaes) "
           "and gives it the whole budget")  # fmt: skip
 def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions):
     name = auto_choice(obj.problem, opts)

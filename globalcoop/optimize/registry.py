@@ -15,7 +15,7 @@ from .._registry import Registry
 from ..errors import GlobalcoopError
 
 __all__ = ["MethodSpec", "OptionInfo", "did_you_mean", "method_options", "method_spec", "method_summary", "methods",
-           "parse_options", "register", "register_method", "register_prefix"]  # fmt: skip
+           "parse_options", "register_method", "register_prefix"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,14 @@ def register_method(
 
 
 #: The internal spelling of :func:`register_method`.
-register = register_method
+def __getattr__(name: str):
+    if name == "register":  # the former name of register_method, kept for one release
+        import warnings
+
+        warnings.warn("globalcoop.optimize.registry.register is now register_method; the old name goes in the next "
+                      "release", DeprecationWarning, stacklevel=2)  # fmt: skip
+        return register_method
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register_variants(solve: Callable[..., tuple[int, str]], *variants: tuple[str, type, str]) -> None:

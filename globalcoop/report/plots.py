@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_path
-from ..evaluator import CostEvaluator
+from ..robots.evaluator import CostEvaluator
 from .stats import DELTAS, best_so_far, reference_costs, runtimes
 from .suite import BEST_2009, ECDF_PRECISIONS, coco_columns
 

@@ -14,7 +14,7 @@ import pandas as pd
 from scipy import stats
 
 from ..optimize.registry import method_spec
-from ..targets import best_known_for
+from ..robots.targets import best_known_for
 
 __all__ = [
     "DELTAS",

@@ -12,8 +12,8 @@ from .._checks import choice, integer
 from .._io import atomic_write, remove_stale_temporaries
 from ..errors import GlobalcoopError
 from ..experiment.store import directory_scenarios
-from ..montecarlo import FILTERS, MAX_TRIALS, validate, validation_row
-from ..scenario import get_scenario
+from ..robots.montecarlo import FILTERS, MAX_TRIALS, validate, validation_row
+from ..robots.scenario import get_scenario
 from .tables import load_runs
 
 __all__ = ["GAPS", "validate_runs", "validation_markdown"]

@@ -29,7 +29,7 @@ from globalcoop.report.suite import (
     suite_table,
 )
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 
 
 def test_bbob_fopt_is_the_value_at_each_functions_optimum(tmp_path, monkeypatch):

@@ -221,7 +221,7 @@ def test_a_libraries_warnings_go_to_its_runs_record_not_the_terminal(tmp_path, m
                 {"category": "DeprecationWarning", "message": "deprecated thing", "count": 1},
             ]
         else:
-            assert "warnings" not in r and r["error"] is None
+            assert "warnings" not in r and r["error"] is None, (r["method"], r.get("warnings"))
 
 
 def test_a_seed_subset_is_the_start_of_the_full_grid(tmp_path, capsys):
@@ -298,7 +298,7 @@ def test_records_equal_on_a_real_dask_cluster(tmp_path):
 
 def test_experiments_run_script(tmp_path):
     p = write(tmp_path, SMALL.replace("seeds = 2", "seeds = [7]").replace('"cmaes", "de"', '"de"'))
-    script = Path(__file__).parents[1] / "experiments" / "run.py"
+    script = Path(__file__).parents[2] / "experiments" / "run.py"
     r = subprocess.run(
         [sys.executable, str(script), str(p), "--out", str(tmp_path / "o"), "--quiet"], capture_output=True
     )

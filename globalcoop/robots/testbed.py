@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import integer
-from .errors import GlobalcoopError, ScenarioError
+from .._checks import integer
+from ..errors import GlobalcoopError, ScenarioError
 from .problem import TrajectoryProblem
 from .scenario import PAPER_NUMBERS, Scenario, register_scenario_resolver
 

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._checks import boolean
+from .._checks import boolean
 from .evaluator import CostEvaluator
 from .scenario import Scenario
 

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import check_name, field_error, function, instance, integer
-from ._checks import path as as_path
-from ._registry import Registry
-from .errors import GlobalcoopError, ScenarioError
-from .model import arc_inputs
+from .._checks import check_name, field_error, function, instance, integer
+from .._checks import path as as_path
+from .._registry import Registry
+from ..errors import GlobalcoopError, ScenarioError
+from ..model import arc_inputs
 
 __all__ = [
     "Scenario",
@@ -509,7 +509,7 @@ def get_scenario(name: str) -> Scenario:
 
     ``"case1"`` (equilateral triangle), ``"case2"`` (co-linear), a family
     instance ``"<family>-<split>-<i>"`` such as ``"crossing-test-3"``
-    (:mod:`globalcoop.testbed`), or any name a plugin registered.
+    (:mod:`globalcoop.robots.testbed`), or any name a plugin registered.
 
     Examples
     --------

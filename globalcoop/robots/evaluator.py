@@ -18,9 +18,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._checks import field_error, instance
-from .errors import GlobalcoopError, ScenarioError
-from .model import (
+from .._checks import field_error, instance
+from ..errors import GlobalcoopError, ScenarioError
+from ..model import (
     GOAL_TOL,
     arc_inputs,
     complex_step_rows,
@@ -174,7 +174,7 @@ class Rollout:
 def compiled_available() -> bool:
     """Whether the compiled kernel (numba) can be used here; ``backend="auto"`` falls back to numpy without it."""
     try:
-        from . import _kernel  # noqa: F401
+        from .. import _kernel  # noqa: F401
     except ImportError:
         return False
     return True
@@ -425,7 +425,7 @@ def _notice_compilation(kind: str) -> None:
     if _COMPILE_NOTICE[kind]:
         return
     _COMPILE_NOTICE[kind] = True
-    from . import _kernel
+    from .. import _kernel
 
     # numba keeps compiled code beside the module (``__pycache__``), or in ``NUMBA_CACHE_DIR``
     folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
@@ -441,7 +441,7 @@ _NO_COVS = {np.dtype(t): np.zeros((0, 0, 0, 0), dtype=t) for t in (np.float64, n
 @functools.cache
 def kernel_modules():
     """The compiled modules, imported once (a dispatcher kept on an evaluator would be pickled to workers)."""
-    from . import _kernel, _lanes
+    from .. import _kernel, _lanes
 
     return _kernel, _lanes
 
@@ -458,7 +458,7 @@ class _CompiledEvaluator(CostEvaluator):
     _BACKEND = "numba"
 
     def __init__(self, scenario: Scenario, backend: str = "auto") -> None:
-        from . import _kernel
+        from .. import _kernel
 
         _notice_compilation("evaluations")
         self._arrays = _kernel.scenario_arrays(scenario)

@@ -14,7 +14,7 @@ in its own unit, every goal missed by at most ``eq_tol`` (1e-4 m, the CEC
 
 The generic classes (``BatchProblem``, ``BatchEvaluation``,
 ``SmoothConstraints``, ``FunctionProblem``) live in
-:mod:`globalcoop.optimize.problem`; they are importable from here too.
+:mod:`globalcoop.optimize.problem`.
 """
 
 from __future__ import annotations
@@ -23,31 +23,30 @@ import math
 
 import numpy as np
 
-from ._checks import instance, number
-from .errors import GlobalcoopError
-from .evaluator import VIOLATION_COLUMNS, CostEvaluator, kernel_modules
-from .montecarlo import MonteCarloObjective
-from .optimize.base import GRADIENT_COST
-from .optimize.problem import (
+from .._checks import instance, number
+from ..errors import GlobalcoopError
+from ..optimize.base import GRADIENT_COST
+from ..optimize.problem import (
     EQ_TOL,
     INEQ_TOL,
     BatchEvaluation,
     BatchProblem,
-    FunctionProblem,
     SmoothConstraints,
     as_problem,
 )
+from .evaluator import VIOLATION_COLUMNS, CostEvaluator, kernel_modules
+from .montecarlo import MonteCarloObjective
 from .perturbed import PerturbedObjective
 from .scenario import Scenario
 
-__all__ = ["BatchEvaluation", "BatchProblem", "FunctionProblem", "SmoothConstraints", "TrajectoryProblem"]
+__all__ = ["CONSTRAINT_MODES", "OBJECTIVES", "TrajectoryProblem"]
 
 CONSTRAINT_MODES = ("repair", "penalty")
 
 
 #: What a trajectory problem minimises: the planned ``ln det P_m``, its Monte-Carlo (filter-run) estimate, or
 #: the planned cost averaged over the inputs' noise, to second order or over unscented sigma points
-#: (:mod:`globalcoop.perturbed`).
+#: (:mod:`globalcoop.robots.perturbed`).
 OBJECTIVES = ("planned", "monte-carlo", "perturbed", "unscented")
 
 
@@ -77,13 +76,13 @@ class TrajectoryProblem(BatchProblem):
     objective : {"planned", "monte-carlo", "perturbed", "unscented"}
         ``"planned"``: the cost is ``C(U) = ln det P_m`` of the noise-free
         EKF. ``"perturbed"``: ``C`` averaged over the inputs' per-segment
-        noise to second order (:class:`~globalcoop.perturbed.PerturbedObjective`,
+        noise to second order (:class:`~globalcoop.robots.perturbed.PerturbedObjective`,
         ``4nm + 1`` evaluator rows an evaluation, deterministic; no exact
         gradients); ``"unscented"``: the same average as the mean over the
         unscented transform's sigma points (positive weights; docs/model.md).
         ``"monte-carlo"``: the cost is the empirical ``ln det`` of the final
         errors of ``trials`` simulated runs of ``filter`` on ``U``
-        (:class:`~globalcoop.montecarlo.MonteCarloObjective`, what
+        (:class:`~globalcoop.robots.montecarlo.MonteCarloObjective`, what
         :func:`~globalcoop.validate` measures), on draws fixed by ``seed``
         (common random numbers: deterministic, and every candidate sees the
         same luck). One evaluation runs ``trials`` simulations

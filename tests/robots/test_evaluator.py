@@ -19,7 +19,7 @@ from globalcoop.model import (
     shear_propagate,
 )
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 
 
 def scenarios():

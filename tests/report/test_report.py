@@ -90,7 +90,7 @@ def test_median_difference_interval_by_hand():
 
 
 def test_instances_table_by_hand(tmp_path, monkeypatch):
-    monkeypatch.setattr("globalcoop.targets._table", dict)  # references: the best run of each scenario
+    monkeypatch.setattr("globalcoop.robots.targets._table", dict)  # references: the best run of each scenario
     recs = [rec("a", s, f) for s, f in zip((1, 2, 3), (-56.0, -55.0, -54.0), strict=True)]
     recs += [rec("b", s, f) for s, f in zip((1, 2, 3), (-55.9, -55.8, -55.7), strict=True)]
     recs += [rec("a", s, f, scenario="case2") for s, f in zip((1, 2, 3), (-50.0, -50.0, -50.0), strict=True)]
@@ -113,7 +113,7 @@ def test_instances_table_by_hand(tmp_path, monkeypatch):
 
 
 def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
-    monkeypatch.setattr("globalcoop.targets._table", dict)  # no best-known shipped: the best run is the reference
+    monkeypatch.setattr("globalcoop.robots.targets._table", dict)  # no best-known shipped: the best run is reference
     df = report.load_runs(write_runs(tmp_path, hand_made()))
     t = report.summary_table(df).set_index("method")
     cm = np.array([-56.0, -55.5, -57.0, -55.2, -56.5])

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import instance
-from .errors import GlobalcoopError
+from .._checks import instance
+from ..errors import GlobalcoopError
 from .problem import TrajectoryProblem
 from .scenario import get_scenario, scenario_from_dict
 from .testbed import families  # noqa: F401  (registers the families' instance names)

@@ -61,7 +61,7 @@ def test_every_method_ends_strictly_feasible_on_a_constrained_problem(method):
     prob = gc.FunctionProblem(f, BOX, ineq=ineq, eq=eq)
     r = gc.minimize(prob, method, budget=budget_of(method), seed=3)
     assert r.nfev <= budget_of(method)
-    if method == "nevergrad:NGOpt" and r.status == gc.Status.FAILED:  # its numpy-2.4 bug (tests/test_peers.py)
+    if method == "nevergrad:NGOpt" and r.status == gc.Status.FAILED:  # its numpy-2.4 bug (tests/optimize/test_peers.py)
         assert "0-dimensional" in r.message
         return
     assert r.status != gc.Status.FAILED, r.message

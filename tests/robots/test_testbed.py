@@ -11,8 +11,8 @@ from oracle import oracle_cost, oracle_strictly_feasible
 
 import globalcoop as gc
 from globalcoop.cli import main
-from globalcoop.targets import best_known_names, best_known_table, check_record
-from globalcoop.testbed import FAMILIES, instance, parse_instance_name
+from globalcoop.robots.targets import best_known_names, best_known_table, check_record
+from globalcoop.robots.testbed import FAMILIES, instance, parse_instance_name
 
 FIRST = {f: gc.instances(f, 6, split="test") + gc.instances(f, 6, split="train") for f in gc.families()}
 
@@ -131,7 +131,7 @@ def test_unknown_best_known_is_a_value_error():
 
 
 # ------------------------------------------------------------ committed results
-RESULTS = Path(__file__).resolve().parent.parent / "results"
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
 @pytest.mark.parametrize("experiment", ["paper", "heldout"])

@@ -91,7 +91,8 @@ def test_a_method_whose_library_is_absent_is_listed_with_its_install_command(cap
     from dataclasses import dataclass
 
     from globalcoop.cli import main
-    from globalcoop.optimize.registry import REGISTRY, register
+    from globalcoop.optimize.registry import REGISTRY
+    from globalcoop.optimize.registry import register_method as register
 
     @dataclass(frozen=True)
     class NoOptions(gc.Options):

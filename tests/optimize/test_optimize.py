@@ -8,7 +8,7 @@ from oracle import oracle_strictly_feasible, oracle_worst_violations
 
 import globalcoop as gc
 from globalcoop.optimize import GRADIENT_COST, method_spec
-from globalcoop.problem import TrajectoryProblem
+from globalcoop.robots.problem import TrajectoryProblem
 
 METHODS = gc.methods()
 #: the project's own methods (the peers, "<library>:<name>", are held to the contract, not to these tolerances)
@@ -67,7 +67,7 @@ def test_registry_lists_the_required_methods(capsys):
     assert {"cmaes", "ga", "de", "sa", "slsqp", "slsqp-fd", "slsqp-multistart"} <= set(METHODS)
     assert main(["methods"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
-    assert listed == list(METHODS)
+    assert listed == list(gc.methods())  # now: other tests' plugins may have registered more since collection
 
 
 @pytest.mark.parametrize("method", OWN)

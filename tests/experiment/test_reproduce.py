@@ -33,7 +33,7 @@ import pytest
 
 from globalcoop.experiment import RunSpec, load_experiment, run_one
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 #: (experiment, scenario, guess, method, constraints, seed index): cheap cells covering each method family
 CELLS = [

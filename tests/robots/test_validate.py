@@ -79,7 +79,7 @@ def test_validate_command(tmp_path, capsys):
 def test_too_few_trials_warn_and_the_bias_is_the_wishart_closed_form():
     import warnings
 
-    from globalcoop.montecarlo import TRIALS_PER_DIMENSION, empirical_logdet, sample_logdet_bias
+    from globalcoop.robots.montecarlo import TRIALS_PER_DIMENSION, empirical_logdet, sample_logdet_bias
 
     # the closed form against a direct simulation of Gaussian errors
     rng = np.random.default_rng(0)

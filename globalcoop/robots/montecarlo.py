@@ -33,12 +33,12 @@ import joblib
 import numpy as np
 from scipy import stats
 
-from ._checks import boolean, choice, instance, integer, seed_sequence, vector
-from ._workers import loky_parallel
-from .errors import GlobalcoopError
+from .._checks import boolean, choice, instance, integer, seed_sequence, vector
+from .._workers import loky_parallel
+from ..errors import GlobalcoopError
+from ..filters import UPDATES, predict, ranges
+from ..model import euler_poses, euler_step
 from .evaluator import CostEvaluator
-from .filters import UPDATES, predict, ranges
-from .model import euler_poses, euler_step
 from .scenario import Scenario
 
 __all__ = [
@@ -467,13 +467,17 @@ def validate(
             f"U: the {filter} broke down in {int((~np.isfinite(err).all(axis=1)).sum())} of {trials} trials "
             f"(robots met, or the covariance lost definiteness) on scenario '{scenario.name}'"
         )
-    d = err.shape[1]
-    n = scenario.n_robots
+    return _summary(scenario, U, err, Pf, est, np.random.default_rng(children[-1]), bootstrap, tracking, filter,
+                    seed if isinstance(seed, (int, np.integer)) else None)  # fmt: skip
 
+
+def _summary(scenario, U, err, Pf, est, brng, bootstrap, tracking, filter, seed) -> Validation:
+    """The :class:`Validation` of the trials' final errors ``err`` (T, 3n), covariances ``Pf`` and estimates ``est``."""
+    trials, d = err.shape
+    n = scenario.n_robots
     nees = np.einsum("ti,ti->t", err, np.linalg.solve(Pf, err[..., None])[..., 0])
     observable, unobservable = _nees_split(err, Pf, est)
     pos2 = (err.reshape(-1, n, 3)[..., :2] ** 2).sum(axis=-1).mean(axis=1)  # per trial, mean over robots
-    brng = np.random.default_rng(children[-1])
     idx = brng.integers(0, trials, (bootstrap, trials))
     boot_ld = empirical_logdet(err[idx])
     boot_rms = np.sqrt(pos2[idx].mean(axis=1))
@@ -509,7 +513,7 @@ def validate(
         rms_interval=q95(boot_rms),
         trials=int(trials),
         tracking=bool(tracking),
-        seed=seed if isinstance(seed, (int, np.integer)) else None,
+        seed=seed,
         filter=filter,
         logdet_bias=sample_logdet_bias(int(trials), d),
         enough_trials=bool(trials >= TRIALS_PER_DIMENSION * d),
@@ -526,7 +530,7 @@ def sample_logdet_bias(trials: int, dim: int) -> float:
 
     Examples
     --------
-    >>> from globalcoop.montecarlo import sample_logdet_bias
+    >>> from globalcoop.robots.montecarlo import sample_logdet_bias
     >>> round(sample_logdet_bias(50, 15), 2), round(sample_logdet_bias(1000, 15), 2)
     (-2.76, -0.12)
     """

@@ -125,7 +125,7 @@ my-pair = ["straight", "half-speed"]
 
 def guide_plugin() -> str:
     """The plugin example of docs/guide.md, as a user would copy it (its registrations without ``replace``)."""
-    guide = (Path(__file__).parents[1] / "docs" / "guide.md").read_text()
+    guide = (Path(__file__).parents[2] / "docs" / "guide.md").read_text()
     block = next(b for b in guide.split("```python\n")[1:] if b.startswith("# myplug.py"))
     return block.split("```")[0]
 
@@ -150,7 +150,7 @@ def test_the_guides_plugin_example_runs_on_a_dask_cluster_as_in_loky_workers(tmp
         return {(r["guess"], r["seed"]): (r["fun"], r["nfev"], r["x"]) for r in recs}
 
     from globalcoop.optimize.registry import REGISTRY
-    from globalcoop.scenario import _GUESSES, _SCENARIOS
+    from globalcoop.robots.scenario import _GUESSES, _SCENARIOS
 
     before = [(r, dict(r._items)) for r in (REGISTRY, _SCENARIOS, _GUESSES)]
     try:
@@ -253,7 +253,7 @@ def test_a_plugin_imported_again_registers_again_as_daskss_upload_does(tmp_path,
         importlib.reload(mod)  # what distributed's upload_file does after importing: no "already registered"
     finally:
         from globalcoop.optimize.registry import REGISTRY
-        from globalcoop.scenario import _GUESSES, _SCENARIOS
+        from globalcoop.robots.scenario import _GUESSES, _SCENARIOS
 
         REGISTRY.remove("strict-search")
         _SCENARIOS.remove("strict-pair")

@@ -10,9 +10,10 @@ import pytest
 from oracle import oracle_run
 
 import globalcoop as gc
-from globalcoop.problem import FunctionProblem, TrajectoryProblem
+from globalcoop.optimize import FunctionProblem
+from globalcoop.robots.problem import TrajectoryProblem
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 GOOD = (DATA / "uneven.toml").read_text()
 
 

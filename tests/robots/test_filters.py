@@ -10,7 +10,7 @@ from oracle import oracle_filter_trial
 
 import globalcoop as gc
 from globalcoop.cli import main
-from globalcoop.montecarlo import CHUNK, FILTERS, Noise, _chunk, simulate
+from globalcoop.robots.montecarlo import CHUNK, FILTERS, Noise, _chunk, simulate
 
 FAST = pytest.mark.parametrize("filter", FILTERS)
 

@@ -1,8 +1,8 @@
 """Plan, then refine: a planned optimum refined on a noise-aware objective, within one evaluation budget.
 
 The planned cost ``ln det P_m`` is cheap and smooth; the Monte-Carlo objective
-(what a filter really achieves, :mod:`globalcoop.montecarlo`) is about 240
-times dearer, and the perturbed plan (:mod:`globalcoop.perturbed`) some 49
+(what a filter really achieves, :mod:`globalcoop.robots.montecarlo`) is about 240
+times dearer, and the perturbed plan (:mod:`globalcoop.robots.perturbed`) some 49
 times. :func:`plan_then_refine` spends a share of one budget planning on the
 cheap cost and the rest refining its optimum on the dear one; to start a
 refinement from an earlier experiment's optimum instead, pass
@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import instance, integer, number, seed_sequence
-from .errors import GlobalcoopError
-from .optimize import Result, minimize
+from .._checks import instance, integer, number, seed_sequence
+from ..errors import GlobalcoopError
+from ..optimize import Result, minimize
 from .problem import TrajectoryProblem
 
 __all__ = ["plan_then_refine"]

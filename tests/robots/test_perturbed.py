@@ -8,7 +8,7 @@ import pytest
 from oracle import oracle_perturbed, oracle_unscented
 
 import globalcoop as gc
-from globalcoop.perturbed import PerturbedObjective, input_sigmas
+from globalcoop.robots.perturbed import PerturbedObjective, input_sigmas
 
 CRITERIA = [("perturbed", False, oracle_perturbed), ("unscented", True, oracle_unscented)]
 

@@ -1,0 +1,17 @@
+"""Shared by every test folder: the helper modules beside this file, on ``sys.path``.
+
+The tests mirror the packages (``optimize/``, ``experiment/``, ``report/``,
+``robots/``; the cross-cutting ones here). Their helpers stay in this
+folder: ``oracle.py`` (the paper's equations step by step), and
+``scenario_files.py`` (scenario files as text); ``data/`` holds the files
+they read.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+TESTS = Path(__file__).resolve().parent
+if str(TESTS) not in sys.path:  # `import oracle` from any folder
+    sys.path.insert(0, str(TESTS))
