@@ -25,7 +25,7 @@ import os
 import sys
 from pathlib import Path
 
-from globalcoop.experiment.execute import record_cell
+from globalcoop.experiment.cell import record_cell
 
 RENAMES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
 

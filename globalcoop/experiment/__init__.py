@@ -3,10 +3,12 @@
 - :mod:`~globalcoop.experiment.spec`: the experiment file, its field checks and the grid;
 - :mod:`~globalcoop.experiment.plugins`: modules an experiment imports for its registrations;
 - :mod:`~globalcoop.experiment.store`: the run directory and its records (the one reader and writer);
-- :mod:`~globalcoop.experiment.execute`: one run as a record, the grid, the loky and Dask backends.
+- :mod:`~globalcoop.experiment.cell`: one cell of the grid as a value (:class:`Cell`) and its identity;
+- :mod:`~globalcoop.experiment.execute`: a cell's run as a record, the grid, the loky and Dask backends.
 """
 
-from .execute import LOKY_IDLE_TIMEOUT, SCHEDULER_TIMEOUT, run_experiment, run_one
+from .cell import Cell
+from .execute import LOKY_IDLE_TIMEOUT, SCHEDULER_TIMEOUT, run_cell, run_experiment, run_one
 from .plugins import Plugin, load_plugin
 from .spec import Experiment, ExperimentError, RunSpec, check_scheduler_address, load_experiment
 from .store import (
@@ -28,6 +30,7 @@ __all__ = [
     "RUNS_FILE",
     "RUN_KEY",
     "SCHEDULER_TIMEOUT",
+    "Cell",
     "Experiment",
     "ExperimentError",
     "Plugin",
@@ -41,6 +44,7 @@ __all__ = [
     "read_manifest",
     "read_runs",
     "record_key",
+    "run_cell",
     "run_experiment",
     "run_one",
     "scan_runs",

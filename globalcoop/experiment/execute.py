@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import json
 import math
 import os
@@ -35,13 +34,13 @@ from ..catalogue import get_problem
 from ..errors import GlobalcoopError
 from ..optimize import minimize, start_point
 from ..optimize.ecosystem import CocoProblem
-from ..optimize.problem import EQ_TOL, INEQ_TOL
 from ..optimize.registry import method_spec
 from ..robots.evaluator import CostEvaluator
 from ..robots.problem import TrajectoryProblem
 from ..robots.scenario import Scenario
+from .cell import Cell, record_cell
 from .plugins import Plugin, import_plugins
-from .spec import MC_KEYS, OWN, Experiment, RunSpec, check_scheduler_address, fingerprint
+from .spec import MC_KEYS, Experiment, RunSpec, check_scheduler_address
 from .store import (
     MANIFEST,
     RUNS_FILE,
@@ -62,7 +61,7 @@ from .store import (
     warning_summary,
 )
 
-__all__ = ["LOKY_IDLE_TIMEOUT", "SCHEDULER_TIMEOUT", "run_experiment", "run_one"]
+__all__ = ["LOKY_IDLE_TIMEOUT", "SCHEDULER_TIMEOUT", "run_cell", "run_experiment", "run_one"]
 
 #: Seconds to reach a Dask scheduler before giving up.
 SCHEDULER_TIMEOUT = 10.0
@@ -87,6 +86,26 @@ def _worker_init(plugins: tuple[Plugin, ...]) -> None:
     import_plugins(plugins)
 
 
+def run_cell(cell: Cell) -> dict:
+    """The run of ``cell`` as a flat record; a method that raises is recorded with its ``error``, never raised.
+
+    ``feasible`` in the record is the strict test under the cell's rule,
+    and ``violations`` holds the largest violation of each constraint. Under
+    the Monte-Carlo objective ``fun`` is its in-sample estimate, and
+    ``simulations`` counts the filter runs spent. A COCO problem's run is
+    also logged by cocoex's observer where the cell says (``coco_log``, in
+    ``<method>/``, for cocopp). The record keeps the cell's :attr:`~Cell.id`.
+    """
+    return _record(cell) | {"cell": cell.id}
+
+
+def _record(cell: Cell) -> dict:
+    base, body = (_problem_run if isinstance(cell.problem, str) else _trajectory_run)(cell)
+    if cell.plugins:  # a record says which version of each plugin made it
+        base["versions"] = {f"plugin:{p.name}": p.version for p in cell.plugins} | base["versions"]
+    return base | _recorded(body)
+
+
 def run_one(
     exp_name: str,
     scenario: Scenario | str,
@@ -101,34 +120,16 @@ def run_one(
     timeout_s: float | None = None,
     plugins: tuple[Plugin, ...] = (),
 ) -> dict:
-    """One run as a flat record; a method that raises is recorded with its ``error``, never raised.
+    """One run as a flat record, from its parts: :func:`run_cell` of the :class:`Cell` they make.
 
-    ``feasible`` in the record is the strict test with ``tolerances``
-    (``ineq_tol``, ``eq_tol``; those absent or None: the problem's own rule), and
-    ``violations`` holds the largest violation of each constraint kind.
-    ``objective``: :class:`TrajectoryProblem`'s ``objective`` and Monte-Carlo
-    settings (empty: planned). Under the Monte-Carlo objective ``fun`` is its
-    in-sample estimate, and ``simulations`` counts the filter runs spent.
-
-    ``scenario`` may instead be a problem's catalogue name
-    (:func:`~globalcoop.get_problem`): the run then uses the problem's own
-    constraints and start (``spec.constraints == "own"``, ``spec.guess == "start"``).
-    ``coco_log``: a folder under which a COCO problem's run is also logged
-    by cocoex's observer (in ``<method>/``, for cocopp). ``timeout_s``:
-    seconds a run's method may take (:func:`~globalcoop.minimize`'s).
-    ``plugins``: the experiment's, whose versions the record keeps.
+    ``tolerances``: ``ineq_tol``, ``eq_tol`` (absent or None: the problem's
+    own rule); ``cell``: the id the record keeps, if any. The runner itself
+    builds cells (:meth:`Cell.of`) and calls :func:`run_cell`.
     """
     tolerances = {k: v for k, v in (tolerances or {}).items() if v is not None}
-    objective = dict(objective or {})
-    if isinstance(scenario, str):
-        base, body = _problem_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, coco_log,
-                                  timeout_s)  # fmt: skip
-    else:
-        base, body = _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective,
-                                     timeout_s)  # fmt: skip
-    if plugins:  # a record says which version of each plugin made it
-        base["versions"] = {f"plugin:{p.name}": p.version for p in plugins} | base["versions"]
-    return base | _recorded(body) | ({"cell": cell} if cell else {})
+    made = Cell(exp_name, fingerprint, scenario, spec, budget, options, tolerances, objective=dict(objective or {}),
+                timeout_s=timeout_s, coco_log=coco_log, plugins=plugins)  # fmt: skip
+    return _record(made) | ({"cell": cell} if cell else {})
 
 
 def _check_coco_folder(folder: Path) -> None:
@@ -163,12 +164,13 @@ def _recorded(body: Callable[[], dict]) -> dict:
     return rec
 
 
-def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, fingerprint, objective, timeout_s=None):
+def _trajectory_run(cell: Cell):
     """The record base of a trajectory problem's run, and the run (which completes the base)."""
+    scenario, spec, budget, options, objective = cell.problem, cell.spec, cell.budget, cell.options, cell.objective
     U0 = scenario.initial_guess(spec.guess)
     initial = jsonable(CostEvaluator(scenario).cost(U0))
     base = record_base(
-        exp_name, fingerprint, spec, budget, options, initial, _versions(method_spec(spec.method).library)
+        cell.experiment, cell.fingerprint, spec, budget, options, initial, _versions(method_spec(spec.method).library)
     )
     monte_carlo = objective.get("objective") == "monte-carlo"
     if objective:
@@ -176,7 +178,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
                  "objective_options": {k: objective.get(k) for k in MC_KEYS} if monte_carlo else {}}  # fmt: skip
 
     def body() -> dict:
-        prob = TrajectoryProblem(scenario, spec.constraints, **tolerances, **objective)
+        prob = TrajectoryProblem(scenario, spec.constraints, **cell.tolerances, **objective)
         if monte_carlo:  # the settings in force, defaults included
             mc = prob.monte_carlo
             base["objective_options"] = {k: getattr(mc, k) for k in MC_KEYS}
@@ -185,7 +187,7 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
             base["initial_cost"] = jsonable(float(prob.perturbed(U0[None])[0]))
         r = minimize(
             prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
-            catch=USER_FAILURES, timeout_s=timeout_s,
+            catch=USER_FAILURES, timeout_s=cell.timeout_s,
         )  # fmt: skip
         rec = run_record(r)
         rec["tolerance_rule"] = prob.tolerance_rule
@@ -197,13 +199,15 @@ def _trajectory_run(exp_name, scenario, spec, budget, options, tolerances, finge
     return base, body
 
 
-def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint, coco_log=None, timeout_s=None):
+def _problem_run(cell: Cell):
     """The record base of a catalogue problem's run (not a trajectory problem), and the run."""
-    base = record_base(exp_name, fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library))
+    name, spec, budget, options, coco_log = cell.problem, cell.spec, cell.budget, cell.options, cell.coco_log
+    base = record_base(cell.experiment, cell.fingerprint, spec, budget, options, None,
+                       _versions(method_spec(spec.method).library))  # fmt: skip
 
     def body() -> dict:
         prob = get_problem(name)
-        for k, v in tolerances.items():  # the experiment's strict tolerances, where set, hold for every problem
+        for k, v in cell.tolerances.items():  # the experiment's strict tolerances, where set, hold for every problem
             setattr(prob, k, v)
         x0 = start_point(prob, spec.seed)
         logged = coco_log is not None and isinstance(prob, CocoProblem)
@@ -213,7 +217,7 @@ def _problem_run(exp_name, name, spec, budget, options, tolerances, fingerprint,
             prob.observe(folder / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
             r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
-                         catch=USER_FAILURES, timeout_s=timeout_s)  # fmt: skip
+                         catch=USER_FAILURES, timeout_s=cell.timeout_s)  # fmt: skip
         finally:
             if logged:
                 prob.close()
@@ -446,7 +450,7 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
         why = f" (plugin {moved[0]!r} changed: version {was[moved[0]]} -> {now[moved[0]]})"
         changed = list(scan.lines)
     elif not set_all:
-        cells = {s.key: cell_id(exp, s) for s in exp.grid()}
+        cells = {s.key: Cell.of(exp, s).id for s in exp.grid()}
         defined = (old or {}).get("scenarios") or {}
         for no, r in zip(scan.lines, scan.records, strict=True):
             key = record_key(r)
@@ -455,75 +459,6 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
             if key not in cells or record_cell(r, defined) != cells[key]:
                 changed.append(no)
     return {"set_aside": set_all, "rejected": scan.rejected, "changed": changed, "why": why}
-
-
-def cell_id(exp: Experiment, spec: RunSpec) -> str:
-    """The identity of one cell of ``exp``'s grid: everything its run depends on, as 16 hex digits.
-
-    Problem (a scenario's definition, or a catalogue name), guess, method and
-    its options, mode, seed, budget, tolerances and objective. A record keeps
-    it (``cell``); a resumed run reuses a record only if its cell is the same.
-    """
-    sc = exp.scenarios.get(spec.scenario)
-    return _cell(
-        sc.to_dict() if sc is not None else spec.scenario,
-        spec, exp.methods[spec.method], exp.budget_of(spec), cell_tolerances(exp, spec), exp.objective, exp.timeout_s,
-    )  # fmt: skip
-
-
-@functools.lru_cache(maxsize=4096)
-def problem_tolerances(name: str) -> tuple[float, float]:
-    """A catalogue problem's own strict tolerances ``(ineq_tol, eq_tol)``, by its kind's rule.
-
-    A tolerance on constraints the problem does not have changes nothing, so
-    it reads as the trajectory model's (:data:`INEQ_TOL`, :data:`EQ_TOL`): the
-    cells of unconstrained problems keep the identity they had before each
-    kind of problem had its own rule.
-    """
-    prob = get_problem(name)
-    return (prob.ineq_tol if prob.n_ieq else INEQ_TOL), (prob.eq_tol if prob.n_eq else EQ_TOL)
-
-
-def cell_tolerances(exp: Experiment, spec: RunSpec) -> dict[str, float]:
-    """The strict tolerances cell ``spec`` runs under: the experiment's where set, else its problem's own rule.
-
-    A cell's identity holds them, so a run made under another rule (the
-    rule of a problem's kind changed, or the experiment's) is run again.
-    """
-    own = (INEQ_TOL, EQ_TOL) if spec.scenario in exp.scenarios else problem_tolerances(spec.scenario)
-    return {"ineq_tol": own[0] if exp.ineq_tol is None else exp.ineq_tol,
-            "eq_tol": own[1] if exp.eq_tol is None else exp.eq_tol}  # fmt: skip
-
-
-def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
-    """A record's cell: its own ``cell``, or for a record written before cells, rebuilt from what it says.
-
-    ``scenarios``: the run directory's scenario definitions (its manifest's).
-    Such an older record was made with the default tolerances.
-    """
-    if "cell" in record:
-        return record["cell"]
-    problem = scenarios.get(record["scenario"], record["scenario"] if record.get("constraints") == OWN else None)
-    if problem is None:
-        return None
-    objective = {"objective": record["objective"]} | (record.get("objective_options") or {}) if record.get(
-        "objective") else {}  # fmt: skip
-    spec = RunSpec(record["scenario"], record["guess"], record["method"], record["constraints"], record["seed"])
-    return _cell(problem, spec, record.get("options") or {}, record.get("budget"),
-                 {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}, objective)  # fmt: skip
-
-
-def _cell(problem, spec: RunSpec, options: dict, budget, tolerances: dict, objective: dict,
-          timeout_s: float | None = None) -> str:  # fmt: skip
-    d = {"problem": problem, "guess": spec.guess, "method": spec.method, "options": options,
-         "constraints": spec.constraints, "seed": spec.seed, "budget": budget}  # fmt: skip
-    if timeout_s is not None:  # no limit leaves older cells as they were
-        d["timeout_s"] = timeout_s
-    if tolerances != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:
-        d |= tolerances
-    if objective:
-        d["objective"] = objective
-    return fingerprint(d)
 
 
 @contextlib.contextmanager
@@ -552,24 +487,8 @@ def _terminate_cleanly(backend: str, n_jobs: int):
 
 
 def _execute(exp: Experiment, todo: list[RunSpec], n_jobs: int, backend: str, exp_out: Path) -> Iterator[dict]:
-    tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
-    calls = (
-        joblib.delayed(run_one)(
-            exp.name,
-            exp.scenarios.get(s.scenario, s.scenario),
-            s,
-            exp.budget_of(s),
-            exp.methods[s.method],
-            tols,
-            exp.fingerprint,
-            exp.objective,
-            cell_id(exp, s),
-            str(Path(exp_out) / "coco") if exp.coco_log else None,
-            exp.timeout_s,
-            exp.plugins,
-        )
-        for s in todo
-    )
+    coco_log = str(Path(exp_out) / "coco")
+    calls = (joblib.delayed(run_cell)(Cell.of(exp, s, coco_log)) for s in todo)
     if not todo:
         return iter(())
     if backend == "loky" and n_jobs == 1:

@@ -204,7 +204,7 @@ def test_problems_and_budgets_that_cannot_run_are_refused_when_the_experiment_is
 
 def test_a_cell_runs_under_its_problems_own_rule_and_its_identity_says_which():
     """Issue 35: each kind keeps its rule; the cells of problems without constraints keep their identity."""
-    from globalcoop.experiment.execute import cell_tolerances
+    from globalcoop.experiment.cell import cell_tolerances
     from globalcoop.experiment.spec import RunSpec
 
     exp = gc.Experiment(name="t", problems=["case1", "pymoo:g6", "pymoo:ackley"], methods=["de"], seeds=1, budget=50)
