@@ -193,21 +193,27 @@ def test_globalcoop_holds_few_public_modules_outside_its_packages():
     assert len(loose) <= 6, loose
 
 
-@pytest.mark.parametrize(("old", "new"), [
+MOVED = [
     ("globalcoop.scenario", "globalcoop.robots.scenario"), ("globalcoop.evaluator", "globalcoop.robots.evaluator"),
     ("globalcoop.problem", "globalcoop.robots.problem"), ("globalcoop.montecarlo", "globalcoop.robots.montecarlo"),
     ("globalcoop.testbed", "globalcoop.robots.testbed"), ("globalcoop.runner", "globalcoop.experiment"),
-])  # fmt: skip
-def test_the_former_paths_import_the_same_module_with_a_deprecation_warning(old, new):
-    code = (
-        "import warnings, importlib, sys; warnings.simplefilter('error', DeprecationWarning)\n"
-        f"try:\n    importlib.import_module({old!r})\nexcept DeprecationWarning as w:\n    print('warned', w)\n"
-        "warnings.simplefilter('ignore')\n"
-        f"print(importlib.import_module({old!r}) is importlib.import_module({new!r}), "
-        f"importlib.import_module({new!r}).__spec__.name == {new!r})"
-    )
+]  # fmt: skip
+
+
+def test_the_former_paths_import_the_same_module_with_a_deprecation_warning():
+    code = "import warnings, importlib, sys\n"
+    for old, new in MOVED:
+        code += (
+            "warnings.simplefilter('error', DeprecationWarning)\n"
+            f"try:\n    importlib.import_module({old!r})\nexcept DeprecationWarning as w:\n    print('warned', w)\n"
+            "warnings.simplefilter('ignore')\n"
+            f"print(importlib.import_module({old!r}) is importlib.import_module({new!r}), "
+            f"importlib.import_module({new!r}).__spec__.name == {new!r})\n"
+        )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert f"warned {old} moved to {new}" in out and out.rstrip().endswith("True True")
+    lines = out.splitlines()
+    for k, (old, new) in enumerate(MOVED):
+        assert lines[2 * k].startswith(f"warned {old} moved to {new}") and lines[2 * k + 1] == "True True", out
 
 
 def test_the_former_optimiser_core_and_register_warn():

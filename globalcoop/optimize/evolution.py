@@ -202,7 +202,7 @@ def _ga_sbx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOp
 
     native = opts.native_constraints
     if native is None:
-        native = getattr(obj.problem, "constraints", "penalty") != "penalty"
+        native = not obj.problem.penalty_mode
     native = native and obj.problem.n_constraints > 0
     cube = UnitCube(obj.lower, obj.upper)
     d = cube.d

@@ -182,6 +182,8 @@ class BatchProblem:
     tolerance_source: str = "the generic rule"
     penalty_weight: float = PENALTY_WEIGHT
     x0: np.ndarray | None = None
+    #: constraints met through the penalised objective (pymoo's GA does not then handle them): not so in repair mode
+    penalty_mode: bool = True
     #: indices of the coordinates that take whole values: every evaluation rounds them (see :func:`integer_indices`)
     integers: tuple[int, ...] = ()
 

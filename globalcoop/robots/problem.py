@@ -167,6 +167,7 @@ class TrajectoryProblem(BatchProblem):
         eq_tol = number(eq_tol, "eq_tol", 0.0)
         self.scenario = scenario
         self.constraints = constraints
+        self.penalty_mode = constraints == "penalty"
         self.penalty_weight = penalty_weight
         self.ineq_tol = ineq_tol
         self.eq_tol = eq_tol

@@ -278,3 +278,10 @@ def test_gradient_path_and_batch_path_agree_on_cost_and_feasibility(mode):
         assert sm.feasible == bool(ev.feasible[0])
         assert sm.cost == ev.cost[0] or (np.isinf(sm.cost) and np.isinf(ev.cost[0]))
         assert sm.violation == pytest.approx(ev.violation[0], abs=1e-15)
+
+
+def test_a_problem_says_whether_its_constraints_are_met_by_the_penalty():
+    """Issue 38: the GA asks the problem (``penalty_mode``) instead of reading the domain's mode string."""
+    sc = gc.get_scenario("case1")
+    assert TrajectoryProblem(sc, "penalty").penalty_mode and not TrajectoryProblem(sc, "repair").penalty_mode
+    assert FunctionProblem(lambda X: X.sum(1), ([0.0], [1.0])).penalty_mode
