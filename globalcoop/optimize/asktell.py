@@ -26,9 +26,9 @@ import numpy as np
 from .._checks import integer
 from ..errors import GlobalcoopError
 from .minimize import minimize
-from .problem import GENERIC_EQ_TOL, GENERIC_INEQ_TOL, BatchProblem
+from .problem import BatchProblem
 from .registry import method_spec, parse_options
-from .rows import as_rows, integer_indices
+from .rows import as_bounds, as_rows, integer_indices, violations_by_name
 
 __all__ = ["Optimizer"]
 
@@ -47,16 +47,14 @@ class _Asked(BatchProblem):
 
     name = "ask-tell"
 
-    def __init__(self, lower, upper, n_ieq: int, n_eq: int, ineq_tol, eq_tol, integers) -> None:
+    def __init__(self, lower, upper, n_ieq: int, n_eq: int, ineq_tol, eq_tol) -> None:
         super().__init__()
         self.lower, self.upper = lower, upper
         self.n_ieq, self.n_eq = n_ieq, n_eq
-        if ineq_tol is not None:
+        if ineq_tol is not None:  # else the generic rule, the class's
             self.ineq_tol = ineq_tol
         if eq_tol is not None:
             self.eq_tol = eq_tol
-        if integers is not None:
-            self.integers = integers
         self.requests: queue.Queue = queue.Queue(maxsize=1)
         self.replies: queue.Queue = queue.Queue(maxsize=1)
         # the told constraint values of points that may become the result's x, so its violations are read, not asked
@@ -92,11 +90,7 @@ class _Asked(BatchProblem):
         kept = self._kept.get(np.asarray(x, dtype=float).tobytes())
         if kept is None:  # not a point that could be the result's: asked like any other
             return super().violation_report(x)
-        G, H = kept
-        viol = np.concatenate([np.maximum(G, 0.0), np.abs(H)])
-        viol = np.where(np.isnan(viol), np.inf, viol)
-        names = [f"g{i + 1}" for i in range(self.n_ieq)] + [f"h{i + 1}" for i in range(self.n_eq)]
-        return dict(zip(names, map(float, viol), strict=True))
+        return violations_by_name(*kept)
 
 
 class Optimizer:
@@ -165,21 +159,14 @@ class Optimizer:
     ) -> None:
         method_spec(method)  # an unknown name raises here, not at the first ask
         parse_options(method, options)
-        try:
-            lower, upper = (np.atleast_1d(np.asarray(b, dtype=float)) for b in bounds)
-        except (TypeError, ValueError):
-            raise GlobalcoopError("bounds: expected (lower, upper) arrays of numbers") from None
+        lower, upper = as_bounds(bounds)
         budget = integer(budget, "budget", 1)
         n_ieq, n_eq = integer(n_ineq, "n_ineq", 0), integer(n_eq, "n_eq", 0)
         if (seed is not None and not isinstance(seed, (int, np.integer))) or isinstance(seed, bool):
             raise GlobalcoopError(f"seed: expected an int or None, got {seed!r}")
-        self._problem = _Asked(lower, upper, n_ieq, n_eq, ineq_tol, eq_tol, None)
+        self._problem = _Asked(lower, upper, n_ieq, n_eq, ineq_tol, eq_tol)
         if integers is not None:
             self._problem.integers = integer_indices(integers, self._problem)
-        if ineq_tol is None:
-            self._problem.ineq_tol = GENERIC_INEQ_TOL
-        if eq_tol is None:
-            self._problem.eq_tol = GENERIC_EQ_TOL
         self._problem.check()
         self._args = {
             "method": method, "bounds": (lower.tolist(), upper.tolist()), "budget": budget,
@@ -310,15 +297,12 @@ class Optimizer:
         for k, (X, F, G, H) in enumerate(state["told"]):
             if opt.done:
                 raise GlobalcoopError(f"resume: the run ended after {k} of {len(state['told'])} tell(s) on replay")
-            asked = opt.ask()
-            X = np.asarray(X, dtype=float).reshape(asked.shape if np.size(X) == asked.size else np.shape(X))
+            asked, X = opt.ask(), np.asarray(X, dtype=float)
             if X.shape != asked.shape or not np.array_equal(X, asked):
                 opt.close()
                 raise GlobalcoopError(f"resume: method {args['method']!r} asked another batch at tell {k + 1} on "
                                       "replay: its runs are not reproducible from the seed, so it cannot be resumed")
-            n = len(asked)
-            opt.tell(X, np.asarray(F, dtype=float).reshape(n), np.asarray(G, dtype=float).reshape(n, -1),
-                     np.asarray(H, dtype=float).reshape(n, -1))  # fmt: skip
+            opt.tell(X, F, G, H)  # nested lists, as state() wrote them: tell checks their shapes
         return opt
 
     # ------------------------------------------------------------------ the method's thread

@@ -299,11 +299,14 @@ class _Run:
         obj.callback = None  # and no callback can stop them
         if not self.ok:
             return
-        notes = [polish_integers(obj) if self.prob.integers and obj.best is not None else "",
-                 restore_feasibility(obj) if self.restore else ""]  # fmt: skip
-        for note in notes:
-            if note:
-                self.message = f"{self.message or 'done'}; {note}"
+        if self.prob.integers and obj.best is not None:
+            self._note(polish_integers(obj))
+        if self.restore:  # after the descent, whose evaluations it sees
+            self._note(restore_feasibility(obj))
+
+    def _note(self, note: str) -> None:
+        if note:
+            self.message = f"{self.message or 'done'}; {note}"
 
 
 #: Share of the budget kept for the descent over integer coordinates, and its cap in rounds of neighbours.

@@ -43,7 +43,7 @@ import numpy as np
 from .._checks import boolean, check_name, number
 from ..errors import GlobalcoopError
 from .constraints import from_scipy
-from .rows import as_rows, integer_indices, round_integers
+from .rows import as_bounds, as_rows, integer_indices, round_integers, violations_by_name
 
 __all__ = [
     "EQ_TOL",
@@ -348,10 +348,7 @@ class BatchProblem:
         if self.n_constraints == 0:
             return {}
         _, G, H = self._functions(self._check(np.asarray(x, dtype=float)[None]))
-        viol = np.concatenate([np.maximum(G[0], 0.0), np.abs(H[0])])
-        viol = np.where(np.isnan(viol), np.inf, viol)  # NaN is never satisfied
-        names = [f"g{i + 1}" for i in range(self.n_ieq)] + [f"h{i + 1}" for i in range(self.n_eq)]
-        return dict(zip(names, map(float, viol), strict=True))
+        return violations_by_name(G[0], H[0])
 
     def smooth_constraints(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost, constraints and (if ``jac``) their Jacobians at ``x``; see :class:`SmoothConstraints`.
@@ -490,14 +487,7 @@ class FunctionProblem(BatchProblem):
         self.vectorized = boolean(vectorized, "vectorized")
         if not callable(f):
             raise GlobalcoopError(f"problem: expected a callable f(X) -> (N,), got {type(f).__name__}")
-        try:
-            lower, upper = (np.atleast_1d(np.asarray(b, dtype=float)) for b in bounds)
-        except (TypeError, ValueError):
-            raise GlobalcoopError("bounds: expected (lower, upper) arrays of numbers") from None
-        if lower.shape != upper.shape or lower.ndim != 1 or lower.size == 0:
-            raise GlobalcoopError(f"bounds: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
-            raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
+        lower, upper = as_bounds(bounds)
         self.f = f
         self.lower, self.upper = lower, upper
         self.name = check_name(name, "name") if name is not None else _name_of(f)

@@ -1,4 +1,4 @@
-"""The checks of what a problem gives and takes: the rows its functions return, and its integer coordinates."""
+"""The checks of what a problem gives and takes: its bounds, the rows its functions return, its integer coordinates."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 
-__all__ = ["as_rows", "integer_indices", "round_integers"]
+__all__ = ["as_bounds", "as_rows", "integer_indices", "round_integers", "violations_by_name"]
 
 
 def integer_indices(integers, problem) -> tuple[int, ...]:
@@ -79,3 +79,24 @@ def _all_real(a: np.ndarray) -> bool:
     import numbers
 
     return all(isinstance(v, numbers.Real) for v in a.flat)
+
+
+def as_bounds(bounds) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` as float arrays of one shape (d,), finite, with ``lower < upper``; one clear error else."""
+    try:
+        lower, upper = (np.atleast_1d(np.asarray(b, dtype=float)) for b in bounds)
+    except (TypeError, ValueError):
+        raise GlobalcoopError("bounds: expected (lower, upper) arrays of numbers") from None
+    if lower.shape != upper.shape or lower.ndim != 1 or lower.size == 0:
+        raise GlobalcoopError(f"bounds: lower {lower.shape} and upper {upper.shape} must be equal 1-D shapes")
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
+        raise GlobalcoopError("bounds: need finite lower < upper in every coordinate")
+    return lower, upper
+
+
+def violations_by_name(G: np.ndarray, H: np.ndarray) -> dict[str, float]:
+    """Each constraint's violation at one point, ``G`` (k,) and ``H`` (l,): ``g1..gk``, ``h1..hl`` (NaN as inf)."""
+    viol = np.concatenate([np.maximum(G, 0.0), np.abs(H)])
+    viol = np.where(np.isnan(viol), np.inf, viol)  # NaN is never satisfied
+    names = [f"g{i + 1}" for i in range(len(G))] + [f"h{i + 1}" for i in range(len(H))]
+    return dict(zip(names, map(float, viol), strict=True))
