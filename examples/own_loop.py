@@ -76,8 +76,10 @@ def main() -> None:
             opt.close()
             opt = gc.Optimizer.resume(json.loads(saved.read_text()))
     r = opt.result()
-    print(f"{args.method}: f = {r.fun:.6f} at x = {np.round(r.x, 4)}, {r.nfev} evaluations, "
-          f"feasible = {r.feasible} (load {r.x[0] + r.x[1] - 0.5:+.2e})")  # fmt: skip
+    print(
+        f"{args.method}: f = {r.fun:.6f} at x = {np.round(r.x, 4)}, {r.nfev} evaluations, "
+        f"feasible = {r.feasible} (load {r.x[0] + r.x[1] - 0.5:+.2e})"
+    )
 
     # integers: x0 and x1 take whole values in [-5, 5], x2 is continuous
     def f(X):

@@ -29,6 +29,11 @@ def random_search(objective, x0, rng, options):
 
 
 for method in ("random-search", "cmaes"):
-    r = gc.minimize(gc.get_scenario("case1"), method, budget=budget, seed=0, options={"batch": 32} if method ==
-                    "random-search" else None)  # fmt: skip
+    r = gc.minimize(
+        gc.get_scenario("case1"),
+        method,
+        budget=budget,
+        seed=0,
+        options={"batch": 32} if method == "random-search" else None,
+    )
     print(f"{method:14s} ln det P_m = {r.fun:.4f}, feasible = {r.feasible}, evaluations = {r.nfev}")

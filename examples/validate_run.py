@@ -17,5 +17,7 @@ r = gc.minimize(sc, "cmaes", budget=args.budget, seed=1)
 for label, U in (("straight guess", sc.initial_guess("straight")), ("cmaes optimum", r.x)):
     v = gc.validate(sc, U, trials=args.trials, seed=0, filter="ukf")
     lo, hi = v.empirical_interval
-    print(f"{label:15s} planned {v.predicted_logdet:8.3f}  with noise {v.empirical_logdet:8.3f} [{lo:.2f}, {hi:.2f}]"
-          f"  NEES {v.nees_mean:.2f}")  # fmt: skip
+    print(
+        f"{label:15s} planned {v.predicted_logdet:8.3f}  with noise {v.empirical_logdet:8.3f} [{lo:.2f}, {hi:.2f}]"
+        f"  NEES {v.nees_mean:.2f}"
+    )

@@ -64,8 +64,9 @@ def failed_or_error(fn: Callable[[], gc.Result]) -> tuple[bool, str]:
 
 def cli(tmp: Path, *args: str) -> tuple[bool, str]:
     """One line on stderr, exit status 2, no traceback."""
-    p = subprocess.run([sys.executable, "-m", "globalcoop.cli", *args], cwd=tmp, capture_output=True, text=True,
-                       timeout=120)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "globalcoop.cli", *args], cwd=tmp, capture_output=True, text=True, timeout=120
+    )
     err = p.stderr.strip()
     ok = p.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
     return ok, f"exit {p.returncode}: {err.splitlines()[-1][:100] if err else '(nothing on stderr)'}"
@@ -179,8 +180,9 @@ def _(tmp):
     from scipy.optimize import NonlinearConstraint
 
     c = NonlinearConstraint(lambda x: x.sum(), np.nan, 1.0)
-    return clear_error(lambda: gc.minimize(lambda X: (X**2).sum(1), "de", bounds=B2, budget=50, seed=0,
-                                           constraints=[c]))  # fmt: skip
+    return clear_error(
+        lambda: gc.minimize(lambda X: (X**2).sum(1), "de", bounds=B2, budget=50, seed=0, constraints=[c])
+    )
 
 
 for _m in ("cmaes", "cmaes+slsqp"):
@@ -220,15 +222,25 @@ def _(tmp):
 
 @case(4, "a two-objective COCO problem")
 def _(tmp):
-    exp = lambda: gc.Experiment(name="t", problems=["coco:bbob-biobj_f01_i01_d02"], methods=["de"], seeds=1,  # noqa: E731
-                                budget=50)  # fmt: skip
+    def exp():
+        return gc.Experiment(
+            name="t",
+            problems=["coco:bbob-biobj_f01_i01_d02"],
+            methods=["de"],
+            seeds=1,
+            budget=50,
+        )
+
     return clear_error(lambda: exp().grid(), "objective")
 
 
 @case(4, "a COCO range of 10^12 problems")
 def _(tmp):
-    return clear_error(lambda: gc.Experiment(name="t", problems=["coco:bbob_f001-999999_i01-999999_d02"],
-                                             methods=["de"], seeds=1, budget=50).grid())  # fmt: skip
+    return clear_error(
+        lambda: gc.Experiment(
+            name="t", problems=["coco:bbob_f001-999999_i01-999999_d02"], methods=["de"], seeds=1, budget=50
+        ).grid()
+    )
 
 
 @case(4, "run_experiment(scheduler='bogus')")
@@ -258,8 +270,7 @@ def _(tmp):
 # 8. The command line
 @case(8, "the same --option twice")
 def _(tmp):
-    return cli(tmp, "minimize", "case1", "cmaes", "--budget", "100", "--option", "sigma0=0.1", "--option",
-               "sigma0=0.2")  # fmt: skip
+    return cli(tmp, "minimize", "case1", "cmaes", "--budget", "100", "--option", "sigma0=0.1", "--option", "sigma0=0.2")
 
 
 @case(8, "--out ''")

@@ -33,8 +33,7 @@ import globalcoop as gc
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "tuning"
 CANDIDATES = ("mbh", "slsqp-multistart", "sa", "cmaes", "de")
-COCO = [f"coco:bbob-constrained_f{f:03d}_i{i:02d}_d{d:02d}" for d in (2, 5) for f in range(1, 50, 6)
-        for i in (2, 3, 4)]  # fmt: skip
+COCO = [f"coco:bbob-constrained_f{f:03d}_i{i:02d}_d{d:02d}" for d in (2, 5) for f in range(1, 50, 6) for i in (2, 3, 4)]
 FAMILIES = [f"{f}-train-0" for f in ("translate", "line", "crossing", "rendezvous", "disperse")]
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
@@ -68,7 +67,8 @@ def main() -> int:
     print(traj.groupby("method").gap.median().round(3).to_string())
     print("all feasible:", bool(df.feasible.all()))
     df.merge(coco[["problem", "method", "share"]], on=["problem", "method"], how="left").to_csv(
-        OUT / "auto-constrained.csv", index=False)  # fmt: skip
+        OUT / "auto-constrained.csv", index=False
+    )
     return 0
 
 

@@ -104,9 +104,17 @@ def gradients(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
                     grad = min(grad, best_time(lambda ev=ev, x=x, m=mode: ev.gradient(x, repair=m == "repair"), 1))
                     smooth = min(smooth, best_time(lambda pr=pr, x=x: pr.smooth_constraints(x), 1))
                 rows.append(
-                    {"scenario": sc.name, "n": sc.n_robots, "d": pr.n_var, "mode": mode, "backend": b,
-                     "one": one, "grad": grad, "smooth": smooth}
-                )  # fmt: skip
+                    {
+                        "scenario": sc.name,
+                        "n": sc.n_robots,
+                        "d": pr.n_var,
+                        "mode": mode,
+                        "backend": b,
+                        "one": one,
+                        "grad": grad,
+                        "smooth": smooth,
+                    }
+                )
     return rows
 
 
@@ -133,8 +141,14 @@ def first_call(tree: Path = ROOT, cached: bool = True) -> dict:
                 if not cached:
                     break
                 subprocess.run([sys.executable, "-c", FIRST_CALL], check=True, capture_output=True, cwd=tree, env=env)
-            res = subprocess.run([sys.executable, "-c", FIRST_CALL], check=True, capture_output=True, text=True,
-                                 cwd=tree, env={**env, **extra})  # fmt: skip
+            res = subprocess.run(
+                [sys.executable, "-c", FIRST_CALL],
+                check=True,
+                capture_output=True,
+                text=True,
+                cwd=tree,
+                env={**env, **extra},
+            )
             out[label] = [float(v) for v in res.stdout.split()]
     return out
 
@@ -187,8 +201,14 @@ def probe(tree: Path) -> dict:
     import os
     import subprocess
 
-    res = subprocess.run([sys.executable, "-c", PROBE], check=True, capture_output=True, text=True, cwd=tree,
-                         env={**os.environ, "PYTHONPATH": str(tree)})  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-c", PROBE],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=tree,
+        env={**os.environ, "PYTHONPATH": str(tree)},
+    )
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -204,8 +224,11 @@ class worktree:
 
         self._tmp = tempfile.TemporaryDirectory()
         self.path = Path(self._tmp.name) / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(self.path), self.commit],
-                       check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(self.path), self.commit],
+            check=True,
+            capture_output=True,
+        )
         return self.path
 
     def __exit__(self, *exc) -> None:
@@ -341,8 +364,15 @@ class _Split:
         wall = time.perf_counter() - t
         library = self.acc["solve"] - self.acc["objective in solve"]
         evaluator = self.acc["evaluator"]
-        return {"method": method, "nfev": r.nfev, "wall": wall, "evaluator": evaluator, "library": library,
-                "harness": wall - evaluator - library, "fun": r.fun}  # fmt: skip
+        return {
+            "method": method,
+            "nfev": r.nfev,
+            "wall": wall,
+            "evaluator": evaluator,
+            "library": library,
+            "harness": wall - evaluator - library,
+            "fun": r.fun,
+        }
 
 
 def whole_runs(budget: int, peer_budget: int) -> list[dict]:
@@ -439,9 +469,14 @@ def methods_only(methods: list[str], out: Path, repeat: int) -> int:
         for r in rows
     ]
     over = objective_overhead()
-    L += ["", "The budgeted objective's own time a call (`objective_overhead`: the same 20-D Rastrigin function "
-          "through it and alone, alternating, the best of 5 rounds of 20,000 calls):", "",
-          "| rows a call | the function [us] | the harness [us] |", "|---:|---:|---:|"]  # fmt: skip
+    L += [
+        "",
+        "The budgeted objective's own time a call (`objective_overhead`: the same 20-D Rastrigin function "
+        "through it and alone, alternating, the best of 5 rounds of 20,000 calls):",
+        "",
+        "| rows a call | the function [us] | the harness [us] |",
+        "|---:|---:|---:|",
+    ]
     L += [f"| {r['rows']} | {r['function_us']:.1f} | {r['harness_us']:.1f} |" for r in over]
     text = "\n".join(L) + "\n"
     (out / "bench-methods.md").write_text(text)
@@ -464,11 +499,20 @@ def paper_total(commit: str) -> dict:
         for label, tree in ((commit[:7], old), ("this tree", ROOT)):
             t = time.perf_counter()
             subprocess.run(
-                [sys.executable, "-c", "import sys; from globalcoop.cli import main; sys.exit(main())",
-                 "run", str(old / "experiments" / "paper.toml"), "--out", str(Path(tmp) / label.replace(" ", "_")),
-                 "--quiet"],
-                check=True, cwd=tree, env={**os.environ, "PYTHONPATH": str(tree)},
-            )  # fmt: skip
+                [
+                    sys.executable,
+                    "-c",
+                    "import sys; from globalcoop.cli import main; sys.exit(main())",
+                    "run",
+                    str(old / "experiments" / "paper.toml"),
+                    "--out",
+                    str(Path(tmp) / label.replace(" ", "_")),
+                    "--quiet",
+                ],
+                check=True,
+                cwd=tree,
+                env={**os.environ, "PYTHONPATH": str(tree)},
+            )
             out[label] = time.perf_counter() - t
     return out
 
@@ -518,10 +562,13 @@ def plot_scaling(sc: dict, path: Path) -> None:
 
 #: The issue's targets (ratios to one step-by-step oracle evaluation, unless said), and which way is better.
 TARGETS = {
-    "case1 batch 256": (4000, "x"), "case1 batch 12": (2500, "x"), "case1 batch 1": (1000, "x"),
-    "n = m = 10, batch 256": (1500, "x"), "n = 30 gradient / evaluation": (3, "<="),
+    "case1 batch 256": (4000, "x"),
+    "case1 batch 12": (2500, "x"),
+    "case1 batch 1": (1000, "x"),
+    "n = m = 10, batch 256": (1500, "x"),
+    "n = 30 gradient / evaluation": (3, "<="),
     "first evaluation + first gradient, cold cache [s]": (10, "<="),
-}  # fmt: skip
+}
 
 
 def main(argv=None) -> int:
@@ -535,8 +582,12 @@ def main(argv=None) -> int:
         help="the commit whose figures the targets table puts beside this tree's (default: %(default)s)",
     )
     ap.add_argument("--paper", metavar="COMMIT", help="also time the paper experiment here and at COMMIT")
-    ap.add_argument("--methods", metavar="NAMES", help="only the whole-run split of these comma-separated "
-                    "methods, on case1 and on a batched 20-D function, into OUT/bench-methods.md")  # fmt: skip
+    ap.add_argument(
+        "--methods",
+        metavar="NAMES",
+        help="only the whole-run split of these comma-separated "
+        "methods, on case1 and on a batched 20-D function, into OUT/bench-methods.md",
+    )
     args = ap.parse_args(argv)
     if args.methods:
         return methods_only(args.methods.split(","), args.out, 3 if args.quick else 5)
@@ -583,8 +634,10 @@ def main(argv=None) -> int:
     ]
     for key, (goal, way) in TARGETS.items():
         a, b = figures[args.before][key], figures["this tree"][key]
-        L.append(f"| {key} | {shown(key, a)} | **{shown(key, b)}** | {'>= ' if way == 'x' else '<= '}{goal:,}"
-                 f"{'x' if way == 'x' else ''} |")  # fmt: skip
+        L.append(
+            f"| {key} | {shown(key, a)} | **{shown(key, b)}** | {'>= ' if way == 'x' else '<= '}{goal:,}"
+            f"{'x' if way == 'x' else ''} |"
+        )
     project = [r for r in runs if ":" not in r["method"]]
     worst = max(project, key=lambda r: r["harness"] / r["wall"])
     L += [

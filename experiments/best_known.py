@@ -53,8 +53,14 @@ def _run(name: str, method: str, seed: int, budget: int) -> dict:
     sc = gc.get_scenario(name)
     with threadpool_limits(1):
         r = gc.minimize(sc, method, budget=budget, seed=seed, constraints="repair")
-    return {"name": name, "cost": r.fun, "U": r.x.tolist(), "feasible": r.feasible,
-            "source": f"{method} repair seed {seed}, budget {budget}", "wall_time": r.wall_time}  # fmt: skip
+    return {
+        "name": name,
+        "cost": r.fun,
+        "U": r.x.tolist(),
+        "feasible": r.feasible,
+        "source": f"{method} repair seed {seed}, budget {budget}",
+        "wall_time": r.wall_time,
+    }
 
 
 def main(argv=None) -> int:
@@ -91,8 +97,13 @@ def main(argv=None) -> int:
         if old is not None and old["cost"] <= c["cost"]:
             continue
         sc = gc.get_scenario(c["name"])
-        rec = {"cost": float(c["cost"]), "U": [float(v) for v in c["U"]], "source": c["source"],
-               "found": time.strftime("%Y-%m-%d"), "scenario": sc.to_dict()}  # fmt: skip
+        rec = {
+            "cost": float(c["cost"]),
+            "U": [float(v) for v in c["U"]],
+            "source": c["source"],
+            "found": time.strftime("%Y-%m-%d"),
+            "scenario": sc.to_dict(),
+        }
         try:
             check_record(c["name"], rec, sc)
         except ValueError as exc:

@@ -38,11 +38,33 @@ REPLACES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes":
 FIRST = {"de": "de-lshade", "ga": "ga-g3pcx"}
 PAIRS = list(REPLACES.items()) + list(FIRST.items())
 #: the issue's targets at 2, 5, 10, 20-D: a share, or the method the new default must match
-TARGETS = {"de": (0.90, 0.70, 0.48, 0.30), "ga": (0.68, 0.40, 0.34, 0.34), "sa": "raw:dual_annealing",
-           "cmaes": "raw:bipop", "auto": (0.85, 0.73, 0.71, 0.69)}  # fmt: skip
+TARGETS = {
+    "de": (0.90, 0.70, 0.48, 0.30),
+    "ga": (0.68, 0.40, 0.34, 0.34),
+    "sa": "raw:dual_annealing",
+    "cmaes": "raw:bipop",
+    "auto": (0.85, 0.73, 0.71, 0.69),
+}
 #: issue 34: the project's own methods, the singles ``auto`` is measured against
-SINGLES = ("cmaes", "ga", "de", "sa", "mbh", "slsqp-multistart", "cmaes+slsqp", "slsqp", "cmaes-ipop", "ga-sbx",
-           "de-best1bin", "sa-metropolis", "ga-g3pcx", "de-lshade", "cmaes-single", "de-rand1bin", "slsqp-fd")
+SINGLES = (
+    "cmaes",
+    "ga",
+    "de",
+    "sa",
+    "mbh",
+    "slsqp-multistart",
+    "cmaes+slsqp",
+    "slsqp",
+    "cmaes-ipop",
+    "ga-sbx",
+    "de-best1bin",
+    "sa-metropolis",
+    "ga-g3pcx",
+    "de-lshade",
+    "cmaes-single",
+    "de-rand1bin",
+    "slsqp-fd",
+)
 DIMS = (2, 5, 10, 20)
 
 
@@ -52,8 +74,9 @@ def bbob_table() -> pd.DataFrame:
     runs = runs[runs.scenario.str.startswith("coco:bbob_")]
     runs["dim"] = runs.scenario.str.extract(r"_d(\d+)$")[0].astype(int)
     out = []
-    for method in dict.fromkeys([m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma",
-                                                                       "auto", "COCO best 2009"]):  # fmt: skip
+    for method in dict.fromkeys(
+        [m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma", "auto", "COCO best 2009"]
+    ):
         s = suite[(suite.method == method) & (suite.suite == "bbob") & (suite.group == "all")]
         if s.empty:
             continue
@@ -80,12 +103,23 @@ def trajectory_table() -> pd.DataFrame:
                 a, b = cell[cell.method == new], cell[cell.method == old]
                 if a.empty or b.empty:
                     continue
-                out.append({"study": study, "scenario": scen, "guess": guess, "constraints": mode, "method": new,
-                            "replaces": old, "runs": len(a), "new_median_gap": float(a.gap.median()),
-                            "old_median_gap": float(b.gap.median()),
-                            "new_feasible": bool(a.feasible.all()), "old_feasible": bool(b.feasible.all()),
-                            "new_median_wall_time": float(a.wall_time.median()),
-                            "old_median_wall_time": float(b.wall_time.median())})  # fmt: skip
+                out.append(
+                    {
+                        "study": study,
+                        "scenario": scen,
+                        "guess": guess,
+                        "constraints": mode,
+                        "method": new,
+                        "replaces": old,
+                        "runs": len(a),
+                        "new_median_gap": float(a.gap.median()),
+                        "old_median_gap": float(b.gap.median()),
+                        "new_feasible": bool(a.feasible.all()),
+                        "old_feasible": bool(b.feasible.all()),
+                        "new_median_wall_time": float(a.wall_time.median()),
+                        "old_median_wall_time": float(b.wall_time.median()),
+                    }
+                )
     return pd.DataFrame(out)
 
 
@@ -102,10 +136,19 @@ def auto_table() -> pd.DataFrame:
             if a.empty:
                 continue
             medians = cell[cell.method != "auto"].groupby("method").gap.median()
-            out.append({"study": study, "scenario": scen, "guess": guess, "constraints": mode,
-                        "auto_median_gap": float(a.gap.median()), "best_single": medians.idxmin(),
-                        "best_single_median_gap": float(medians.min()), "auto_feasible": bool(a.feasible.all()),
-                        "auto_median_wall_time": float(a.wall_time.median())})  # fmt: skip
+            out.append(
+                {
+                    "study": study,
+                    "scenario": scen,
+                    "guess": guess,
+                    "constraints": mode,
+                    "auto_median_gap": float(a.gap.median()),
+                    "best_single": medians.idxmin(),
+                    "best_single_median_gap": float(medians.min()),
+                    "auto_feasible": bool(a.feasible.all()),
+                    "auto_median_wall_time": float(a.wall_time.median()),
+                }
+            )
     return pd.DataFrame(out)
 
 
@@ -138,9 +181,20 @@ def paired_table() -> pd.DataFrame:
             boot = stats.bootstrap((diff,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33))
             ci = boot.confidence_interval
             p = float(stats.wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
-            out.append({"method": method, "counterpart": counterpart, "dimension": d, "problems": len(diff),
-                        "mean_difference": float(diff.mean()), "ci_low": float(ci.low), "ci_high": float(ci.high),
-                        "wilcoxon_p": p, "wins": int((diff > 0).sum()), "losses": int((diff < 0).sum())})  # fmt: skip
+            out.append(
+                {
+                    "method": method,
+                    "counterpart": counterpart,
+                    "dimension": d,
+                    "problems": len(diff),
+                    "mean_difference": float(diff.mean()),
+                    "ci_low": float(ci.low),
+                    "ci_high": float(ci.high),
+                    "wilcoxon_p": p,
+                    "wins": int((diff > 0).sum()),
+                    "losses": int((diff < 0).sum()),
+                }
+            )
     return pd.DataFrame(out)
 
 
@@ -160,16 +214,21 @@ def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
 def main() -> int:
     bb = bbob_table()
     tr = trajectory_table()
-    lines = ["# The strong methods beside the ones they replace", "",
-             "`python experiments/method_quality.py`, from the committed `results/bbob`, `results/paper` and "
-             "`results/heldout` (nothing is run). Issue 33's targets: `de` and `ga` a share of COCO's (run, target) "
-             "pairs in each dimension, `sa` scipy's dual annealing called directly, `cmaes` pycma's BIPOP called "
-             "directly, on `bbob` instances 1 to 3 at 1,000 x d evaluations; issue 34's: `auto` at HCMA's level "
-             "(0.85 / 0.73 / 0.71 / 0.69). *COCO best 2009* is COCO's virtual best (not a run).", "",
-             "## bbob, instances 1-3, 1,000 x d: share of (run, target) pairs, and the runs' wall time", "",
-             "| method | 2-D | 5-D | 10-D | 20-D | bbob-constrained, 5-D | wall time 2 / 5 / 10 / 20-D [s] "
-             "| against the target |",
-             "|---|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
+    lines = [
+        "# The strong methods beside the ones they replace",
+        "",
+        "`python experiments/method_quality.py`, from the committed `results/bbob`, `results/paper` and "
+        "`results/heldout` (nothing is run). Issue 33's targets: `de` and `ga` a share of COCO's (run, target) "
+        "pairs in each dimension, `sa` scipy's dual annealing called directly, `cmaes` pycma's BIPOP called "
+        "directly, on `bbob` instances 1 to 3 at 1,000 x d evaluations; issue 34's: `auto` at HCMA's level "
+        "(0.85 / 0.73 / 0.71 / 0.69). *COCO best 2009* is COCO's virtual best (not a run).",
+        "",
+        "## bbob, instances 1-3, 1,000 x d: share of (run, target) pairs, and the runs' wall time",
+        "",
+        "| method | 2-D | 5-D | 10-D | 20-D | bbob-constrained, 5-D | wall time 2 / 5 / 10 / 20-D [s] "
+        "| against the target |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for _, r in bb.iterrows():
         times = "" if r.method == "COCO best 2009" else " / ".join(f"{r[f'time {d}-D [s]']:.0f}" for d in DIMS)
         verdict = _verdict(r.method, r, bb) if r.method in TARGETS else ""
@@ -178,35 +237,52 @@ def main() -> int:
         lines.append(f"| `{r.method}` | {shares} | {constrained} | {times} | {verdict} |")
     pt = paired_table()
     if not pt.empty:
-        lines += ["", "### The counterpart targets, paired by problem", "",
-                  "Each method and its counterpart ran once on the same 72 problems of a dimension; the difference "
-                  "of their shares, problem by problem (method - counterpart): its mean, a 95% bootstrap interval "
-                  "and the Wilcoxon signed-rank p-value. An interval that holds 0 is a difference this study "
-                  "cannot tell from seed noise.", "",
-                  "| method | counterpart | dim | mean difference | 95% interval | Wilcoxon p "
-                  "| problems better / worse |",
-                  "|---|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+        lines += [
+            "",
+            "### The counterpart targets, paired by problem",
+            "",
+            "Each method and its counterpart ran once on the same 72 problems of a dimension; the difference "
+            "of their shares, problem by problem (method - counterpart): its mean, a 95% bootstrap interval "
+            "and the Wilcoxon signed-rank p-value. An interval that holds 0 is a difference this study "
+            "cannot tell from seed noise.",
+            "",
+            "| method | counterpart | dim | mean difference | 95% interval | Wilcoxon p | problems better / worse |",
+            "|---|---|---:|---:|---:|---:|---:|",
+        ]
         for r in pt.itertuples():
-            lines.append(f"| `{r.method}` | `{r.counterpart}` | {r.dimension} | {r.mean_difference:+.3f} | "
-                         f"[{r.ci_low:+.3f}, {r.ci_high:+.3f}] | {r.wilcoxon_p:.2f} | {r.wins} / {r.losses} |")
+            lines.append(
+                f"| `{r.method}` | `{r.counterpart}` | {r.dimension} | {r.mean_difference:+.3f} | "
+                f"[{r.ci_low:+.3f}, {r.ci_high:+.3f}] | {r.wilcoxon_p:.2f} | {r.wins} / {r.losses} |"
+            )
         pt.to_csv(ROOT / "results" / "methods_paired.csv", index=False)
-    lines += ["", "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
-              "", "Per cell, the median over seeds of `C - C_best-known` (nats; lower is better), new against "
-              "replaced, with the median wall time of a run.", "",
-              "| study | scenario | guess | mode | method | gap | replaced | its gap | new - old | not worse? | "
-              "all feasible | wall [s] new / old |",
-              "|---|---|---|---|---|---:|---|---:|---:|---|---|---:|"]  # fmt: skip
+    lines += [
+        "",
+        "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
+        "",
+        "Per cell, the median over seeds of `C - C_best-known` (nats; lower is better), new against "
+        "replaced, with the median wall time of a run.",
+        "",
+        "| study | scenario | guess | mode | method | gap | replaced | its gap | new - old | not worse? | "
+        "all feasible | wall [s] new / old |",
+        "|---|---|---|---|---|---:|---|---:|---:|---|---|---:|",
+    ]
     for _, r in tr.iterrows():
         better = "yes" if r.new_median_gap <= r.old_median_gap + 1e-12 else "**no**"
         feas = "yes" if r.new_feasible and r.old_feasible else "**no**"
-        lines.append(f"| {r.study} | {r.scenario} | {r.guess} | {r.constraints} | `{r.method}` | "
-                     f"{r.new_median_gap:.3f} | `{r.replaces}` | {r.old_median_gap:.3f} | "
-                     f"{r.new_median_gap - r.old_median_gap:+.3f} | {better} | {feas} | "
-                     f"{r.new_median_wall_time:.1f} / {r.old_median_wall_time:.1f} |")  # fmt: skip
+        lines.append(
+            f"| {r.study} | {r.scenario} | {r.guess} | {r.constraints} | `{r.method}` | "
+            f"{r.new_median_gap:.3f} | `{r.replaces}` | {r.old_median_gap:.3f} | "
+            f"{r.new_median_gap - r.old_median_gap:+.3f} | {better} | {feas} | "
+            f"{r.new_median_wall_time:.1f} / {r.old_median_wall_time:.1f} |"
+        )
     if not tr.empty:
-        lines += ["", "Over the cells: how often the new default's median gap is at most the replaced one's.", "",
-                  "| method | cells | not worse | median over cells of the gap difference (new - old) |",
-                  "|---|---:|---:|---:|"]  # fmt: skip
+        lines += [
+            "",
+            "Over the cells: how often the new default's median gap is at most the replaced one's.",
+            "",
+            "| method | cells | not worse | median over cells of the gap difference (new - old) |",
+            "|---|---:|---:|---:|",
+        ]
         for (m, old), g in tr.groupby(["method", "replaces"], sort=False):
             diff = g.new_median_gap - g.old_median_gap
             lines.append(f"| `{m}` against `{old}` | {len(g)} | {int((diff <= 1e-12).sum())} | {diff.median():+.3f} |")
@@ -216,25 +292,41 @@ def main() -> int:
         singles = suite[(suite.suite == "bbob-constrained") & suite.method.isin(SINGLES)]
         best_c = singles.loc[singles.solved.idxmax()].rename({"solved": "bbob-constrained"})
         a = bb[bb.method == "auto"]
-        lines += ["", "## `auto` (issue 34)", "",
-                  "On `bbob` (above): its shares against HCMA's 0.85 / 0.73 / 0.71 / 0.69 and, in 20-D, COCO's "
-                  "best-2009 virtual best. On `bbob-constrained`, 5-D: "
-                  + (f"`auto` {float(a['bbob-constrained'].iloc[0]):.3f} against the best single project method, "
-                     f"`{best_c.method}`, {best_c['bbob-constrained']:.3f}." if len(a) else "no runs."),
-                  "", "Paper cases and held-out instances at 20,000 evaluations: `auto`'s median gap to the "
-                  "best-known cost against the best single project method's median in the same cell (issue 34: "
-                  "within 0.05 nats, and every run strictly feasible).", "",
-                  "| study | scenario | guess | mode | `auto` | best single | its gap | auto - best | within 0.05? "
-                  "| all feasible | wall [s] |", "|---|---|---|---|---:|---|---:|---:|---|---|---:|"]  # fmt: skip
+        lines += [
+            "",
+            "## `auto` (issue 34)",
+            "",
+            "On `bbob` (above): its shares against HCMA's 0.85 / 0.73 / 0.71 / 0.69 and, in 20-D, COCO's "
+            "best-2009 virtual best. On `bbob-constrained`, 5-D: "
+            + (
+                f"`auto` {float(a['bbob-constrained'].iloc[0]):.3f} against the best single project method, "
+                f"`{best_c.method}`, {best_c['bbob-constrained']:.3f}."
+                if len(a)
+                else "no runs."
+            ),
+            "",
+            "Paper cases and held-out instances at 20,000 evaluations: `auto`'s median gap to the "
+            "best-known cost against the best single project method's median in the same cell (issue 34: "
+            "within 0.05 nats, and every run strictly feasible).",
+            "",
+            "| study | scenario | guess | mode | `auto` | best single | its gap | auto - best | within 0.05? "
+            "| all feasible | wall [s] |",
+            "|---|---|---|---|---:|---|---:|---:|---|---|---:|",
+        ]
         for _, r in au.iterrows():
             diff = r.auto_median_gap - r.best_single_median_gap
-            lines.append(f"| {r.study} | {r.scenario} | {r.guess} | {r.constraints} | {r.auto_median_gap:.3f} | "
-                         f"`{r.best_single}` | {r.best_single_median_gap:.3f} | {diff:+.3f} | "
-                         f"{'yes' if diff <= 0.05 + 1e-12 else '**no**'} | {'yes' if r.auto_feasible else '**no**'} | "
-                         f"{r.auto_median_wall_time:.1f} |")  # fmt: skip
+            lines.append(
+                f"| {r.study} | {r.scenario} | {r.guess} | {r.constraints} | {r.auto_median_gap:.3f} | "
+                f"`{r.best_single}` | {r.best_single_median_gap:.3f} | {diff:+.3f} | "
+                f"{'yes' if diff <= 0.05 + 1e-12 else '**no**'} | {'yes' if r.auto_feasible else '**no**'} | "
+                f"{r.auto_median_wall_time:.1f} |"
+            )
         within = int((au.auto_median_gap - au.best_single_median_gap <= 0.05 + 1e-12).sum())
-        lines += ["", f"Within 0.05 nats in {within} of {len(au)} cells; every run strictly feasible: "
-                  f"{'yes' if au.auto_feasible.all() else '**no**'}."]  # fmt: skip
+        lines += [
+            "",
+            f"Within 0.05 nats in {within} of {len(au)} cells; every run strictly feasible: "
+            f"{'yes' if au.auto_feasible.all() else '**no**'}.",
+        ]
         au.to_csv(ROOT / "results" / "methods_auto.csv", index=False)
     text = "\n".join(lines) + "\n"
     (ROOT / "results" / "methods.md").write_text(text)

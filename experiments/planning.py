@@ -80,12 +80,22 @@ def _mc_run(name: str, guess: str, seed: int, budget: int, sigma0: float, trials
     prob = gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", seed=seed, **(MC | {"trials": trials}))
     r = gc.minimize(prob, "cmaes", budget=budget, seed=seed, x0=prob.initial_guess(guess), options={"sigma0": sigma0})
     return {
-        "scenario": name, "guess": guess, "arm": "monte-carlo", "seed": seed, "budget": budget,
-        "options": {"sigma0": sigma0}, "objective_options": MC | {"trials": trials, "seed": seed},
-        "fun": r.fun, "planned_cost": gc.CostEvaluator(sc).cost(r.x), "feasible": r.feasible, "nfev": r.nfev,
-        "simulations": prob.simulations, "wall_time": r.wall_time, "x": [float(v) for v in r.x],
+        "scenario": name,
+        "guess": guess,
+        "arm": "monte-carlo",
+        "seed": seed,
+        "budget": budget,
+        "options": {"sigma0": sigma0},
+        "objective_options": MC | {"trials": trials, "seed": seed},
+        "fun": r.fun,
+        "planned_cost": gc.CostEvaluator(sc).cost(r.x),
+        "feasible": r.feasible,
+        "nfev": r.nfev,
+        "simulations": prob.simulations,
+        "wall_time": r.wall_time,
+        "x": [float(v) for v in r.x],
         "message": r.message,
-    }  # fmt: skip
+    }
 
 
 def _planned_run(name: str, guess: str, seed: int, seconds: float) -> dict:
@@ -93,15 +103,31 @@ def _planned_run(name: str, guess: str, seed: int, seconds: float) -> dict:
     prob = gc.TrajectoryProblem(sc, "repair")
     t0 = time.perf_counter()
     r = gc.minimize(
-        prob, "cmaes", budget=10**7, seed=seed, x0=prob.initial_guess(guess),
+        prob,
+        "cmaes",
+        budget=10**7,
+        seed=seed,
+        x0=prob.initial_guess(guess),
         callback=lambda info: time.perf_counter() - t0 >= seconds,
-    )  # fmt: skip
+    )
     return {
-        "scenario": name, "guess": guess, "arm": "planned", "seed": seed, "budget": None, "options": {},
-        "objective_options": None, "fun": r.fun, "planned_cost": r.fun, "feasible": r.feasible, "nfev": r.nfev,
-        "simulations": 0, "wall_time": r.wall_time, "x": [float(v) for v in r.x], "message": r.message,
+        "scenario": name,
+        "guess": guess,
+        "arm": "planned",
+        "seed": seed,
+        "budget": None,
+        "options": {},
+        "objective_options": None,
+        "fun": r.fun,
+        "planned_cost": r.fun,
+        "feasible": r.feasible,
+        "nfev": r.nfev,
+        "simulations": 0,
+        "wall_time": r.wall_time,
+        "x": [float(v) for v in r.x],
+        "message": r.message,
         "matched_seconds": seconds,
-    }  # fmt: skip
+    }
 
 
 def _pair(name: str, guess: str, seed: int, budget: int, sigma0: float, trials: int) -> list[dict]:
@@ -173,8 +199,9 @@ def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma
         d = np.array([r["diff"] for r in rows])
         lo, hi = percentile_interval(bootstrap_medians(d, rng))
         p = stats.wilcoxon(d).pvalue if np.any(d != 0) else 1.0
-        out.append(f"| {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] | {int((d < 0).sum())} of {len(d)} "
-                   f"| {p:.2g} |")  # fmt: skip
+        out.append(
+            f"| {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] | {int((d < 0).sum())} of {len(d)} | {p:.2g} |"
+        )
     diffs = pd.DataFrame(merged)
     out += [
         "",
@@ -190,8 +217,10 @@ def summarise(runs: pd.DataFrame, val: pd.DataFrame, tuning: pd.DataFrame, sigma
             continue
         d = g["diff"].to_numpy()
         lo, hi = percentile_interval(bootstrap_medians(d, rng))
-        out.append(f"| {s} / {gu} | {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] "
-                   f"| {int((d < 0).sum())} of {len(d)} |")  # fmt: skip
+        out.append(
+            f"| {s} / {gu} | {f} | {c} | {np.median(d):+.2f} [{lo:+.2f}, {hi:+.2f}] "
+            f"| {int((d < 0).sum())} of {len(d)} |"
+        )
     ekf = val[(val["filter"] == "ekf") & (val["control"] == "open-loop")].set_index("key")
     out += [
         "",

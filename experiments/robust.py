@@ -100,13 +100,26 @@ def full_plan(out: Path, n_jobs: int) -> Plan:
     return Plan(
         test=[instance_name(f, "test", i) for f in fams for i in range(4)] + ["case1", "case2"],
         train=[instance_name(f, "train", 0) for f in fams],
-        seeds=SEEDS, budget=BUDGET, trials=TRIALS, grid=GRID, out=out, n_jobs=n_jobs,
-    )  # fmt: skip
+        seeds=SEEDS,
+        budget=BUDGET,
+        trials=TRIALS,
+        grid=GRID,
+        out=out,
+        n_jobs=n_jobs,
+    )
 
 
 def quick_plan(out: Path, n_jobs: int) -> Plan:
-    return Plan(test=["case1", "rendezvous-test-0"], train=["line-train-0"], seeds=2, budget=2000, trials=200,
-                grid=[(32, 40, 0.02), (64, 20, 0.02)], out=out, n_jobs=n_jobs)  # fmt: skip
+    return Plan(
+        test=["case1", "rendezvous-test-0"],
+        train=["line-train-0"],
+        seeds=2,
+        budget=2000,
+        trials=200,
+        grid=[(32, 40, 0.02), (64, 20, 0.02)],
+        out=out,
+        n_jobs=n_jobs,
+    )
 
 
 def family(name: str) -> str:
@@ -124,30 +137,55 @@ def validation_noise(sc: gc.Scenario, index: int, trials: int) -> Noise:
 
 def record(name: str, arm: str, seed: int, res: gc.Result, mc_nfev: int, wall: float) -> dict:
     return {
-        "scenario": name, "family": family(name), "arm": arm, "seed": seed, "x": [float(v) for v in res.x],
-        "fun": float(res.fun), "planned_cost": gc.CostEvaluator(gc.get_scenario(name)).cost(res.x),
-        "nfev": int(res.nfev), "mc_nfev": int(mc_nfev), "wall_time": float(wall),
-        "feasible": bool(res.feasible), "max_violation": float(res.max_violation), "status": int(res.status),
-        "success": bool(res.success), "message": res.message,
-    }  # fmt: skip
+        "scenario": name,
+        "family": family(name),
+        "arm": arm,
+        "seed": seed,
+        "x": [float(v) for v in res.x],
+        "fun": float(res.fun),
+        "planned_cost": gc.CostEvaluator(gc.get_scenario(name)).cost(res.x),
+        "nfev": int(res.nfev),
+        "mc_nfev": int(mc_nfev),
+        "wall_time": float(wall),
+        "feasible": bool(res.feasible),
+        "max_violation": float(res.max_violation),
+        "status": int(res.status),
+        "success": bool(res.success),
+        "message": res.message,
+    }
 
 
 def mc_problem(sc: gc.Scenario, trials: int, ss: np.random.SeedSequence) -> gc.TrajectoryProblem:
-    return gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", trials=trials, filter=MC_FILTER,
-                                seed=int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1)))  # fmt: skip
+    return gc.TrajectoryProblem(
+        sc,
+        "repair",
+        objective="monte-carlo",
+        trials=trials,
+        filter=MC_FILTER,
+        seed=int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1)),
+    )
 
 
-def hybrid(sc: gc.Scenario, budget: int, trials: int, refine: int, sigma0: float, ss: np.random.SeedSequence,
-           mc_ss: np.random.SeedSequence) -> tuple[gc.Result, int]:  # fmt: skip
+def hybrid(
+    sc: gc.Scenario,
+    budget: int,
+    trials: int,
+    refine: int,
+    sigma0: float,
+    ss: np.random.SeedSequence,
+    mc_ss: np.random.SeedSequence,
+) -> tuple[gc.Result, int]:
     """:func:`globalcoop.plan_then_refine` and the evaluations of the Monte-Carlo objective it spent."""
     problem = mc_problem(sc, trials, mc_ss)
-    res = gc.plan_then_refine(problem, budget=budget, seed=ss, plan_share=1.0 - refine / budget,
-                              refine_options={"sigma0": sigma0})  # fmt: skip
+    res = gc.plan_then_refine(
+        problem, budget=budget, seed=ss, plan_share=1.0 - refine / budget, refine_options={"sigma0": sigma0}
+    )
     return res, problem.nfev  # the planning run has a problem of its own: this counter is the refinement's
 
 
-def run_cell(name: str, seed: int, plan: Plan, chosen: dict, only: tuple[str, ...] = ARMS,
-             hyb: dict | None = None) -> list[dict]:  # fmt: skip
+def run_cell(
+    name: str, seed: int, plan: Plan, chosen: dict, only: tuple[str, ...] = ARMS, hyb: dict | None = None
+) -> list[dict]:
     """The arms (``only`` these) on one instance and seed; ``hyb`` is the cell's plan-then-refine record when
     it ran before. A failing arm is a recorded failure, not a lost cell."""
     sc = gc.get_scenario(name)
@@ -164,11 +202,15 @@ def run_cell(name: str, seed: int, plan: Plan, chosen: dict, only: tuple[str, ..
         return out[-1]
 
     def on(kind, seed):
-        return lambda: gc.minimize(gc.TrajectoryProblem(sc, "repair", objective=kind), "cmaes", budget=plan.budget,
-                                   seed=seed)  # fmt: skip
+        return lambda: gc.minimize(
+            gc.TrajectoryProblem(sc, "repair", objective=kind), "cmaes", budget=plan.budget, seed=seed
+        )
 
-    for arm, kind, seed_of in (("unscented", "unscented", s_ut), ("planned", "planned", s_plan),
-                               ("perturbed", "perturbed", s_pert)):  # fmt: skip
+    for arm, kind, seed_of in (
+        ("unscented", "unscented", s_ut),
+        ("planned", "planned", s_plan),
+        ("perturbed", "perturbed", s_pert),
+    ):
         if arm in only:
             timed(arm, on(kind, seed_of))
     if "plan-then-refine" in only:
@@ -184,15 +226,32 @@ def run_cell(name: str, seed: int, plan: Plan, chosen: dict, only: tuple[str, ..
             seen["mc-evals"] = (problem.to_full(i.x[None])[0], i.fun, i.nfev, i.feasible, time.perf_counter() - start)
         return time.perf_counter() - start >= hyb["wall_time"]
 
-    wall = timed("mc-wall", lambda: gc.minimize(problem, "cmaes", budget=100 * plan.budget, seed=s_mc,
-                                                 callback=watch, options={"sigma0": MC_SIGMA0}), dear=True)  # fmt: skip
-    x, fun, nfev, feasible, elapsed = seen.get("mc-evals", (np.array(wall["x"]), wall["fun"], wall["nfev"],
-                                                             wall["feasible"], wall["wall_time"]))  # fmt: skip
+    wall = timed(
+        "mc-wall",
+        lambda: gc.minimize(
+            problem, "cmaes", budget=100 * plan.budget, seed=s_mc, callback=watch, options={"sigma0": MC_SIGMA0}
+        ),
+        dear=True,
+    )
+    x, fun, nfev, feasible, elapsed = seen.get(
+        "mc-evals", (np.array(wall["x"]), wall["fun"], wall["nfev"], wall["feasible"], wall["wall_time"])
+    )
     worst = max(problem.violation_report(x).values())
-    out.append({**wall, "arm": "mc-evals", "x": [float(v) for v in x], "fun": float(fun),
-                "planned_cost": gc.CostEvaluator(sc).cost(x), "nfev": int(nfev), "mc_nfev": int(nfev),
-                "wall_time": float(elapsed), "feasible": bool(feasible), "max_violation": float(worst),
-                "message": f"the mc-wall run's best after {nfev} evaluations"})  # fmt: skip
+    out.append(
+        {
+            **wall,
+            "arm": "mc-evals",
+            "x": [float(v) for v in x],
+            "fun": float(fun),
+            "planned_cost": gc.CostEvaluator(sc).cost(x),
+            "nfev": int(nfev),
+            "mc_nfev": int(nfev),
+            "wall_time": float(elapsed),
+            "feasible": bool(feasible),
+            "max_violation": float(worst),
+            "message": f"the mc-wall run's best after {nfev} evaluations",
+        }
+    )
     return out
 
 
@@ -227,11 +286,17 @@ def validate_instance(name: str, index: int, trajectories: list[dict], plan: Pla
     broken = (~np.isfinite(sim.errors).all(axis=2)).sum(axis=1)
     ld, boot = logdets(sim.errors, np.random.default_rng(np.random.SeedSequence(ENTROPY + 2, spawn_key=(index,))))
     arms = np.array([t["arm"] for t in trajectories])
-    return {"scenario": name, "filter": filt, "tracking": tracking, "trials": plan.trials,
-            "trajectories": [{k: t[k] for k in ("arm", "seed")} for t in trajectories],
-            "empirical": ld.tolist(), "broken": broken.tolist(),
-            # per arm, the seed mean on each resample: what the intervals of seed-mean gains need
-            "boot": {a: np.round(boot[arms == a].mean(axis=0), 4).tolist() for a in dict.fromkeys(arms)}}
+    return {
+        "scenario": name,
+        "filter": filt,
+        "tracking": tracking,
+        "trials": plan.trials,
+        "trajectories": [{k: t[k] for k in ("arm", "seed")} for t in trajectories],
+        "empirical": ld.tolist(),
+        "broken": broken.tolist(),
+        # per arm, the seed mean on each resample: what the intervals of seed-mean gains need
+        "boot": {a: np.round(boot[arms == a].mean(axis=0), 4).tolist() for a in dict.fromkeys(arms)},
+    }
 
 
 def trajectories_of(name: str, runs: list[dict], primary: bool) -> list[dict]:
@@ -257,8 +322,14 @@ def train(plan: Plan) -> dict:
             res = gc.minimize(gc.TrajectoryProblem(sc, "repair"), "cmaes", budget=plan.budget, seed=ss)
         else:
             res, _ = hybrid(sc, plan.budget, *cfg, ss, mc_ss)
-        return {"scenario": name, "seed": seed, "config": cfg, "arm": str(cfg), "x": res.x.tolist(),
-                "feasible": bool(res.feasible)}  # fmt: skip
+        return {
+            "scenario": name,
+            "seed": seed,
+            "config": cfg,
+            "arm": str(cfg),
+            "x": res.x.tolist(),
+            "feasible": bool(res.feasible),
+        }
 
     jobs = [(n, s, c) for n in plan.train for s in range(TRAIN_SEEDS) for c in [None, *plan.grid]]
     rows = joblib.Parallel(n_jobs=plan.n_jobs)(joblib.delayed(one)(*j) for j in jobs)
@@ -267,16 +338,28 @@ def train(plan: Plan) -> dict:
         mine = [r for r in rows if r["scenario"] == name]
         v = validate_instance(name, 1000 + i, trajectories_of(name, [], True) + mine, plan, SETTINGS[0])
         for r, ld in zip(mine, v["empirical"][1:], strict=True):
-            table.append({"scenario": name, "seed": r["seed"], "config": r["arm"], "feasible": r["feasible"],
-                          "empirical": ld, "straight": v["empirical"][0]})  # fmt: skip
+            table.append(
+                {
+                    "scenario": name,
+                    "seed": r["seed"],
+                    "config": r["arm"],
+                    "feasible": r["feasible"],
+                    "empirical": ld,
+                    "straight": v["empirical"][0],
+                }
+            )
     df = pd.DataFrame(table)
     df["gain"] = df.straight - df.empirical
     summary = df.groupby("config", sort=False)[["gain"]].mean().reset_index()
     df.to_csv(plan.out / "training.csv", index=False)
     refined = summary[summary.config != "None"]
     best = {str(c): c for c in plan.grid}[refined.loc[refined.gain.idxmax(), "config"]]
-    chosen = {"trials": best[0], "refine": best[1], "sigma0": best[2],
-              "mean_gain": {r.config: float(r.gain) for r in summary.itertuples()}}  # fmt: skip
+    chosen = {
+        "trials": best[0],
+        "refine": best[1],
+        "sigma0": best[2],
+        "mean_gain": {r.config: float(r.gain) for r in summary.itertuples()},
+    }
     path.write_text(json.dumps(chosen, indent=1) + "\n")
     return chosen
 
@@ -303,8 +386,10 @@ def markdown(df: pd.DataFrame, index: bool = True, digits: int = 3) -> str:
         return f"{v:.{digits}g}" if isinstance(v, (float, np.floating)) else str(v)
 
     rows = [[str(c) for c in d.columns]] + [[cell(v) for v in r] for r in d.itertuples(index=False)]
-    return "\n".join(["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
-                     + ["| " + " | ".join(r) + " |" for r in rows[1:]])  # fmt: skip
+    return "\n".join(
+        ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+        + ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    )
 
 
 def gains(vals: list[dict], filt: str, tracking: bool) -> pd.DataFrame:
@@ -315,8 +400,9 @@ def gains(vals: list[dict], filt: str, tracking: bool) -> pd.DataFrame:
             continue
         emp = np.array(v["empirical"])
         for t, ld in zip(v["trajectories"], emp, strict=True):
-            rows.append({"scenario": v["scenario"], "arm": t["arm"], "seed": t["seed"], "empirical": ld,
-                         "gain": emp[0] - ld})  # fmt: skip
+            rows.append(
+                {"scenario": v["scenario"], "arm": t["arm"], "seed": t["seed"], "empirical": ld, "gain": emp[0] - ld}
+            )
     return pd.DataFrame(rows)
 
 
@@ -341,13 +427,22 @@ def criteria_table(runs: list[dict], vals: list[dict], chosen: dict) -> pd.DataF
         name = v["scenario"]
         sc = gc.get_scenario(name)
         ev = gc.CostEvaluator(sc)
-        U = np.array([next(r["x"] for r in runs if r["scenario"] == name and r["arm"] == t["arm"]
-                           and r["seed"] == t["seed"]) if t["arm"] != "straight" else sc.initial_guess("straight")
-                      for t in v["trajectories"]])  # fmt: skip
-        crit = {"planned ln det P_m": ev.cost_batch(U), "perturbed plan": PerturbedObjective(sc, ev)(U),
-                "unscented plan": PerturbedObjective(sc, ev, unscented=True)(U),
-                f"Monte-Carlo objective ({chosen['trials']} trials)":
-                    MonteCarloObjective(sc, trials=chosen["trials"], filter=MC_FILTER, seed=0)(U)}  # fmt: skip
+        U = np.array(
+            [
+                next(r["x"] for r in runs if r["scenario"] == name and r["arm"] == t["arm"] and r["seed"] == t["seed"])
+                if t["arm"] != "straight"
+                else sc.initial_guess("straight")
+                for t in v["trajectories"]
+            ]
+        )
+        crit = {
+            "planned ln det P_m": ev.cost_batch(U),
+            "perturbed plan": PerturbedObjective(sc, ev)(U),
+            "unscented plan": PerturbedObjective(sc, ev, unscented=True)(U),
+            f"Monte-Carlo objective ({chosen['trials']} trials)": MonteCarloObjective(
+                sc, trials=chosen["trials"], filter=MC_FILTER, seed=0
+            )(U),
+        }
         for k, c in crit.items():
             rho = stats.spearmanr(c, v["empirical"]).statistic
             rows.append({"scenario": name, "family": family(name), "criterion": k, "spearman": float(rho)})
@@ -370,7 +465,7 @@ def linearisation_ratio(sc: gc.Scenario, U: np.ndarray) -> float:
                 if r != s:
                     h = np.zeros(3 * n)
                     u = (p[s] - p[r]) / np.linalg.norm(p[s] - p[r])
-                    h[3 * r: 3 * r + 2], h[3 * s: 3 * s + 2] = -u, u
+                    h[3 * r : 3 * r + 2], h[3 * s : 3 * s + 2] = -u, u
                     info -= np.outer(h, h) / sc.sigma_range**2
         prior = np.linalg.inv(info)
         for r in range(n):
@@ -379,7 +474,7 @@ def linearisation_ratio(sc: gc.Scenario, U: np.ndarray) -> float:
                 rho = np.linalg.norm(d)
                 a = np.zeros(3 * n)  # the relative position's component across the line of sight
                 perp = np.array([-d[1], d[0]]) / rho
-                a[3 * s: 3 * s + 2], a[3 * r: 3 * r + 2] = perp, -perp
+                a[3 * s : 3 * s + 2], a[3 * r : 3 * r + 2] = perp, -perp
                 worst = max(worst, math.sqrt(max(a @ prior @ a, 0.0)) / rho)
     return worst
 
@@ -415,14 +510,17 @@ def properties(runs: list[dict], primary: pd.DataFrame) -> pd.DataFrame:
             i, j = np.triu_indices(sc.n_robots, 1)
             predicted = ev.cost(Ug) - ev.cost(U)
             realised = float(g[(g.arm == "planned") & (g.seed == r["seed"])].gain.iloc[0])
-            props.append({
-                "share": realised / predicted, "predicted gain": predicted,
-                "curvature term": float(PerturbedObjective(sc, ev)(U[None])[0]) - ev.cost(U),
-                "unscented term": float(PerturbedObjective(sc, ev, unscented=True)(U[None])[0]) - ev.cost(U),
-                "closest range": float(np.linalg.norm(pos[:, i] - pos[:, j], axis=-1).min()),
-                "bearing std / range": linearisation_ratio(sc, U),
-                "heading sensitivity": heading_sensitivity(sc, U),
-            })  # fmt: skip
+            props.append(
+                {
+                    "share": realised / predicted,
+                    "predicted gain": predicted,
+                    "curvature term": float(PerturbedObjective(sc, ev)(U[None])[0]) - ev.cost(U),
+                    "unscented term": float(PerturbedObjective(sc, ev, unscented=True)(U[None])[0]) - ev.cost(U),
+                    "closest range": float(np.linalg.norm(pos[:, i] - pos[:, j], axis=-1).min()),
+                    "bearing std / range": linearisation_ratio(sc, U),
+                    "heading sensitivity": heading_sensitivity(sc, U),
+                }
+            )
         rows.append({"scenario": name, "family": family(name), **pd.DataFrame(props).mean().to_dict()})
     return pd.DataFrame(rows)
 
@@ -469,8 +567,13 @@ def merged(parts: list[dict]) -> list[dict]:
         if any(v["broken"]):
             raise RuntimeError(f"{key}: {sum(v['broken'])} broken trials; parts cannot be merged")
         if key not in out:
-            out[key] = {**v, "trajectories": list(v["trajectories"]), "empirical": list(v["empirical"]),
-                        "broken": list(v["broken"]), "boot": dict(v["boot"])}  # fmt: skip
+            out[key] = {
+                **v,
+                "trajectories": list(v["trajectories"]),
+                "empirical": list(v["empirical"]),
+                "broken": list(v["broken"]),
+                "boot": dict(v["boot"]),
+            }
             continue
         first = out[key]
         if v["empirical"][0] != first["empirical"][0] or v["boot"]["straight"] != first["boot"]["straight"]:
@@ -485,16 +588,23 @@ def merged(parts: list[dict]) -> list[dict]:
 def report(plan: Plan, chosen: dict) -> str:
     runs, vals = read_jsonl(plan.out / "runs.jsonl"), merged(read_jsonl(plan.out / "validation.jsonl"))
     out = plan.out
-    lines = ["# Plans that survive the noise", "",
-             f"`python experiments/robust.py`: {len(plan.test)} test instances, {plan.seeds} seeds, "
-             f"{len(runs)} runs, {plan.trials} validation trials per trajectory. The design is in the script's "
-             "docstring; the hybrid's settings were chosen on the training instances "
-             f"({', '.join(plan.train)}; `training.csv`): {chosen['trials']} trials per Monte-Carlo evaluation "
-             f"({MC_FILTER.upper()}), {chosen['refine']} refinement evaluations of {plan.budget:,} "
-             f"(plan_share {1 - chosen['refine'] / plan.budget:g}), sigma0 {chosen['sigma0']:g}.", ""]  # fmt: skip
+    lines = [
+        "# Plans that survive the noise",
+        "",
+        f"`python experiments/robust.py`: {len(plan.test)} test instances, {plan.seeds} seeds, "
+        f"{len(runs)} runs, {plan.trials} validation trials per trajectory. The design is in the script's "
+        "docstring; the hybrid's settings were chosen on the training instances "
+        f"({', '.join(plan.train)}; `training.csv`): {chosen['trials']} trials per Monte-Carlo evaluation "
+        f"({MC_FILTER.upper()}), {chosen['refine']} refinement evaluations of {plan.budget:,} "
+        f"(plan_share {1 - chosen['refine'] / plan.budget:g}), sigma0 {chosen['sigma0']:g}.",
+        "",
+    ]
     rdf = pd.DataFrame(runs)
-    lines += [f"Feasible: {int(rdf.feasible.sum())} of {len(rdf)} runs (repair mode; per constraint, to its "
-              "tolerance). Median wall time per run (s), and evaluations of the Monte-Carlo objective:", ""]
+    lines += [
+        f"Feasible: {int(rdf.feasible.sum())} of {len(rdf)} runs (repair mode; per constraint, to its "
+        "tolerance). Median wall time per run (s), and evaluations of the Monte-Carlo objective:",
+        "",
+    ]
     wt = rdf.groupby("arm", sort=False).agg(wall_time=("wall_time", "median"), mc_nfev=("mc_nfev", "median"))
     lines += [markdown(wt), ""]
 
@@ -513,30 +623,53 @@ def report(plan: Plan, chosen: dict) -> str:
             p = 1.0 if arm == "planned" or np.allclose(d, 0) else float(stats.wilcoxon(d).pvalue)
             ps.append(p)
             med_lo, med_hi = percentile_interval(bootstrap_medians(d.to_numpy(), np.random.default_rng(0)))
-            summary_rows.append({"filter": filt, "tracking": tracking, "seeds": "all" if (filt, tracking) ==
-                                 SETTINGS[0] else "0", "arm": arm, "mean_gain": float(per[arm].mean()),
-                                 "median_gain": float(per[arm].median()), "diff_vs_planned": m, "lo": lo, "hi": hi,
-                                 "median_diff": float(d.median()), "median_lo": med_lo, "median_hi": med_hi,
-                                 "wilcoxon_p": p,
-                                 "better_on": int((d > 0).sum()), "instances": len(d)})  # fmt: skip
-        for row, q in zip(summary_rows[-len(arms):], [math.nan, *holm(ps[1:])], strict=True):
+            summary_rows.append(
+                {
+                    "filter": filt,
+                    "tracking": tracking,
+                    "seeds": "all" if (filt, tracking) == SETTINGS[0] else "0",
+                    "arm": arm,
+                    "mean_gain": float(per[arm].mean()),
+                    "median_gain": float(per[arm].median()),
+                    "diff_vs_planned": m,
+                    "lo": lo,
+                    "hi": hi,
+                    "median_diff": float(d.median()),
+                    "median_lo": med_lo,
+                    "median_hi": med_hi,
+                    "wilcoxon_p": p,
+                    "better_on": int((d > 0).sum()),
+                    "instances": len(d),
+                }
+            )
+        for row, q in zip(summary_rows[-len(arms) :], [math.nan, *holm(ps[1:])], strict=True):
             row["holm_p"] = q
     summ = pd.DataFrame(summary_rows)
     summ.to_csv(out / "summary.csv", index=False)
-    lines += ["## Over all instances", "",
-              "Gain: empirical `ln det` of the straight guess minus the trajectory's (nats; higher is better), "
-              "mean and median over instances of the seed mean. Difference to `planned`: mean over instances "
-              "with its 95% t interval, median with its bootstrap interval over the instances (one "
-              "instance, line-test-3, moves the mean by nats); Wilcoxon signed-rank p over instances, "
-              "Holm-corrected over the other arms.", ""]  # fmt: skip
+    lines += [
+        "## Over all instances",
+        "",
+        "Gain: empirical `ln det` of the straight guess minus the trajectory's (nats; higher is better), "
+        "mean and median over instances of the seed mean. Difference to `planned`: mean over instances "
+        "with its 95% t interval, median with its bootstrap interval over the instances (one "
+        "instance, line-test-3, moves the mean by nats); Wilcoxon signed-rank p over instances, "
+        "Holm-corrected over the other arms.",
+        "",
+    ]
     for (filt, tracking), s in summ.groupby(["filter", "tracking"], sort=False):
-        lines += [f"**{filt.upper()}, {'tracking' if tracking else 'open-loop'}** (seeds: {s.seeds.iloc[0]})", "",
-                  "| arm | mean gain | median gain | vs planned: mean [95% t] | median [95% bootstrap] | better on "
-                  "| Wilcoxon p | Holm p |", "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+        lines += [
+            f"**{filt.upper()}, {'tracking' if tracking else 'open-loop'}** (seeds: {s.seeds.iloc[0]})",
+            "",
+            "| arm | mean gain | median gain | vs planned: mean [95% t] | median [95% bootstrap] | better on "
+            "| Wilcoxon p | Holm p |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|",
+        ]
         for r in s.itertuples():
-            lines.append(f"| {r.arm} | {r.mean_gain:.3f} | {r.median_gain:.3f} | "
-                         f"{fmt_ci(r.diff_vs_planned, r.lo, r.hi)} | {fmt_ci(r.median_diff, r.median_lo, r.median_hi)}"
-                         f" | {r.better_on}/{r.instances} | {r.wilcoxon_p:.3g} | {r.holm_p:.3g} |")
+            lines.append(
+                f"| {r.arm} | {r.mean_gain:.3f} | {r.median_gain:.3f} | "
+                f"{fmt_ci(r.diff_vs_planned, r.lo, r.hi)} | {fmt_ci(r.median_diff, r.median_lo, r.median_hi)}"
+                f" | {r.better_on}/{r.instances} | {r.wilcoxon_p:.3g} | {r.holm_p:.3g} |"
+            )
         lines.append("")
 
     # --- per instance, primary setting, with trial-bootstrap intervals
@@ -549,39 +682,58 @@ def report(plan: Plan, chosen: dict) -> str:
             g, lo, hi = arm_gain_interval(v, arm)
             xs = [np.array(r["x"]) for r in runs if r["scenario"] == v["scenario"] and r["arm"] == arm]
             pred = ev.cost(sc.initial_guess("straight")) - float(np.mean(ev.cost_batch(np.array(xs))))
-            inst_rows.append({"scenario": v["scenario"], "arm": arm, "gain": g, "lo": lo, "hi": hi,
-                              "predicted_gain": pred})  # fmt: skip
+            inst_rows.append(
+                {"scenario": v["scenario"], "arm": arm, "gain": g, "lo": lo, "hi": hi, "predicted_gain": pred}
+            )
     inst = pd.DataFrame(inst_rows)
     inst.to_csv(out / "instances.csv", index=False)
     plot_gains(inst, out / "gains.png")
     wide = inst.pivot(index="scenario", columns="arm", values="gain")[list(ARMS)]
     wide.insert(0, "planned, predicted", inst[inst.arm == "planned"].set_index("scenario").predicted_gain)
-    lines += ["## Per instance (UKF, open-loop)", "",
-              "Seed-mean gain over the straight guess (nats); `planned, predicted` is what `ln det P_m` promised "
-              "for the planned arm. Intervals over the trials are in `instances.csv` and `gains.png`.", "",
-              markdown(wide), ""]  # fmt: skip
+    lines += [
+        "## Per instance (UKF, open-loop)",
+        "",
+        "Seed-mean gain over the straight guess (nats); `planned, predicted` is what `ln det P_m` promised "
+        "for the planned arm. Intervals over the trials are in `instances.csv` and `gains.png`.",
+        "",
+        markdown(wide),
+        "",
+    ]
 
     fail = [v for v in prim if v["scenario"] in FAILING]
     if fail:
-        lines += ["## The three instances where the plan failed in the held-out study", "",
-                  "Seed-mean gain over the straight guess with its 95% bootstrap interval over the 1,000 trials, "
-                  "and the best arm's difference to `planned` with its interval.", "",
-                  "| instance | planned | best arm | its gain | best - planned |", "|---|---:|---|---:|---:|"]
+        lines += [
+            "## The three instances where the plan failed in the held-out study",
+            "",
+            "Seed-mean gain over the straight guess with its 95% bootstrap interval over the 1,000 trials, "
+            "and the best arm's difference to `planned` with its interval.",
+            "",
+            "| instance | planned | best arm | its gain | best - planned |",
+            "|---|---:|---|---:|---:|",
+        ]
         for v in fail:
             best = max(ARMS, key=lambda a: arm_gain_interval(v, a)[0])
-            lines.append(f"| {v['scenario']} | {fmt_ci(*arm_gain_interval(v, 'planned'))} | {best} | "
-                         f"{fmt_ci(*arm_gain_interval(v, best))} | {fmt_ci(*arm_gain_interval(v, best, 'planned'))} |")
+            lines.append(
+                f"| {v['scenario']} | {fmt_ci(*arm_gain_interval(v, 'planned'))} | {best} | "
+                f"{fmt_ci(*arm_gain_interval(v, best))} | {fmt_ci(*arm_gain_interval(v, best, 'planned'))} |"
+            )
         lines.append("")
 
     crit = criteria_table(runs, vals, chosen)
     crit.to_csv(out / "criteria.csv", index=False)
     fam = crit.groupby(["family", "criterion"]).spearman.mean().unstack()
     fam.loc["all instances"] = crit.groupby("criterion").spearman.mean()
-    lines += ["## Which criterion predicts the filter", "",
-              "Spearman's rank correlation between a criterion and the empirical `ln det` (UKF, open-loop) over "
-              "each instance's validated trajectories (the straight guess and every run), averaged over the "
-              "family's instances (`criteria.csv` per instance). Wilcoxon over instances, each criterion against "
-              "the planned cost:", "", markdown(fam, digits=2), ""]  # fmt: skip
+    lines += [
+        "## Which criterion predicts the filter",
+        "",
+        "Spearman's rank correlation between a criterion and the empirical `ln det` (UKF, open-loop) over "
+        "each instance's validated trajectories (the straight guess and every run), averaged over the "
+        "family's instances (`criteria.csv` per instance). Wilcoxon over instances, each criterion against "
+        "the planned cost:",
+        "",
+        markdown(fam, digits=2),
+        "",
+    ]
     piv = crit.pivot(index="scenario", columns="criterion", values="spearman")
     for k in piv.columns:
         if k != "planned ln det P_m":
@@ -595,11 +747,16 @@ def report(plan: Plan, chosen: dict) -> str:
     names = [c for c in props.columns if c not in ("scenario", "family", "share")]
     ps = [stats.spearmanr(props[c], props.share) for c in names]
     q = holm([float(p.pvalue) for p in ps])
-    lines += ["## What predicts where the plan fails", "",
-              "Per instance, the share of the planned arm's predicted gain that the UKF realises (seed means), "
-              "against candidate properties of the planned trajectories. Spearman over the instances, p Holm-"
-              "corrected over the properties:", "",
-              "| property | Spearman with the share | p | Holm p |", "|---|---:|---:|---:|"]  # fmt: skip
+    lines += [
+        "## What predicts where the plan fails",
+        "",
+        "Per instance, the share of the planned arm's predicted gain that the UKF realises (seed means), "
+        "against candidate properties of the planned trajectories. Spearman over the instances, p Holm-"
+        "corrected over the properties:",
+        "",
+        "| property | Spearman with the share | p | Holm p |",
+        "|---|---:|---:|---:|",
+    ]
     for c, p, qq in zip(names, ps, q, strict=True):
         lines.append(f"| {c} | {p.statistic:+.2f} | {p.pvalue:.3g} | {qq:.3g} |")
     lines += ["", markdown(props.sort_values("share"), index=False), ""]
@@ -628,8 +785,11 @@ def main(argv: list[str] | None = None) -> int:
         have: dict = {}
         for r in read_jsonl(runs_path):
             have.setdefault((r["scenario"], r["seed"]), set()).add(r["arm"])
-        todo = [(n, s, tuple(a for a in ARMS if a not in have.get((n, s), ()))) for s in range(plan.seeds)
-                for n in plan.test]  # fmt: skip
+        todo = [
+            (n, s, tuple(a for a in ARMS if a not in have.get((n, s), ())))
+            for s in range(plan.seeds)
+            for n in plan.test
+        ]
         par = joblib.Parallel(n_jobs=plan.n_jobs, return_as="generator_unordered")
         hybrids = {(r["scenario"], r["seed"]): r for r in read_jsonl(runs_path) if r["arm"] == "plan-then-refine"}
         cells = (joblib.delayed(run_cell)(n, s, plan, chosen, only, hybrids.get((n, s))) for n, s, only in todo if only)
@@ -652,8 +812,10 @@ def main(argv: list[str] | None = None) -> int:
                     jobs.append((n, i, part, plan, s))
         for v in par(joblib.delayed(validate_instance)(*j) for j in jobs):
             append_jsonl(val_path, [v])
-            print(f"validated {v['scenario']} {v['filter']} tracking={v['tracking']} "
-                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(
+                f"validated {v['scenario']} {v['filter']} tracking={v['tracking']} ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
     print(report(plan, chosen))
     print(f"total {time.perf_counter() - t0:.0f} s")
     return 0

@@ -58,20 +58,33 @@ def trajectories(directory: Path) -> pd.DataFrame:
             U, kind = sc.initial_guess(row["trajectory"].split(": ")[1]), "guess"
         else:
             mode, guess, seed = re.match(r"(\w+), from (\S+), seed (\d+)", row["origin"]).groups()
-            (rec,) = [r for r in runs if r["scenario"] == row["scenario"] and r["method"] == row["trajectory"]
-                      and r["constraints"] == mode and r["guess"] == guess and r["seed"] == int(seed)]  # fmt: skip
+            (rec,) = [
+                r
+                for r in runs
+                if r["scenario"] == row["scenario"]
+                and r["method"] == row["trajectory"]
+                and r["constraints"] == mode
+                and r["guess"] == guess
+                and r["seed"] == int(seed)
+            ]
             U, kind = np.array(rec["x"]), "optimised"
         ev = gc.CostEvaluator(sc)
         planned = ev.cost(U)
         pos = ev.forward(U[None]).positions[0]
         i, j = np.triu_indices(sc.n_robots, 1)
-        rows.append({
-            "scenario": row["scenario"], "control": row["control"], "trajectory": row["trajectory"], "kind": kind,
-            "planned": planned, "perturbed": float(PerturbedObjective(sc, ev)(U[None])[0]),
-            "start_term": start_term(sc, U, planned),
-            "empirical": row["empirical_logdet"],
-            "rho_min": float(np.linalg.norm(pos[:, i] - pos[:, j], axis=-1).min()),
-        })  # fmt: skip
+        rows.append(
+            {
+                "scenario": row["scenario"],
+                "control": row["control"],
+                "trajectory": row["trajectory"],
+                "kind": kind,
+                "planned": planned,
+                "perturbed": float(PerturbedObjective(sc, ev)(U[None])[0]),
+                "start_term": start_term(sc, U, planned),
+                "empirical": row["empirical_logdet"],
+                "rho_min": float(np.linalg.norm(pos[:, i] - pos[:, j], axis=-1).min()),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -81,16 +94,22 @@ def main() -> int:
     d["both"] = d.perturbed + d.start_term
     cells = []
     for (sc, ctl), g in d.groupby(["scenario", "control"]):
-        cells.append({"scenario": sc, "control": ctl, "trajectories": len(g)}
-                     | {f"rho_{k}": stats.spearmanr(g[k], g.empirical).statistic
-                        for k in ("planned", "perturbed", "starts", "both")})  # fmt: skip
+        cells.append(
+            {"scenario": sc, "control": ctl, "trajectories": len(g)}
+            | {
+                f"rho_{k}": stats.spearmanr(g[k], g.empirical).statistic
+                for k in ("planned", "perturbed", "starts", "both")
+            }
+        )
     c = pd.DataFrame(cells)
     print("Rank correlation with the empirical ln det (Spearman), per scenario and control\n")
     print(c.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     for k in ("perturbed", "starts", "both"):
         w = stats.wilcoxon(c[f"rho_{k}"], c.rho_planned)
-        print(f"\nmean rank correlation: planned {c.rho_planned.mean():.3f}, {k} {c[f'rho_{k}'].mean():.3f}; "
-              f"paired Wilcoxon over the {len(c)} cells p = {w.pvalue:.2f}")  # fmt: skip
+        print(
+            f"\nmean rank correlation: planned {c.rho_planned.mean():.3f}, {k} {c[f'rho_{k}'].mean():.3f}; "
+            f"paired Wilcoxon over the {len(c)} cells p = {w.pvalue:.2f}"
+        )
     print()
     o = d[d.control == "open-loop"]
     best = o[o.kind == "optimised"].sort_values("planned").groupby("scenario").first()

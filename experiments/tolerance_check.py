@@ -45,8 +45,14 @@ def rosenbrock_optimum() -> float:
     cons = [{"type": "ineq", "fun": lambda x: 0.14 - x @ x}, {"type": "eq", "fun": lambda x: x[0] + x[1] - 0.5}]
     best = np.inf
     for _ in range(200):
-        r = scipy_minimize(lambda x: float(rosen(x[None])[0]), rng.uniform(-0.3, 0.3, 6), method="SLSQP",
-                           constraints=cons, bounds=[(-2, 2)] * 6, options={"ftol": 1e-15, "maxiter": 500})  # fmt: skip
+        r = scipy_minimize(
+            lambda x: float(rosen(x[None])[0]),
+            rng.uniform(-0.3, 0.3, 6),
+            method="SLSQP",
+            constraints=cons,
+            bounds=[(-2, 2)] * 6,
+            options={"ftol": 1e-15, "maxiter": 500},
+        )
         if r.success and r.x @ r.x <= 0.14 + 1e-12 and abs(r.x[0] + r.x[1] - 0.5) <= 1e-12:
             best = min(best, float(r.fun))
     return best
@@ -54,8 +60,9 @@ def rosenbrock_optimum() -> float:
 
 def main() -> int:
     opt = rosenbrock_optimum()
-    print(f"6-D Rosenbrock, sum(x^2) <= 0.14, x0 + x1 = 0.5: optimum {opt:.6f} (SLSQP, 200 starts; the issue: "
-          "4.358996)")
+    print(
+        f"6-D Rosenbrock, sum(x^2) <= 0.14, x0 + x1 = 0.5: optimum {opt:.6f} (SLSQP, 200 starts; the issue: 4.358996)"
+    )
     problems = {
         "rosenbrock-6": (lambda: gc.FunctionProblem(rosen, ([-2.0] * 6, [2.0] * 6), ineq=ineq, eq=eq), opt, 20000),
         "pymoo:g6": (lambda: gc.get_problem("pymoo:g6"), -6961.81387558015, 5000),

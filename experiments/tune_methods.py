@@ -39,12 +39,18 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "lshade, init 8d": ("de", {"variant": "lshade", "init_size": 8}),
         "lshade, init 5d, floor 25": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 25}),
         "jso, init 5d, floor 25": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25}),
-        "jso, init 5d, floor 25, p 0.11, arc 2.6": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25,
-                                                           "p_best": 0.11, "archive_rate": 2.6}),
-        "jso, init 5d, floor 25, arc 2.6": ("de", {"variant": "jso", "init_size": 5, "init_floor": 25,
-                                                    "archive_rate": 2.6}),
-        "lshade, init 5d, floor 25, cr floor": ("de", {"variant": "lshade", "init_size": 5, "init_floor": 25,
-                                                       "cr_floor": True}),
+        "jso, init 5d, floor 25, p 0.11, arc 2.6": (
+            "de",
+            {"variant": "jso", "init_size": 5, "init_floor": 25, "p_best": 0.11, "archive_rate": 2.6},
+        ),
+        "jso, init 5d, floor 25, arc 2.6": (
+            "de",
+            {"variant": "jso", "init_size": 5, "init_floor": 25, "archive_rate": 2.6},
+        ),
+        "lshade, init 5d, floor 25, cr floor": (
+            "de",
+            {"variant": "lshade", "init_size": 5, "init_floor": 25, "cr_floor": True},
+        ),
         "lshade, init 5d, floor 25, patience 30": ("de", {"patience": 30}),
         "lshade, init 5d, floor 25, patience 60": ("de", {"patience": 60}),
         "lshade, init 5d, floor 25, patience 120": ("de", {"patience": 120}),
@@ -160,8 +166,10 @@ def main(argv: list[str] | None = None) -> int:
     table = df.pivot_table(index="candidate", columns="dim", values="share", aggfunc="mean")
     table["all"] = df.groupby("candidate")["share"].mean()
     table["time [s]"] = df.groupby("candidate")["wall_time"].sum()
-    print(f"{args.method} on bbob instances {args.instances}, dims {args.dims}, 1,000 x d evaluations "
-          f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    print(
+        f"{args.method} on bbob instances {args.instances}, dims {args.dims}, 1,000 x d evaluations "
+        f"({time.perf_counter() - t0:.0f} s)"
+    )
     print(table.round(3).to_string())
     if args.out:
         df.to_csv(args.out, index=False)

@@ -15,9 +15,19 @@ import numpy as np
 from .errors import GlobalcoopError
 
 __all__ = [
-    "MAX_NAME", "boolean", "check_name", "choice", "field_error", "function", "instance", "integer", "number", "path",
-    "seed_sequence", "vector",
-]  # fmt: skip
+    "MAX_NAME",
+    "boolean",
+    "check_name",
+    "choice",
+    "field_error",
+    "function",
+    "instance",
+    "integer",
+    "number",
+    "path",
+    "seed_sequence",
+    "vector",
+]
 
 #: The longest name of a scenario, problem or experiment: names become parts of file names and table cells.
 MAX_NAME = 100

@@ -71,8 +71,14 @@ def _sums(theta, K, acc, blk, out):
         one = z + 1.0
         acc[0, lane], acc[1, lane], acc[2, lane], acc[3, lane] = one, z, z, z
         acc[4, lane], acc[5, lane], acc[6, lane], acc[7, lane], acc[8, lane], acc[9, lane], acc[10, lane] = (
-            z, z, z, z, z, z, z
-        )  # fmt: skip
+            z,
+            z,
+            z,
+            z,
+            z,
+            z,
+            z,
+        )
         blk[2, lane], blk[3, lane], blk[4, lane], blk[5, lane], blk[6, lane] = one, z, z, z, z
         blk[7, lane], blk[8, lane], blk[9, lane], blk[10, lane] = z, z, one, z
     for lane in range(nl):  # together, so that LLVM may call sincos once
@@ -101,9 +107,19 @@ def _sums(theta, K, acc, blk, out):
 @njit(cache=True, error_model="numpy", fastmath=FAST, inline="always", **INTERNAL)
 def _block(a, lane, length):
     return (
-        length, a[0, lane], a[1, lane], a[2, lane], a[3, lane], a[4, lane], a[5, lane], a[6, lane], a[7, lane],
-        a[8, lane], a[9, lane], a[10, lane],
-    )  # fmt: skip
+        length,
+        a[0, lane],
+        a[1, lane],
+        a[2, lane],
+        a[3, lane],
+        a[4, lane],
+        a[5, lane],
+        a[6, lane],
+        a[7, lane],
+        a[8, lane],
+        a[9, lane],
+        a[10, lane],
+    )
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, inline="always", **INTERNAL)
@@ -128,8 +144,17 @@ def _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st, pos, ws):
         _sums(theta, K, acc, blk, sums)
         for lane in range(nl):
             p0 = st[0, r, lane]
-            s9 = (sums[0, lane], sums[1, lane], sums[2, lane], sums[3, lane], sums[4, lane], sums[5, lane],
-                  sums[6, lane], sums[7, lane], sums[8, lane])  # fmt: skip
+            s9 = (
+                sums[0, lane],
+                sums[1, lane],
+                sums[2, lane],
+                sums[3, lane],
+                sums[4, lane],
+                sums[5, lane],
+                sums[6, lane],
+                sums[7, lane],
+                sums[8, lane],
+            )
             dx, dy, s00, s11, s01, s02, s12, s22 = noise_terms(u[iv, lane], p0, s9, K, dt, a, q)
             disp[r, 0, lane], disp[r, 1, lane] = dx, dy
             disp[r, 2, lane], disp[r, 3, lane], disp[r, 4, lane] = s00, s11, s01

@@ -19,10 +19,12 @@ __all__ = ["MOVED", "install"]
 
 #: former dotted path -> present one
 MOVED = {
-    **{f"globalcoop.{m}": f"globalcoop.robots.{m}"
-       for m in ("scenario", "evaluator", "montecarlo", "perturbed", "problem", "refine", "testbed", "targets")},
+    **{
+        f"globalcoop.{m}": f"globalcoop.robots.{m}"
+        for m in ("scenario", "evaluator", "montecarlo", "perturbed", "problem", "refine", "testbed", "targets")
+    },
     "globalcoop.runner": "globalcoop.experiment",
-}  # fmt: skip
+}
 
 
 class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
@@ -37,8 +39,9 @@ class _Finder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def create_module(self, spec):
         new = MOVED[spec.name]
         # stacklevel 2: the import line (warnings skips the frames of importlib's machinery itself)
-        warnings.warn(f"{spec.name} moved to {new}; the old path goes in the next release", DeprecationWarning,
-                      stacklevel=2)  # fmt: skip
+        warnings.warn(
+            f"{spec.name} moved to {new}; the old path goes in the next release", DeprecationWarning, stacklevel=2
+        )
         module = importlib.import_module(new)
         self._specs[spec.name] = module.__spec__  # the import system sets __spec__ to the old name's: put it back
         return module

@@ -46,8 +46,9 @@ def _watch_then(coordinator: int, init: Callable[..., Any], args: tuple) -> None
     init(*args)
 
 
-def loky_parallel(n_jobs: int, *, initializer: Callable[..., Any] | None = None, initargs: tuple = (),
-                  **kwargs: Any) -> joblib.Parallel:  # fmt: skip
+def loky_parallel(
+    n_jobs: int, *, initializer: Callable[..., Any] | None = None, initargs: tuple = (), **kwargs: Any
+) -> joblib.Parallel:
     """A ``joblib.Parallel`` on loky whose workers watch this process and idle out after :data:`LOKY_IDLE_TIMEOUT`.
 
     ``initializer(*initargs)`` runs in each worker after the watch starts;
@@ -55,5 +56,6 @@ def loky_parallel(n_jobs: int, *, initializer: Callable[..., Any] | None = None,
     """
     me = os.getpid()
     init, args = (watch_coordinator, (me,)) if initializer is None else (_watch_then, (me, initializer, initargs))
-    return joblib.Parallel(n_jobs=n_jobs, backend="loky", idle_worker_timeout=LOKY_IDLE_TIMEOUT,
-                           initializer=init, initargs=args, **kwargs)  # fmt: skip
+    return joblib.Parallel(
+        n_jobs=n_jobs, backend="loky", idle_worker_timeout=LOKY_IDLE_TIMEOUT, initializer=init, initargs=args, **kwargs
+    )

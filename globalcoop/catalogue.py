@@ -61,15 +61,28 @@ def register_problem(name: str, factory: Callable[[], BatchProblem], *, replace:
         raise GlobalcoopError(f"register_problem: {name!r} starts with a library's prefix ({', '.join(PREFIXES)})")
     if isinstance(name, str) and (name.endswith(".toml") or resolve_scenarios(name) is not None):
         # a scenario's, a family instance's or a file's name: get_problem and experiments would disagree on it
-        raise GlobalcoopError(f"register_problem: {name!r} is a scenario's name already (a built-in scenario, a "
-                              "family instance or a scenario file); choose another")  # fmt: skip
+        raise GlobalcoopError(
+            f"register_problem: {name!r} is a scenario's name already (a built-in scenario, a "
+            "family instance or a scenario file); choose another"
+        )
     _PROBLEMS.add(name, factory, replace=replace)
 
 
 #: pymoo's single-objective problems that :func:`get_problem` builds by name alone (``pymoo:<name>``); pymoo's
 #: other names are multi-objective or need arguments (``knp``)
-PYMOO_SINGLE = ("ackley", "cantilevered_beam", "griewank", "himmelblau", "pressure_vessel", "rastrigin", "rosenbrock",
-                "schwefel", "sphere", "zakharov", *(f"g{i}" for i in range(1, 25)))  # fmt: skip
+PYMOO_SINGLE = (
+    "ackley",
+    "cantilevered_beam",
+    "griewank",
+    "himmelblau",
+    "pressure_vessel",
+    "rastrigin",
+    "rosenbrock",
+    "schwefel",
+    "sphere",
+    "zakharov",
+    *(f"g{i}" for i in range(1, 25)),
+)
 
 #: COCO's single-objective continuous suites, each as one range :func:`expand_problem_names` expands (instances
 #: 1-15 are COCO's usual trials; any instance number is a problem)
@@ -104,9 +117,12 @@ def problem_names(pattern: str | None = None) -> tuple[str, ...]:
     """
     import fnmatch
 
-    names = (*_local_names(), *(f"{f}-{split}-{k}" for f in families() for split in ("train", "test")
-                                for k in range(10)),
-             *(f"pymoo:{n}" for n in PYMOO_SINGLE), *COCO_RANGES)  # fmt: skip
+    names = (
+        *_local_names(),
+        *(f"{f}-{split}-{k}" for f in families() for split in ("train", "test") for k in range(10)),
+        *(f"pymoo:{n}" for n in PYMOO_SINGLE),
+        *COCO_RANGES,
+    )
     if pattern is None:
         return names
     if not isinstance(pattern, str):
@@ -174,8 +190,11 @@ def get_problem(name: str, constraints: str | None = None) -> BatchProblem:
 
 def _spellings() -> list[str]:
     """Names a misspelt one may have meant: the registered ones and each family's first instances."""
-    return [*_local_names(), *(f"{f}-{part}-0" for f in families() for part in ("train", "test")),
-            *(f"pymoo:{n}" for n in PYMOO_SINGLE)]  # fmt: skip
+    return [
+        *_local_names(),
+        *(f"{f}-{part}-0" for f in families() for part in ("train", "test")),
+        *(f"pymoo:{n}" for n in PYMOO_SINGLE),
+    ]
 
 
 def _pymoo(name: str) -> BatchProblem:

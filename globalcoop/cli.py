@@ -120,13 +120,20 @@ def _minimize(args: argparse.Namespace) -> int:
             options[key.strip()] = value.strip()  # a bare word: the string itself
     problem = get_problem(args.problem, constraints=args.constraints)
     r = minimize(problem, args.method, budget=args.budget, seed=args.seed, options=options, n_jobs=args.n_jobs)
-    print(f"{args.problem} {args.method}: fun = {r.fun:.10g}, feasible = {r.feasible}, nfev = {r.nfev}, "
-          f"nit = {r.nit}, {r.wall_time:.2f} s; {r.message}")  # fmt: skip
+    print(
+        f"{args.problem} {args.method}: fun = {r.fun:.10g}, feasible = {r.feasible}, nfev = {r.nfev}, "
+        f"nit = {r.nit}, {r.wall_time:.2f} s; {r.message}"
+    )
     if r.violations:
         print("largest violations: " + ", ".join(f"{k} {v:.3g}" for k, v in r.violations.items()))
     if args.out:
-        rec = {"problem": args.problem, "method": args.method, "seed": args.seed, "budget": args.budget,
-               "options": options} | run_record(r)  # fmt: skip
+        rec = {
+            "problem": args.problem,
+            "method": args.method,
+            "seed": args.seed,
+            "budget": args.budget,
+            "options": options,
+        } | run_record(r)
         remove_stale_temporaries(Path(args.out).parent or ".")  # of a minimize --out killed while it wrote
         atomic_write(Path(args.out), json.dumps(rec) + "\n")
         print(f"wrote {args.out}")
@@ -226,8 +233,13 @@ def _build_parser() -> argparse.ArgumentParser:
     mz.add_argument("--budget", type=count, required=True, help="evaluations")
     mz.add_argument("--seed", type=natural, default=0)
     mz.add_argument("--constraints", default=None, help="a trajectory problem's mode: repair (default) or penalty")
-    mz.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                    help="a method option, its value as TOML (sigma0=0.1, restarts='none'); repeatable")  # fmt: skip
+    mz.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a method option, its value as TOML (sigma0=0.1, restarts='none'); repeatable",
+    )
     mz.add_argument("--n-jobs", type=count, default=1)
     mz.add_argument("--out", default=None, help="write the run as one JSON record to this file")
     mz.set_defaults(func=_minimize)
@@ -294,8 +306,9 @@ def _resume_hint(args: argparse.Namespace) -> str:
         return "nothing half-written is left"
     import shlex
 
-    again = ["globalcoop", "run", args.experiment, "--out", args.out] + (["--seeds", str(args.seeds)] if args.seeds
-                                                                          else [])  # fmt: skip
+    again = ["globalcoop", "run", args.experiment, "--out", args.out] + (
+        ["--seeds", str(args.seeds)] if args.seeds else []
+    )
     return f"recorded runs are kept; `{shlex.join(again)}` resumes with the runs not yet recorded"
 
 

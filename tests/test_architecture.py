@@ -33,9 +33,18 @@ LAYERS = {
 RANK = {layer: i for i, layer in enumerate(LAYERS)}
 #: the domain modules that ``import globalcoop.optimize`` must not load
 DOMAIN = (
-    "robots", "robots.scenario", "robots.evaluator", "model", "robots.montecarlo", "robots.problem", "filters",
-    "_kernel", "_lanes", "robots.testbed", "robots.targets",
-)  # fmt: skip
+    "robots",
+    "robots.scenario",
+    "robots.evaluator",
+    "model",
+    "robots.montecarlo",
+    "robots.problem",
+    "filters",
+    "_kernel",
+    "_lanes",
+    "robots.testbed",
+    "robots.targets",
+)
 MAX_LINES = 700
 
 
@@ -194,10 +203,13 @@ def test_globalcoop_holds_few_public_modules_outside_its_packages():
 
 
 MOVED = [
-    ("globalcoop.scenario", "globalcoop.robots.scenario"), ("globalcoop.evaluator", "globalcoop.robots.evaluator"),
-    ("globalcoop.problem", "globalcoop.robots.problem"), ("globalcoop.montecarlo", "globalcoop.robots.montecarlo"),
-    ("globalcoop.testbed", "globalcoop.robots.testbed"), ("globalcoop.runner", "globalcoop.experiment"),
-]  # fmt: skip
+    ("globalcoop.scenario", "globalcoop.robots.scenario"),
+    ("globalcoop.evaluator", "globalcoop.robots.evaluator"),
+    ("globalcoop.problem", "globalcoop.robots.problem"),
+    ("globalcoop.montecarlo", "globalcoop.robots.montecarlo"),
+    ("globalcoop.testbed", "globalcoop.robots.testbed"),
+    ("globalcoop.runner", "globalcoop.experiment"),
+]
 
 
 def test_the_former_paths_import_the_same_module_with_a_deprecation_warning():

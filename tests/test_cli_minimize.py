@@ -26,11 +26,29 @@ def test_minimize_prints_a_strictly_feasible_result_and_writes_its_record(tmp_pa
 
 
 def test_minimize_takes_options_as_toml_values(capsys):
-    assert main(["minimize", "pymoo:g6", "de-best1bin", "--budget", "600", "--option", "popsize=8",
-                 "--option", "strategy='rand1bin'"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "minimize",
+                "pymoo:g6",
+                "de-best1bin",
+                "--budget",
+                "600",
+                "--option",
+                "popsize=8",
+                "--option",
+                "strategy='rand1bin'",
+            ]
+        )
+        == 0
+    )
     assert "feasible = True" in capsys.readouterr().out
-    assert main(["minimize", "pymoo:g6", "de", "--budget", "1500", "--option", "variant='jso'",
-                 "--option", "init_size=3.5"]) == 0  # fmt: skip
+    assert (
+        main(
+            ["minimize", "pymoo:g6", "de", "--budget", "1500", "--option", "variant='jso'", "--option", "init_size=3.5"]
+        )
+        == 0
+    )
     assert "feasible = True" in capsys.readouterr().out
 
 
@@ -43,8 +61,10 @@ def test_minimize_takes_options_as_toml_values(capsys):
         (["minimize", "nothing-here", "cmaes", "--budget", "10"], "unknown"),
         (["methods", "cmaez"], "did you mean 'cmaes'"),
         (["methods", ""], "expected a method's name"),  # issue 36: an empty name listed every method
-        (["minimize", "case1", "cmaes", "--budget", "10", "--option", "sigma0=0.1", "--option", "sigma0=0.2"],
-         "'sigma0' given twice"),
+        (
+            ["minimize", "case1", "cmaes", "--budget", "10", "--option", "sigma0=0.1", "--option", "sigma0=0.2"],
+            "'sigma0' given twice",
+        ),
         (["minimize", "case1", "cmaes", "--budget", "10", "--out", ""], "--out: expected a file name"),
     ],
 )

@@ -26,8 +26,11 @@ def test_the_sphinx_site_builds_without_a_warning(tmp_path):
 
     with open(tmp_path / "html" / "objects.inv", "rb") as fh:
         inventory = InventoryFile.load(fh, "", lambda *parts: "/".join(parts))
-    documented = {name.rsplit(".", 1)[-1] for kind in inventory.values() for name in kind} if isinstance(
-        inventory, dict) else {item.name.rsplit(".", 1)[-1] for item in inventory}  # fmt: skip
+    documented = (
+        {name.rsplit(".", 1)[-1] for kind in inventory.values() for name in kind}
+        if isinstance(inventory, dict)
+        else {item.name.rsplit(".", 1)[-1] for item in inventory}
+    )
     missing = [n for n in gc.__all__ if n not in documented]
     assert not missing, f"no reference entry for {missing}"
 
@@ -85,8 +88,14 @@ def test_the_results_schema_names_every_field_of_a_record_and_of_the_manifest(tm
     schema = (DOCS / "schema.md").read_text(encoding="utf-8")
     exp = gc.Experiment(name="schema", problems=["case1", "pymoo:g6"], methods=["sa"], seeds=1, budget=60)
     gc.run_experiment(exp, tmp_path / "a", quiet=True)
-    mc = gc.Experiment(name="mc", scenarios=["case1"], methods=["sa"], seeds=1, budget=8,
-                       objective={"kind": "monte-carlo", "trials": 10})  # fmt: skip
+    mc = gc.Experiment(
+        name="mc",
+        scenarios=["case1"],
+        methods=["sa"],
+        seeds=1,
+        budget=8,
+        objective={"kind": "monte-carlo", "trials": 10},
+    )
     gc.run_experiment(mc, tmp_path / "b", quiet=True)
     keys = set()
     for d in ("a", "b"):
@@ -203,8 +212,10 @@ def test_the_seeds_of_the_quick_start_and_the_best_known_costs_the_docs_quote_ar
 
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     (k,) = set(re.findall(r"--seeds (\d+)", readme.split("## Quick start")[1].split("```")[1]))
-    texts = {p: p.read_text(encoding="utf-8") for p in [ROOT / "README.md", *DOCS.glob("*.md"),
-                                                         *(ROOT / "experiments").glob("*.toml")]}  # fmt: skip
+    texts = {
+        p: p.read_text(encoding="utf-8")
+        for p in [ROOT / "README.md", *DOCS.glob("*.md"), *(ROOT / "experiments").glob("*.toml")]
+    }
     for path, text in texts.items():
         for m in re.finditer(r"--seeds (\d+)", text):
             assert m.group(1) == k, f"{path.name}: '--seeds {m.group(1)}', the quick start runs --seeds {k}"

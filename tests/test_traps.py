@@ -31,8 +31,10 @@ def test_constraints_default_to_repair_in_files_as_in_python(tmp_path, capsys):
 
 def test_a_string_where_a_list_is_expected_is_a_list_of_one_for_every_list_field(tmp_path):
     f = tmp_path / "s.toml"
-    f.write_text('[experiment]\nname = "s"\nscenarios = "case1"\nmethods = "sa"\nconstraints = "penalty"\n'
-                 'guesses = "straight"\nseeds = 1\nbudget = 30\n')  # fmt: skip
+    f.write_text(
+        '[experiment]\nname = "s"\nscenarios = "case1"\nmethods = "sa"\nconstraints = "penalty"\n'
+        'guesses = "straight"\nseeds = 1\nbudget = 30\n'
+    )
     exp = gc.load_experiment(f)
     assert list(exp.scenarios) == ["case1"] and list(exp.methods) == ["sa"] and exp.constraints == ("penalty",)
 
@@ -42,8 +44,9 @@ def test_methods_may_mix_names_and_option_tables(tmp_path):
     f.write_text(BASE + 'methods = ["sa", {name = "de", init_size = 8}]\n')
     mixed = gc.load_experiment(f)
     assert mixed.methods == {"sa": {}, "de": {"init_size": 8}}
-    tables = gc.Experiment(name="t", scenarios=["case1"], seeds=1, budget=30,
-                           methods={"sa": {}, "de": {"init_size": 8}})  # fmt: skip
+    tables = gc.Experiment(
+        name="t", scenarios=["case1"], seeds=1, budget=30, methods={"sa": {}, "de": {"init_size": 8}}
+    )
     assert mixed.fingerprint == tables.fingerprint
 
 
@@ -151,8 +154,14 @@ def test_sizes_past_what_fits_are_refused_up_front(tmp_path, capsys):
     with pytest.raises(ValueError, match="count"):
         gc.instances("line", 10**9)
     with pytest.raises(ValueError, match="trials"):
-        gc.Experiment(name="x", scenarios=["case1"], methods=["sa"], seeds=1, budget=5,
-                      objective={"kind": "monte-carlo", "trials": 10**9})  # fmt: skip
+        gc.Experiment(
+            name="x",
+            scenarios=["case1"],
+            methods=["sa"],
+            seeds=1,
+            budget=5,
+            objective={"kind": "monte-carlo", "trials": 10**9},
+        )
     e = tmp_path / "e.toml"
     e.write_text('[experiment]\nname = "e"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 1\nbudget = 10\n')
     assert main(["run", str(e), "--out", str(tmp_path / "o"), "--quiet"]) == 0
@@ -218,8 +227,7 @@ def test_a_run_has_a_timeout_s_even_for_a_method_that_sleeps(scratch_methods, tm
     assert not r.success and r.feasible and r.nfev == 2  # failed, with what it found: the start point
     r = gc.minimize(_sphere(), "sa", budget=10**7, seed=0, timeout_s=0.3)  # a method that keeps evaluating
     assert r.status == gc.Status.FAILED and r.nfev < 10**7
-    exp = gc.Experiment(name="limited", problems=["pymoo:ackley"], methods=["sa"], seeds=1, budget=10**7,
-                        timeout_s=0.3)  # fmt: skip
+    exp = gc.Experiment(name="limited", problems=["pymoo:ackley"], methods=["sa"], seeds=1, budget=10**7, timeout_s=0.3)
     assert exp.fingerprint != gc.Experiment(**(exp.fields() | {"timeout_s": None})).fingerprint
     gc.run_experiment(exp, tmp_path / "o", quiet=True)
     (rec,) = gc.report.load_runs(tmp_path / "o").to_dict("records")
@@ -334,8 +342,9 @@ def test_an_experiment_stops_a_function_that_hangs_at_its_start_point(tmp_path):
 
     gc.register_problem("hangs-at-start", _hangs, replace=True)
     try:
-        exp = gc.Experiment(name="hang", problems=["hangs-at-start"], methods=["de"], seeds=1, budget=100,
-                            timeout_s=0.5)  # fmt: skip
+        exp = gc.Experiment(
+            name="hang", problems=["hangs-at-start"], methods=["de"], seeds=1, budget=100, timeout_s=0.5
+        )
         t0 = time.perf_counter()
         gc.run_experiment(exp, tmp_path / "o", quiet=True)
         assert time.perf_counter() - t0 < 10
@@ -360,8 +369,7 @@ def test_a_function_that_calls_sys_exit_is_a_failed_run_and_the_grid_goes_on(tmp
     """Issue 36: sys.exit in a user's function ended the grid half-done, with exit status 0 and no message."""
     gc.register_problem("exits-at-once", _exits, replace=True)
     try:
-        exp = gc.Experiment(name="ex", problems=["exits-at-once", "pymoo:ackley"], methods=["de"], seeds=1,
-                            budget=60)  # fmt: skip
+        exp = gc.Experiment(name="ex", problems=["exits-at-once", "pymoo:ackley"], methods=["de"], seeds=1, budget=60)
         gc.run_experiment(exp, tmp_path / "o", quiet=True)
         recs = {r["scenario"]: r for r in gc.report.load_runs(tmp_path / "o").to_dict("records")}
         assert recs["exits-at-once"]["error"] == "SystemExit: 3" and recs["pymoo:ackley"]["feasible"]
@@ -392,8 +400,9 @@ def test_coco_logs_follow_the_callers_umask(tmp_path):
     pytest.importorskip("cocoex")
     old = os.umask(0o002)
     try:
-        exp = gc.Experiment(name="u", problems=["coco:bbob_f001_i01_d02"], methods=["de"], seeds=1, budget=40,
-                            coco_log=True)  # fmt: skip
+        exp = gc.Experiment(
+            name="u", problems=["coco:bbob_f001_i01_d02"], methods=["de"], seeds=1, budget=40, coco_log=True
+        )
         gc.run_experiment(exp, tmp_path / "o", quiet=True)
     finally:
         os.umask(old)
@@ -418,8 +427,10 @@ def test_a_coco_folder_cocoex_cannot_use_is_one_line_before_anything_runs(tmp_pa
     else:
         (out / "coco").symlink_to(tmp_path / "nowhere")
     e = tmp_path / "c.toml"
-    e.write_text('[experiment]\nname = "c"\nproblems = ["coco:bbob_f001_i01_d02"]\nmethods = ["de"]\nseeds = 1\n'
-                 "budget = 40\ncoco_log = true\n")  # fmt: skip
+    e.write_text(
+        '[experiment]\nname = "c"\nproblems = ["coco:bbob_f001_i01_d02"]\nmethods = ["de"]\nseeds = 1\n'
+        "budget = 40\ncoco_log = true\n"
+    )
     assert main(["run", str(e), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "coco" in err[0] and not (out / "runs.jsonl").exists()

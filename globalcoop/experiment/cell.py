@@ -80,9 +80,20 @@ class Cell:
     def of(cls, exp: Experiment, spec: RunSpec, coco_log: str | None = None) -> Cell:
         """The cell ``spec`` of ``exp``'s grid; ``coco_log``: the folder for COCO's logs, if ``exp.coco_log``."""
         tolerances = {k: v for k, v in (("ineq_tol", exp.ineq_tol), ("eq_tol", exp.eq_tol)) if v is not None}
-        return cls(exp.name, exp.fingerprint, exp.scenarios.get(spec.scenario, spec.scenario), spec,
-                   exp.budget_of(spec), exp.methods[spec.method], tolerances, cell_tolerances(exp, spec),
-                   exp.objective, exp.timeout_s, coco_log if exp.coco_log else None, exp.plugins)  # fmt: skip
+        return cls(
+            exp.name,
+            exp.fingerprint,
+            exp.scenarios.get(spec.scenario, spec.scenario),
+            spec,
+            exp.budget_of(spec),
+            exp.methods[spec.method],
+            tolerances,
+            cell_tolerances(exp, spec),
+            exp.objective,
+            exp.timeout_s,
+            coco_log if exp.coco_log else None,
+            exp.plugins,
+        )
 
     def identity(self) -> dict[str, Any]:
         """What the run depends on, as the dict :attr:`id` hashes (version :data:`IDENTITY_VERSION`)."""
@@ -97,8 +108,15 @@ class Cell:
 
 def _identity(problem, spec: RunSpec, options: dict, budget, rule: dict, objective: dict, timeout_s=None) -> dict:
     """Version 1: what was added after the first records enters only where it is not its default."""
-    d = {"problem": problem, "guess": spec.guess, "method": spec.method, "options": options,
-         "constraints": spec.constraints, "seed": spec.seed, "budget": budget}  # fmt: skip
+    d = {
+        "problem": problem,
+        "guess": spec.guess,
+        "method": spec.method,
+        "options": options,
+        "constraints": spec.constraints,
+        "seed": spec.seed,
+        "budget": budget,
+    }
     if timeout_s is not None:
         d["timeout_s"] = timeout_s
     if rule != {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}:
@@ -128,8 +146,10 @@ def cell_tolerances(exp: Experiment, spec: RunSpec) -> dict[str, float]:
     rule of a problem's kind changed, or the experiment's) is run again.
     """
     own = (INEQ_TOL, EQ_TOL) if spec.scenario in exp.scenarios else problem_tolerances(spec.scenario)
-    return {"ineq_tol": own[0] if exp.ineq_tol is None else exp.ineq_tol,
-            "eq_tol": own[1] if exp.eq_tol is None else exp.eq_tol}  # fmt: skip
+    return {
+        "ineq_tol": own[0] if exp.ineq_tol is None else exp.ineq_tol,
+        "eq_tol": own[1] if exp.eq_tol is None else exp.eq_tol,
+    }
 
 
 def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
@@ -143,8 +163,17 @@ def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
     problem = scenarios.get(record["scenario"], record["scenario"] if record.get("constraints") == OWN else None)
     if problem is None:
         return None
-    objective = {"objective": record["objective"]} | (record.get("objective_options") or {}) if record.get(
-        "objective") else {}  # fmt: skip
+    objective = (
+        {"objective": record["objective"]} | (record.get("objective_options") or {}) if record.get("objective") else {}
+    )
     spec = RunSpec(record["scenario"], record["guess"], record["method"], record["constraints"], record["seed"])
-    return fingerprint(_identity(problem, spec, record.get("options") or {}, record.get("budget"),
-                                 {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL}, objective))  # fmt: skip
+    return fingerprint(
+        _identity(
+            problem,
+            spec,
+            record.get("options") or {},
+            record.get("budget"),
+            {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL},
+            objective,
+        )
+    )

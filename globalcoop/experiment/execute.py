@@ -127,8 +127,19 @@ def run_one(
     builds cells (:meth:`Cell.of`) and calls :func:`run_cell`.
     """
     tolerances = {k: v for k, v in (tolerances or {}).items() if v is not None}
-    made = Cell(exp_name, fingerprint, scenario, spec, budget, options, tolerances, objective=dict(objective or {}),
-                timeout_s=timeout_s, coco_log=coco_log, plugins=plugins)  # fmt: skip
+    made = Cell(
+        exp_name,
+        fingerprint,
+        scenario,
+        spec,
+        budget,
+        options,
+        tolerances,
+        objective=dict(objective or {}),
+        timeout_s=timeout_s,
+        coco_log=coco_log,
+        plugins=plugins,
+    )
     return _record(made) | ({"cell": cell} if cell else {})
 
 
@@ -174,8 +185,10 @@ def _trajectory_run(cell: Cell):
     )
     monte_carlo = objective.get("objective") == "monte-carlo"
     if objective:
-        base |= {"objective": objective["objective"],
-                 "objective_options": {k: objective.get(k) for k in MC_KEYS} if monte_carlo else {}}  # fmt: skip
+        base |= {
+            "objective": objective["objective"],
+            "objective_options": {k: objective.get(k) for k in MC_KEYS} if monte_carlo else {},
+        }
 
     def body() -> dict:
         prob = TrajectoryProblem(scenario, spec.constraints, **cell.tolerances, **objective)
@@ -186,9 +199,15 @@ def _trajectory_run(cell: Cell):
         elif objective:  # the perturbed criterion at the start
             base["initial_cost"] = jsonable(float(prob.perturbed(U0[None])[0]))
         r = minimize(
-            prob, spec.method, budget=budget, seed=spec.seed, x0=prob.from_full(U0), options=options,
-            catch=USER_FAILURES, timeout_s=cell.timeout_s,
-        )  # fmt: skip
+            prob,
+            spec.method,
+            budget=budget,
+            seed=spec.seed,
+            x0=prob.from_full(U0),
+            options=options,
+            catch=USER_FAILURES,
+            timeout_s=cell.timeout_s,
+        )
         rec = run_record(r)
         rec["tolerance_rule"] = prob.tolerance_rule
         if objective:
@@ -202,8 +221,9 @@ def _trajectory_run(cell: Cell):
 def _problem_run(cell: Cell):
     """The record base of a catalogue problem's run (not a trajectory problem), and the run."""
     name, spec, budget, options, coco_log = cell.problem, cell.spec, cell.budget, cell.options, cell.coco_log
-    base = record_base(cell.experiment, cell.fingerprint, spec, budget, options, None,
-                       _versions(method_spec(spec.method).library))  # fmt: skip
+    base = record_base(
+        cell.experiment, cell.fingerprint, spec, budget, options, None, _versions(method_spec(spec.method).library)
+    )
 
     def body() -> dict:
         prob = get_problem(name)
@@ -216,8 +236,16 @@ def _problem_run(cell: Cell):
             before = set(os.listdir(folder)) if folder.is_dir() else set()
             prob.observe(folder / f"{file_part(name)}_seed{spec.seed}", spec.method)
         try:
-            r = minimize(prob, spec.method, budget=budget, seed=spec.seed, x0=x0, options=options,
-                         catch=USER_FAILURES, timeout_s=cell.timeout_s)  # fmt: skip
+            r = minimize(
+                prob,
+                spec.method,
+                budget=budget,
+                seed=spec.seed,
+                x0=x0,
+                options=options,
+                catch=USER_FAILURES,
+                timeout_s=cell.timeout_s,
+            )
         finally:
             if logged:
                 prob.close()
@@ -439,8 +467,11 @@ def _plan(exp: Experiment, out: Path, manifest: Path, runs: Path, force: bool) -
             f"(e.g. {foreign[0].get('experiment')!r}, budget {foreign[0].get('budget')})"
         )
         raise GlobalcoopError(f"{out}: {what}; use another --out, or --force to set the old runs aside and start anew")
-    set_all = bool(force and (other or (old is None and scan.records) or (old or {}).get("fingerprint")
-                              != exp.fingerprint) and runs.exists())  # fmt: skip
+    set_all = bool(
+        force
+        and (other or (old is None and scan.records) or (old or {}).get("fingerprint") != exp.fingerprint)
+        and runs.exists()
+    )
     changed = []
     was = {p["name"]: p.get("version") for p in (old or {}).get("plugins") or [] if isinstance(p, dict)}
     now = {p.name: p.version for p in exp.plugins}

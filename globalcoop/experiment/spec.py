@@ -29,7 +29,7 @@ from ..optimize.registry import did_you_mean, method_spec, parse_options
 from ..optimize.registry import methods as registered_methods
 from ..robots.evaluator import CostEvaluator
 from ..robots.montecarlo import check_settings
-from ..robots.problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES
+from ..robots.problem import CONSTRAINT_MODES, EQ_TOL, INEQ_TOL, OBJECTIVES, TrajectoryProblem
 from ..robots.scenario import Scenario, load_scenario, read_toml, resolve_scenarios, scenario_names
 from ..robots.testbed import families
 from .plugins import Plugin, load_plugin
@@ -47,30 +47,11 @@ __all__ = [
     "load_experiment",
 ]
 
-_KEYS = {
-    "name",
-    "scenarios",
-    "problems",
-    "guesses",
-    "methods",
-    "constraints",
-    "seeds",
-    "seed",
-    "budget",
-    "budget_per_dim",
-    "n_jobs",
-    "backend",
-    "scheduler",
-    "ineq_tol",
-    "eq_tol",
-    "plugins",
-    "objective",
-    "baseline",
-    "counterparts",
-    "subsets",
-    "coco_log",
-    "timeout_s",
-}
+#: The keys an ``[experiment]`` table (or :class:`Experiment`) may have.
+_KEYS = frozenset(
+    "name scenarios problems guesses methods constraints seeds seed budget budget_per_dim n_jobs backend scheduler "
+    "ineq_tol eq_tol plugins objective baseline counterparts subsets coco_log timeout_s".split()
+)
 
 _REQUIRED = ("methods", "seeds")
 #: The mode of a problem that is not a trajectory problem: its own constraints, as it declares them.
@@ -304,8 +285,11 @@ class Experiment:
         if self.budget_per_dim is not None:  # the cap holds for the product too, checked before anything runs
             largest = max(map(self.budget_of, self.grid()), default=0)
             if largest > MAX_BUDGET:
-                raise fail("budget_per_dim", f"{self.budget_per_dim} x {largest // self.budget_per_dim} variables "
-                           f"is more than {MAX_BUDGET:.0e} evaluations a run")  # fmt: skip
+                raise fail(
+                    "budget_per_dim",
+                    f"{self.budget_per_dim} x {largest // self.budget_per_dim} variables "
+                    f"is more than {MAX_BUDGET:.0e} evaluations a run",
+                )
         object.__setattr__(self, "_fields", dict(table))
         object.__setattr__(self, "fingerprint", fingerprint(self.identity()))
 
@@ -350,10 +334,7 @@ class Experiment:
         if self.budget_per_dim is None:
             return self.budget
         sc = self.scenarios.get(spec.scenario)
-        if sc is not None:  # a trajectory problem: 2n variables a segment, one segment fewer under repair
-            d = 2 * sc.n_robots * (sc.n_segments - (spec.constraints == "repair"))
-        else:
-            d = _dimension(spec.scenario)
+        d = TrajectoryProblem.dimension(sc, spec.constraints) if sc is not None else _dimension(spec.scenario)
         return self.budget_per_dim * d
 
     def grid(self) -> list[RunSpec]:
@@ -531,8 +512,11 @@ def _objective(r: _Reading) -> dict[str, Any]:
         raise fail("objective", f"expected a table (kind = 'monte-carlo', trials = ..., ...), got {table!r}")
     unknown = sorted(set(table) - {"kind", *MC_KEYS})
     if unknown:
-        raise fail("objective", f"unknown key {unknown[0]!r}{did_you_mean(unknown[0], ('kind', *MC_KEYS))} "
-                   f"(known: kind, {', '.join(MC_KEYS)})")
+        raise fail(
+            "objective",
+            f"unknown key {unknown[0]!r}{did_you_mean(unknown[0], ('kind', *MC_KEYS))} "
+            f"(known: kind, {', '.join(MC_KEYS)})",
+        )
     kind = table.get("kind", "planned")
     if kind not in OBJECTIVES:
         raise fail("objective", f"kind: must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
@@ -564,8 +548,10 @@ def _subsets(r: _Reading) -> dict[str, tuple[str, ...]]:
         chosen: list[str] = []
         for entry in r.names(f"subsets.{m}", names):
             try:
-                found = [sc.name if isinstance(sc, Scenario) else sc
-                         for sc in _resolve_scenarios(entry, r.folder, problems=True)]  # fmt: skip
+                found = [
+                    sc.name if isinstance(sc, Scenario) else sc
+                    for sc in _resolve_scenarios(entry, r.folder, problems=True)
+                ]
             except ValueError as exc:
                 raise r.fail("subsets", f"{m}: {exc}") from None
             missing = [n for n in found if n not in known]
@@ -582,8 +568,11 @@ def _roles(r: _Reading) -> dict[str, Any]:
 
     def method(v, what: str) -> str:
         if not isinstance(v, str) or v not in methods:
-            raise r.fail(what, f"{v!r} is not a method of this experiment{did_you_mean(str(v), methods)} "
-                               f"(methods: {', '.join(methods)})")  # fmt: skip
+            raise r.fail(
+                what,
+                f"{v!r} is not a method of this experiment{did_you_mean(str(v), methods)} "
+                f"(methods: {', '.join(methods)})",
+            )
         return v
 
     baseline = method(r.table["baseline"], "baseline") if "baseline" in r.table else None

@@ -105,10 +105,20 @@ def run_record(r) -> dict[str, Any]:
 def failed_record(exc: BaseException) -> dict[str, Any]:
     """The record fields of a run that raised before it had a result."""
     return {
-        "fun": None, "feasible": False, "success": False, "message": "", "nfev": 0, "njev": 0, "nit": 0,
-        "max_violation": None, "violations": {}, "wall_time": 0.0, "x": None, "history": [],
+        "fun": None,
+        "feasible": False,
+        "success": False,
+        "message": "",
+        "nfev": 0,
+        "njev": 0,
+        "nit": 0,
+        "max_violation": None,
+        "violations": {},
+        "wall_time": 0.0,
+        "x": None,
+        "history": [],
         "error": f"{type(exc).__name__}: {exc}",
-    }  # fmt: skip
+    }
 
 
 #: At most this many distinct warnings are kept in a record, each message cut to :data:`WARNING_CHARS`.
@@ -477,10 +487,15 @@ def best_run(directory: str | Path, scenario: str | Scenario, *, objective: str 
         if defined is not None and defined.to_dict() != scenario.to_dict():
             raise GlobalcoopError(f"{directory}: its scenario {name!r} is defined with other numbers than the given")
     found = [
-        r for r in read_runs(runs)
-        if r.get("scenario") == name and r.get("error") is None and r.get("feasible") and r.get("x") is not None
-        and r.get("objective", "planned") == objective and isinstance(r.get("fun"), (int, float))
-    ]  # fmt: skip
+        r
+        for r in read_runs(runs)
+        if r.get("scenario") == name
+        and r.get("error") is None
+        and r.get("feasible")
+        and r.get("x") is not None
+        and r.get("objective", "planned") == objective
+        and isinstance(r.get("fun"), (int, float))
+    ]
     if not found:
         raise GlobalcoopError(f"{directory}: no strictly feasible {objective} run of scenario {name!r}")
     return min(found, key=lambda r: (r["fun"], r["method"], r["seed"]))

@@ -66,8 +66,9 @@ class SAOptions(Options):
             raise GlobalcoopError(f"t_ratio must be in (0, 1), got {self.t_ratio!r}")
 
 
-@register_method("sa-metropolis", SAOptions,
-          "simulated annealing: batched Metropolis chains, geometric cooling (the former sa)")  # fmt: skip
+@register_method(
+    "sa-metropolis", SAOptions, "simulated annealing: batched Metropolis chains, geometric cooling (the former sa)"
+)
 def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOptions):
     cube = UnitCube(obj.lower, obj.upper)
     steps = max(1, obj.remaining // opts.chains - 1)
@@ -135,8 +136,14 @@ class GSAOptions(Options):
     scale: float = 10.0
     local_search: bool = True
 
-    _ranges: ClassVar[dict] = {"chains": (1, None), "visit": (1, 3), "accept": (-1e4, -5), "initial_temp": (0, None),
-                               "restart_temp_ratio": (0, 1), "scale": (0, None)}  # fmt: skip
+    _ranges: ClassVar[dict] = {
+        "chains": (1, None),
+        "visit": (1, 3),
+        "accept": (-1e4, -5),
+        "initial_temp": (0, None),
+        "restart_temp_ratio": (0, 1),
+        "scale": (0, None),
+    }
     _open: ClassVar[frozenset] = frozenset({"visit", "initial_temp", "restart_temp_ratio", "scale"})
 
 
@@ -192,8 +199,9 @@ class _Visiting:
 class _GSARun:
     """The chains' states (scipy's ``EnergyState`` and ``StrategyChain``, one row a chain) and their steps."""
 
-    def __init__(self, obj: Objective, cube: UnitCube, rng: np.random.Generator, opts: GSAOptions,
-                 x0: np.ndarray) -> None:  # fmt: skip
+    def __init__(
+        self, obj: Objective, cube: UnitCube, rng: np.random.Generator, opts: GSAOptions, x0: np.ndarray
+    ) -> None:
         self.obj, self.cube, self.rng, self.opts = obj, cube, rng, opts
         self.S = opts.scale
         self.d = d = cube.d
@@ -302,8 +310,14 @@ class _GSARun:
             f = self._f(X)
             return float(f[0]), (f[1:] - f[0]) / h
 
-        res = scipy_minimize(fun_grad, z, jac=True, method="L-BFGS-B", bounds=[(0.0, S)] * d,
-                             options={"maxiter": min(max(6 * d, 100), 1000)})  # fmt: skip
+        res = scipy_minimize(
+            fun_grad,
+            z,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=[(0.0, S)] * d,
+            options={"maxiter": min(max(6 * d, 100), 1000)},
+        )
         ok = np.all(np.isfinite(res.x)) and np.isfinite(res.fun) and np.all((res.x >= 0) & (res.x <= S))
         return (float(res.fun), res.x) if ok and res.fun < e else (float(e), z.copy())
 
@@ -325,8 +339,9 @@ def _forward_points(x: np.ndarray, upper: float) -> np.ndarray:
     return X
 
 
-@register_method("sa", GSAOptions, "generalised simulated annealing (dual annealing's rules), chains and local "
-          "phase in batches")  # fmt: skip
+@register_method(
+    "sa", GSAOptions, "generalised simulated annealing (dual annealing's rules), chains and local phase in batches"
+)
 def _gsa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GSAOptions):
     cube = UnitCube(obj.lower, obj.upper)
     run = _GSARun(obj, cube, rng, opts, x0)
@@ -344,5 +359,8 @@ def _gsa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GSAOpti
             run.chain(i, temperature)
             run.local_phase()
             nit += 1
-    return nit, f"{nit} strategy chains of {opts.chains} chain(s), {reannealings} re-annealing(s), " \
-        f"{run.local_steps} local searches"
+    return (
+        nit,
+        f"{nit} strategy chains of {opts.chains} chain(s), {reannealings} re-annealing(s), "
+        f"{run.local_steps} local searches",
+    )

@@ -169,12 +169,18 @@ class Optimizer:
             self._problem.integers = integer_indices(integers, self._problem)
         self._problem.check()
         self._args = {
-            "method": method, "bounds": (lower.tolist(), upper.tolist()), "budget": budget,
-            "seed": None if seed is None else int(seed), "n_ineq": n_ineq, "n_eq": n_eq,
+            "method": method,
+            "bounds": (lower.tolist(), upper.tolist()),
+            "budget": budget,
+            "seed": None if seed is None else int(seed),
+            "n_ineq": n_ineq,
+            "n_eq": n_eq,
             "integers": None if integers is None else list(self._problem.integers),
-            "options": dict(options or {}), "x0": x0 if x0 is None or isinstance(x0, str) else
-            np.asarray(x0, dtype=float).tolist(), "ineq_tol": ineq_tol, "eq_tol": eq_tol,
-        }  # fmt: skip
+            "options": dict(options or {}),
+            "x0": x0 if x0 is None or isinstance(x0, str) else np.asarray(x0, dtype=float).tolist(),
+            "ineq_tol": ineq_tol,
+            "eq_tol": eq_tol,
+        }
         self._told: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending: np.ndarray | None = None
         self._result = None
@@ -183,8 +189,9 @@ class Optimizer:
 
     def __repr__(self) -> str:
         state = "done" if self._result is not None else f"{len(self._told)} tell(s)"
-        return f"Optimizer({self._args['method']!r}, n_var={self._problem.n_var}, budget={self._args['budget']}, " \
-               f"{state})"  # fmt: skip
+        return (
+            f"Optimizer({self._args['method']!r}, n_var={self._problem.n_var}, budget={self._args['budget']}, {state})"
+        )
 
     # ------------------------------------------------------------------ the loop
     @property
@@ -225,8 +232,10 @@ class Optimizer:
         except (TypeError, ValueError):
             raise GlobalcoopError("tell: X must be the array ask() returned") from None
         if Xt.shape != asked.shape or not np.array_equal(Xt, asked):
-            raise GlobalcoopError(f"tell: X is not the batch ask() gave (shape {asked.shape}, got {Xt.shape}); "
-                                  "tell the values of the rows that were asked, in their order")  # fmt: skip
+            raise GlobalcoopError(
+                f"tell: X is not the batch ask() gave (shape {asked.shape}, got {Xt.shape}); "
+                "tell the values of the rows that were asked, in their order"
+            )
         N, who = len(asked), "tell"
         F = as_rows(F, (N,), "F", who).copy()
         G = as_rows(G, (N, self._problem.n_ieq), "G (inequalities)", who).copy()
@@ -234,8 +243,9 @@ class Optimizer:
         for what, v in (("F", F), ("G", G), ("H", H)):
             if np.isnan(v).any():
                 rows = sorted({int(i) for i in np.argwhere(np.isnan(v))[:, 0]})
-                raise GlobalcoopError(f"tell: {what} holds NaN at row(s) {rows[:5]}; tell inf where an evaluation "
-                                      "failed")  # fmt: skip
+                raise GlobalcoopError(
+                    f"tell: {what} holds NaN at row(s) {rows[:5]}; tell inf where an evaluation failed"
+                )
         self._told.append((asked, F, G, H))
         self._pending = None
         self._problem.replies.put((F, G, H))
@@ -245,8 +255,9 @@ class Optimizer:
         """The run's :class:`~globalcoop.Result`, once :attr:`done`: the same as :func:`~globalcoop.minimize` gives."""
         self._raise_if_failed()
         if not self.done:
-            raise GlobalcoopError(f"result: the run is not done ({len(self._told)} tell(s) so far); ask and tell "
-                                  "until done")  # fmt: skip
+            raise GlobalcoopError(
+                f"result: the run is not done ({len(self._told)} tell(s) so far); ask and tell until done"
+            )
         return self._result
 
     def close(self) -> None:
@@ -272,8 +283,9 @@ class Optimizer:
         replayed, so its state is refused.
         """
         if self._args["seed"] is None:
-            raise GlobalcoopError("state: a run with seed=None draws anew each time and cannot be replayed; "
-                                  "give an int seed")  # fmt: skip
+            raise GlobalcoopError(
+                "state: a run with seed=None draws anew each time and cannot be replayed; give an int seed"
+            )
         told = [[a.tolist() for a in t] for t in self._told]
         return {"version": STATE_VERSION, "args": dict(self._args), "told": told}
 
@@ -288,8 +300,12 @@ class Optimizer:
             another batch on the replay (a library whose runs are not
             reproducible from the seed): such a method cannot be resumed.
         """
-        if not isinstance(state, dict) or state.get("version") != STATE_VERSION or not isinstance(
-                state.get("args"), dict) or not isinstance(state.get("told"), list):  # fmt: skip
+        if (
+            not isinstance(state, dict)
+            or state.get("version") != STATE_VERSION
+            or not isinstance(state.get("args"), dict)
+            or not isinstance(state.get("told"), list)
+        ):
             raise GlobalcoopError("resume: expected the dict Optimizer.state() returned")
         args = dict(state["args"])
         args["bounds"] = tuple(args["bounds"])
@@ -300,8 +316,10 @@ class Optimizer:
             asked, X = opt.ask(), np.asarray(X, dtype=float)
             if X.shape != asked.shape or not np.array_equal(X, asked):
                 opt.close()
-                raise GlobalcoopError(f"resume: method {args['method']!r} asked another batch at tell {k + 1} on "
-                                      "replay: its runs are not reproducible from the seed, so it cannot be resumed")
+                raise GlobalcoopError(
+                    f"resume: method {args['method']!r} asked another batch at tell {k + 1} on "
+                    "replay: its runs are not reproducible from the seed, so it cannot be resumed"
+                )
             opt.tell(X, F, G, H)  # nested lists, as state() wrote them: tell checks their shapes
         return opt
 
@@ -316,8 +334,9 @@ class Optimizer:
         if self._thread is None:
             # the thread holds the problem, not the optimizer: an optimizer dropped unfinished is collected, and
             # its __del__ ends the thread
-            self._thread = threading.Thread(target=_run, args=(self._problem, self._args), name="globalcoop-optimizer",
-                                            daemon=True)  # fmt: skip
+            self._thread = threading.Thread(
+                target=_run, args=(self._problem, self._args), name="globalcoop-optimizer", daemon=True
+            )
             self._thread.start()
         kind, payload = self._problem.requests.get()
         if kind == "ask":

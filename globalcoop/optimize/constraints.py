@@ -87,8 +87,9 @@ def _check_bounds(lb, ub, where: str) -> None:
         lo, hi = np.asarray(lb, dtype=float), np.asarray(ub, dtype=float)
         lo, hi = np.broadcast_arrays(lo, hi)
     except (TypeError, ValueError):
-        raise GlobalcoopError(f"{where}: lb and ub must be numbers or arrays of one shape, got {lb!r} and "
-                              f"{ub!r}") from None
+        raise GlobalcoopError(
+            f"{where}: lb and ub must be numbers or arrays of one shape, got {lb!r} and {ub!r}"
+        ) from None
     if np.isnan(lo).any() or np.isnan(hi).any():
         raise GlobalcoopError(f"{where}: lb and ub must not be NaN (use -inf or inf for a side without a bound)")
     if np.any(lo > hi):

@@ -8,8 +8,12 @@
 
 import warnings
 
-warnings.warn("globalcoop.optimize.core is gone in the next release: import from globalcoop.optimize (or its base, "
-              "registry and minimize modules)", DeprecationWarning, stacklevel=2)  # fmt: skip
+warnings.warn(
+    "globalcoop.optimize.core is gone in the next release: import from globalcoop.optimize (or its base, "
+    "registry and minimize modules)",
+    DeprecationWarning,
+    stacklevel=2,
+)
 
 from .base import (  # noqa: E402, F401
     GRADIENT_COST,

@@ -63,8 +63,10 @@ class PymooProblem(BatchProblem):
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
             raise GlobalcoopError(f"from_pymoo: {type(problem).__name__} needs finite bounds xl < xu")
         if getattr(problem, "vars", None) is not None:  # pymoo's mixed variables: X is an array of dicts
-            raise GlobalcoopError(f"from_pymoo: {type(problem).__name__} has mixed variables (vars=...), which "
-                                  "from_pymoo does not take; give integer coordinates with vtype=int instead")
+            raise GlobalcoopError(
+                f"from_pymoo: {type(problem).__name__} has mixed variables (vars=...), which "
+                "from_pymoo does not take; give integer coordinates with vtype=int instead"
+            )
         self.pymoo = problem
         self.lower, self.upper = lower, upper
         vtype = getattr(problem, "vtype", None)
@@ -167,8 +169,11 @@ class CocoProblem(BatchProblem):
 
         suite = self.coco.id.split("_f", 1)[0]
         folder = os.path.abspath(folder)
-        options = {"outer_folder": os.path.dirname(folder), "result_folder": os.path.basename(folder),
-                   "algorithm_name": file_part(algorithm)}  # fmt: skip
+        options = {
+            "outer_folder": os.path.dirname(folder),
+            "result_folder": os.path.basename(folder),
+            "algorithm_name": file_part(algorithm),
+        }
         level = cocoex.log_level("warning")  # not a notice per run on stderr
         try:
             self.observer = cocoex.Observer(suite, options)
@@ -288,8 +293,9 @@ def coco_problem(problem_id: str) -> CocoProblem:
             "is out of the suite's range)"
         )
     if problem.number_of_objectives != 1:
-        raise GlobalcoopError(f"coco:{problem_id}: has {problem.number_of_objectives} objectives; globalcoop's "
-                              "methods minimise one")  # fmt: skip
+        raise GlobalcoopError(
+            f"coco:{problem_id}: has {problem.number_of_objectives} objectives; globalcoop's methods minimise one"
+        )
     prob = CocoProblem(problem)
     n_int = int(getattr(problem, "number_of_integer_variables", 0))
     if n_int:  # bbob-mixint: its first coordinates take whole values, and every evaluation rounds them

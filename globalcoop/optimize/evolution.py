@@ -125,8 +125,11 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         if maxiter is not None:
             settings["maxiter"] = max(1.0, maxiter)
         if integers:  # pycma's own integer handling, on the lattice coordinates (steps scaled to each range)
-            settings |= {"bounds": [zlower.tolist(), zupper.tolist()], "integer_variables": integers,
-                         "CMA_stds": (zupper - zlower).tolist()}  # fmt: skip
+            settings |= {
+                "bounds": [zlower.tolist(), zupper.tolist()],
+                "integer_variables": integers,
+                "CMA_stds": (zupper - zlower).tolist(),
+            }
         es = cma.CMAEvolutionStrategy(z0, sigma, settings)
         if maxiter0 is None:
             maxiter0 = float(es.opts["maxiter"])
@@ -143,8 +146,6 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         if opts.restarts == "none":
             break
     return nit, f"{runs} CMA-ES run(s), last population {popsize}"
-
-
 
 
 @dataclass(frozen=True)
@@ -313,14 +314,22 @@ class G3PCXOptions(Options):
     init_share: float = 1.0
     sbx: bool = True
 
-    _ranges: ClassVar[dict] = {"pop_size": (4, None), "families": (1, None), "eta": (0, None), "zeta": (0, None),
-                               "patience": (1, None), "pop_growth": (1, None), "init_spread": (0, None),
-                               "init_share": (0, 1)}  # fmt: skip
+    _ranges: ClassVar[dict] = {
+        "pop_size": (4, None),
+        "families": (1, None),
+        "eta": (0, None),
+        "zeta": (0, None),
+        "patience": (1, None),
+        "pop_growth": (1, None),
+        "init_spread": (0, None),
+        "init_share": (0, 1),
+    }
     _open: ClassVar[frozenset] = frozenset({"eta", "zeta"})
 
 
-def _g3_generation(obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: np.ndarray, f: np.ndarray,
-                   k: int, opts: G3PCXOptions) -> None:  # fmt: skip
+def _g3_generation(
+    obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: np.ndarray, f: np.ndarray, k: int, opts: G3PCXOptions
+) -> None:
     """``k`` G3 families from ``(Z, f)``, evaluated as one batch, replaced in place one family after another."""
     from pymoo.operators.crossover.pcx import pcx
 
@@ -336,8 +345,9 @@ def _g3_generation(obj: Objective, cube: UnitCube, rng: np.random.Generator, Z: 
         from pymoo.operators.mutation.pm import mut_pm
 
         lo, hi = np.zeros(d), np.ones(d)
-        child = cross_sbx(P[:2], lo, hi, np.full((k, 1), 15.0), np.full((k, 1), 0.5), np.full((k, 1), 0.5),
-                          random_state=rng)[0]  # fmt: skip
+        child = cross_sbx(
+            P[:2], lo, hi, np.full((k, 1), 15.0), np.full((k, 1), 0.5), np.full((k, 1), 0.5), random_state=rng
+        )[0]
         child = mut_pm(child, lo, hi, np.full(k, 20.0), np.full(k, min(0.5, 1.0 / d)), False, random_state=rng)
         kids = np.vstack([reflect(pcx(P, eta, zeta, index=0, random_state=rng)), child])
     else:
@@ -393,11 +403,18 @@ def _g3(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: G3PCXOpt
 
 register_variants(
     _g3,
-    ("ga", G3PCXOptions, "real-coded GA: generalised generation gap (G3) with pymoo's parent-centric and simulated "
-     "binary crossovers, one family a batch, restarts"),
-    ("ga-g3pcx", G3PCXPureOptions, "real-coded GA: G3PCX (Deb et al. 2002, pymoo's PCX), one family a batch, "
-     "restarts: the ga of issue 33"),
-)  # fmt: skip
+    (
+        "ga",
+        G3PCXOptions,
+        "real-coded GA: generalised generation gap (G3) with pymoo's parent-centric and simulated "
+        "binary crossovers, one family a batch, restarts",
+    ),
+    (
+        "ga-g3pcx",
+        G3PCXPureOptions,
+        "real-coded GA: G3PCX (Deb et al. 2002, pymoo's PCX), one family a batch, restarts: the ga of issue 33",
+    ),
+)
 
 
 # ---------------------------------------------------------------------- DE
@@ -419,10 +436,20 @@ class DEOptions(Options):
     _ranges: ClassVar[dict] = {"popsize": (1, None), "mutation": (0, 2), "recombination": (0, 1)}
     _choices: ClassVar[dict] = {
         "strategy": (
-            "best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp", "randtobest1bin",
-            "randtobest1exp", "currenttobest1bin", "currenttobest1exp", "best2exp", "best2bin",
+            "best1bin",
+            "best1exp",
+            "rand1bin",
+            "rand1exp",
+            "rand2bin",
+            "rand2exp",
+            "randtobest1bin",
+            "randtobest1exp",
+            "currenttobest1bin",
+            "currenttobest1exp",
+            "best2exp",
+            "best2bin",
         )
-    }  # fmt: skip
+    }
 
     def _check(self) -> None:
         if self.mutation[0] > self.mutation[1] or self.mutation[1] >= 2:

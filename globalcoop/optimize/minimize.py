@@ -170,8 +170,8 @@ def minimize(
     prob = _problem(problem, constraints, bounds, ineq, eq, ineq_tol, eq_tol, vectorized, integers)
     ss = seed_sequence(seed)
     x0 = _checked_start(prob, x0, ss)
-    run = _Run(spec, method, opts, prob, budget, x0, np.random.default_rng(ss), boolean(restore, "restore"),
-               *_hooks(callback, catch, timeout_s), n_jobs)  # fmt: skip
+    rng, restore = np.random.default_rng(ss), boolean(restore, "restore")
+    run = _Run(spec, method, opts, prob, budget, x0, rng, restore, *_hooks(callback, catch, timeout_s), n_jobs)
     return run.result(seed if isinstance(seed, (int, np.integer)) else None)
 
 
@@ -191,13 +191,16 @@ def _problem(problem, constraints, bounds, ineq, eq, ineq_tol, eq_tol, vectorize
     extra: dict[str, Any] = {k: v for k, v in (("ineq_tol", ineq_tol), ("eq_tol", eq_tol)) if v is not None}
     if not boolean(vectorized, "vectorized"):
         if not callable(problem) or isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
-            raise GlobalcoopError("vectorized: False is for a plain callable f(x); a problem object says how it "
-                                  "evaluates")  # fmt: skip
+            raise GlobalcoopError(
+                "vectorized: False is for a plain callable f(x); a problem object says how it evaluates"
+            )
         extra["vectorized"] = False
     if integers is not None:
         if isinstance(problem, BatchProblem) or hasattr(problem, "as_problem"):
-            raise GlobalcoopError(f"integers: set them on the problem object ({type(problem).__name__}.integers), "
-                                  "not in minimize; integers= is for a plain callable")  # fmt: skip
+            raise GlobalcoopError(
+                f"integers: set them on the problem object ({type(problem).__name__}.integers), "
+                "not in minimize; integers= is for a plain callable"
+            )
         extra["integers"] = integers
     prob = as_problem(problem, constraints, bounds=bounds, ineq=ineq, eq=eq, **extra)
     prob.check()
@@ -250,8 +253,18 @@ class _Run:
             alarm.close()
             if self.parallel is not None:
                 self.parallel.__exit__(None, None, None)
-        return _result(self.obj, self.prob, self.method, seed, self.nit, self.message, self.ok,
-                       time.perf_counter() - t0, self.x0, self.status)  # fmt: skip
+        return _result(
+            self.obj,
+            self.prob,
+            self.method,
+            seed,
+            self.nit,
+            self.message,
+            self.ok,
+            time.perf_counter() - t0,
+            self.x0,
+            self.status,
+        )
 
     def _solve(self, alarm: _alarm) -> None:
         """The start point, then the method within its share of the budget; how it ended, as status and message."""
@@ -270,8 +283,9 @@ class _Run:
                 if obj.exhausted:  # the budget stopped it: said in the project's words, whatever the library said
                     self.status = Status.BUDGET_EXHAUSTED
                     if "budget" not in self.message:
-                        self.message = f"evaluation budget spent; {self.message}" if self.message else \
-                            "evaluation budget spent"  # fmt: skip
+                        self.message = (
+                            f"evaluation budget spent; {self.message}" if self.message else "evaluation budget spent"
+                        )
         except BudgetExhausted:
             self.message, self.status = "evaluation budget exhausted", Status.BUDGET_EXHAUSTED
         except StopRun:
@@ -281,13 +295,17 @@ class _Run:
         except MethodFailed as exc:  # the library failed, not the objective: always recorded
             self._failed(str(exc))
         except MemoryError as exc:  # numpy refuses an allocation at once: a problem too large for this method
-            raise GlobalcoopError(f"{self.method}: not enough memory for {self.prob.n_var} variables ({exc}); choose "
-                                  "a method that keeps less state per variable, or a smaller problem") from None
+            raise GlobalcoopError(
+                f"{self.method}: not enough memory for {self.prob.n_var} variables ({exc}); choose "
+                "a method that keeps less state per variable, or a smaller problem"
+            ) from None
         except self.catch as exc:  # a failure the caller asked to record
             self._failed(f"{type(exc).__name__}: {exc}")
         if self.ok and obj.nfev > budget:  # evaluations charged past the objective (the problem evaluated directly)
-            self._failed(f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the "
-                         "problem outside its budgeted objective")  # fmt: skip
+            self._failed(
+                f"{obj.nfev} evaluations charged, over the budget of {budget}: the method evaluated the "
+                "problem outside its budgeted objective"
+            )
 
     def _failed(self, message: str) -> None:
         self.ok, self.status, self.message = False, Status.FAILED, message
@@ -357,8 +375,10 @@ def _no_feasible_point(obj: Objective, prob, violation: float) -> str:
     if obj.best_objective is None:  # no finite (penalised) objective was ever seen
         what = "the objective or a constraint" if prob.n_constraints else "the objective"
         return f"no feasible point: {what} was NaN or infinite at all {n} point(s) evaluated"
-    return (f"no feasible point: none of the {n} point(s) evaluated is strictly feasible (the least violating "
-            f"has a total violation of {violation:.3g})")  # fmt: skip
+    return (
+        f"no feasible point: none of the {n} point(s) evaluated is strictly feasible (the least violating "
+        f"has a total violation of {violation:.3g})"
+    )
 
 
 class _alarm:

@@ -119,9 +119,12 @@ def _nevergrad_run(ng, name, obj, x0, rng, opts):
     param = ng.p.Array(init=cube.to_cube(x0), lower=0.0, upper=1.0)
     param.random_state = np.random.RandomState(_seed(rng))
     opt = _library_call(
-        f"nevergrad {name}", ng.optimizers.registry[name], parametrization=param,
-        budget=max(1, obj.remaining), num_workers=opts.num_workers,
-    )  # fmt: skip
+        f"nevergrad {name}",
+        ng.optimizers.registry[name],
+        parametrization=param,
+        budget=max(1, obj.remaining),
+        num_workers=opts.num_workers,
+    )
     nit = 0
     while not obj.exhausted:
         k = min(opts.num_workers, obj.remaining)
@@ -144,8 +147,9 @@ def _nevergrad_spec(name: str) -> MethodSpec | None:
     if not known:
         return None
     summary = NEVERGRAD.get(name, f"nevergrad's {name} (ask/tell in batches)")
-    return MethodSpec(f"nevergrad:{name}", _nevergrad(name), NevergradOptions, summary, "nevergrad", "nevergrad",
-                      "nevergrad")  # fmt: skip
+    return MethodSpec(
+        f"nevergrad:{name}", _nevergrad(name), NevergradOptions, summary, "nevergrad", "nevergrad", "nevergrad"
+    )
 
 
 NEVERGRAD = {
@@ -314,8 +318,9 @@ def _optuna(name: str):
             while not obj.exhausted:
                 k = min(opts.batch, obj.remaining)
                 trials = [_library_call(f"optuna {name} ask", study.ask) for _ in range(k)]
-                Z = np.array([[_library_call(f"optuna {name}", t.suggest_float, key, 0.0, 1.0) for key in keys]
-                              for t in trials])  # fmt: skip
+                Z = np.array(
+                    [[_library_call(f"optuna {name}", t.suggest_float, key, 0.0, 1.0) for key in keys] for t in trials]
+                )
                 f = _told(cube(Z))
                 for t, v in zip(trials, f, strict=True):
                     _library_call(f"optuna {name} tell", study.tell, t, float(v))
@@ -364,8 +369,9 @@ def _scipy(name: str):
             res = _library_call(name, so.direct, f, box, maxfun=budget)
         elif name == "shgo":
             if len(x0) > SHGO_MAX_DIM:  # its triangulations grow exponentially with d: a hang, not a result
-                raise MethodFailed(f"scipy shgo: {len(x0)} variables; its triangulation is practical up to "
-                                   f"{SHGO_MAX_DIM}")  # fmt: skip
+                raise MethodFailed(
+                    f"scipy shgo: {len(x0)} variables; its triangulation is practical up to {SHGO_MAX_DIM}"
+                )
             res = _library_call(name, so.shgo, f, box, sampling_method="sobol", options={"maxfev": budget})
         else:  # basinhopping with SLSQP as the local step: exact gradients where the problem has them
             view = SmoothView(obj) if obj.problem.has_smooth_constraints else None
@@ -376,11 +382,17 @@ def _scipy(name: str):
                     sm = view.at(np.clip(x, lo, hi), True)
                     return float(_told(np.array([sm.cost]))[0]), sm.grad
 
-                cons = [{"type": "ineq", "fun": lambda x: view.at(x, False).ineq,
-                         "jac": lambda x: view.at(x, True).ineq_jac}]  # fmt: skip
+                cons = [
+                    {
+                        "type": "ineq",
+                        "fun": lambda x: view.at(x, False).ineq,
+                        "jac": lambda x: view.at(x, True).ineq_jac,
+                    }
+                ]
                 if view.at(x0, False).eq.size:
-                    cons.append({"type": "eq", "fun": lambda x: view.at(x, False).eq,
-                                 "jac": lambda x: view.at(x, True).eq_jac})  # fmt: skip
+                    cons.append(
+                        {"type": "eq", "fun": lambda x: view.at(x, False).eq, "jac": lambda x: view.at(x, True).eq_jac}
+                    )
                 local.update(jac=True, constraints=cons)
                 res = _library_call(name, so.basinhopping, fun, x0, niter=10**9, minimizer_kwargs=local, rng=rng)
             else:
@@ -405,19 +417,35 @@ SCIPY = {
 
 def _register_all() -> None:
     for name, summary in NEVERGRAD.items():
-        register_method(f"nevergrad:{name}", NevergradOptions, summary, library="nevergrad", module="nevergrad",
-                 extra="nevergrad")(_nevergrad(name))  # fmt: skip
+        register_method(
+            f"nevergrad:{name}", NevergradOptions, summary, library="nevergrad", module="nevergrad", extra="nevergrad"
+        )(_nevergrad(name))
     register_prefix("nevergrad", _nevergrad_spec)
     for name, (_, summary) in PYGMO.items():
-        register_method(f"pygmo:{name}", PygmoOptions, summary, library="pygmo", module="pygmo",
-                        extra="pygmo")(_pygmo(name))  # fmt: skip
+        register_method(f"pygmo:{name}", PygmoOptions, summary, library="pygmo", module="pygmo", extra="pygmo")(
+            _pygmo(name)
+        )
     for name, (_, summary) in OPTUNA.items():
         ignores = () if name == "cmaes" else ("sigma0",)
-        register_method(f"optuna:{name}", OptunaOptions, summary, library="optuna", module="optuna", extra="optuna",
-                 deterministic=name == "qmc", ignores=ignores)(_optuna(name))  # fmt: skip
+        register_method(
+            f"optuna:{name}",
+            OptunaOptions,
+            summary,
+            library="optuna",
+            module="optuna",
+            extra="optuna",
+            deterministic=name == "qmc",
+            ignores=ignores,
+        )(_optuna(name))
     for name, summary in SCIPY.items():
-        register_method(f"scipy:{name}", ScipyGlobalOptions, summary, library="scipy", module="scipy",
-                 deterministic=name in ("direct", "shgo"))(_scipy(name))  # fmt: skip
+        register_method(
+            f"scipy:{name}",
+            ScipyGlobalOptions,
+            summary,
+            library="scipy",
+            module="scipy",
+            deterministic=name in ("direct", "shgo"),
+        )(_scipy(name))
 
 
 _register_all()

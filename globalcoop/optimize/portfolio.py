@@ -77,8 +77,9 @@ class AutoOptions(Options):
 
     def _check(self) -> None:
         if self.lead_share >= 1:
-            raise GlobalcoopError(f"lead_share: must be below 1 (the rest is the chosen method's), got "
-                                  f"{self.lead_share}")
+            raise GlobalcoopError(
+                f"lead_share: must be below 1 (the rest is the chosen method's), got {self.lead_share}"
+            )
         for field in ("constrained", "small", "large", "lead"):
             name = getattr(self, field)
             if field == "lead" and name == "none":
@@ -101,8 +102,11 @@ def auto_choice(problem, opts: AutoOptions | None = None) -> str:
     return opts.small if problem.n_var <= opts.small_dim else opts.large
 
 
-@register_method("auto", AutoOptions, "picks a method from the problem's constraints and dimension (mbh, de or cmaes) "
-          "and gives it the whole budget")  # fmt: skip
+@register_method(
+    "auto",
+    AutoOptions,
+    "picks a method from the problem's constraints and dimension (mbh, de or cmaes) and gives it the whole budget",
+)
 def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions):
     name = auto_choice(obj.problem, opts)
     spec = method_spec(name)

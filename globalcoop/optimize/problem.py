@@ -529,7 +529,6 @@ class FunctionProblem(BatchProblem):
         return F, G, H
 
 
-
 def _short(v: float) -> str:
     """A tolerance as one writes it: ``0``, ``1e-8``, ``2.5e-7``, ``0.5``."""
     if v == 0 or 1e-3 <= abs(v) < 1e4:

@@ -14,8 +14,18 @@ from .._checks import boolean, check_name, instance
 from .._registry import Registry
 from ..errors import GlobalcoopError
 
-__all__ = ["MethodSpec", "OptionInfo", "did_you_mean", "method_options", "method_spec", "method_summary", "methods",
-           "parse_options", "register_method", "register_prefix"]  # fmt: skip
+__all__ = [
+    "MethodSpec",
+    "OptionInfo",
+    "did_you_mean",
+    "method_options",
+    "method_spec",
+    "method_summary",
+    "methods",
+    "parse_options",
+    "register_method",
+    "register_prefix",
+]
 
 
 @dataclass(frozen=True)
@@ -149,8 +159,11 @@ def __getattr__(name: str):
     if name == "register":  # the former name of register_method, kept for one release
         import warnings
 
-        warnings.warn("globalcoop.optimize.registry.register is now register_method; the old name goes in the next "
-                      "release", DeprecationWarning, stacklevel=2)  # fmt: skip
+        warnings.warn(
+            "globalcoop.optimize.registry.register is now register_method; the old name goes in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return register_method
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
@@ -190,8 +203,9 @@ def _spec(name: str) -> MethodSpec:
             spec = PREFIXES.get(prefix)(rest)
             if spec is not None:
                 return spec
-    raise GlobalcoopError(f"method: unknown {name!r}{did_you_mean(name, REGISTRY.names())}; registered: "
-                          f"{', '.join(REGISTRY)}")  # fmt: skip
+    raise GlobalcoopError(
+        f"method: unknown {name!r}{did_you_mean(name, REGISTRY.names())}; registered: {', '.join(REGISTRY)}"
+    )
 
 
 def did_you_mean(name, known) -> str:
@@ -286,8 +300,11 @@ def parse_options(method: str, options: dict[str, Any] | None):
     if unknown:
         known = ", ".join(f for f in fields if f not in spec.ignores) or "none"
         unused = [u for u in unknown if u in spec.ignores]
-        why = f"{', '.join(map(repr, unused))} does nothing for {method!r}" if unused else \
-            f"unknown option(s) {', '.join(map(repr, unknown))} for method {method!r}"  # fmt: skip
+        why = (
+            f"{', '.join(map(repr, unused))} does nothing for {method!r}"
+            if unused
+            else f"unknown option(s) {', '.join(map(repr, unknown))} for method {method!r}"
+        )
         raise GlobalcoopError(f"options: {why} (known: {known})")
     try:
         return spec.options(**options)

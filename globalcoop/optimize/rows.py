@@ -21,8 +21,9 @@ def integer_indices(integers, problem) -> tuple[int, ...]:
     try:
         idx = [operator.index(i) for i in integers]
     except TypeError:
-        raise GlobalcoopError(f"integers: expected indices of coordinates (whole numbers in [0, {d})), got "
-                              f"{integers!r}") from None  # fmt: skip
+        raise GlobalcoopError(
+            f"integers: expected indices of coordinates (whole numbers in [0, {d})), got {integers!r}"
+        ) from None
     bad = [i for i in idx if not 0 <= i < d]
     if bad:
         raise GlobalcoopError(f"integers: index {bad[0]} is not a coordinate of a problem of {d} variables")
@@ -30,8 +31,9 @@ def integer_indices(integers, problem) -> tuple[int, ...]:
         raise GlobalcoopError(f"integers: {sorted(idx)} names a coordinate twice")
     for i in idx:
         if math.ceil(problem.lower[i]) > math.floor(problem.upper[i]):
-            raise GlobalcoopError(f"integers: coordinate {i}'s bounds [{problem.lower[i]:g}, {problem.upper[i]:g}] "
-                                  "hold no whole number")  # fmt: skip
+            raise GlobalcoopError(
+                f"integers: coordinate {i}'s bounds [{problem.lower[i]:g}, {problem.upper[i]:g}] hold no whole number"
+            )
     return tuple(sorted(idx))
 
 
@@ -63,8 +65,10 @@ def as_rows(a, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
         raise GlobalcoopError(f"{name}: {what} must return real numbers, got {kind}")
     a = raw.astype(float, copy=False)
     if a.ndim == 0 and len(shape) == 1:
-        raise GlobalcoopError(f"{name}: {what} returned a single number for a batch of {shape[0]}, expected shape "
-                              f"{shape}: a per-point function f(x) -> float needs vectorized=False")  # fmt: skip
+        raise GlobalcoopError(
+            f"{name}: {what} returned a single number for a batch of {shape[0]}, expected shape "
+            f"{shape}: a per-point function f(x) -> float needs vectorized=False"
+        )
     if len(shape) == 1 and a.shape in ((shape[0], 1),):
         a = a[:, 0]
     if len(shape) == 2 and a.ndim == 1 and shape[1] == 1 and a.shape == (shape[0],):

@@ -85,9 +85,15 @@ class SHADEOptions(Options):
     restarts: bool = True
     patience: int | None = None
 
-    _ranges: ClassVar[dict] = {"init_size": (0, None), "init_floor": (0, None), "min_size": (4, None),
-                               "memory": (1, None), "archive_rate": (0, None), "p_best": (0, 1),
-                               "patience": (1, None)}  # fmt: skip
+    _ranges: ClassVar[dict] = {
+        "init_size": (0, None),
+        "init_floor": (0, None),
+        "min_size": (4, None),
+        "memory": (1, None),
+        "archive_rate": (0, None),
+        "p_best": (0, 1),
+        "patience": (1, None),
+    }
     _open: ClassVar[frozenset] = frozenset({"init_size", "p_best"})
     _choices: ClassVar[dict] = {"variant": ("lshade", "jso")}
 
@@ -123,8 +129,9 @@ def _lehmer(s: np.ndarray, w: np.ndarray) -> float:
 class _Run:
     """One L-SHADE / jSO run from a population in the unit cube, over ``budget`` evaluations."""
 
-    def __init__(self, obj: Objective, cube: UnitCube, rng: np.random.Generator, st: _Setting,
-                 Z: np.ndarray, budget: int) -> None:  # fmt: skip
+    def __init__(
+        self, obj: Objective, cube: UnitCube, rng: np.random.Generator, st: _Setting, Z: np.ndarray, budget: int
+    ) -> None:
         self.obj, self.cube, self.rng, self.st = obj, cube, rng, st
         self.Z = Z
         self.start_nfev = obj.nfev
@@ -264,8 +271,15 @@ def _shade(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SHADE
 
 register_variants(
     _shade,
-    ("de", SHADEOptions, "success-history adaptive DE (L-SHADE, or jSO): current-to-pbest/1, archive, "
-     "linear population reduction, restarts"),
-    ("de-lshade", LSHADEOptions, "success-history adaptive DE (L-SHADE with its own archive rate 2.6): the de of "
-     "issue 33"),
-)  # fmt: skip
+    (
+        "de",
+        SHADEOptions,
+        "success-history adaptive DE (L-SHADE, or jSO): current-to-pbest/1, archive, "
+        "linear population reduction, restarts",
+    ),
+    (
+        "de-lshade",
+        LSHADEOptions,
+        "success-history adaptive DE (L-SHADE with its own archive rate 2.6): the de of issue 33",
+    ),
+)

@@ -61,8 +61,11 @@ def plot_convergence(df: pd.DataFrame, scenario: str, path: Path, ref: float | N
     sub = df[df.scenario == scenario]
     trajectory = set(sub["constraints"]) != {OWN}
     gap = not trajectory and ref is not None and math.isfinite(ref)
-    ylabel = "best feasible ln det P_m" if trajectory else (
-        "best feasible f - reference (log)" if gap else "best feasible f")  # fmt: skip
+    ylabel = (
+        "best feasible ln det P_m"
+        if trajectory
+        else ("best feasible f - reference (log)" if gap else "best feasible f")
+    )
     guesses = sorted(sub["guess"].unique())
     colour = _styles(df)
     budget = max(int(sub["nfev"].max()), 2)
@@ -145,8 +148,9 @@ def plot_ecdf(df: pd.DataFrame, path: Path, deltas=DELTAS) -> Path:
     return path
 
 
-def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None,
-                    best: pd.DataFrame | None = None) -> Path | None:  # fmt: skip
+def plot_suite_ecdf(
+    df: pd.DataFrame, path: Path, ref: pd.Series | None = None, best: pd.DataFrame | None = None
+) -> Path | None:
     """COCO's runtime ECDFs: one panel per function group (rows) and dimension (columns), and every group together.
 
     Each curve is a method's share of (run, target) pairs reached, over the
@@ -173,14 +177,19 @@ def plot_suite_ecdf(df: pd.DataFrame, path: Path, ref: pd.Series | None = None,
             sub = at if grp == "all" else at[at.group == grp]
             for method, g in sub.groupby("method"):
                 hits = runtimes(g, ref, ECDF_PRECISIONS).ravel()
-                ax.plot(grid / dim, (hits[:, None] <= grid[None, :]).mean(axis=0), color=colour[method],
-                        label=method)  # fmt: skip
+                ax.plot(grid / dim, (hits[:, None] <= grid[None, :]).mean(axis=0), color=colour[method], label=method)
             if best is not None and "bbob" in set(sub["suite"]):
                 b = best[(best.dimension == dim) & ((best.group == grp) | (grp == "all"))]
                 if len(b):
                     art = b["art"].to_numpy(dtype=float)
-                    ax.plot(grid / dim, (art[:, None] <= grid[None, :]).mean(axis=0), color="black", ls="--",
-                            lw=1.2, label=BEST_2009)  # fmt: skip
+                    ax.plot(
+                        grid / dim,
+                        (art[:, None] <= grid[None, :]).mean(axis=0),
+                        color="black",
+                        ls="--",
+                        lw=1.2,
+                        label=BEST_2009,
+                    )
             ax.set_xscale("log")
             ax.set_ylim(0, 1)
             ax.grid(alpha=0.3)

@@ -67,8 +67,9 @@ def coco_columns(df: pd.DataFrame) -> pd.DataFrame:
             except ValueError:  # not an id (a registered name that happens to start so): reported one by one
                 continue
     out = df[df["scenario"].isin(parts)].copy()
-    cols = pd.DataFrame([parts[n] for n in out["scenario"]], index=out.index,
-                        columns=["suite", "function", "instance", "dimension"])  # fmt: skip
+    cols = pd.DataFrame(
+        [parts[n] for n in out["scenario"]], index=out.index, columns=["suite", "function", "instance", "dimension"]
+    )
     out[cols.columns] = cols
     out["group"] = [BBOB_GROUPS[f] if s == "bbob" else s for s, f in zip(out["suite"], out["function"], strict=True)]
     return out
@@ -134,8 +135,9 @@ def suite_table(df: pd.DataFrame, fraction: float = 0.1, ref: pd.Series | None =
             }
             rows.append(row)
     out = pd.DataFrame(rows)
-    return out.sort_values(["suite", "dimension", "group", "solved", "method"],
-                           ascending=[True, True, True, False, True]).reset_index(drop=True)  # fmt: skip
+    return out.sort_values(
+        ["suite", "dimension", "group", "solved", "method"], ascending=[True, True, True, False, True]
+    ).reset_index(drop=True)
 
 
 #: The name of COCO's reference row and line: the best-2009 virtual best of bbob (``cocopp.bestalg``).
@@ -190,8 +192,9 @@ def best_2009_runtimes(dims) -> pd.DataFrame | None:
     return _best_2009(tuple(sorted({int(d) for d in dims})))
 
 
-def best_2009_rows(art: pd.DataFrame, budgets: dict[int, float], fraction: float = 0.1,
-                   functions: dict[int, set[int]] | None = None) -> pd.DataFrame:  # fmt: skip
+def best_2009_rows(
+    art: pd.DataFrame, budgets: dict[int, float], fraction: float = 0.1, functions: dict[int, set[int]] | None = None
+) -> pd.DataFrame:
     """:func:`suite_table` rows of the best-2009 reference: share of (function, target) pairs with aRT within a budget.
 
     ``budgets`` maps a dimension to the study's budget there (evaluations);
@@ -213,11 +216,19 @@ def best_2009_rows(art: pd.DataFrame, budgets: dict[int, float], fraction: float
             if whole and not several[key[0]]:
                 continue
             budget = budgets[int(key[0])]
-            rows.append({"suite": "bbob", "dimension": int(key[0]), "group": "all" if whole else key[1],
-                         "method": BEST_2009, "problems": int(g.function.nunique()), "runs": 0,
-                         "solved": float((g.art <= budget).mean()),
-                         "solved_early": float((g.art <= fraction * budget).mean()),
-                         "median_log10_precision": math.nan})  # fmt: skip
+            rows.append(
+                {
+                    "suite": "bbob",
+                    "dimension": int(key[0]),
+                    "group": "all" if whole else key[1],
+                    "method": BEST_2009,
+                    "problems": int(g.function.nunique()),
+                    "runs": 0,
+                    "solved": float((g.art <= budget).mean()),
+                    "solved_early": float((g.art <= fraction * budget).mean()),
+                    "median_log10_precision": math.nan,
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -234,8 +245,12 @@ def suite_markdown(t: pd.DataFrame, fraction: float = 0.1) -> str:
         lines += [
             f"**{suite}, {dim}-D**: share of (run, target) pairs reached at the end of the budget "
             f"(in brackets: by {fraction:g} of it)"
-            + (f"; *{BEST_2009}*: COCO's virtual best of 31 algorithms (its aRT to each function's targets, "
-               "from `cocopp.bestalg`), the field's ceiling, not a run here" if BEST_2009 in methods else ""),
+            + (
+                f"; *{BEST_2009}*: COCO's virtual best of 31 algorithms (its aRT to each function's targets, "
+                "from `cocopp.bestalg`), the field's ceiling, not a run here"
+                if BEST_2009 in methods
+                else ""
+            ),
             "",
             "| method | " + " | ".join(groups) + " |",
             "|---|" + "---:|" * len(groups),
@@ -285,12 +300,21 @@ def counterparts_table(
             d = np.where(np.isfinite(x), x, big) - np.where(np.isfinite(y), y, big)
             d = np.where(np.abs(d) < 1e-12, 0.0, d)
             p = 1.0 if np.all(d == 0) else float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
-            rows.append({
-                "method": method, "counterpart": counterpart, "suite": suite, "group": group, "pairs": len(d),
-                "lower": int((d < 0).sum()), "higher": int((d > 0).sum()), "ties": int((d == 0).sum()),
-                "median_log10_precision": float(np.median(x)),
-                "counterpart_median_log10_precision": float(np.median(y)), "p_value": p,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "method": method,
+                    "counterpart": counterpart,
+                    "suite": suite,
+                    "group": group,
+                    "pairs": len(d),
+                    "lower": int((d < 0).sum()),
+                    "higher": int((d > 0).sum()),
+                    "ties": int((d == 0).sum()),
+                    "median_log10_precision": float(np.median(x)),
+                    "counterpart_median_log10_precision": float(np.median(y)),
+                    "p_value": p,
+                }
+            )
     out = pd.DataFrame(rows)
     if out.empty:
         return out

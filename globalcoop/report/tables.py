@@ -323,8 +323,10 @@ def _cells(table: pd.DataFrame, show=None) -> tuple[list[str], list[list[str]]]:
     baseline = table.attrs.get("baseline", "slsqp")
     rows = []
     table = table.assign(diff_interval=[_interval(a, b) for a, b in zip(table["diff_lo"], table["diff_hi"])])
-    digits = {scen: separating_digits(g["median"].to_numpy(), g["best_in_scenario"].to_numpy(dtype=bool))
-              for scen, g in table.groupby("scenario")}  # fmt: skip
+    digits = {
+        scen: separating_digits(g["median"].to_numpy(), g["best_in_scenario"].to_numpy(dtype=bool))
+        for scen, g in table.groupby("scenario")
+    }
     for _, r in table.iterrows():
         k = digits[r["scenario"]]
         cells = [_num(r[c], k) if fmt is None else fmt(r[c]) for c, _, fmt in show]
@@ -345,8 +347,18 @@ def md_cell(s: str) -> str:
 
 
 #: LaTeX's special characters, each as the text that prints it.
-_LATEX = {"\\": r"\textbackslash{}", "_": r"\_", "%": r"\%", "&": r"\&", "$": r"\$", "#": r"\#",
-          "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+_LATEX = {
+    "\\": r"\textbackslash{}",
+    "_": r"\_",
+    "%": r"\%",
+    "&": r"\&",
+    "$": r"\$",
+    "#": r"\#",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+}
 
 
 def tex_cell(s: str) -> str:
@@ -363,8 +375,19 @@ def to_markdown(table: pd.DataFrame) -> str:
 
 
 #: summary.tex's columns: the table a paper shows (the Markdown and the CSV keep every figure)
-_TEX = ("scenario", "guess", "method", "constraints", "runs", "feasible_rate", "median", "iqr", "gap_to_reference",
-        "success_rate", "median_wall_time")  # fmt: skip
+_TEX = (
+    "scenario",
+    "guess",
+    "method",
+    "constraints",
+    "runs",
+    "feasible_rate",
+    "median",
+    "iqr",
+    "gap_to_reference",
+    "success_rate",
+    "median_wall_time",
+)
 
 
 def to_latex(table: pd.DataFrame) -> str:
@@ -376,8 +399,12 @@ def to_latex(table: pd.DataFrame) -> str:
     esc = tex_cell
     head, rows = _cells(table, [c for c in _SHOW if c[0] in _TEX])
     head = [esc(h) for h in head]
-    out = [r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}", r"\toprule", " & ".join(head) + r" \\",
-           r"\midrule"]  # fmt: skip
+    out = [
+        r"\begin{tabular}{" + "l" * 4 + "r" * (len(head) - 4) + "}",
+        r"\toprule",
+        " & ".join(head) + r" \\",
+        r"\midrule",
+    ]
     previous = None
     for c in rows:
         if previous is not None and c[0] != previous:

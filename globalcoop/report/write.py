@@ -77,15 +77,20 @@ def _baseline(directory: Path, df: pd.DataFrame, manifest: dict, baseline: str |
     methods = set(df["method"])
     if baseline is not None:
         if baseline not in methods:
-            raise GlobalcoopError(f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
-                                  f"(methods there: {', '.join(sorted(methods))})")  # fmt: skip
+            raise GlobalcoopError(
+                f"--baseline: no runs of method {baseline!r} in {directory / RUNS_FILE} "
+                f"(methods there: {', '.join(sorted(methods))})"
+            )
         return baseline
     if manifest.get("baseline"):
         if manifest["baseline"] in methods:
             return manifest["baseline"]
         # the experiment file's, with no runs of it yet: the report has none
-        warnings.warn(f"the experiment's baseline {manifest['baseline']!r} has no runs in {directory / RUNS_FILE} "
-                      "yet: no baseline in this report", stacklevel=3)  # fmt: skip
+        warnings.warn(
+            f"the experiment's baseline {manifest['baseline']!r} has no runs in {directory / RUNS_FILE} "
+            "yet: no baseline in this report",
+            stacklevel=3,
+        )
         return None
     return "slsqp" if "slsqp" in methods else None
 
@@ -163,8 +168,13 @@ class _Report:
         # the unit of a cost difference, in the problems' own words: nats only where every problem is a trajectory's
         own = df["constraints"] == OWN
         self.own_all, self.own_any = bool(own.all()), bool(own.any())
-        self.unit = ("nats" if not self.own_any else "the cost's own units" if self.own_all
-                     else "nats for trajectory problems, the cost's own units for the others")  # fmt: skip
+        self.unit = (
+            "nats"
+            if not self.own_any
+            else "the cost's own units"
+            if self.own_all
+            else "nats for trajectory problems, the cost's own units for the others"
+        )
 
     def _csv(self, name: str, frame: pd.DataFrame) -> None:
         atomic_write(self.directory / name, frame.to_csv(index=False, float_format="%.17g"))
@@ -211,11 +221,13 @@ class _Report:
             ran = on_bbob.groupby("dimension")["function"].agg(set).to_dict()
             suite = pd.concat([suite, best_2009_rows(best, budgets, functions=ran)], ignore_index=True)
         self._csv("suite.csv", suite)
-        self.pics.append(plot_suite_ecdf(self.df, self.directory / "ecdf_suite.png", ref=refs["reference"],
-                                         best=best))  # fmt: skip
+        self.pics.append(plot_suite_ecdf(self.df, self.directory / "ecdf_suite.png", ref=refs["reference"], best=best))
         sources = sorted(set(refs.loc[coco["scenario"].unique(), "source"]))
-        text = _SUITES.format(problems=coco["scenario"].nunique(), per_run=len(ECDF_PRECISIONS),
-                              reference=" or ".join(_REFERENCES[x] for x in sources))  # fmt: skip
+        text = _SUITES.format(
+            problems=coco["scenario"].nunique(),
+            per_run=len(ECDF_PRECISIONS),
+            reference=" or ".join(_REFERENCES[x] for x in sources),
+        )
         return ["## Suites", "", text, "", suite_markdown(suite)]
 
     def subsets(self) -> list[str]:
@@ -241,19 +253,31 @@ class _Report:
         md = [f"# Report: {self.directory.name}", "", "## Headline", ""]
         everything_coco = ["Every problem is a COCO problem: see Suites.", ""]
         md += headline(self.shown, baseline) if len(self.shown) else everything_coco
-        which = f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})" \
-            if len(failed) else ""  # fmt: skip
+        which = (
+            f" ({', '.join(sorted({f'{r.method}/{r.constraints}' for r in failed.itertuples()}))})"
+            if len(failed)
+            else ""
+        )
         if baseline is None:
             compared = _NO_BASELINE
         else:
             seeds = int(table["runs"].max())
             what = " (SLSQP from the initial guess, exact gradients)" if baseline == "slsqp" else ""
-            compared = _BASELINE.format(baseline=baseline, what=what, tie=TIE, unit=self.unit, seeds=seeds,
-                                        p_min=2 / 2**seeds, tests=int(table["p_value"].notna().sum()))  # fmt: skip
+            compared = _BASELINE.format(
+                baseline=baseline,
+                what=what,
+                tie=TIE,
+                unit=self.unit,
+                seeds=seeds,
+                p_min=2 / 2**seeds,
+                tests=int(table["p_value"].notna().sum()),
+            )
         within = [] if self.own_all else [f"within {TARGET_GAP} nats of a trajectory problem's best-known cost"]
         if self.own_any:
-            within.append(f"within a relative precision of {RELATIVE_GAP:g} (f - reference <= {RELATIVE_GAP:g} "
-                          "max(1, |reference|)) of another problem's reference")  # fmt: skip
+            within.append(
+                f"within a relative precision of {RELATIVE_GAP:g} (f - reference <= {RELATIVE_GAP:g} "
+                "max(1, |reference|)) of another problem's reference"
+            )
         tail = _WITHIN.format(within=" or ".join(within)) if len(self.one_by_one) else ""
         runs = f"{len(df)} runs; {len(failed)} failed or infeasible{which}"
         return [*md, f"{runs}{compared}{feasibility_rules(df)}{tail}", ""]
@@ -265,18 +289,26 @@ class _Report:
         baseline = self.baseline
         paired = "." if baseline is None else _PAIRED.format(baseline=baseline)
         return [
-            "## Best-known costs", "",
-            *records_markdown(self.refs.loc[sorted(self.one_by_one["scenario"].unique())]), "",
-            "## Over all scenarios", "",
-            _OVERALL.format(unit=self.unit, paired=paired), "",
+            "## Best-known costs",
+            "",
+            *records_markdown(self.refs.loc[sorted(self.one_by_one["scenario"].unique())]),
+            "",
+            "## Over all scenarios",
+            "",
+            _OVERALL.format(unit=self.unit, paired=paired),
+            "",
             instances_markdown(instances_table(self.df, baseline=baseline), baseline),  # every problem, as the csv
-            "## Summary", "",
+            "## Summary",
+            "",
             to_markdown(self.shown),
-            "## Fixed targets", "",
-            _TARGETS.format(unit=self.unit), "",
+            "## Fixed targets",
+            "",
+            _TARGETS.format(unit=self.unit),
+            "",
             targets_markdown(self.overall, ["method", "constraints"]),
-            "Per scenario and guess: `targets.csv`.", "",
-        ]  # fmt: skip
+            "Per scenario and guess: `targets.csv`.",
+            "",
+        ]
 
     def pictures_section(self, suites: bool) -> list[str]:
         suite = " Suite ECDF: as the tables of Suites, against evaluations / dimension." if suites else ""

@@ -12,3 +12,5 @@ Its modules:
 
 The former paths (``globalcoop.scenario`` and the others) still import, with a ``DeprecationWarning``.
 """
+
+from . import guesses as _guesses  # noqa: F401  (registers the built-in guesses wherever a scenario is used)

@@ -12,9 +12,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
@@ -34,6 +32,7 @@ from ..model import (
     segment_sums,
     shear_propagate,
 )
+from .outputs import Forward, Gradient, Rollout, SmoothValues
 from .scenario import Scenario
 
 __all__ = [
@@ -52,123 +51,6 @@ BACKENDS = ("auto", "numba", "numpy")
 
 #: Columns of :meth:`CostEvaluator.violations_batch`.
 VIOLATION_COLUMNS = ("speed", "turning", "separation", "goal")
-
-
-class Forward(NamedTuple):
-    """Everything one batched pass of :meth:`CostEvaluator.forward` computes.
-
-    Attributes
-    ----------
-    cost : ndarray, shape (N,)
-        ``C(U) = ln det P_m``; ``inf`` for degenerate rows.
-    positions : ndarray, shape (N, m, n, 2)
-        Robot positions at each ranging (the end of each segment).
-    violations : ndarray, shape (N, 4)
-        Per kind (:data:`VIOLATION_COLUMNS`), the sum of the positive parts of
-        every constraint of that kind (what a penalty weighs).
-    worst : ndarray, shape (N, 4)
-        Per kind, the largest single violation, in that kind's own unit
-        (what strict feasibility tests).
-    inputs : ndarray, shape (N, 2nm)
-        The full decision vectors evaluated: under ``repair``, with the
-        solved last segment.
-    """
-
-    cost: np.ndarray
-    positions: np.ndarray
-    violations: np.ndarray
-    worst: np.ndarray
-    inputs: np.ndarray
-
-
-class Gradient(NamedTuple):
-    """What :meth:`CostEvaluator.gradient` computes at one point ``x`` of length ``d``.
-
-    Attributes
-    ----------
-    cost : float
-        ``C = ln det P_m`` (``inf`` if degenerate).
-    grad : ndarray, shape (d,)
-        ``dC / dx``.
-    inputs : ndarray, shape (2nm,)
-        The full decision vector (with the solved last segment under repair).
-    positions : ndarray, shape (m, n, 2)
-        Positions at each ranging.
-    positions_jac : ndarray, shape (m, n, 2, d)
-        Their derivatives in ``x``.
-    inputs_jac : ndarray, shape (2nm, d)
-        ``d inputs / dx``: the identity on the free segments, the repair's
-        derivatives on the solved one.
-    violations, worst : ndarray, shape (4,)
-        As :class:`Forward`.
-    """
-
-    cost: float
-    grad: np.ndarray
-    inputs: np.ndarray
-    positions: np.ndarray
-    positions_jac: np.ndarray
-    inputs_jac: np.ndarray
-    violations: np.ndarray
-    worst: np.ndarray
-
-
-class SmoothValues(NamedTuple):
-    """What :meth:`CostEvaluator.smooth_constraints` computes at one point ``x`` of length ``d``.
-
-    Attributes
-    ----------
-    cost : float
-        ``C = ln det P_m``, from the real pass that reports results everywhere.
-    violation : float
-        Total violation (the sum of :attr:`Forward.violations`' row).
-    worst : ndarray, shape (4,)
-        Per kind, the largest single violation (what strict feasibility tests).
-    grad : ndarray, shape (d,), or (0,) without ``jac``
-        ``dC / dx``.
-    ineq : ndarray, shape (k,)
-        The smooth inequalities, each ``>= 0`` where satisfied: ``v_max^2 - V^2``
-        and ``V^2 - r_min^2 w^2`` per segment and robot, ``rho_rs^2 - rho_min^2``
-        per ranging and unordered pair.
-    ineq_jac : ndarray, shape (k, d), or (k, 0) without ``jac``
-    positions : ndarray, shape (m, n, 2)
-        Positions at each ranging.
-    positions_jac : ndarray, shape (m, n, 2, d), or (m, n, 2, 0) without ``jac``
-    """
-
-    cost: float
-    violation: float
-    worst: np.ndarray
-    grad: np.ndarray
-    ineq: np.ndarray
-    ineq_jac: np.ndarray
-    positions: np.ndarray
-    positions_jac: np.ndarray
-
-
-@dataclass(frozen=True)
-class Rollout:
-    """The noise-free trajectory of one decision vector and its covariances.
-
-    Attributes
-    ----------
-    times : ndarray, shape (K_total + 1,)
-        Time of every step [s].
-    poses : ndarray, shape (K_total + 1, n, 3)
-        Poses ``(x, y, phi)`` at every step.
-    ranging_steps : ndarray, shape (m,)
-        Step index of each ranging (the end of each segment).
-    covariances : ndarray, shape (m, 3n, 3n)
-        ``P`` just after each ranging; the last one is ``P_m``.
-    cost : float
-        ``ln det P_m``.
-    """
-
-    times: np.ndarray
-    poses: np.ndarray
-    ranging_steps: np.ndarray
-    covariances: np.ndarray
-    cost: float
 
 
 def compiled_available() -> bool:
@@ -367,6 +249,18 @@ class CostEvaluator:
         """
         return self._smooth_checked(np.asarray(x, dtype=float), repair, jac)
 
+    def judge(
+        self, cost: np.ndarray, violations: np.ndarray, worst: np.ndarray, tolerances: np.ndarray, weight: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """A batch's objective, violation, excess and strict feasibility in one compiled pass, or None.
+
+        ``cost`` (N,), ``violations`` and ``worst`` (N, 4) as :class:`Forward`'s, ``tolerances`` (4,).
+        The compiled backend answers with the same bits as numpy's judgement
+        (``TrajectoryProblem.penalised``); the numpy backend returns None, and
+        the problem judges in numpy.
+        """
+        return None
+
     # ------------------------------------------------------------- internals
     def _check_computable(self) -> None:
         """Refuse numbers that cannot give a finite cost: the straight guess must evaluate to a finite ``C``."""
@@ -430,8 +324,12 @@ def _notice_compilation(kind: str) -> None:
     # numba keeps compiled code beside the module (``__pycache__``), or in ``NUMBA_CACHE_DIR``
     folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
     if not all(any(folder.rglob(f"{f}-*.nbi")) for f in _KERNELS[kind]):
-        print(f"globalcoop: compiling the evaluator's kernels for {kind} (numba) for this environment, once: about "
-              "10 s (`globalcoop warmup` does it ahead of time)", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"globalcoop: compiling the evaluator's kernels for {kind} (numba) for this environment, once: about "
+            "10 s (`globalcoop warmup` does it ahead of time)",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 #: The kernel's "keep no covariances" argument, per dtype (never written: it has no element).
@@ -501,6 +399,10 @@ class _CompiledEvaluator(CostEvaluator):
         no_dpos, no_dlast, no_cols = self._no_jac
         g, g_jac = smooth_constraints_row(U[0], pos[0], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
         return SmoothValues(float(cost[0]), float(total[0].sum()), worst[0], no_dlast[0], g, g_jac, pos[0], no_dpos)
+
+    def judge(self, cost, violations, worst, tolerances, weight):
+        # one call where numpy takes twenty
+        return kernel_modules()[0].judge(cost, violations, worst, tolerances, float(weight))
 
     def _forward(self, X: np.ndarray, keep: bool = False):
         cost, pos, _, _, _, covs = self._compiled(X, keep=True) if keep else (*self._compiled(X), None)

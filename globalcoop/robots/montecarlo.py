@@ -439,8 +439,9 @@ def validate(
     U = vector(U, f"U (for scenario {scenario.name!r})", scenario.dim)
     # a covariance of the 3n-dimensional error needs more trials than dimensions
     need = 3 * scenario.n_robots + 1
-    trials = integer(trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need,
-                     MAX_TRIALS)  # fmt: skip
+    trials = integer(
+        trials, f"trials (at least the state dimension 3n plus one, for scenario '{scenario.name}')", need, MAX_TRIALS
+    )
     n_jobs = integer(n_jobs, "n_jobs", 1)
     bootstrap = integer(bootstrap, "bootstrap", 1)
     filter = choice(filter, "filter", FILTERS)
@@ -467,8 +468,18 @@ def validate(
             f"U: the {filter} broke down in {int((~np.isfinite(err).all(axis=1)).sum())} of {trials} trials "
             f"(robots met, or the covariance lost definiteness) on scenario '{scenario.name}'"
         )
-    return _summary(scenario, U, err, Pf, est, np.random.default_rng(children[-1]), bootstrap, tracking, filter,
-                    seed if isinstance(seed, (int, np.integer)) else None)  # fmt: skip
+    return _summary(
+        scenario,
+        U,
+        err,
+        Pf,
+        est,
+        np.random.default_rng(children[-1]),
+        bootstrap,
+        tracking,
+        filter,
+        seed if isinstance(seed, (int, np.integer)) else None,
+    )
 
 
 def _summary(scenario, U, err, Pf, est, brng, bootstrap, tracking, filter, seed) -> Validation:

@@ -34,7 +34,7 @@ from ..optimize.problem import (
     SmoothConstraints,
     as_problem,
 )
-from .evaluator import VIOLATION_COLUMNS, CostEvaluator, kernel_modules
+from .evaluator import VIOLATION_COLUMNS, CostEvaluator
 from .montecarlo import MonteCarloObjective
 from .perturbed import PerturbedObjective
 from .scenario import Scenario
@@ -176,7 +176,7 @@ class TrajectoryProblem(BatchProblem):
             self.perturbed = PerturbedObjective(scenario, self.evaluator, unscented=objective == "unscented")
         self.name = scenario.name
         sc = scenario
-        free = sc.n_segments - (1 if constraints == "repair" else 0)
+        free = self.dimension(sc, constraints) // (2 * sc.n_robots)
         one = np.tile([sc.speed_bound, sc.turn_bound], sc.n_robots * free)
         self.upper = one
         self.lower = -one
@@ -185,6 +185,15 @@ class TrajectoryProblem(BatchProblem):
         self._free = free  # segments the decision vector holds
         #: per-kind tolerances in :data:`VIOLATION_COLUMNS` order
         self.tolerances = np.array([self.ineq_tol] * (len(VIOLATION_COLUMNS) - 1) + [self.eq_tol])
+
+    @staticmethod
+    def dimension(scenario: Scenario, constraints: str = "repair") -> int:
+        """The number of variables of ``scenario``'s problem in mode ``constraints``, without building it.
+
+        Two inputs ``(V, w)`` per robot and segment; under ``repair`` the last
+        segment is solved, not searched.
+        """
+        return 2 * scenario.n_robots * (scenario.n_segments - (constraints == "repair"))
 
     # --------------------------------------------------------------- decode
     def to_full(self, X: np.ndarray) -> np.ndarray:
@@ -241,10 +250,9 @@ class TrajectoryProblem(BatchProblem):
             cost = self.perturbed(np.where(np.isfinite(f.cost)[:, None], f.inputs, 0.0), f.cost)
         else:
             cost = f.cost
-        if self.evaluator.backend == "numba":  # the compiled judge: one call where numpy takes twenty
-            objective, violation, excess, feasible = kernel_modules()[0].judge(
-                cost, f.violations, f.worst, self.tolerances, float(self.penalty_weight)
-            )
+        judged = self.evaluator.judge(cost, f.violations, f.worst, self.tolerances, self.penalty_weight)
+        if judged is not None:
+            objective, violation, excess, feasible = judged
             return BatchEvaluation(objective, violation, cost, excess, feasible)
         return self.penalised(cost, f.violations.sum(axis=1), f.worst)
 

@@ -89,16 +89,21 @@ def plan_then_refine(
         raise GlobalcoopError(f"budget: {budget} leaves nothing to refine with after {plan_budget} planned evaluations")
     plan_seed, refine_seed = seed_sequence(seed).spawn(2)
     planned = TrajectoryProblem(
-        problem.scenario, problem.constraints, penalty_weight=problem.penalty_weight, ineq_tol=problem.ineq_tol,
-        eq_tol=problem.eq_tol, backend=problem.evaluator.backend,
-    )  # fmt: skip
+        problem.scenario,
+        problem.constraints,
+        penalty_weight=problem.penalty_weight,
+        ineq_tol=problem.ineq_tol,
+        eq_tol=problem.eq_tol,
+        backend=problem.evaluator.backend,
+    )
     plan = minimize(planned, plan_method, budget=plan_budget, seed=plan_seed, x0=x0, options=plan_options)
     if refine_options is None and refine_method == "cmaes":
         refine_options = {"sigma0": 0.05}
     start = problem.from_full(plan.x)
     # the complement of the share, not what the plan left: unspent cheap evaluations are not turned into dear ones
-    refined = minimize(problem, refine_method, budget=budget - plan_budget, seed=refine_seed, x0=start,
-                       options=refine_options)  # fmt: skip
+    refined = minimize(
+        problem, refine_method, budget=budget - plan_budget, seed=refine_seed, x0=start, options=refine_options
+    )
     history = tuple(plan.history) + tuple((plan.nfev + n, f) for n, f in refined.history)
     return dataclasses.replace(
         refined,

@@ -21,7 +21,6 @@ from .._checks import check_name, field_error, function, instance, integer
 from .._checks import path as as_path
 from .._registry import Registry
 from ..errors import GlobalcoopError, ScenarioError
-from ..model import arc_inputs
 
 __all__ = [
     "Scenario",
@@ -169,8 +168,11 @@ class Scenario:
         turned = np.flatnonzero(np.abs(starts[:, 2]) > 2 * math.pi)
         if turned.size:  # a heading in degrees by mistake (90 for pi/2) would otherwise be taken silently
             k = int(turned[0])
-            raise fail("robots", f"robot {k + 1}: the start heading {float(starts[k, 2])!r} is outside [-2 pi, 2 pi]; "
-                                 "headings are in radians")  # fmt: skip
+            raise fail(
+                "robots",
+                f"robot {k + 1}: the start heading {float(starts[k, 2])!r} is outside [-2 pi, 2 pi]; "
+                "headings are in radians",
+            )
         goals = _as_matrix(self.goals, 2, "goal", fail)
         if len(starts) != len(goals):
             raise fail("robots", f"{len(starts)} starts but {len(goals)} goals")
@@ -311,9 +313,20 @@ class Scenario:
 
 
 _INIT_FIELDS = (
-    "dt", "segment_durations", "sigma_v", "sigma_w", "sigma_range", "p0_std",
-    "v_max", "r_min", "rho_min", "starts", "goals", "name", "source",
-)  # fmt: skip
+    "dt",
+    "segment_durations",
+    "sigma_v",
+    "sigma_w",
+    "sigma_range",
+    "p0_std",
+    "v_max",
+    "r_min",
+    "rho_min",
+    "starts",
+    "goals",
+    "name",
+    "source",
+)
 
 
 def _is_numeric_seq(a: Any) -> bool:
@@ -337,68 +350,9 @@ def _as_matrix(a: Any, width: int, what: str, fail) -> np.ndarray:
     return np.array(out, dtype=float).reshape(len(out), width)
 
 
-# ------------------------------------------------------------------ guesses
-def _guess_straight(sc: Scenario) -> np.ndarray:
-    dist = np.linalg.norm(sc.goals - sc.starts[:, :2], axis=1)
-    V = np.broadcast_to(dist / sc.horizon, (sc.n_segments, sc.n_robots))
-    return sc.pack(V, np.zeros_like(V))
-
-
-def _guess_arc(sc: Scenario) -> np.ndarray:
-    V, w = arc_inputs(sc.starts, sc.goals, sum(sc.steps), sc.dt)
-    return sc.pack(np.broadcast_to(V, (sc.n_segments, sc.n_robots)), np.broadcast_to(w, (sc.n_segments, sc.n_robots)))
-
-
-def _guess_drive_then_range(sc: Scenario) -> np.ndarray:
-    drive = max(1, sc.n_segments // 2)
-    dist = np.linalg.norm(sc.goals - sc.starts[:, :2], axis=1)
-    V = np.zeros((sc.n_segments, sc.n_robots))
-    V[:drive] = dist / sum(sc.segment_durations[:drive])
-    return sc.pack(V, np.zeros_like(V))
-
-
-def _is_colinear(sc: Scenario) -> bool:
-    p = sc.starts[:, :2] - sc.starts[0, :2]
-    span = np.linalg.norm(p, axis=1).max()
-    return sc.n_robots >= 3 and np.linalg.matrix_rank(p, tol=1e-9 * max(span, 1.0)) <= 1
-
-
-def _guess_triangle_detour(sc: Scenario) -> np.ndarray:
-    """Inner robots step off the line by ``offset`` and come back in the last segment.
-
-    Waypoints are the straight-line positions at each ranging, shifted
-    sideways for the inner robots; each segment's constant ``(V, w)`` is the
-    closed-form arc from the pose reached so far to the next waypoint.
-    """
-    order = np.argsort(sc.starts[:, 0] + 1e-9 * sc.starts[:, 1])
-    inner = order[1:-1]
-    direction = sc.starts[order[-1], :2] - sc.starts[order[0], :2]
-    normal = np.array([-direction[1], direction[0]]) / np.linalg.norm(direction)
-    spacing = np.linalg.norm(direction) / (sc.n_robots - 1)
-    offset = 0.5 * spacing
-    frac = np.cumsum(sc.segment_durations) / sc.horizon
-    pose = sc.starts.copy()
-    V = np.zeros((sc.n_segments, sc.n_robots))
-    w = np.zeros_like(V)
-    for j, (K, f) in enumerate(zip(sc.steps, frac, strict=True)):
-        target = sc.starts[:, :2] + f * (sc.goals - sc.starts[:, :2])
-        if j < sc.n_segments - 1:
-            side = normal if np.dot(normal, sc.goals[0] - sc.starts[0, :2]) <= 0 else -normal
-            target[inner] += offset * side
-        V[j], w[j] = arc_inputs(pose, target, K, sc.dt)
-        theta = sc.dt * w[j]
-        pose[:, :2] = target
-        pose[:, 2] = pose[:, 2] + K * theta
-    return sc.pack(V, w)
-
-
 # ---------------------------------------------------------------- registries
 #: name -> (maker(scenario) -> U (2nm,), applies(scenario) -> bool)
 _GUESSES: Registry[tuple[Callable[[Scenario], np.ndarray], Callable[[Scenario], bool]]] = Registry("initial guess")
-#: exact names -> factory() -> Scenario
-_SCENARIOS: Registry[Callable[[], Scenario]] = Registry("scenario")
-#: resolvers for patterned names: resolver(name) -> list of Scenario, or None if it does not know the name
-_RESOLVERS: Registry[Callable[[str], list[Scenario] | None]] = Registry("scenario resolver")
 
 
 def register_guess(
@@ -421,6 +375,12 @@ def register_guess(
     check_name(name, "register_guess: name")
     function(maker, "register_guess: maker"), function(applies, "register_guess: applies", optional=True)
     _GUESSES.add(name, (maker, applies or (lambda sc: True)), replace=replace)
+
+
+#: exact names -> factory() -> Scenario
+_SCENARIOS: Registry[Callable[[], Scenario]] = Registry("scenario")
+#: resolvers for patterned names: resolver(name) -> list of Scenario, or None if it does not know the name
+_RESOLVERS: Registry[Callable[[str], list[Scenario] | None]] = Registry("scenario resolver")
 
 
 def register_scenario(name: str, factory: Callable[[], Scenario], *, replace: bool = False) -> None:
@@ -457,12 +417,6 @@ def resolve_scenarios(name: str) -> list[Scenario] | None:
         if found is not None:
             return found
     return None
-
-
-register_guess("straight", _guess_straight)
-register_guess("arc", _guess_arc)
-register_guess("drive-then-range", _guess_drive_then_range)
-register_guess("triangle-detour", _guess_triangle_detour, applies=lambda sc: _is_colinear(sc))
 
 
 # ---------------------------------------------------------------- builtins
@@ -531,9 +485,18 @@ def get_scenario(name: str) -> Scenario:
 
 # -------------------------------------------------------------------- TOML
 _REQUIRED = (
-    "dt", "segments", "segment_duration", "sigma_v", "sigma_w", "sigma_range",
-    "p0_std", "v_max", "r_min", "rho_min", "robots",
-)  # fmt: skip
+    "dt",
+    "segments",
+    "segment_duration",
+    "sigma_v",
+    "sigma_w",
+    "sigma_range",
+    "p0_std",
+    "v_max",
+    "r_min",
+    "rho_min",
+    "robots",
+)
 _OPTIONAL = ("name",)
 
 

@@ -50,8 +50,13 @@ def test_one_file_runs_resumes_and_reports_problems_of_every_kind(tmp_path, caps
     assert "trajectories_case1.png" in md and "trajectories_pymoo" not in md  # paths only for trajectories
     assert (out / f"convergence_{file_part('pymoo:ackley')}.png").exists()  # a file name without the colon
     # the same experiment built in Python gives the same records
-    exp = gc.Experiment(name="any", problems=["case1", "crossing-test-0", "coco:bbob_f008_i01_d05", "pymoo:ackley"],
-                        methods=["cmaes", "de"], seeds=2, budget=300)  # fmt: skip
+    exp = gc.Experiment(
+        name="any",
+        problems=["case1", "crossing-test-0", "coco:bbob_f008_i01_d05", "pymoo:ackley"],
+        methods=["cmaes", "de"],
+        seeds=2,
+        budget=300,
+    )
     assert exp.fingerprint == gc.load_experiment(f).fingerprint
     gc.run_experiment(exp, tmp_path / "py", quiet=True)
     assert same(read_runs(tmp_path / "py" / "runs.jsonl")) == same(recs)
@@ -59,8 +64,10 @@ def test_one_file_runs_resumes_and_reports_problems_of_every_kind(tmp_path, caps
 
 def test_scenarios_alone_keep_their_fingerprint(tmp_path):
     a = tmp_path / "a.toml"
-    a.write_text('[experiment]\nname = "x"\nscenarios = ["case1"]\nmethods = ["sa"]\nconstraints = ["repair"]\n'
-                 "seeds = 2\nbudget = 50\n")  # fmt: skip
+    a.write_text(
+        '[experiment]\nname = "x"\nscenarios = ["case1"]\nmethods = ["sa"]\nconstraints = ["repair"]\n'
+        "seeds = 2\nbudget = 50\n"
+    )
     b = tmp_path / "b.toml"
     b.write_text('[experiment]\nname = "x"\nproblems = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 50\n')
     assert gc.load_experiment(a).fingerprint == gc.load_experiment(b).fingerprint  # constraints default: repair
@@ -122,14 +129,21 @@ def test_bad_problems_are_one_line_before_anything_runs(tmp_path, capsys, text, 
 
 def test_budgets_may_scale_with_the_dimension(tmp_path):
     pytest.importorskip("cocoex")
-    exp = gc.Experiment(name="perdim", problems=["coco:bbob_f001_i01_d02,05", "case1"], methods=["sa"], seeds=1,
-                        budget_per_dim=10)  # fmt: skip
+    exp = gc.Experiment(
+        name="perdim", problems=["coco:bbob_f001_i01_d02,05", "case1"], methods=["sa"], seeds=1, budget_per_dim=10
+    )
     assert {s.scenario: exp.budget_of(s) for s in exp.grid()} == {
-        "case1": 10 * 18, "coco:bbob_f001_i01_d02": 20, "coco:bbob_f001_i01_d05": 50}  # fmt: skip
+        "case1": 10 * 18,
+        "coco:bbob_f001_i01_d02": 20,
+        "coco:bbob_f001_i01_d05": 50,
+    }
     gc.run_experiment(exp, tmp_path / "o", quiet=True)
     recs = {r["scenario"]: r for r in read_runs(tmp_path / "o" / "runs.jsonl")}
-    assert {k: r["budget"] for k, r in recs.items()} == {"case1": 180, "coco:bbob_f001_i01_d02": 20,
-                                                         "coco:bbob_f001_i01_d05": 50}  # fmt: skip
+    assert {k: r["budget"] for k, r in recs.items()} == {
+        "case1": 180,
+        "coco:bbob_f001_i01_d02": 20,
+        "coco:bbob_f001_i01_d05": 50,
+    }
     assert all(r["nfev"] <= r["budget"] for r in recs.values())
     with pytest.raises(gc.ExperimentError, match="budget"):
         gc.Experiment(name="x", problems=["case1"], methods=["sa"], seeds=1, budget=10, budget_per_dim=2)
@@ -137,12 +151,14 @@ def test_budgets_may_scale_with_the_dimension(tmp_path):
 
 def test_a_report_of_functions_alone_speaks_of_functions_not_robots(tmp_path):
     """Issue 35: no nats, orders of magnitude of det P_m or ln det P_m where no problem is a trajectory's."""
-    out = run_and_report(tmp_path, "f", 'problems = ["pymoo:ackley", "pymoo:g6"]\nmethods = ["de", "sa"]\nseeds = 2\n'
-                         "budget = 300\n")  # fmt: skip
+    out = run_and_report(
+        tmp_path, "f", 'problems = ["pymoo:ackley", "pymoo:g6"]\nmethods = ["de", "sa"]\nseeds = 2\nbudget = 300\n'
+    )
     md = (out / "report.md").read_text()
     assert "nats" not in md and "OoM" not in md and "ln det" not in md and "the cost's own units" in md
     assert "gain [OoM]" not in (out / "summary.md").read_text() or all(
-        not cell.strip() for cell in _column(out / "summary.md", "gain [OoM]"))  # fmt: skip
+        not cell.strip() for cell in _column(out / "summary.md", "gain [OoM]")
+    )
 
 
 def _column(path: Path, name: str) -> list[str]:
@@ -159,13 +175,14 @@ def test_median_curves_only_fall_and_start_where_half_the_runs_are_feasible():
     rng = np.random.default_rng(0)
     for _ in range(50):  # runs that turn feasible late at a poor value, as a multistart's do
         starts = rng.integers(0, 30, size=7)
-        curves = np.array([np.where(np.arange(40) < s, np.nan, np.minimum.accumulate(rng.uniform(0, 100, 40)))
-                           for s in starts])  # fmt: skip
+        curves = np.array(
+            [np.where(np.arange(40) < s, np.nan, np.minimum.accumulate(rng.uniform(0, 100, 40))) for s in starts]
+        )
         med, lo, hi = _bands(curves)
         both = np.isfinite(lo) & np.isfinite(med) & np.isfinite(hi)
         assert np.all(lo[both] <= med[both]) and np.all(med[both] <= hi[both])
         ok = np.isfinite(med)
-        assert np.all(np.diff(med[ok]) <= 0) and np.all(ok[np.argmax(ok):])  # falls, once drawn always drawn
+        assert np.all(np.diff(med[ok]) <= 0) and np.all(ok[np.argmax(ok) :])  # falls, once drawn always drawn
         assert ok.sum() == (np.sort(starts)[3] <= np.arange(40)).sum()  # drawn once 4 of 7 runs are feasible
 
 
@@ -214,12 +231,13 @@ def test_a_cell_runs_under_its_problems_own_rule_and_its_identity_says_which():
     assert tol["pymoo:ackley"] == {"ineq_tol": 1e-8, "eq_tol": 1e-4}  # no constraints: the identity it had
     set_all = gc.Experiment(name="t", problems=["pymoo:g6"], methods=["de"], seeds=1, budget=50, ineq_tol=1e-6)
     assert cell_tolerances(set_all, RunSpec("pymoo:g6", "start", "de", "own", set_all.seeds[0])) == {
-        "ineq_tol": 1e-6, "eq_tol": 1e-4}  # fmt: skip
+        "ineq_tol": 1e-6,
+        "eq_tol": 1e-4,
+    }
 
 
 def test_a_report_says_the_feasibility_rule_of_each_problem(tmp_path):
-    out = run_and_report(tmp_path, "r", 'problems = ["pymoo:g6", "case1"]\nmethods = ["de"]\nseeds = 1\n'
-                         "budget = 300\n")  # fmt: skip
+    out = run_and_report(tmp_path, "r", 'problems = ["pymoo:g6", "case1"]\nmethods = ["de"]\nseeds = 1\nbudget = 300\n')
     recs = read_runs(out / "runs.jsonl")
     g6 = [r for r in recs if r["scenario"] == "pymoo:g6"]
     assert g6 and all(r["tolerance_rule"] == "G <= 0 (pymoo's rule)" for r in g6)
@@ -233,13 +251,22 @@ def test_records_made_before_records_stated_their_rule_are_read_by_the_rule_they
     from globalcoop.report.tables import runs_frame
     from globalcoop.report.write import feasibility_rules
 
-    base = {"guess": "start", "method": "de", "constraints": "own", "seed": 1, "fun": 1.0, "feasible": True,
-            "error": None}  # fmt: skip
-    df = runs_frame([
-        {**base, "scenario": "coco:bbob_f001_i01_d02", "violations": {}},
-        {**base, "scenario": "pymoo:g6", "violations": {"ineq": 0.0}},
-        {**base, "scenario": "case1", "violations": {"goal": 0.0}},
-    ])  # fmt: skip
+    base = {
+        "guess": "start",
+        "method": "de",
+        "constraints": "own",
+        "seed": 1,
+        "fun": 1.0,
+        "feasible": True,
+        "error": None,
+    }
+    df = runs_frame(
+        [
+            {**base, "scenario": "coco:bbob_f001_i01_d02", "violations": {}},
+            {**base, "scenario": "pymoo:g6", "violations": {"ineq": 0.0}},
+            {**base, "scenario": "case1", "violations": {"goal": 0.0}},
+        ]
+    )
     text = feasibility_rules(df)
     assert "bbob_f001" not in text  # no constraints, no rule
     assert "G <= 1e-8, |H| <= 1e-4 (every problem's rule when the run was recorded) on `pymoo:g6`" in text

@@ -92,8 +92,10 @@ def check(out: Path) -> list[dict]:
     assert all(r["error"] is None for r in recs), [r["error"] for r in recs if r["error"]]
     assert {r["method"] for r in recs} == {"random-search", "sa"}
     assert {(r["scenario"], r["guess"]) for r in recs} == {
-        ("plug-pair", "straight"), ("plug-pair", "slow-straight"), ("filed", "straight")
-    }  # fmt: skip
+        ("plug-pair", "straight"),
+        ("plug-pair", "slow-straight"),
+        ("filed", "straight"),
+    }
     return recs
 
 
@@ -142,8 +144,13 @@ def test_the_guides_plugin_example_runs_on_a_dask_cluster_as_in_loky_workers(tmp
     code = "import sys; from globalcoop.cli import main; sys.exit(main(sys.argv[1:]))"
 
     def run(out, *extra):
-        proc = subprocess.run([sys.executable, "-c", code, "run", str(exp), "--out", str(out), "--quiet", *extra],
-                              capture_output=True, text=True, cwd=tmp_path, timeout=300)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, "-c", code, "run", str(exp), "--out", str(out), "--quiet", *extra],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+            timeout=300,
+        )
         assert proc.returncode == 0, proc.stderr
         recs = read_runs(out / "runs.jsonl")
         assert len(recs) == 4 and all(r["error"] is None for r in recs), recs
@@ -204,12 +211,18 @@ def test_a_missing_or_broken_plugin_is_one_line(tmp_path, capsys):
         ("quits", "import sys\nsys.exit(0)\n", "called sys.exit(0)"),  # not a silent success
         ("..", None, "not a module name"),  # never the folder above
         ("json", "X = 1\n", "would be shadowed"),  # a file beside the experiment named like the standard library
-        ("badpair", "import globalcoop as gc\ngc.register_scenario('none-pair', lambda: None, replace=True)\n",
-         "returned NoneType, not a Scenario"),
-        ("raisepair", "import globalcoop as gc\ngc.register_scenario('raise-pair', lambda: 1 / 0, replace=True)\n",
-         "factory raised ZeroDivisionError"),
+        (
+            "badpair",
+            "import globalcoop as gc\ngc.register_scenario('none-pair', lambda: None, replace=True)\n",
+            "returned NoneType, not a Scenario",
+        ),
+        (
+            "raisepair",
+            "import globalcoop as gc\ngc.register_scenario('raise-pair', lambda: 1 / 0, replace=True)\n",
+            "factory raised ZeroDivisionError",
+        ),
     ],
-)  # fmt: skip
+)
 def test_a_plugin_that_exits_shadows_or_returns_nonsense_is_one_line(tmp_path, capsys, plugin, code, said):
     folder = tmp_path / "exp"
     folder.mkdir()
@@ -217,8 +230,10 @@ def test_a_plugin_that_exits_shadows_or_returns_nonsense_is_one_line(tmp_path, c
         (folder / f"{plugin}.py").write_text(code)
     scenario = {"badpair": "none-pair", "raisepair": "raise-pair"}.get(plugin, "case1")
     exp = folder / "e.toml"
-    exp.write_text(f'[experiment]\nname = "e"\nplugins = ["{plugin}"]\nscenarios = ["{scenario}"]\nmethods = ["sa"]\n'
-                   "seeds = 1\nbudget = 20\n")  # fmt: skip
+    exp.write_text(
+        f'[experiment]\nname = "e"\nplugins = ["{plugin}"]\nscenarios = ["{scenario}"]\nmethods = ["sa"]\n'
+        "seeds = 1\nbudget = 20\n"
+    )
     assert main(["run", str(exp), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and said in err[0] and "Traceback" not in err[0], err

@@ -268,8 +268,10 @@ def test_a_terminated_or_killed_minimize_leaves_no_workers(tmp_path, sig):
     env = dict(os.environ, GLOBALCOOP_TEST_MARKER=marker)
     p = subprocess.Popen(
         [sys.executable, "-m", "globalcoop.cli", "minimize", "case1", "de", "--budget", "100000000", "--n-jobs", "2"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 90
     while len(_marked(marker, p.pid)) < 3 and time.time() < deadline:  # a resource tracker and two workers
         time.sleep(0.1)
@@ -503,10 +505,24 @@ def test_flags_and_small_things(tmp_path, capsys, tiny):
 
 def test_a_directory_whose_only_run_failed_is_reported(tmp_path):
     rec = {
-        "experiment": "x", "scenario": "case1", "guess": "straight", "method": "slsqp", "constraints": "repair",
-        "seed": 1, "fun": None, "feasible": False, "nfev": 0, "njev": 0, "wall_time": 0.0, "x": None,
-        "history": [], "error": "Boom: x", "options": {}, "versions": {}, "initial_cost": -54.1,
-    }  # fmt: skip
+        "experiment": "x",
+        "scenario": "case1",
+        "guess": "straight",
+        "method": "slsqp",
+        "constraints": "repair",
+        "seed": 1,
+        "fun": None,
+        "feasible": False,
+        "nfev": 0,
+        "njev": 0,
+        "wall_time": 0.0,
+        "x": None,
+        "history": [],
+        "error": "Boom: x",
+        "options": {},
+        "versions": {},
+        "initial_cost": -54.1,
+    }
     (tmp_path / "runs.jsonl").write_text(json.dumps(rec) + "\n")
     assert main(["report", str(tmp_path)]) == 0
     assert "No method has a strictly feasible median" in (tmp_path / "report.md").read_text()

@@ -77,9 +77,10 @@ def _records(name: str) -> list[dict]:
 
 #: the methods issue 33 added to the committed grids (the strong defaults, and former ones a grid had not run);
 #: ga-g3pcx and de-lshade hold its first ga and de records, renamed when those defaults moved on
-ADDED = {"paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade", "auto"},
-         "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx",
-                     "de-lshade", "auto"}}  # fmt: skip
+ADDED = {
+    "paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade", "auto"},
+    "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx", "de-lshade", "auto"},
+}
 #: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto
 NEWEST = {"auto"}
 #: the growth before it: issue 33's new ga and de
@@ -129,7 +130,8 @@ def test_the_heldout_experiment_is_the_committed_one():
     (aside,) = (ROOT / "results" / "heldout").glob("runs.jsonl.changed-*")
     before = [json.loads(line) for line in aside.read_text().splitlines()]
     assert {r["scenario"] for r in before} == {"crossing-test-0"} and {r["fingerprint"] for r in before} == {
-        r["fingerprint"] for r in older}  # fmt: skip
+        r["fingerprint"] for r in older
+    }
 
 
 @pytest.mark.slow
@@ -137,12 +139,17 @@ def test_the_heldout_experiment_is_the_committed_one():
 def test_committed_cell_reproduces(name, scenario, guess, method, mode, k):
     pytest.importorskip("pygmo") if method.startswith("pygmo:") else None
     if (name, scenario, guess, method, mode, k) not in PORTABLE and not _avx512():
-        pytest.skip("made on an AVX-512 machine, where it reproduces; numpy here has no AVX-512 code, whose "
-                    "rounding this run follows (see the module's docstring)")  # fmt: skip
+        pytest.skip(
+            "made on an AVX-512 machine, where it reproduces; numpy here has no AVX-512 code, whose "
+            "rounding this run follows (see the module's docstring)"
+        )
     exp = load_experiment(ROOT / "experiments" / f"{name}.toml")
     spec = RunSpec(scenario, guess, method, mode, exp.seeds[k])
-    (old,) = [r for r in _records(name) if tuple(r[f] for f in ("scenario", "guess", "method", "constraints", "seed"))
-              == spec.key]  # fmt: skip
+    (old,) = [
+        r
+        for r in _records(name)
+        if tuple(r[f] for f in ("scenario", "guess", "method", "constraints", "seed")) == spec.key
+    ]
     tols = {"ineq_tol": exp.ineq_tol, "eq_tol": exp.eq_tol}
     new = run_one(exp.name, exp.scenarios[scenario], spec, exp.budget, exp.methods[method], tols, exp.fingerprint)
     assert new["error"] is None

@@ -55,8 +55,23 @@ def test_grid_size_and_record_fields(tmp_path):
     recs = read_runs(tmp_path / "out" / "runs.jsonl")
     assert sorted(keys(recs)) == sorted(s.key for s in exp.grid())
     r = recs[0]
-    for k in ("scenario", "method", "constraints", "seed", "fun", "feasible", "nfev", "njev", "wall_time", "x",
-              "history", "error", "options", "versions", "initial_cost"):  # fmt: skip
+    for k in (
+        "scenario",
+        "method",
+        "constraints",
+        "seed",
+        "fun",
+        "feasible",
+        "nfev",
+        "njev",
+        "wall_time",
+        "x",
+        "history",
+        "error",
+        "options",
+        "versions",
+        "initial_cost",
+    ):
         assert k in r
     assert r["versions"]["numpy"] and r["nfev"] <= 300
 
@@ -193,8 +208,20 @@ def test_records_equal_across_n_jobs_and_dask(tmp_path):
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        assert main(["run", str(tmp_path / "exp.toml"), "--out", str(tmp_path / "dask"), "--quiet",
-                     "--scheduler", cluster.scheduler_address]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "run",
+                    str(tmp_path / "exp.toml"),
+                    "--out",
+                    str(tmp_path / "dask"),
+                    "--quiet",
+                    "--scheduler",
+                    cluster.scheduler_address,
+                ]
+            )
+            == 0
+        )
     assert one == comparable(read_runs(tmp_path / "dask" / "runs.jsonl"))
 
 
@@ -250,11 +277,22 @@ def test_records_equal_on_a_real_dask_cluster(tmp_path):
     cli = [sys.executable, "-m"]
     procs = [
         subprocess.Popen(
-            [*cli, "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(sched_file)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+            [
+                *cli,
+                "distributed.cli.dask_scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
         )
-    ]  # fmt: skip
+    ]
     try:
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
@@ -281,8 +319,12 @@ def test_records_equal_on_a_real_dask_cluster(tmp_path):
         with distributed.Client(address, timeout=30) as client:
             client.wait_for_workers(2, timeout=60)
             assert len(client.scheduler_info()["workers"]) == 2
-        assert main(["run", str(tmp_path / "exp.toml"), "--out", str(tmp_path / "dask"), "--quiet",
-                     "--scheduler", address]) == 0  # fmt: skip
+        assert (
+            main(
+                ["run", str(tmp_path / "exp.toml"), "--out", str(tmp_path / "dask"), "--quiet", "--scheduler", address]
+            )
+            == 0
+        )
     finally:
         for p in reversed(procs):
             p.terminate()

@@ -58,8 +58,14 @@ def _quiet_cocopp():
 def test_cocopp_reads_the_logs_with_the_reports_runtimes(tmp_path):
     pytest.importorskip("cocoex")
     pytest.importorskip("cocopp")
-    exp = gc.Experiment(name="log", problems=["coco:bbob_f001,003,008_i01-02_d02"], seeds=1, budget_per_dim=150,
-                        methods=["scipy:dual_annealing", "cmaes"], coco_log=True)  # fmt: skip
+    exp = gc.Experiment(
+        name="log",
+        problems=["coco:bbob_f001,003,008_i01-02_d02"],
+        seeds=1,
+        budget_per_dim=150,
+        methods=["scipy:dual_annealing", "cmaes"],
+        coco_log=True,
+    )
     out = tmp_path / "o"
     gc.run_experiment(exp, out, quiet=True)
     df = load_runs(out)
@@ -89,14 +95,17 @@ def test_cocopp_reads_the_logs_with_the_reports_runtimes(tmp_path):
 
 def test_subsets_counterparts_and_a_shrunk_grid(tmp_path, capsys):
     f = tmp_path / "s.toml"
-    f.write_text('[experiment]\nname = "s"\nproblems = ["coco:bbob_f001-002_i01_d02", "pymoo:ackley"]\n'
-                 'methods = ["sa", "de", "cmaes"]\nseeds = 2\nbudget = 120\nbaseline = "de"\n'
-                 '[experiment.subsets]\ncmaes = ["coco:bbob_f002_i01_d02"]\n'
-                 '[experiment.counterparts]\nsa = "de"\n')  # fmt: skip
+    f.write_text(
+        '[experiment]\nname = "s"\nproblems = ["coco:bbob_f001-002_i01_d02", "pymoo:ackley"]\n'
+        'methods = ["sa", "de", "cmaes"]\nseeds = 2\nbudget = 120\nbaseline = "de"\n'
+        '[experiment.subsets]\ncmaes = ["coco:bbob_f002_i01_d02"]\n'
+        '[experiment.counterparts]\nsa = "de"\n'
+    )
     exp = gc.load_experiment(f)
     grid = exp.grid()
-    assert {(s.scenario, s.seed) for s in grid if s.method == "cmaes"} == {("coco:bbob_f002_i01_d02", s)
-                                                                             for s in exp.seeds}  # fmt: skip
+    assert {(s.scenario, s.seed) for s in grid if s.method == "cmaes"} == {
+        ("coco:bbob_f002_i01_d02", s) for s in exp.seeds
+    }
     assert len(grid) == 2 * 3 * 2 + 2
     out = tmp_path / "o"
     assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
@@ -106,8 +115,9 @@ def test_subsets_counterparts_and_a_shrunk_grid(tmp_path, capsys):
     cp = pd.read_csv(out / "counterparts.csv")
     assert set(cp["method"]) == {"sa"} and cp["pairs"].sum() == 3 * 2
     # the grid shrinks: cmaes leaves; its records are set aside, not lost, and nothing else runs
-    f.write_text(f.read_text().replace('"sa", "de", "cmaes"', '"sa", "de"').replace(
-        'cmaes = ["coco:bbob_f002_i01_d02"]', ""))  # fmt: skip
+    f.write_text(
+        f.read_text().replace('"sa", "de", "cmaes"', '"sa", "de"').replace('cmaes = ["coco:bbob_f002_i01_d02"]', "")
+    )
     capsys.readouterr()
     assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
     said = capsys.readouterr()
@@ -148,16 +158,32 @@ def _records(method: str, precisions: list[float], budget: int = 100) -> list[di
     out = []
     for seed, p in enumerate(precisions):
         fun = 79.48 + p
-        out.append({"experiment": "x", "scenario": "coco:bbob_f001_i01_d02", "guess": "start", "method": method,
-                    "constraints": "own", "seed": seed, "fun": fun, "feasible": True, "nfev": budget, "budget": budget,
-                    "history": [[1, 79.48 + 100.0], [budget // 2, fun]], "error": None, "target": 79.48,
-                    "wall_time": 0.1, "initial_cost": 179.48})  # fmt: skip
+        out.append(
+            {
+                "experiment": "x",
+                "scenario": "coco:bbob_f001_i01_d02",
+                "guess": "start",
+                "method": method,
+                "constraints": "own",
+                "seed": seed,
+                "fun": fun,
+                "feasible": True,
+                "nfev": budget,
+                "budget": budget,
+                "history": [[1, 79.48 + 100.0], [budget // 2, fun]],
+                "error": None,
+                "target": 79.48,
+                "wall_time": 0.1,
+                "initial_cost": 179.48,
+            }
+        )
     return out
 
 
 def test_suite_and_counterparts_tables_on_known_runs():
-    df = gc.report.runs_frame(_records("a", [1e-9, 1e-4, 10.0]) + _records("b", [1e-9, 1e-4, 10.0])
-                              + _records("c", [1.0, 1.0, 1e3]))  # fmt: skip
+    df = gc.report.runs_frame(
+        _records("a", [1e-9, 1e-4, 10.0]) + _records("b", [1e-9, 1e-4, 10.0]) + _records("c", [1.0, 1.0, 1e3])
+    )
     t = suite_table(df).set_index(["group", "method"])
     # a: one run reaches all 51 targets, one the 31 down to 1e-4 (10^2 ... 10^-4), one the 6 down to 10
     assert t.loc[("1 separable", "a"), "solved"] == pytest.approx((51 + 31 + 6) / (3 * 51))
@@ -179,8 +205,9 @@ def test_best_2009_is_cocos_published_ceiling():
     # targets are nested: a smaller precision never takes fewer evaluations
     for _, g in art.groupby(["function", "dimension"]):
         a = g.sort_values("precision", ascending=False)["art"].to_numpy()
-        assert np.all(np.diff(a[np.isfinite(a)]) >= 0) and np.all(np.isinf(a[np.argmax(np.isinf(a)):])) | (
-            not np.isinf(a).any())  # fmt: skip
+        assert np.all(np.diff(a[np.isfinite(a)]) >= 0) and np.all(np.isinf(a[np.argmax(np.isinf(a)) :])) | (
+            not np.isinf(a).any()
+        )
     rows = best_2009_rows(art, {d: 1000 * d for d in (2, 5, 10, 20)}).set_index(["dimension", "group"])
     assert [round(rows.loc[(d, "all"), "solved"], 2) for d in (2, 5, 10, 20)] == [0.95, 0.77, 0.73, 0.68]
     assert all(rows.loc[(d, "all"), "solved_early"] < rows.loc[(d, "all"), "solved"] for d in (2, 5, 10, 20))

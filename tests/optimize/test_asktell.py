@@ -36,17 +36,27 @@ def drive(opt: gc.Optimizer, constrained: bool) -> int:
 
 
 LOOP_METHODS = [
-    ("cmaes", 300), ("de", 300), ("ga", 300), ("sa", 300), ("slsqp-multistart", 300), ("mbh", 300),
-    ("auto", 300), ("nevergrad:DE", 200), ("optuna:tpe", 40), ("pygmo:pso", 300), ("scipy:dual_annealing", 300),
-]  # fmt: skip
+    ("cmaes", 300),
+    ("de", 300),
+    ("ga", 300),
+    ("sa", 300),
+    ("slsqp-multistart", 300),
+    ("mbh", 300),
+    ("auto", 300),
+    ("nevergrad:DE", 200),
+    ("optuna:tpe", 40),
+    ("pygmo:pso", 300),
+    ("scipy:dual_annealing", 300),
+]
 
 
 @pytest.mark.parametrize("constrained", [False, True], ids=["unconstrained", "constrained"])
 @pytest.mark.parametrize(("method", "budget"), LOOP_METHODS, ids=[m for m, _ in LOOP_METHODS])
 def test_the_hand_driven_loop_is_minimize_bit_for_bit(method, budget, constrained):
     if ":" in method:
-        pytest.importorskip({"nevergrad": "nevergrad", "optuna": "optuna", "pygmo": "pygmo", "scipy": "scipy"}[
-            method.split(":")[0]])  # fmt: skip
+        pytest.importorskip(
+            {"nevergrad": "nevergrad", "optuna": "optuna", "pygmo": "pygmo", "scipy": "scipy"}[method.split(":")[0]]
+        )
     r = gc.minimize(f, method, bounds=BOUNDS, budget=budget, seed=5, **({"ineq": g} if constrained else {}))
     opt = gc.Optimizer(method, bounds=BOUNDS, budget=budget, seed=5, n_ineq=1 if constrained else 0)
     asks = drive(opt, constrained)
@@ -214,8 +224,12 @@ def test_the_loop_with_integers_is_minimize_and_every_asked_point_is_whole():
 
 def test_integer_coordinates_are_checked_where_they_are_given():
     b = ([-5.0, 0.2], [5.0, 0.8])
-    for integers, match in [([2], "not a coordinate"), ([0, 0], "twice"), ([1], "hold no whole number"),
-                            (["a"], "indices")]:  # fmt: skip
+    for integers, match in [
+        ([2], "not a coordinate"),
+        ([0, 0], "twice"),
+        ([1], "hold no whole number"),
+        (["a"], "indices"),
+    ]:
         with pytest.raises(gc.GlobalcoopError, match=match):
             gc.FunctionProblem(lambda X: X.sum(1), b, integers=integers)
     prob = gc.FunctionProblem(lambda X: X.sum(1), b, integers=[0])

@@ -56,9 +56,19 @@ SPHERE_TOL = dict.fromkeys(OWN, 1e-8) | {"sa-metropolis": 1e-2, "ga-sbx": 1e-3, 
 # in the 10-D local minimum at 3.9866; seeds 1-5 reach 0 with both
 # cmaes-single stays in it (3.9866); de (L-SHADE, jSO's archive) reaches 4e-5 on an AVX-512 machine and 2.6e-4 on an
 # AVX2 one (numpy's rounding differs, and the run with it), de-lshade 0.0014; the G3 GAs 1e-16
-ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {"de-best1bin": 3.0, "de-rand1bin": 7.0, "ga-sbx": 8.95, "sa-metropolis": 8.5,
-                                        "cmaes-ipop": 0.3, "cmaes": 0.3, "cmaes-single": 3.99, "cmaes+slsqp": 3.99,
-                                        "de": 1e-3, "de-lshade": 0.01, "auto": 0.3}  # fmt: skip  (auto: cmaes in 10-D)
+ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {
+    "de-best1bin": 3.0,
+    "de-rand1bin": 7.0,
+    "ga-sbx": 8.95,
+    "sa-metropolis": 8.5,
+    "cmaes-ipop": 0.3,
+    "cmaes": 0.3,
+    "cmaes-single": 3.99,
+    "cmaes+slsqp": 3.99,
+    "de": 1e-3,
+    "de-lshade": 0.01,
+    "auto": 0.3,
+}  # (auto: cmaes in 10-D)
 
 
 def test_registry_lists_the_required_methods(capsys):

@@ -18,9 +18,15 @@ def installed(*names):
 
 
 NAMED = installed(
-    "nevergrad:NGOpt", "nevergrad:CMA", "pygmo:sade", "pygmo:pso", "optuna:tpe", "optuna:cmaes",
-    "scipy:dual_annealing", "scipy:direct",
-)  # fmt: skip
+    "nevergrad:NGOpt",
+    "nevergrad:CMA",
+    "pygmo:sade",
+    "pygmo:pso",
+    "optuna:tpe",
+    "optuna:cmaes",
+    "scipy:dual_annealing",
+    "scipy:direct",
+)
 
 
 @pytest.mark.parametrize("method", NAMED)
@@ -99,8 +105,14 @@ def test_a_method_whose_library_is_absent_is_listed_with_its_install_command(cap
         pass
 
     name = "absentlib:thing"
-    register(name, NoOptions, "a method of a library that is not installed", library="absentlib",
-                  module="absentlib_no_such_module", extra="absentlib")(lambda obj, x0, rng, opts: (0, ""))  # fmt: skip
+    register(
+        name,
+        NoOptions,
+        "a method of a library that is not installed",
+        library="absentlib",
+        module="absentlib_no_such_module",
+        extra="absentlib",
+    )(lambda obj, x0, rng, opts: (0, ""))
     try:
         assert main(["methods"]) == 0
         line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith(name))

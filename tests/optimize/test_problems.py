@@ -121,8 +121,9 @@ def test_a_centred_sphere_does_not_start_at_its_optimum():
     assert r.history[0][1] > 0.5  # the first evaluation is a random point of the box, not the centre
     again = gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0)
     assert again.history == r.history  # drawn from the seed
-    centre = gc.minimize(lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0,
-                         x0="centre")  # fmt: skip
+    centre = gc.minimize(
+        lambda X: (X**2).sum(axis=1), "cmaes", bounds=([-5.0] * 4, [5.0] * 4), budget=50, seed=0, x0="centre"
+    )
     assert centre.history[0] == (1, 0.0)
     given = gc.FunctionProblem(lambda X: (X**2).sum(axis=1), ([-5.0] * 4, [5.0] * 4), x0=[1.0, 1.0, 1.0, 1.0])
     assert gc.minimize(given, "sa", budget=50, seed=0).history[0] == (1, 4.0)
@@ -284,8 +285,9 @@ def _rosen_batch(X):
 def test_a_per_point_objective_gives_the_vectorised_run_bit_for_bit(n_jobs):
     box = ([-2.0] * 4, [2.0] * 4)
     batch = gc.minimize(_rosen_batch, "de", budget=2000, seed=3, bounds=box, ineq=lambda X: X[:, :1] - 0.5)
-    point = gc.minimize(_rosen_point, "de", budget=2000, seed=3, bounds=box, ineq=lambda x: x[:1] - 0.5,
-                        vectorized=False, n_jobs=n_jobs)  # fmt: skip
+    point = gc.minimize(
+        _rosen_point, "de", budget=2000, seed=3, bounds=box, ineq=lambda x: x[:1] - 0.5, vectorized=False, n_jobs=n_jobs
+    )
     assert (point.fun, point.nfev, point.x.tolist()) == (batch.fun, batch.nfev, batch.x.tolist())
     assert point.feasible and point.x[0] <= 0.5 + 1e-8
 
@@ -298,8 +300,15 @@ def test_a_per_point_objective_without_the_flag_is_told_what_to_do():
 
 
 def test_per_point_constraints_in_scipys_form_are_met():
-    r = gc.minimize(_rosen_point, "slsqp", budget=2000, seed=0, bounds=([-2.0] * 4, [2.0] * 4), vectorized=False,
-                    constraints=NonlinearConstraint(lambda x: x.sum(), -np.inf, 1.0))  # fmt: skip
+    r = gc.minimize(
+        _rosen_point,
+        "slsqp",
+        budget=2000,
+        seed=0,
+        bounds=([-2.0] * 4, [2.0] * 4),
+        vectorized=False,
+        constraints=NonlinearConstraint(lambda x: x.sum(), -np.inf, 1.0),
+    )
     assert r.feasible and r.x.sum() <= 1.0 + 1e-8
 
 
@@ -313,17 +322,26 @@ def test_a_nan_objective_is_a_failure_said_as_one(method):
     assert not r.success and not r.feasible and r.fun == np.inf
     assert "successfully" not in r.message
     assert r.message == f"no feasible point: the objective was NaN or infinite at all {r.nfev} point(s) evaluated"
-    r = gc.minimize(lambda X: X.sum(axis=1), method, budget=300, seed=0, bounds=([-1.0] * 3, [1.0] * 3),
-                    ineq=lambda X: np.full((len(X), 1), 5.0))  # fmt: skip
+    r = gc.minimize(
+        lambda X: X.sum(axis=1),
+        method,
+        budget=300,
+        seed=0,
+        bounds=([-1.0] * 3, [1.0] * 3),
+        ineq=lambda X: np.full((len(X), 1), 5.0),
+    )
     assert not r.success and r.message.startswith("no feasible point: none of the")
 
 
-@pytest.mark.parametrize(("f", "match"), [
-    (lambda X: X.sum(axis=1) + 0j, "real numbers, got complex"),
-    (lambda X: np.array([str(v) for v in X.sum(axis=1)]), "real numbers, got values of type <U"),
-    (lambda X: None, "returned None"),
-    (lambda X: X.sum(axis=1)[None], r"returned shape \(1, "),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("f", "match"),
+    [
+        (lambda X: X.sum(axis=1) + 0j, "real numbers, got complex"),
+        (lambda X: np.array([str(v) for v in X.sum(axis=1)]), "real numbers, got values of type <U"),
+        (lambda X: None, "returned None"),
+        (lambda X: X.sum(axis=1)[None], r"returned shape \(1, "),
+    ],
+)
 def test_a_function_that_returns_what_is_not_a_batch_of_reals_is_refused(f, match):
     """Issue 36: complex values lost their imaginary part, strings were parsed, None became zeros."""
     with pytest.raises(ValueError, match=match):
@@ -338,16 +356,21 @@ def test_a_function_cannot_write_into_the_batch_it_is_given():
 
     with pytest.raises(ValueError, match="read-only"):
         gc.minimize(sneaky, "de", budget=100, seed=0, bounds=([-1.0] * 3, [1.0] * 3))
-    r = gc.minimize(lambda X: [float(v) for v in (X**2).sum(axis=1)], "de", budget=300, seed=0,
-                    bounds=([-1.0] * 3, [1.0] * 3))  # fmt: skip  (a list of floats is numbers of the right shape)
+    r = gc.minimize(
+        lambda X: [float(v) for v in (X**2).sum(axis=1)], "de", budget=300, seed=0, bounds=([-1.0] * 3, [1.0] * 3)
+    )  # (a list of floats is numbers of the right shape)
     assert r.fun == pytest.approx(float((r.x**2).sum()), rel=1e-12, abs=1e-300)
 
 
 def test_problems_have_a_readable_repr():
-    assert repr(gc.FunctionProblem(f, BOX, ineq=ineq, name="quad")) == "FunctionProblem('quad', n_var=3, n_ieq=1, " \
-        "n_eq=0, nfev=0)"  # fmt: skip
-    assert repr(gc.get_problem("case1")) == "TrajectoryProblem('case1', constraints='repair', n_var=18, n_ieq=3, " \
-        "n_eq=1, nfev=0)"  # fmt: skip
+    assert (
+        repr(gc.FunctionProblem(f, BOX, ineq=ineq, name="quad")) == "FunctionProblem('quad', n_var=3, n_ieq=1, "
+        "n_eq=0, nfev=0)"
+    )
+    assert (
+        repr(gc.get_problem("case1")) == "TrajectoryProblem('case1', constraints='repair', n_var=18, n_ieq=3, "
+        "n_eq=1, nfev=0)"
+    )
 
 
 class _NoInit(gc.BatchProblem):
@@ -368,15 +391,18 @@ class _Boxed(gc.BatchProblem):
         return X.sum(axis=1), np.zeros((len(X), self.n_ieq))
 
 
-@pytest.mark.parametrize(("problem", "match"), [
-    (_NoInit(), r"must call super\(\).__init__\(\)"),
-    (_Boxed([1.0, 0.0], [0.0, 1.0]), "lower < upper in every coordinate \\(not in coordinate 0\\)"),
-    (_Boxed([-np.inf, 0.0], [0.0, 1.0]), "bounds must be finite"),
-    (_Boxed([-1e308, 0.0], [1e308, 1.0]), "upper - lower"),
-    (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=1, ineq_tol=np.inf), "ineq_tol must be a finite number >= 0"),
-    (_Boxed([0.0, 0.0], [1.0, 1.0], penalty_weight=0.0), "penalty_weight must be a finite number > 0"),
-    (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=-1), "n_ieq must be a whole number"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("problem", "match"),
+    [
+        (_NoInit(), r"must call super\(\).__init__\(\)"),
+        (_Boxed([1.0, 0.0], [0.0, 1.0]), "lower < upper in every coordinate \\(not in coordinate 0\\)"),
+        (_Boxed([-np.inf, 0.0], [0.0, 1.0]), "bounds must be finite"),
+        (_Boxed([-1e308, 0.0], [1e308, 1.0]), "upper - lower"),
+        (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=1, ineq_tol=np.inf), "ineq_tol must be a finite number >= 0"),
+        (_Boxed([0.0, 0.0], [1.0, 1.0], penalty_weight=0.0), "penalty_weight must be a finite number > 0"),
+        (_Boxed([0.0, 0.0], [1.0, 1.0], n_ieq=-1), "n_ieq must be a whole number"),
+    ],
+)
 def test_a_problem_that_cannot_run_is_one_clear_error_before_any_evaluation(problem, match):
     """Issue 36: library tracebacks (numpy's 'high - low < 0', 'Range exceeds valid bounds'), or an infinite
     tolerance taken unchecked so that a violated constraint read feasible."""
@@ -410,11 +436,14 @@ def test_a_registered_problem_cannot_take_a_scenarios_name_or_silently_replace_a
         _PROBLEMS.remove("test-twice")
 
 
-@pytest.mark.parametrize(("constraint", "match"), [
-    (NonlinearConstraint(lambda x: x.sum(), np.nan, 1.0), "must not be NaN"),
-    (NonlinearConstraint(lambda x: x.sum(), 0.0, [1.0, np.nan]), "must not be NaN"),
-    (LinearConstraint(np.ones((1, 3)), 2.0, 1.0), "need lb <= ub"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("constraint", "match"),
+    [
+        (NonlinearConstraint(lambda x: x.sum(), np.nan, 1.0), "must not be NaN"),
+        (NonlinearConstraint(lambda x: x.sum(), 0.0, [1.0, np.nan]), "must not be NaN"),
+        (LinearConstraint(np.ones((1, 3)), 2.0, 1.0), "need lb <= ub"),
+    ],
+)
 def test_scipy_constraints_with_bounds_that_mean_nothing_are_refused(constraint, match):
     """Issue 36: a NaN side of a NonlinearConstraint was dropped without a word."""
     with pytest.raises(ValueError, match=match):
@@ -432,8 +461,13 @@ ROSEN_OPTIMUM = 4.358996161041515
 
 
 def _rosen_problem(**tols):
-    return gc.FunctionProblem(_rosen, ([-2.0] * 6, [2.0] * 6), ineq=lambda X: (X**2).sum(axis=1, keepdims=True) - 0.14,
-                              eq=lambda X: X[:, :1] + X[:, 1:2] - 0.5, **tols)  # fmt: skip
+    return gc.FunctionProblem(
+        _rosen,
+        ([-2.0] * 6, [2.0] * 6),
+        ineq=lambda X: (X**2).sum(axis=1, keepdims=True) - 0.14,
+        eq=lambda X: X[:, :1] + X[:, 1:2] - 0.5,
+        **tols,
+    )
 
 
 @pytest.mark.parametrize("method", ["de", "cmaes"])

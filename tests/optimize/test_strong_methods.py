@@ -46,8 +46,15 @@ def test_sa_visits_exactly_what_scipys_dual_annealing_visits():
     d, budget, x0 = 3, 400, np.array([0.3, 0.6, 0.9])
     f = lambda X: rastrigin(4 * np.atleast_2d(X) - 2)  # noqa: E731
     ours = Recorder(f)
-    gc.minimize(ours, "sa", bounds=([0.0] * d, [1.0] * d), budget=budget, seed=7, x0=x0,
-                options={"chains": 1, "local_search": False, "scale": 1.0})  # fmt: skip
+    gc.minimize(
+        ours,
+        "sa",
+        bounds=([0.0] * d, [1.0] * d),
+        budget=budget,
+        seed=7,
+        x0=x0,
+        options={"chains": 1, "local_search": False, "scale": 1.0},
+    )
     seen = []
 
     def scalar(x):

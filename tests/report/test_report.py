@@ -23,12 +23,23 @@ C0 = -54.11953189052775  # case1 straight
 def rec(method, seed, fun, *, mode="repair", feasible=True, error=None, nfev=1000, wall=2.0, scenario="case1"):
     sc = gc.get_scenario(scenario)
     return {
-        "scenario": scenario, "guess": "straight", "method": method, "constraints": mode, "seed": seed,
-        "fun": fun, "feasible": feasible, "nfev": nfev, "njev": 0, "wall_time": wall,
+        "scenario": scenario,
+        "guess": "straight",
+        "method": method,
+        "constraints": mode,
+        "seed": seed,
+        "fun": fun,
+        "feasible": feasible,
+        "nfev": nfev,
+        "njev": 0,
+        "wall_time": wall,
         "x": list(sc.initial_guess("straight")),
         "history": [[1, C0], [nfev, fun]] if fun is not None and feasible else [],
-        "error": error, "options": {}, "versions": {}, "initial_cost": C0,
-    }  # fmt: skip
+        "error": error,
+        "options": {},
+        "versions": {},
+        "initial_cost": C0,
+    }
 
 
 def hand_made():
@@ -133,8 +144,10 @@ def test_summary_recomputed_by_hand(tmp_path, monkeypatch):
     np.testing.assert_allclose(t["p_holm"].dropna(), report.holm(t["p_value"].dropna().to_numpy()))
     assert r.gap_to_reference == pytest.approx(np.median(cm) + 57.0)
     # with a shipped best-known of -57.06 the reference is it, not the best run: no run within 0.05 of it
-    monkeypatch.setattr("globalcoop.report.stats.best_known_for",
-                        lambda name, definition=None: (-57.06, np.zeros(24)) if name == "case1" else None)  # fmt: skip
+    monkeypatch.setattr(
+        "globalcoop.report.stats.best_known_for",
+        lambda name, definition=None: (-57.06, np.zeros(24)) if name == "case1" else None,
+    )
     t2 = report.summary_table(df).set_index("method")
     assert t2.loc["cmaes"].success_rate == 0.0
     assert t2.loc["cmaes"].gap_to_reference == pytest.approx(np.median(cm) + 57.06)
@@ -178,9 +191,24 @@ def test_best_so_far_is_a_step_function():
 def test_fixed_target_aRT_and_records_by_hand(monkeypatch):
     # one scenario without a shipped best-known value: the reference is the best run, -58.0
     def r(seed, hist, nfev, method="m"):
-        return {"scenario": "toy", "guess": "straight", "method": method, "constraints": "repair", "seed": seed,
-                "fun": hist[-1][1], "feasible": True, "nfev": nfev, "njev": 0, "wall_time": 1.0, "x": [0.0],
-                "history": hist, "error": None, "options": {}, "versions": {}, "initial_cost": -50.0}  # fmt: skip
+        return {
+            "scenario": "toy",
+            "guess": "straight",
+            "method": method,
+            "constraints": "repair",
+            "seed": seed,
+            "fun": hist[-1][1],
+            "feasible": True,
+            "nfev": nfev,
+            "njev": 0,
+            "wall_time": 1.0,
+            "x": [0.0],
+            "history": hist,
+            "error": None,
+            "options": {},
+            "versions": {},
+            "initial_cost": -50.0,
+        }
 
     recs = [
         r(1, [[1, -50.0], [100, -57.5], [400, -58.0]], 1000),
@@ -199,8 +227,10 @@ def test_fixed_target_aRT_and_records_by_hand(monkeypatch):
     assert row["succ_0.01"] == 1
     assert report.evaluations_to_target([[1, -50.0]], -51.0) == math.inf
     # a shipped best-known above the best run is a record, and the reference stays the shipped value
-    monkeypatch.setattr("globalcoop.report.stats.best_known_for",
-                        lambda name, definition=None: (-57.9, np.zeros(1)) if name == "toy" else None)  # fmt: skip
+    monkeypatch.setattr(
+        "globalcoop.report.stats.best_known_for",
+        lambda name, definition=None: (-57.9, np.zeros(1)) if name == "toy" else None,
+    )
     refs = report.reference_costs(df)
     assert refs.loc["toy", "reference"] == -57.9 and refs.loc["toy", "record"]
     assert "new record" in "\n".join(report.records_markdown(refs))
@@ -289,9 +319,14 @@ G6_OPTIMUM = -6961.81387558015
 def g6(method, seed, fun):
     """A feasible record of ``pymoo:g6`` (a problem of its own, with a known optimum) ending at ``fun``."""
     return rec(method, seed, fun) | {
-        "scenario": "pymoo:g6", "guess": "start", "constraints": "own", "target": G6_OPTIMUM, "initial_cost": 0.0,
-        "x": [14.095, 0.84296], "history": [[1, 0.0], [1000, fun]],
-    }  # fmt: skip
+        "scenario": "pymoo:g6",
+        "guess": "start",
+        "constraints": "own",
+        "target": G6_OPTIMUM,
+        "initial_cost": 0.0,
+        "x": [14.095, 0.84296],
+        "history": [[1, 0.0], [1000, fun]],
+    }
 
 
 def test_a_median_below_the_known_optimum_is_flagged_not_best(tmp_path):
@@ -329,8 +364,10 @@ def test_reports_of_a_directory_whose_runs_all_failed_or_whose_baseline_has_no_r
     assert main(["report", str(failed)]) == 0
     assert "2 failed or infeasible" in (failed / "report.md").read_text()
     f = tmp_path / "bl.toml"
-    f.write_text('[experiment]\nname = "bl"\nproblems = ["pymoo:ackley"]\nmethods = ["de", "slsqp"]\nseeds = 1\n'
-                 'budget = 60\nbaseline = "slsqp"\n')  # fmt: skip
+    f.write_text(
+        '[experiment]\nname = "bl"\nproblems = ["pymoo:ackley"]\nmethods = ["de", "slsqp"]\nseeds = 1\n'
+        'budget = 60\nbaseline = "slsqp"\n'
+    )
     out = tmp_path / "bl"
     assert main(["run", str(f), "--out", str(out), "--quiet"]) == 0
     runs = out / "runs.jsonl"

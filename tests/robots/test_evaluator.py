@@ -176,10 +176,18 @@ def test_relabelling_robots_leaves_cost_unchanged():
 def test_degenerate_rows_are_inf_and_do_not_spoil_the_batch(backend):
     # binary-exact numbers: robot 1 drives 4 steps of 0.25 m exactly onto robot 2
     sc = gc.Scenario(
-        dt=0.5, segment_durations=(2.0, 2.0), sigma_v=0.025, sigma_w=0.035, sigma_range=0.05,
-        p0_std=(0.1, 0.1, 0.02), v_max=0.5, r_min=0.5, rho_min=0.5,
-        starts=[(-1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 3.0, 0.0)], goals=[(-0.5, 0.0), (0.0, 0.0), (0.0, 3.0)],
-    )  # fmt: skip
+        dt=0.5,
+        segment_durations=(2.0, 2.0),
+        sigma_v=0.025,
+        sigma_w=0.035,
+        sigma_range=0.05,
+        p0_std=(0.1, 0.1, 0.02),
+        v_max=0.5,
+        r_min=0.5,
+        rho_min=0.5,
+        starts=[(-1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 3.0, 0.0)],
+        goals=[(-0.5, 0.0), (0.0, 0.0), (0.0, 3.0)],
+    )
     ev = gc.CostEvaluator(sc, backend=backend)
     good = sc.initial_guess("straight")
     V, w = np.zeros((2, 3)), np.zeros((2, 3))

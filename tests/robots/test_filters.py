@@ -203,10 +203,23 @@ def test_bad_objective_tables_name_the_field_and_file(tmp_path, capsys, table, m
 def test_validate_command_takes_a_filter(tmp_path, capsys):
     sc = gc.get_scenario("case1")
     rec = {
-        "scenario": "case1", "guess": "straight", "method": "cmaes", "constraints": "repair", "seed": 0,
-        "fun": -54.0, "feasible": True, "nfev": 1, "njev": 0, "wall_time": 1.0, "x": list(sc.initial_guess("arc")),
-        "history": [], "error": None, "options": {}, "versions": {}, "initial_cost": -54.11953189052775,
-    }  # fmt: skip
+        "scenario": "case1",
+        "guess": "straight",
+        "method": "cmaes",
+        "constraints": "repair",
+        "seed": 0,
+        "fun": -54.0,
+        "feasible": True,
+        "nfev": 1,
+        "njev": 0,
+        "wall_time": 1.0,
+        "x": list(sc.initial_guess("arc")),
+        "history": [],
+        "error": None,
+        "options": {},
+        "versions": {},
+        "initial_cost": -54.11953189052775,
+    }
     (tmp_path / "runs.jsonl").write_text(json.dumps(rec) + "\n")
     assert main(["validate", str(tmp_path), "--trials", "50", "--filter", "all"]) == 0
     csv = (tmp_path / "validation.csv").read_text()

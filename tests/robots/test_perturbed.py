@@ -92,8 +92,10 @@ def test_an_experiment_on_the_criterion_records_and_reports_it(tmp_path, kind, u
     from globalcoop.experiment import read_runs
 
     exp = tmp_path / "e.toml"
-    exp.write_text('[experiment]\nname = "pert"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 60\n'
-                   f'[experiment.objective]\nkind = "{kind}"\n')  # fmt: skip
+    exp.write_text(
+        '[experiment]\nname = "pert"\nscenarios = ["case1"]\nmethods = ["sa"]\nseeds = 2\nbudget = 60\n'
+        f'[experiment.objective]\nkind = "{kind}"\n'
+    )
     assert main(["run", str(exp), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     recs = read_runs(tmp_path / "o" / "runs.jsonl")
     sc = gc.get_scenario("case1")
@@ -141,8 +143,9 @@ def test_plan_then_refine_spends_one_budget_and_ends_strictly_feasible(objective
     r = gc.plan_then_refine(prob, budget=budget, seed=3, plan_share=0.5)
     assert r.nfev <= budget and r.feasible and r.method == "cmaes>cmaes"
     assert r.history[0][0] <= budget // 2 < r.history[-1][0] <= budget  # the planning run's, then the refinement's
-    again = gc.plan_then_refine(gc.TrajectoryProblem(sc, "repair", objective=objective, **settings),
-                                budget=budget, seed=3, plan_share=0.5)  # fmt: skip
+    again = gc.plan_then_refine(
+        gc.TrajectoryProblem(sc, "repair", objective=objective, **settings), budget=budget, seed=3, plan_share=0.5
+    )
     assert again.fun == r.fun and (again.x == r.x).all()
     if objective != "monte-carlo":
         crit = PerturbedObjective(sc, unscented=objective == "unscented")

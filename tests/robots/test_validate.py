@@ -63,11 +63,25 @@ def test_validate_command(tmp_path, capsys):
     sc = gc.get_scenario("case1")
     r = gc.minimize(sc, "slsqp", budget=400, seed=0)
     recs = [
-        {"scenario": "case1", "guess": "straight", "method": "slsqp", "constraints": "repair", "seed": 0,
-         "fun": r.fun, "feasible": True, "nfev": r.nfev, "njev": r.njev, "wall_time": 1.0, "x": list(r.x),
-         "history": list(map(list, r.history)), "error": None, "options": {}, "versions": {},
-         "initial_cost": -54.11953189052775},
-    ]  # fmt: skip
+        {
+            "scenario": "case1",
+            "guess": "straight",
+            "method": "slsqp",
+            "constraints": "repair",
+            "seed": 0,
+            "fun": r.fun,
+            "feasible": True,
+            "nfev": r.nfev,
+            "njev": r.njev,
+            "wall_time": 1.0,
+            "x": list(r.x),
+            "history": list(map(list, r.history)),
+            "error": None,
+            "options": {},
+            "versions": {},
+            "initial_cost": -54.11953189052775,
+        },
+    ]
     (tmp_path / "runs.jsonl").write_text("".join(json.dumps(x) + "\n" for x in recs))
     assert main(["validate", str(tmp_path), "--trials", "200"]) == 0
     md = (tmp_path / "validation.md").read_text()
