@@ -19,7 +19,7 @@ problem = gc.TrajectoryProblem(gc.get_scenario("case1"), "repair")
 # start the population at the straight guess and random feasible starts, as the project's own GA does
 start = np.vstack([problem.initial_guess(), problem.random_starts(np.random.default_rng(0), 39)])
 res = minimize(gc.to_pymoo(problem), GA(pop_size=40, sampling=start), ("n_eval", budget), seed=1)
-best = problem.evaluate_rows(res.X[None])
+best = problem.evaluate(res.X[None])
 print(
     f"pymoo GA: ln det P_m = {float(best.cost[0]):.4f}, strictly feasible = {bool(best.feasible[0])}, "
     f"evaluations counted = {problem.nfev}"

@@ -100,7 +100,7 @@ def gradients(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
                 one, grad, smooth = np.inf, np.inf, np.inf
                 reps = repeat if sc.n_robots <= 10 else 3
                 for _ in range(reps):
-                    one = min(one, best_time(lambda pr=pr, x=x: pr.evaluate_rows(x[None]), 3))
+                    one = min(one, best_time(lambda pr=pr, x=x: pr.evaluate(x[None]), 3))
                     grad = min(grad, best_time(lambda ev=ev, x=x, m=mode: ev.gradient(x, repair=m == "repair"), 1))
                     smooth = min(smooth, best_time(lambda pr=pr, x=x: pr.smooth_constraints(x), 1))
                 rows.append(
@@ -121,7 +121,7 @@ def gradients(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
 FIRST_CALL = (
     "import time; t0 = time.perf_counter(); import globalcoop as gc; t1 = time.perf_counter(); "
     "sc = gc.get_scenario('case1'); pr = gc.TrajectoryProblem(sc); x = pr.initial_guess(); "
-    "pr.evaluate_batch(x[None]); t2 = time.perf_counter(); pr.smooth_constraints(x); t3 = time.perf_counter(); "
+    "pr.evaluate(x[None]); t2 = time.perf_counter(); pr.smooth_constraints(x); t3 = time.perf_counter(); "
     "print(t1 - t0, t2 - t1, t3 - t2)"
 )
 
@@ -188,7 +188,7 @@ with threadpool_limits(1):
     sc30 = dataclasses.replace(base, name="line-30", starts=starts, goals=starts[:, :2] + [0.0, 10.0])
     pr = gc.TrajectoryProblem(sc30, "repair")
     x = pr.initial_guess() + np.random.default_rng(0).normal(0, 0.01, pr.n_var)
-    one = best(lambda: pr.evaluate_batch(x[None]), 5, 3)
+    one = best(lambda: pr.evaluate(x[None]), 5, 3)
     smooth = best(lambda: pr.smooth_constraints(x), 5)
     out["n = 30 gradient / evaluation"] = smooth / one
 print(json.dumps(out))
@@ -627,7 +627,7 @@ def main(argv=None) -> int:
         "",
         "Each tree's figures come from the same probe (`PROBE` in this script, public API only) run in a fresh "
         "process of that tree, alternately, the best of the rounds. Ratios are to the oracle; the gradient row "
-        "is `smooth_constraints` (every constraint's Jacobian) over one `evaluate_batch` at 30 robots.",
+        "is `smooth_constraints` (every constraint's Jacobian) over one `evaluate` at 30 robots.",
         "",
         f"| figure | {args.before} | this tree | target |",
         "|---|---:|---:|---:|",
@@ -661,7 +661,7 @@ def main(argv=None) -> int:
         "`gradient`: the cost's gradient with the positions' and solved segment's Jacobians "
         "(numba: adjoint; numpy: complex step). `smooth`: `TrajectoryProblem.smooth_constraints`, what gradient "
         "methods call, with every constraint's Jacobian. `one`: one evaluation of the same point "
-        "(`evaluate_rows`, batch 1). `smooth / one` is what `GRADIENT_COST` charges.",
+        "(`evaluate`, batch 1). `smooth / one` is what `GRADIENT_COST` charges.",
         "",
         "| scenario | n | d | mode | backend | one [us] | gradient [us] | smooth [us] | smooth / one "
         "| oracle / smooth |",

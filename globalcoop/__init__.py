@@ -38,6 +38,7 @@ _OPTIMIZE = (
     "method_options",
     "methods",
     "minimize",
+    "option",
     "register_method",
     "to_pymoo",
 )
@@ -110,6 +111,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
         method_options,
         methods,
         minimize,
+        option,
         register_method,
         to_pymoo,
     )

@@ -46,6 +46,8 @@ DOMAIN = (
     "robots.targets",
 )
 MAX_LINES = 700
+#: Names with a leading underscore that their library documents as public (a worker's hard exit)
+PUBLIC_UNDERSCORED = {"os._exit"}
 
 
 def _modules() -> dict[str, Path]:
@@ -141,6 +143,21 @@ def test_every_import_goes_down_the_layers():
     assert not wrong, "\n".join(wrong)
 
 
+def _private_names(module: str) -> set[str]:
+    """The private names a module defines: functions, classes, class attributes and attributes it assigns."""
+    out = set()
+    for node in ast.walk(ast.parse(MODULES[module].read_text(encoding="utf-8"))):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            out.add(node.name)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            out.add(node.attr)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            out.add(node.id)
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            out.add(node.target.id)
+    return {n for n in out if n.startswith("_") and not n.startswith("__")}
+
+
 def test_no_module_imports_another_modules_private_name():
     borrowed = []
     for m in MODULES:
@@ -159,6 +176,28 @@ def test_no_module_imports_another_modules_private_name():
             ):
                 borrowed.append(f"{m}:{node.lineno} reads {ast.unparse(node)}")
     assert not borrowed, "\n".join(borrowed)
+
+
+def test_no_module_reads_a_private_attribute_another_layer_defines():
+    """``self.problem._uncounted(X)`` passes the import test: here a private attribute read on an object held
+    by another (``self.x._y``, ``obj._y``) must be one that a module of the reader's own layer defines."""
+    own: dict[str, set[str]] = {}
+    for m in MODULES:
+        own.setdefault(_layer(m), set()).update(_private_names(m))
+    leaks = []
+    for m in MODULES:
+        for node in ast.walk(ast.parse(MODULES[m].read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Load)):
+                continue
+            if not node.attr.startswith("_") or node.attr.startswith("__"):
+                continue
+            if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                continue  # an object's own attribute
+            if isinstance(node.value, ast.Call) and ast.unparse(node.value.func) == "super":
+                continue
+            if node.attr not in own[_layer(m)] and ast.unparse(node) not in PUBLIC_UNDERSCORED:
+                leaks.append(f"{m}:{node.lineno} ({_layer(m)}) reads {ast.unparse(node)}")
+    assert not leaks, "\n".join(leaks)
 
 
 def test_no_module_is_a_giant():

@@ -118,7 +118,8 @@ def test_a_method_that_swallows_exceptions_still_stops_at_the_budget(scratch_met
     assert r.nfev == 40 and r.status == gc.Status.BUDGET_EXHAUSTED
 
 
-@pytest.mark.parametrize("path", ["evaluate_full", "evaluate_batch", "evaluate_rows"])
+@pytest.mark.parametrize("path", ["evaluate", "evaluate_full", "evaluate_batch", "evaluate_rows"])
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_a_method_that_evaluates_the_problem_directly_is_a_failed_run(scratch_methods, path):
     @gc.register_method("sidestep", NoOptions, "evaluates the problem behind the objective's back", replace=True)
     def sidestep(obj, x0, rng, opts):

@@ -34,6 +34,7 @@ from .base import (
 )
 from .ecosystem import coco_problem, from_pymoo, to_pymoo
 from .minimize import minimize, start_point
+from .options import option
 from .problem import EQ_TOL, INEQ_TOL, BatchEvaluation, BatchProblem, FunctionProblem, SmoothConstraints, as_problem
 from .registry import (
     MethodSpec,
@@ -72,6 +73,7 @@ __all__ = [
     "method_summary",
     "methods",
     "minimize",
+    "option",
     "register_method",
     "register_prefix",
     "start_point",

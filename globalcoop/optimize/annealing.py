@@ -24,40 +24,46 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options
+from .options import option
 from .registry import register_method
 from .space import LARGE, UnitCube, finite, reflect
 
 __all__ = ["GSAOptions", "SAOptions"]
 
 
+#: The text of ``SAOptions``'s ``step0``, ``step1``.
+_SAOPTIONS_STEP0 = (
+    "Gaussian proposal std at the start and the end, as a fraction of each coordinate's range (geometric in between)."
+)
+
+
 @dataclass(frozen=True)
 class SAOptions(Options):
     """Options of ``sa-metropolis``, the former ``sa``.
-
-    chains : chains run in lock-step (one batch per step).
-    step0, step1 : Gaussian proposal std at the start and the end, as a
-        fraction of each coordinate's range (geometric in between).
-    t_ratio : final temperature over the initial one (geometric schedule).
-        The initial temperature accepts the median uphill move of the first
-        proposals with probability 1/2, measured among the finite ones.
 
     None of the defaults is tuned: they are common textbook choices (a
     thousandfold cooling, steps from 2% to 0.2% of the range).
     """
 
-    chains: int = 16
-    step0: float = 0.02
-    step1: float = 0.002
-    t_ratio: float = 1e-3
-
-    _ranges: ClassVar[dict] = {"chains": (1, None), "step0": (0, 1), "step1": (0, 1), "t_ratio": (0, 1)}
-    _open: ClassVar[frozenset] = frozenset({"step0", "step1", "t_ratio"})
+    chains: int = option(16, low=1, doc="chains run in lock-step (one batch per step).")
+    step0: float = option(0.02, low=0, high=1, open_low=True, doc=_SAOPTIONS_STEP0)
+    step1: float = option(0.002, low=0, high=1, open_low=True, doc=_SAOPTIONS_STEP0)
+    t_ratio: float = option(
+        1e-3,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "final temperature over the initial one (geometric schedule). The initial temperature accepts "
+            "the median uphill move of the first proposals with probability 1/2, measured among the "
+            "finite ones."
+        ),
+    )
 
     def _check(self) -> None:
         if self.step1 > self.step0:
@@ -104,47 +110,44 @@ def _sa(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: SAOption
 # ------------------------------------------------------------- generalised SA
 @dataclass(frozen=True)
 class GSAOptions(Options):
-    """Options of ``sa`` (generalised simulated annealing, dual annealing's rules, batched).
+    """Options of ``sa`` (generalised simulated annealing, dual annealing's rules, batched)."""
 
-    chains : chains run in lock-step (one batch a visit). The default, 4,
-        was chosen on COCO's ``bbob`` instances 4 to 9 only
-        (``experiments/tune_methods.py sa``, ``results/tuning/sa-*.csv``),
-        never on those reported: over those six instances, 4 chains reached
-        0.73 / 0.54 / 0.40 / 0.35 of the targets in 2 / 5 / 10 / 20-D, one
-        chain (dual annealing's own algorithm) 0.69 / 0.53 / 0.38 / 0.36,
-        and scipy's ``dual_annealing`` 0.71 / 0.52 / 0.41 / 0.35, in a third
-        of one chain's time.
-    visit, accept, initial_temp, restart_temp_ratio : the visiting parameter
-        q_v, the acceptance parameter q_a, the initial temperature and the
-        temperature ratio that triggers re-annealing: scipy's defaults
-        (2.62, -5, 5230, 2e-5).
-    scale : the side of the cube the search runs in: each coordinate's range
-        mapped onto ``[0, scale]``. 10, the side of ``bbob``'s box, on which
-        dual annealing's constants were set; the visiting distribution's step
-        at a given temperature is absolute, so the side fixes its scale.
-    local_search : run the local phase (L-BFGS-B, forward differences in
-        batches; SLSQP with forward differences on smoothly constrained
-        problems) when the chain finds a new best or stops improving, as
-        dual annealing does; false: annealing alone.
-    """
-
-    chains: int = 4
-    visit: float = 2.62
-    accept: float = -5.0
-    initial_temp: float = 5230.0
-    restart_temp_ratio: float = 2e-5
-    scale: float = 10.0
-    local_search: bool = True
-
-    _ranges: ClassVar[dict] = {
-        "chains": (1, None),
-        "visit": (1, 3),
-        "accept": (-1e4, -5),
-        "initial_temp": (0, None),
-        "restart_temp_ratio": (0, 1),
-        "scale": (0, None),
-    }
-    _open: ClassVar[frozenset] = frozenset({"visit", "initial_temp", "restart_temp_ratio", "scale"})
+    chains: int = option(
+        4,
+        low=1,
+        doc=(
+            "chains run in lock-step (one batch a visit). The default, 4, was chosen on COCO's ``bbob`` "
+            "instances 4 to 9 only (``experiments/tune_methods.py sa``, ``results/tuning/sa-*.csv``), "
+            "never on those reported: over those six instances, 4 chains reached 0.73 / 0.54 / 0.40 / "
+            "0.35 of the targets in 2 / 5 / 10 / 20-D, one chain (dual annealing's own algorithm) 0.69 / "
+            "0.53 / 0.38 / 0.36, and scipy's ``dual_annealing`` 0.71 / 0.52 / 0.41 / 0.35, in a third of "
+            "one chain's time."
+        ),
+    )
+    visit: float = option(2.62, low=1, high=3, open_low=True, doc="the visiting parameter q_v: scipy's default.")
+    accept: float = option(-5.0, low=-1e4, high=-5, doc="the acceptance parameter q_a: scipy's default.")
+    initial_temp: float = option(5230.0, low=0, open_low=True, doc="the initial temperature: scipy's default.")
+    restart_temp_ratio: float = option(
+        2e-5, low=0, high=1, open_low=True, doc="the temperature ratio that triggers re-annealing: scipy's default."
+    )
+    scale: float = option(
+        10.0,
+        low=0,
+        open_low=True,
+        doc=(
+            "the side of the cube the search runs in: each coordinate's range mapped onto ``[0, scale]``. "
+            "10, the side of ``bbob``'s box, on which dual annealing's constants were set; the visiting "
+            "distribution's step at a given temperature is absolute, so the side fixes its scale."
+        ),
+    )
+    local_search: bool = option(
+        True,
+        doc=(
+            "run the local phase (L-BFGS-B, forward differences in batches; SLSQP with forward "
+            "differences on smoothly constrained problems) when the chain finds a new best or stops "
+            "improving, as dual annealing does; false: annealing alone."
+        ),
+    )
 
 
 class _Visiting:

@@ -10,20 +10,18 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
-import functools
 import math
 import time
-import typing
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import joblib
 import numpy as np
 
-from .._checks import choice, integer, number
-from ..errors import GlobalcoopError
-from .problem import BatchEvaluation, BatchProblem, SmoothConstraints
+from .options import Options
+from .outputs import BatchEvaluation, SmoothConstraints
+from .problem import BatchProblem
 from .rows import round_integers
 
 __all__ = [
@@ -265,7 +263,7 @@ class Objective:
             X = round_integers(X, self.problem)
         n = len(X)
         if n == 0:  # nothing to evaluate, nothing to count
-            return self.problem._uncounted(X)
+            return self.problem.evaluate(X, count=False)
         remaining = self.remaining
         if remaining <= 0:
             raise BudgetExhausted
@@ -315,9 +313,9 @@ class Objective:
 
     def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
         if self.parallel is None or len(X) < 2 * self.parallel.n_jobs:
-            return self.problem._uncounted(X)
+            return self.problem.evaluate(X, count=False)
         chunks = np.array_split(X, self.parallel.n_jobs)
-        parts = self.parallel(joblib.delayed(self.problem._uncounted)(c) for c in chunks)
+        parts = self.parallel(joblib.delayed(self.problem.evaluate)(c, count=False) for c in chunks)
         return BatchEvaluation.concatenate(parts)
 
     def _record(self, X, objective, cost, violation, feasible) -> None:
@@ -400,73 +398,3 @@ class Stall:
 def flat(f: np.ndarray) -> bool:
     """Values ``f`` (N,) equal to rounding: their spread within 1e-12 of the best, relative (at least 1)."""
     return float(f.max() - f.min()) <= 1e-12 * max(1.0, abs(float(f.min())))
-
-
-# ------------------------------------------------------------------ options
-class Options:
-    """Base of every method's options: a frozen dataclass whose fields are checked on construction.
-
-    Each field is checked against its type hint (``int``, ``float``, ``bool``,
-    ``str``, ``X | None``, ``tuple[float, ...]``; an ``int`` is accepted for a
-    ``float`` and a list for a tuple), then against the class's ``_ranges``
-    (``field: (low, high)``, inclusive, ``None`` for no upper bound; the
-    fields in ``_open`` exclude their lower bound) and ``_choices``
-    (``field: allowed values``). A subclass adds cross-field rules in
-    ``_check``.
-    """
-
-    _ranges: ClassVar[dict[str, tuple]] = {}
-    _open: ClassVar[frozenset[str]] = frozenset()  # fields whose lower bound is exclusive
-    _choices: ClassVar[dict[str, tuple]] = {}
-
-    def __post_init__(self) -> None:
-        hints = _type_hints(type(self))
-        for f in dataclasses.fields(self):
-            v = _coerce(f.name, getattr(self, f.name), hints[f.name])
-            object.__setattr__(self, f.name, v)
-            if v is None:
-                continue
-            if f.name in self._choices:
-                choice(v, f.name, self._choices[f.name])
-            if f.name in self._ranges:
-                lo, hi = self._ranges[f.name]
-                for x in v if isinstance(v, tuple) else (v,):
-                    number(x, f.name, lo, hi, above=f.name in self._open)
-        self._check()
-
-    def _check(self) -> None:
-        """Cross-field rules of a subclass."""
-
-
-@functools.cache
-def _type_hints(cls: type) -> dict[str, Any]:
-    """An options class's resolved field types, once per class (``typing.get_type_hints`` takes about 1 ms)."""
-    return typing.get_type_hints(cls)
-
-
-def _coerce(name: str, v, hint):
-    """``v`` as the type ``hint`` names (checked by :mod:`globalcoop._checks`), or an error naming the field."""
-    args = typing.get_args(hint)
-    if type(None) in args:  # X | None
-        if v is None:
-            return None
-        hint = next(a for a in args if a is not type(None))
-        args = typing.get_args(hint)
-    origin = typing.get_origin(hint)
-    if origin is tuple:
-        if not isinstance(v, (tuple, list)) or (args[-1] is not Ellipsis and len(v) != len(args)):
-            raise GlobalcoopError(f"{name} must be a sequence of {len(args)} numbers, got {v!r}")
-        return tuple(_coerce(name, x, args[0]) for x in v)
-    if hint is bool:
-        if not isinstance(v, (bool, np.bool_)):
-            raise GlobalcoopError(f"{name} must be true or false, got {v!r}")
-        return bool(v)
-    if hint is int:
-        return integer(v, name)
-    if hint is float:
-        return number(v, name)
-    if hint is str:
-        if not isinstance(v, str):
-            raise GlobalcoopError(f"{name} must be a string, got {v!r}")
-        return v
-    return v

@@ -337,7 +337,7 @@ def to_pymoo(problem: BatchProblem):
             self.problem = problem
 
         def _evaluate(self, X, out, *args, **kwargs):
-            ev = problem.evaluate_full(np.asarray(X, dtype=float))
+            ev = problem.evaluate(np.asarray(X, dtype=float))
             out["F"] = np.where(np.isfinite(ev.cost), ev.cost, 1e300)
             if problem.n_constraints:
                 out["G"] = np.where(np.isfinite(ev.excess), ev.excess, 1e300)

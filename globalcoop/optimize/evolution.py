@@ -8,12 +8,12 @@ ranges).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options, Stall, flat
+from .options import option
 from .registry import register_method, register_variants
 from .space import UnitCube, finite, reflect
 
@@ -23,50 +23,54 @@ __all__ = ["CMAOptions", "DEOptions", "GAOptions"]
 # ------------------------------------------------------------------- CMA-ES
 @dataclass(frozen=True)
 class CMAOptions(Options):
-    """Options of ``cmaes`` (and of ``cmaes-ipop`` and ``cmaes-single``, which differ in ``restarts``).
+    """Options of ``cmaes`` (and of ``cmaes-ipop`` and ``cmaes-single``, which differ in ``restarts``)."""
 
-    popsize : population of the first run (default: cma's own, ``4 + 3 ln d``).
-    sigma0 : initial step, as a fraction of each coordinate's range. The
-        default, 0.055, was tuned on training instances only
-        (``experiments/tune.py``: 14 TPE trials on ``<family>-train-0`` of
-        every family, 2 seeds, 5,000 evaluations, repair): the mean gain over
-        the straight guess was 5.18 nats at 0.055 against 5.09 at the former
-        0.05, flat from 0.01 to 0.09, and 2.9 at 0.16. Small, because the
-        feasible region around a trajectory is narrow next to the bounds
-        (the turning limit allows ``|w| <= |V| / r_min``).
-    restarts : ``"bipop"`` (the default of ``cmaes``): Hansen's BI-population
-        restarts (2009), as pycma's ``fmin(..., bipop=True)`` schedules them:
-        runs with a doubling large population alternate with runs of a small
-        population and a smaller step, each regime given the same share of
-        evaluations; ``"ipop"`` doubles the population at every restart
-        (Auger & Hansen 2005; the default of ``cmaes-ipop``, the former
-        ``cmaes``); ``"none"`` runs once (``cmaes-single``). Every restart
-        starts from a uniform random point.
-    active : pycma's active covariance update (``CMA_active``, Jastrebski &
-        Arnold 2006), pycma's default.
-    restart_sigma : the step of a restart from a uniform random point, as a
-        fraction of each coordinate's range (BIPOP's small regime scales it
-        down as it scales ``sigma0``); None: ``sigma0``. A restart has no
-        guess to stay near, so the default is 0.2, the "fifth of the range"
-        pycma and COCO's BIPOP entries start from, checked on ``bbob``'s
-        training instances only (``experiments/tune_methods.py cmaes``,
-        ``results/tuning/cmaes-*.csv``): over instances 4 to 6 in 2 / 5 /
-        10 / 20-D it reached 0.838 / 0.663 / 0.642 / 0.551 of the targets
-        against 0.777 / 0.648 / 0.609 / 0.546 with restarts at ``sigma0``
-        (0.3: 0.787 / 0.681 / 0.623 / 0.545), and over instances 4 to 15 in
-        2-D 0.811 against 0.793. ``sigma0`` itself stays the trajectories'
-        choice: a first step of 0.2 as well reached 0.802 there.
-    """
-
-    popsize: int | None = None
-    sigma0: float = 0.055
-    restarts: str = "bipop"
-    active: bool = True
-    restart_sigma: float | None = 0.2
-
-    _ranges: ClassVar[dict] = {"popsize": (2, None), "sigma0": (0, 1), "restart_sigma": (0, 1)}
-    _open: ClassVar[frozenset] = frozenset({"sigma0"})
-    _choices: ClassVar[dict] = {"restarts": ("bipop", "ipop", "none")}
+    popsize: int | None = option(None, low=2, doc="population of the first run (default: cma's own, ``4 + 3 ln d``).")
+    sigma0: float = option(
+        0.055,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "initial step, as a fraction of each coordinate's range. The default, 0.055, was tuned on "
+            "training instances only (``experiments/tune.py``: 14 TPE trials on ``<family>-train-0`` of "
+            "every family, 2 seeds, 5,000 evaluations, repair): the mean gain over the straight guess was "
+            "5.18 nats at 0.055 against 5.09 at the former 0.05, flat from 0.01 to 0.09, and 2.9 at 0.16. "
+            "Small, because the feasible region around a trajectory is narrow next to the bounds (the "
+            "turning limit allows ``|w| <= |V| / r_min``)."
+        ),
+    )
+    restarts: str = option(
+        "bipop",
+        choices=("bipop", "ipop", "none"),
+        doc=(
+            "``\"bipop\"`` (the default of ``cmaes``): Hansen's BI-population restarts (2009), as pycma's "
+            "``fmin(..., bipop=True)`` schedules them: runs with a doubling large population alternate "
+            "with runs of a small population and a smaller step, each regime given the same share of "
+            'evaluations; ``"ipop"`` doubles the population at every restart (Auger & Hansen 2005; the '
+            'default of ``cmaes-ipop``, the former ``cmaes``); ``"none"`` runs once (``cmaes-single``). '
+            "Every restart starts from a uniform random point."
+        ),
+    )
+    active: bool = option(
+        True, doc="pycma's active covariance update (``CMA_active``, Jastrebski & Arnold 2006), pycma's default."
+    )
+    restart_sigma: float | None = option(
+        0.2,
+        low=0,
+        high=1,
+        doc=(
+            "the step of a restart from a uniform random point, as a fraction of each coordinate's range "
+            "(BIPOP's small regime scales it down as it scales ``sigma0``); None: ``sigma0``. A restart "
+            'has no guess to stay near, so the default is 0.2, the "fifth of the range" pycma and COCO\'s '
+            "BIPOP entries start from, checked on ``bbob``'s training instances only "
+            "(``experiments/tune_methods.py cmaes``, ``results/tuning/cmaes-*.csv``): over instances 4 to "
+            "6 in 2 / 5 / 10 / 20-D it reached 0.838 / 0.663 / 0.642 / 0.551 of the targets against 0.777 "
+            "/ 0.648 / 0.609 / 0.546 with restarts at ``sigma0`` (0.3: 0.787 / 0.681 / 0.623 / 0.545), "
+            "and over instances 4 to 15 in 2-D 0.811 against 0.793. ``sigma0`` itself stays the "
+            "trajectories' choice: a first step of 0.2 as well reached 0.802 there."
+        ),
+    )
 
 
 def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions) -> tuple[int, str]:
@@ -173,24 +177,26 @@ register_variants(
 
 
 # ---------------------------------------------------------------------- GA
+#: The text of ``GAOptions``'s ``pop_size``, ``eta_crossover``, ``eta_mutation``.
+_GAOPTIONS_POP_SIZE = (
+    "pymoo's parameters; the defaults are pymoo's SBX/PM defaults (15, 20) and a population of 64, not tuned."
+)
+
+
 @dataclass(frozen=True)
 class GAOptions(Options):
-    """Options of ``ga-sbx``, the former ``ga`` (pymoo's GA with SBX crossover and polynomial mutation).
+    """Options of ``ga-sbx``, the former ``ga`` (pymoo's GA with SBX crossover and polynomial mutation)."""
 
-    pop_size, eta_crossover, eta_mutation : pymoo's parameters; the defaults
-        are pymoo's SBX/PM defaults (15, 20) and a population of 64, not tuned.
-    native_constraints : pass the violation to pymoo as a constraint
-        (feasibility-first selection) instead of using the penalised
-        objective; default: only when the problem is not in penalty mode.
-    """
-
-    pop_size: int = 64
-    eta_crossover: float = 15.0
-    eta_mutation: float = 20.0
-    native_constraints: bool | None = None
-
-    _ranges: ClassVar[dict] = {"pop_size": (4, None), "eta_crossover": (0, None), "eta_mutation": (0, None)}
-    _open: ClassVar[frozenset] = frozenset({"eta_crossover", "eta_mutation"})
+    pop_size: int = option(64, low=4, doc=_GAOPTIONS_POP_SIZE)
+    eta_crossover: float = option(15.0, low=0, open_low=True, doc=_GAOPTIONS_POP_SIZE)
+    eta_mutation: float = option(20.0, low=0, open_low=True, doc=_GAOPTIONS_POP_SIZE)
+    native_constraints: bool | None = option(
+        None,
+        doc=(
+            "pass the violation to pymoo as a constraint (feasibility-first selection) instead of using "
+            "the penalised objective; default: only when the problem is not in penalty mode."
+        ),
+    )
 
 
 @register_method("ga-sbx", GAOptions, "real-coded GA (pymoo: SBX crossover, polynomial mutation): the former ga")
@@ -236,6 +242,14 @@ def _ga_sbx(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: GAOp
     return int(res.algorithm.n_gen or 0), "pymoo GA finished"
 
 
+#: The text of ``G3PCXOptions``'s ``eta``, ``zeta``.
+_G3PCXOPTIONS_ETA = (
+    "PCX's spreads across and along the parents' centroid direction (Deb et al.'s 0.1 both; 0.03, "
+    "0.05 and 0.3 did worse on the trajectories' training instances, "
+    "``results/tuning/ga-trajectories-train-2.csv``, ``-3``)."
+)
+
+
 @dataclass(frozen=True)
 class G3PCXOptions(Options):
     """Options of ``ga``: a G3 GA (Deb, Anand & Joshi 2002) with PCX and SBX offspring, one family a batch, restarts.
@@ -248,83 +262,94 @@ class G3PCXOptions(Options):
     offspring and two random members compete for those members' places (G3).
     ``sbx=False`` breeds two PCX offspring: Deb et al.'s G3PCX.
 
-    sbx : the second offspring from SBX + PM (eta 15 and 20, pymoo's SBX/PM
-        probabilities) rather than PCX. Chosen on training data only: on
-        ``bbob``'s instances 4 and 5 (``experiments/tune_methods.py ga``,
-        ``results/tuning/ga-i04-05-sbx.csv``) G3 with PCX + SBX at a
-        population of 200 reached 0.80 / 0.54 / 0.41 / 0.36 of the targets
-        in 2 / 5 / 10 / 20-D against G3PCX's 0.72 / 0.43 / 0.36 / 0.36; on
-        the families' training instances (``experiments/ga_trajectories_train.py``,
-        ``results/tuning/ga-trajectories-train-5.csv``) its median gap was
-        0.12 nats against 0.20 for ``ga-sbx`` and 0.46-0.57 for G3PCX
-        (``-4``, ``-3``), which no population, spread or start of G3PCX's
-        own closed (``-2``, ``-3``: 0.22 at best).
-    pop_size : the population. Deb et al. use 100; the default, 200, chosen
-        with ``sbx`` on the same training data: with PCX + SBX, 100 / 200 /
-        300 reached 0.48 / 0.53 / 0.53 of the ``bbob`` targets (instances 4
-        and 5, all four dimensions) and median gaps of 0.14 / 0.12 / 0.22
-        nats on the trajectories' training instances (150: 0.05 there, not
-        run on ``bbob``). G3PCX alone (``sbx=False``) at 100 / 200 / 300 /
-        400 reached 0.64 / 0.37 / 0.35 / 0.32, 0.73 / 0.44 / 0.35 / 0.33,
-        0.72 / 0.43 / 0.36 / 0.36 and 0.69 / 0.41 / 0.36 / 0.35 in 2 / 5 /
-        10 / 20-D; below 100 it stalls (30: 0.16 in all).
-    families : G3 families bred from the same population and evaluated as
-        one batch, then replaced one after the other. Deb et al. breed one
-        family at a time, and so does the default: on ``bbob``'s training
-        instances 4-5, two families a batch reached 0.32 of the targets
-        against 0.42 for one (G3PCX, ``results/tuning/ga-i04-05.csv``), as the best
-        point, every family's centre, then moves half as often.
-    eta, zeta : PCX's spreads across and along the parents' centroid
-        direction (Deb et al.'s 0.1 both; 0.03, 0.05 and 0.3 did worse on the
-        trajectories' training instances, ``results/tuning/ga-trajectories-train-2.csv``, ``-3``).
-    restarts : start again from a fresh random population when the current
-        one has stagnated (``patience x pop_size`` evaluations without an
-        improvement of its best by more than 1e-12 relative, or values equal
-        to rounding), while budget remains (not in the paper, which runs once).
-        On ``bbob``'s training instances 4 and 5 they add a little to G3PCX (0.466 of
-        the targets against 0.460 without); on the trajectories' training
-        instances they change nothing (``results/tuning/``).
-    patience : as above (not tuned: 10).
-    pop_growth : the population of each restart over the previous one (default 1: as large again;
-        doubling it from 100, as IPOP-CMA-ES does, reached 0.415 of the targets on instances 4 and 5,
-        against 0.421 without).
-    init_spread : None (the default): the first population uniform in the box, as Deb et al. and every
-        restart; a number: Gaussian around the start point with this std as a fraction of each
-        coordinate's range (reflected into the box). 0.055 (``cmaes``'s step) narrows G3PCX's gap on
-        the families' training instances from 0.50 to 0.24 nats (``ga-sbx``: 0.17;
-        ``experiments/ga_trajectories_train.py``) but costs ``bbob`` instances 4 and 5 in 2-D
-        (0.51 of the targets against 0.72), so it is not the default.
-    init_share : with ``init_spread``, the share of the first population drawn around the start point
-        (the rest uniform in the box; 0.25 and 0.5 did not help G3PCX on the trajectories' training
-        instances).
-
     Defaults compared on COCO's ``bbob`` instances 4 to 15 and the families'
     ``-train-0`` instances only (``experiments/tune_methods.py ga``,
     ``experiments/ga_trajectories_train.py``), never on those reported.
     """
 
-    pop_size: int = 200
-    families: int = 1
-    eta: float = 0.1
-    zeta: float = 0.1
-    restarts: bool = True
-    patience: int = 10
-    pop_growth: float = 1.0
-    init_spread: float | None = None
-    init_share: float = 1.0
-    sbx: bool = True
-
-    _ranges: ClassVar[dict] = {
-        "pop_size": (4, None),
-        "families": (1, None),
-        "eta": (0, None),
-        "zeta": (0, None),
-        "patience": (1, None),
-        "pop_growth": (1, None),
-        "init_spread": (0, None),
-        "init_share": (0, 1),
-    }
-    _open: ClassVar[frozenset] = frozenset({"eta", "zeta"})
+    pop_size: int = option(
+        200,
+        low=4,
+        doc=(
+            "the population. Deb et al. use 100; the default, 200, chosen with ``sbx`` on the same "
+            "training data: with PCX + SBX, 100 / 200 / 300 reached 0.48 / 0.53 / 0.53 of the ``bbob`` "
+            "targets (instances 4 and 5, all four dimensions) and median gaps of 0.14 / 0.12 / 0.22 nats "
+            "on the trajectories' training instances (150: 0.05 there, not run on ``bbob``). G3PCX alone "
+            "(``sbx=False``) at 100 / 200 / 300 / 400 reached 0.64 / 0.37 / 0.35 / 0.32, 0.73 / 0.44 / "
+            "0.35 / 0.33, 0.72 / 0.43 / 0.36 / 0.36 and 0.69 / 0.41 / 0.36 / 0.35 in 2 / 5 / 10 / 20-D; "
+            "below 100 it stalls (30: 0.16 in all)."
+        ),
+    )
+    families: int = option(
+        1,
+        low=1,
+        doc=(
+            "G3 families bred from the same population and evaluated as one batch, then replaced one "
+            "after the other. Deb et al. breed one family at a time, and so does the default: on "
+            "``bbob``'s training instances 4-5, two families a batch reached 0.32 of the targets against "
+            "0.42 for one (G3PCX, ``results/tuning/ga-i04-05.csv``), as the best point, every family's "
+            "centre, then moves half as often."
+        ),
+    )
+    eta: float = option(0.1, low=0, open_low=True, doc=_G3PCXOPTIONS_ETA)
+    zeta: float = option(0.1, low=0, open_low=True, doc=_G3PCXOPTIONS_ETA)
+    restarts: bool = option(
+        True,
+        doc=(
+            "start again from a fresh random population when the current one has stagnated (``patience x "
+            "pop_size`` evaluations without an improvement of its best by more than 1e-12 relative, or "
+            "values equal to rounding), while budget remains (not in the paper, which runs once). On "
+            "``bbob``'s training instances 4 and 5 they add a little to G3PCX (0.466 of the targets "
+            "against 0.460 without); on the trajectories' training instances they change nothing "
+            "(``results/tuning/``)."
+        ),
+    )
+    patience: int = option(10, low=1, doc="as above (not tuned: 10).")
+    pop_growth: float = option(
+        1.0,
+        low=1,
+        doc=(
+            "the population of each restart over the previous one (default 1: as large again; doubling it "
+            "from 100, as IPOP-CMA-ES does, reached 0.415 of the targets on instances 4 and 5, against "
+            "0.421 without)."
+        ),
+    )
+    init_spread: float | None = option(
+        None,
+        low=0,
+        doc=(
+            "None (the default): the first population uniform in the box, as Deb et al. and every "
+            "restart; a number: Gaussian around the start point with this std as a fraction of each "
+            "coordinate's range (reflected into the box). 0.055 (``cmaes``'s step) narrows G3PCX's gap on "
+            "the families' training instances from 0.50 to 0.24 nats (``ga-sbx``: 0.17; "
+            "``experiments/ga_trajectories_train.py``) but costs ``bbob`` instances 4 and 5 in 2-D (0.51 "
+            "of the targets against 0.72), so it is not the default."
+        ),
+    )
+    init_share: float = option(
+        1.0,
+        low=0,
+        high=1,
+        doc=(
+            "with ``init_spread``, the share of the first population drawn around the start point (the "
+            "rest uniform in the box; 0.25 and 0.5 did not help G3PCX on the trajectories' training "
+            "instances)."
+        ),
+    )
+    sbx: bool = option(
+        True,
+        doc=(
+            "the second offspring from SBX + PM (eta 15 and 20, pymoo's SBX/PM probabilities) rather than "
+            "PCX. Chosen on training data only: on ``bbob``'s instances 4 and 5 "
+            "(``experiments/tune_methods.py ga``, ``results/tuning/ga-i04-05-sbx.csv``) G3 with PCX + SBX "
+            "at a population of 200 reached 0.80 / 0.54 / 0.41 / 0.36 of the targets in 2 / 5 / 10 / 20-D "
+            "against G3PCX's 0.72 / 0.43 / 0.36 / 0.36; on the families' training instances "
+            "(``experiments/ga_trajectories_train.py``, ``results/tuning/ga-trajectories-train-5.csv``) "
+            "its median gap was 0.12 nats against 0.20 for ``ga-sbx`` and 0.46-0.57 for G3PCX (``-4``, "
+            "``-3``), which no population, spread or start of G3PCX's own closed (``-2``, ``-3``: 0.22 at "
+            "best)."
+        ),
+    )
 
 
 def _g3_generation(
@@ -418,24 +443,26 @@ register_variants(
 
 
 # ---------------------------------------------------------------------- DE
+#: The text of ``DEOptions``'s ``strategy``, ``mutation``, ``recombination``.
+_DEOPTIONS_STRATEGY = "scipy's parameters, at scipy's defaults."
+
+
 @dataclass(frozen=True)
 class DEOptions(Options):
-    """Options of ``de-best1bin``, the former ``de`` (scipy's ``differential_evolution``, vectorised).
+    """Options of ``de-best1bin``, the former ``de`` (scipy's ``differential_evolution``, vectorised)."""
 
-    popsize : population = ``popsize * d`` (scipy's convention); 5 rather
-        than scipy's 15 so that a 20,000-evaluation budget allows about 50
-        generations on the paper cases (chosen by that arithmetic, not tuned).
-    strategy, mutation, recombination : scipy's parameters, at scipy's defaults.
-    """
-
-    popsize: int = 5
-    strategy: str = "best1bin"
-    mutation: tuple[float, float] = (0.5, 1.0)
-    recombination: float = 0.7
-
-    _ranges: ClassVar[dict] = {"popsize": (1, None), "mutation": (0, 2), "recombination": (0, 1)}
-    _choices: ClassVar[dict] = {
-        "strategy": (
+    popsize: int = option(
+        5,
+        low=1,
+        doc=(
+            "population = ``popsize * d`` (scipy's convention); 5 rather than scipy's 15 so that a "
+            "20,000-evaluation budget allows about 50 generations on the paper cases (chosen by that "
+            "arithmetic, not tuned)."
+        ),
+    )
+    strategy: str = option(
+        "best1bin",
+        choices=(
             "best1bin",
             "best1exp",
             "rand1bin",
@@ -448,8 +475,11 @@ class DEOptions(Options):
             "currenttobest1exp",
             "best2exp",
             "best2bin",
-        )
-    }
+        ),
+        doc=_DEOPTIONS_STRATEGY,
+    )
+    mutation: tuple[float, float] = option((0.5, 1.0), low=0, high=2, doc=_DEOPTIONS_STRATEGY)
+    recombination: float = option(0.7, low=0, high=1, doc=_DEOPTIONS_STRATEGY)
 
     def _check(self) -> None:
         if self.mutation[0] > self.mutation[1] or self.mutation[1] >= 2:

@@ -10,7 +10,6 @@ scipy's finite differences as fmincon does by default, and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import Bounds
@@ -18,6 +17,8 @@ from scipy.optimize import minimize as scipy_minimize
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options
+from .evolution import CMAOptions
+from .options import inherited, option
 from .registry import register_method
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite, reflect
@@ -27,21 +28,17 @@ __all__ = ["SLSQPOptions", "slsqp_local"]
 
 @dataclass(frozen=True)
 class SLSQPOptions(Options):
-    """Options of the ``slsqp`` family.
+    """Options of the ``slsqp`` family."""
 
-    maxiter : SQP iterations per start.
-    ftol : scipy's stopping tolerance on the objective.
-
-    Neither is tuned: ``maxiter`` is scipy's 100 doubled so that a start
-    rarely stops on it, and ``ftol`` is tight so that a start ends at its
-    local minimum.
-    """
-
-    maxiter: int = 200
-    ftol: float = 1e-10
-
-    _ranges: ClassVar[dict] = {"maxiter": (1, None), "ftol": (0, None)}
-    _open: ClassVar[frozenset] = frozenset({"ftol"})
+    maxiter: int = option(
+        200, low=1, doc="SQP iterations per start; not tuned: scipy's 100 doubled, so that a start rarely stops on it."
+    )
+    ftol: float = option(
+        1e-10,
+        low=0,
+        open_low=True,
+        doc="scipy's stopping tolerance on the objective; not tuned: tight, so that a start ends at its local minimum.",
+    )
 
 
 def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> tuple[int, str]:
@@ -118,20 +115,18 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
 
 @dataclass(frozen=True)
 class HybridOptions(Options):
-    """Options of ``cmaes+slsqp``: CMA-ES options, and the budget share kept for the polish.
+    """Options of ``cmaes+slsqp``: CMA-ES's ``sigma0`` and ``popsize``, SLSQP's ``maxiter``, and the polish's share.
 
-    sigma0 : as :class:`~globalcoop.optimize.evolution.CMAOptions` (the
-        same default, tuned on training instances).
-    polish_fraction : share of the budget left to SLSQP (not tuned).
+    The first three are the fields of :class:`~globalcoop.optimize.evolution.CMAOptions` and
+    :class:`SLSQPOptions`, defaults and documentation included.
     """
 
-    sigma0: float = 0.055
-    popsize: int | None = None
-    polish_fraction: float = 0.2
-    maxiter: int = 200
-
-    _ranges: ClassVar[dict] = {"sigma0": (0, 1), "popsize": (2, None), "polish_fraction": (0, 1), "maxiter": (1, None)}
-    _open: ClassVar[frozenset] = frozenset({"sigma0", "polish_fraction"})
+    sigma0: float = inherited(CMAOptions, "sigma0")
+    popsize: int | None = inherited(CMAOptions, "popsize")
+    polish_fraction: float = option(
+        0.2, low=0, high=1, open_low=True, doc="share of the budget left to SLSQP (not tuned)."
+    )
+    maxiter: int = inherited(SLSQPOptions, "maxiter")
 
     def _check(self) -> None:
         if self.polish_fraction >= 1:
@@ -140,7 +135,7 @@ class HybridOptions(Options):
 
 @register_method("cmaes+slsqp", HybridOptions, "CMA-ES, then SLSQP (exact gradients) polishing its best point")
 def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: HybridOptions):
-    from .evolution import CMAOptions, run_cmaes
+    from .evolution import run_cmaes
 
     with obj.limit(obj.nfev + int((1 - opts.polish_fraction) * obj.remaining)):
         nit, msg = run_cmaes(obj, x0, rng, CMAOptions(popsize=opts.popsize, sigma0=opts.sigma0))
@@ -157,24 +152,29 @@ def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Hybr
 
 @dataclass(frozen=True)
 class BasinHoppingOptions(Options):
-    """Options of ``mbh`` (monotonic basin hopping with SLSQP local steps).
+    """Options of ``mbh`` (monotonic basin hopping with SLSQP local steps); ``maxiter`` is :class:`SLSQPOptions`'s."""
 
-    step : std of the Gaussian hop, as a fraction of each coordinate's range
-        (the unit-cube scaling of the population methods). The default, 0.02,
-        was chosen on training instances only (``experiments/tune.py --method
-        mbh``, a grid over 0.01, 0.02, 0.05 and 0.1 on three ``-train-1``
-        instances at 20,000 evaluations).
-    patience : failed hops in a row before the walk restarts from the best
-        of 32 random feasible starts (the best point found is kept); not tuned.
-    maxiter : SQP iterations per local step; not tuned.
-    """
-
-    step: float = 0.02
-    patience: int = 8
-    maxiter: int = 200
-
-    _ranges: ClassVar[dict] = {"step": (0, 1), "patience": (1, None), "maxiter": (1, None)}
-    _open: ClassVar[frozenset] = frozenset({"step"})
+    step: float = option(
+        0.02,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "std of the Gaussian hop, as a fraction of each coordinate's range (the unit-cube scaling of "
+            "the population methods). The default, 0.02, was chosen on training instances only "
+            "(``experiments/tune.py --method mbh``, a grid over 0.01, 0.02, 0.05 and 0.1 on three "
+            "``-train-1`` instances at 20,000 evaluations)."
+        ),
+    )
+    patience: int = option(
+        8,
+        low=1,
+        doc=(
+            "failed hops in a row before the walk restarts from the best of 32 random feasible starts "
+            "(the best point found is kept); not tuned."
+        ),
+    )
+    maxiter: int = inherited(SLSQPOptions, "maxiter")
 
 
 def _best_of_random(obj: Objective, rng: np.random.Generator, k: int = 32) -> np.ndarray:

@@ -27,12 +27,12 @@ from __future__ import annotations
 import contextlib
 import warnings
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from .base import BudgetExhausted, MethodFailed, Objective, Options, StopRun
 from .evolution import CMAOptions
+from .options import option
 from .registry import MethodSpec, register_method, register_prefix
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite
@@ -77,17 +77,17 @@ def _library_call(what: str, fn, *args, **kwargs):
 # ------------------------------------------------------------------------------------------------- nevergrad
 @dataclass(frozen=True)
 class NevergradOptions(Options):
-    """Options of ``nevergrad:<NAME>``.
+    """Options of ``nevergrad:<NAME>``."""
 
-    num_workers : candidates asked before any is told, evaluated as one
-        batch (nevergrad's own parallelism setting, which some optimizers
-        adapt to; NGOpt chooses its algorithm from it and the budget). 8,
-        not tuned.
-    """
-
-    num_workers: int = 8
-
-    _ranges: ClassVar[dict] = {"num_workers": (1, None)}
+    num_workers: int = option(
+        8,
+        low=1,
+        doc=(
+            "candidates asked before any is told, evaluated as one batch (nevergrad's own parallelism "
+            "setting, which some optimizers adapt to; NGOpt chooses its algorithm from it and the "
+            "budget). 8, not tuned."
+        ),
+    )
 
 
 def _nevergrad(name: str):
@@ -165,15 +165,15 @@ NEVERGRAD = {
 
 @dataclass(frozen=True)
 class PygmoOptions(Options):
-    """Options of ``pygmo:<NAME>``.
+    """Options of ``pygmo:<NAME>``."""
 
-    pop_size : individuals; pygmo has no default, 20 is its tutorials' size
-        (not tuned). The start point is one of them.
-    """
-
-    pop_size: int = 20
-
-    _ranges: ClassVar[dict] = {"pop_size": (5, None)}
+    pop_size: int = option(
+        20,
+        low=5,
+        doc=(
+            "individuals; pygmo has no default, 20 is its tutorials' size (not tuned). The start point is one of them."
+        ),
+    )
 
 
 #: The runs pygmo is evaluating, by key: pygmo deep-copies its user-defined problems, and a copy of the
@@ -269,20 +269,22 @@ def _run_pygmo(run: list, fn, name: str):
 # ---------------------------------------------------------------------------------------------------- optuna
 @dataclass(frozen=True)
 class OptunaOptions(Options):
-    """Options of ``optuna:<SAMPLER>``.
+    """Options of ``optuna:<SAMPLER>``."""
 
-    batch : trials asked before any is told, evaluated as one batch; 1 (optuna's sequential default).
-    sigma0 : ``optuna:cmaes`` only: the initial step on the unit cube. The
-        project's own ``cmaes`` step (tuned on training instances only), not
-        optuna's default of a sixth of the range, which leaves the guess
-        unimproved in 500 evaluations on case1.
-    """
-
-    batch: int = 1
-    sigma0: float = CMAOptions.sigma0
-
-    _ranges: ClassVar[dict] = {"batch": (1, None), "sigma0": (0, 1)}
-    _open: ClassVar[frozenset] = frozenset({"sigma0"})
+    batch: int = option(
+        1, low=1, doc="trials asked before any is told, evaluated as one batch; 1 (optuna's sequential default)."
+    )
+    sigma0: float = option(
+        CMAOptions.sigma0,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "``optuna:cmaes`` only: the initial step on the unit cube. The project's own ``cmaes`` step "
+            "(tuned on training instances only), not optuna's default of a sixth of the range, which "
+            "leaves the guess unimproved in 500 evaluations on case1."
+        ),
+    )
 
 
 OPTUNA = {

@@ -14,66 +14,71 @@ instances).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
+from .options import option
 from .registry import method_spec, register_method
 
 __all__ = ["AutoOptions", "auto_choice"]
 
 
+#: The text of ``AutoOptions``'s ``small``, ``large``.
+_AUTOOPTIONS_SMALL = (
+    "the method for an unconstrained problem of at most ``small_dim`` variables, and of more. "
+    "``de`` (L-SHADE) and ``cmaes`` (BIPOP-aCMA), from the training runs that chose their own "
+    "defaults (``results/tuning/``, ``bbob`` instances 4 to 15 at 1,000 x d): L-SHADE reached "
+    "0.905 of the targets in 2-D and 0.717 in 5-D against CMA-ES's 0.811 and 0.663, and 0.523 / "
+    "0.363 in 10 / 20-D against 0.642 / 0.551."
+)
+
+
 @dataclass(frozen=True)
 class AutoOptions(Options):
-    """Options of ``auto``: which method it runs, by the problem's constraints and dimension.
+    """Options of ``auto``: which method it runs, by the problem's constraints and dimension."""
 
-    constrained : the method for a problem with constraints (every trajectory
-        problem, in either mode, and a function with ``ineq`` or ``eq``).
-        ``mbh`` (basin hopping on SLSQP) was chosen on training problems
-        only (``experiments/auto_train.py``, ``results/tuning/auto-constrained.csv``):
-        on ``bbob-constrained`` instances 2 to 4 of the nine one-constraint
-        objectives in 2-D and 5-D at 1,000 x d it reached 0.916 / 0.728 of
-        the targets (over the best run of any candidate), against
-        ``slsqp-multistart`` 0.922 / 0.675, ``de`` 0.807 / 0.744, ``sa``
-        0.880 / 0.614 and ``cmaes`` 0.737 / 0.546; on the families'
-        ``-train-0`` instances (2 seeds, 20,000 evaluations) its median gap
-        to the best run was 0.058 nats, against 0.149, 0.835, 0.221 and
-        0.433.
-    small, large : the method for an unconstrained problem of at most
-        ``small_dim`` variables, and of more. ``de`` (L-SHADE) and ``cmaes``
-        (BIPOP-aCMA), from the training runs that chose their own defaults
-        (``results/tuning/``, ``bbob`` instances 4 to 15 at 1,000 x d):
-        L-SHADE reached 0.905 of the targets in 2-D and 0.717 in 5-D against
-        CMA-ES's 0.811 and 0.663, and 0.523 / 0.363 in 10 / 20-D against
-        0.642 / 0.551.
-    small_dim : the largest dimension given to ``small``: 7, between the 5
-        where L-SHADE still led on the training instances and the 10 where it
-        no longer did (no dimension between them was run).
-
-    lead : a method run first, on ``lead_share`` of the budget, before
-        ``large`` (which then starts from the best point found so far) on a
-        problem that ``large`` gets; ``"none"`` (the default): ``large``
-        alone, on the whole budget. On ``bbob`` instances 4 to 6 in 10-D and
-        20-D at 1,000 x d (``experiments/tune_methods.py auto``,
-        ``results/tuning/auto-lead-i04-06.csv``), ``de`` first on a tenth of
-        the budget changed CMA-ES's share of the targets by +0.018 / +0.014
-        (95% bootstrap intervals over the 72 problems [-0.016, +0.063] and
-        [-0.023, +0.053]: not told from noise), and on a fifth to a half by
-        -0.011 to -0.130; so no lead is the default.
-    lead_share : the share of the budget ``lead`` gets, in (0, 1).
-    """
-
-    constrained: str = "mbh"
-    small: str = "de"
-    large: str = "cmaes"
-    small_dim: int = 7
-    lead: str = "none"
-    lead_share: float = 0.2
-
-    _ranges: ClassVar[dict] = {"small_dim": (0, None), "lead_share": (0, 1)}
-    _open: ClassVar[frozenset] = frozenset({"lead_share"})
+    constrained: str = option(
+        "mbh",
+        doc=(
+            "the method for a problem with constraints (every trajectory problem, in either mode, and a "
+            "function with ``ineq`` or ``eq``). ``mbh`` (basin hopping on SLSQP) was chosen on training "
+            "problems only (``experiments/auto_train.py``, ``results/tuning/auto-constrained.csv``): on "
+            "``bbob-constrained`` instances 2 to 4 of the nine one-constraint objectives in 2-D and 5-D "
+            "at 1,000 x d it reached 0.916 / 0.728 of the targets (over the best run of any candidate), "
+            "against ``slsqp-multistart`` 0.922 / 0.675, ``de`` 0.807 / 0.744, ``sa`` 0.880 / 0.614 and "
+            "``cmaes`` 0.737 / 0.546; on the families' ``-train-0`` instances (2 seeds, 20,000 "
+            "evaluations) its median gap to the best run was 0.058 nats, against 0.149, 0.835, 0.221 and "
+            "0.433."
+        ),
+    )
+    small: str = option("de", doc=_AUTOOPTIONS_SMALL)
+    large: str = option("cmaes", doc=_AUTOOPTIONS_SMALL)
+    small_dim: int = option(
+        7,
+        low=0,
+        doc=(
+            "the largest dimension given to ``small``: 7, between the 5 where L-SHADE still led on the "
+            "training instances and the 10 where it no longer did (no dimension between them was run)."
+        ),
+    )
+    lead: str = option(
+        "none",
+        doc=(
+            "a method run first, on ``lead_share`` of the budget, before ``large`` (which then starts "
+            'from the best point found so far) on a problem that ``large`` gets; ``"none"`` (the '
+            "default): ``large`` alone, on the whole budget. On ``bbob`` instances 4 to 6 in 10-D and "
+            "20-D at 1,000 x d (``experiments/tune_methods.py auto``, "
+            "``results/tuning/auto-lead-i04-06.csv``), ``de`` first on a tenth of the budget changed "
+            "CMA-ES's share of the targets by +0.018 / +0.014 (95% bootstrap intervals over the 72 "
+            "problems [-0.016, +0.063] and [-0.023, +0.053]: not told from noise), and on a fifth to a "
+            "half by -0.011 to -0.130; so no lead is the default."
+        ),
+    )
+    lead_share: float = option(
+        0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
+    )
 
     def _check(self) -> None:
         if self.lead_share >= 1:

@@ -16,7 +16,7 @@ without one (a user's own) takes the generic rule, ``G <= 0`` and
 ``|H| <= 1e-8`` (:data:`GENERIC_INEQ_TOL`, :data:`GENERIC_EQ_TOL`), under which
 a method cannot pass below the constrained optimum by using the tolerance
 (by more than about ``|multiplier| x 1e-8``).
-Every evaluation goes through :meth:`BatchProblem.evaluate_full`, which
+Every evaluation goes through :meth:`BatchProblem.evaluate`, which
 counts it; what a method sees is the :class:`BatchEvaluation`: the objective
 it minimises (``F + penalty_weight * violation`` when there are
 constraints), the true cost ``F``, the total violation and the per-constraint
@@ -35,14 +35,15 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._checks import boolean, check_name, number
 from ..errors import GlobalcoopError
 from .constraints import from_scipy
+from .outputs import BatchEvaluation, SmoothConstraints
 from .rows import as_bounds, as_rows, integer_indices, round_integers, violations_by_name
 
 __all__ = [
@@ -73,66 +74,19 @@ GENERIC_EQ_TOL = 1e-8
 PENALTY_WEIGHT = 100.0
 
 
-@dataclass(frozen=True)
-class BatchEvaluation:
-    """Everything one batch evaluation returns.
-
-    Attributes
-    ----------
-    objective : ndarray, shape (N,)
-        What the optimiser minimises (penalised for trajectory problems).
-    violation : ndarray, shape (N,)
-        Total constraint violation, ``>= 0`` (what a penalty weighs; mixed units).
-    cost : ndarray, shape (N,)
-        The true objective without penalty (``C(U)`` for trajectories).
-    excess : ndarray, shape (N, c)
-        Per constraint (per constraint kind for trajectory problems), the
-        violation minus its tolerance: ``G - ineq_tol`` for the
-        inequalities, ``|H| - eq_tol`` for the equalities. A row is feasible
-        when every entry is ``<= 0``; ``c = 0`` for an unconstrained problem.
-    """
-
-    objective: np.ndarray
-    violation: np.ndarray
-    cost: np.ndarray
-    excess: np.ndarray
-    #: :attr:`feasible`, when whoever made the evaluation computed it already (the compiled kernel does)
-    known_feasible: np.ndarray | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def feasible(self) -> np.ndarray:
-        """Strictly feasible rows with a finite cost, shape (N,) bool."""
-        if self.known_feasible is not None:
-            return self.known_feasible
-        return np.all(self.excess <= 0.0, axis=1) & np.isfinite(self.cost)
-
-    def pad(self, rows: int) -> BatchEvaluation:
-        """The same evaluation followed by ``rows`` unevaluated rows (objective, cost, violation ``inf``)."""
-        if rows <= 0:
-            return self
-        inf = np.full(rows, np.inf)
-        return BatchEvaluation(
-            *(np.concatenate([a, inf]) for a in (self.objective, self.violation, self.cost)),
-            np.concatenate([self.excess, np.full((rows, self.excess.shape[1]), np.inf)]),
-        )
-
-    @staticmethod
-    def concatenate(parts: list[BatchEvaluation]) -> BatchEvaluation:
-        """Row-wise concatenation of several evaluations of the same problem."""
-        return BatchEvaluation(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in ("objective", "violation", "cost", "excess"))
-        )
-
-
 class BatchProblem:
     """Base class: a bounded problem evaluated in batches, with exact evaluation counting.
 
     A subclass sets ``lower`` and ``upper`` (shape (d,)), calls
     ``super().__init__()``, declares its constraints in ``n_ieq`` and
-    ``n_eq``, and implements :meth:`functions`. The other methods are hooks
-    that optimisers use and a subclass may override: :meth:`start`,
-    :meth:`random_starts`, :meth:`to_full`, and, for exact gradients,
-    :meth:`smooth_constraints` with :meth:`smooth_charge`.
+    ``n_eq``, and implements :meth:`functions`. Callers use three verbs:
+    :meth:`functions` (the raw ``F, G, H``), :meth:`evaluate` (what an
+    optimiser sees of a batch, counted) and :meth:`smooth_constraints`
+    (values and Jacobians at one point, for gradient methods). A subclass
+    may override :meth:`start`, :meth:`random_starts`, :meth:`to_full`,
+    :meth:`smooth_constraints` with :meth:`smooth_charge` (exact
+    derivatives) and, to judge a batch in its own way, :meth:`judge`; not
+    :meth:`evaluate` or :meth:`charge`, which count (docs/problems.md).
 
     Attributes
     ----------
@@ -276,29 +230,51 @@ class BatchProblem:
         """
         raise NotImplementedError(f"{type(self).__name__} must implement functions(X) -> (F, G, H)")
 
+    def evaluate(self, X: np.ndarray, *, count: bool = True) -> BatchEvaluation:
+        """What an optimiser sees of a batch ``X`` (N, d): its :class:`BatchEvaluation`; counts ``N`` evaluations.
+
+        The one way to evaluate a batch. Every call counts, so a method that
+        reaches past its :class:`~globalcoop.Objective` to the problem is seen
+        to overspend its budget (and its run is recorded as failed);
+        ``count=False`` is the Objective's own path (it charges what it
+        spends) and its parallel workers' (their copy's count would be lost).
+        """
+        ev = self.judge(self._check(X))
+        if count:
+            self.charge(len(ev.objective))
+        return ev
+
+    def judge(self, X: np.ndarray) -> BatchEvaluation:
+        """The judgement of a checked batch ``X`` (N, d), not counted: :meth:`evaluation` of :meth:`functions`.
+
+        Override it only for a problem that judges a batch in another way
+        than ``G <= ineq_tol``, ``|H| <= eq_tol`` per constraint (the
+        trajectory problem judges per kind of constraint, in one compiled
+        pass); call :meth:`evaluate`, which counts, never this.
+        """
+        return self.evaluation(*self._functions(X))
+
     def evaluate_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Objective (N,) and violation (N,) of ``X`` (N, d); counts ``N`` evaluations."""
-        ev = self.evaluate_full(X)
+        """Deprecated: ``evaluate(X)``'s ``objective`` and ``violation``."""
+        ev = self._deprecated("evaluate_batch", X)
         return ev.objective, ev.violation
 
     def evaluate_full(self, X: np.ndarray) -> BatchEvaluation:
-        """Like :meth:`evaluate_batch`, returning the whole :class:`BatchEvaluation`; counts ``N``."""
-        ev = self._uncounted(X)
-        self.charge(len(ev.objective))
-        return ev
+        """Deprecated: :meth:`evaluate`."""
+        return self._deprecated("evaluate_full", X)
 
     def evaluate_rows(self, X: np.ndarray) -> BatchEvaluation:
-        """The :class:`BatchEvaluation` of ``X`` (N, d); counts ``N`` evaluations, as :meth:`evaluate_full` does.
+        """Deprecated: :meth:`evaluate`."""
+        return self._deprecated("evaluate_rows", X)
 
-        Every public way to evaluate counts, so a method that reaches past its
-        :class:`~globalcoop.Objective` to the problem is seen to overspend its
-        budget (and its run is recorded as failed).
-        """
-        return self.evaluate_full(X)
-
-    def _uncounted(self, X: np.ndarray) -> BatchEvaluation:
-        # the Objective's own path (it charges what it spends) and its parallel workers' (their copy's count is lost)
-        return self._evaluate(self._check(X))
+    def _deprecated(self, name: str, X: np.ndarray) -> BatchEvaluation:
+        warnings.warn(
+            f"BatchProblem.{name} is deprecated and will be removed in the next release; use evaluate(X), "
+            "which returns the whole BatchEvaluation (objective, violation, cost, excess, feasible)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return self.evaluate(X)
 
     def charge(self, n: int) -> None:
         """Count ``n`` evaluations: :attr:`nfev` is the one counter, and this is where it moves."""
@@ -418,9 +394,6 @@ class BatchProblem:
         if X.ndim != 2 or X.shape[1] != self.n_var:
             raise GlobalcoopError(f"X: expected shape (N, {self.n_var}), got {X.shape}")
         return X
-
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
-        return self.evaluation(*self._functions(X))
 
 
 class FunctionProblem(BatchProblem):
@@ -566,62 +539,6 @@ def _width(g: Callable, X: np.ndarray, what: str) -> int:
     if out.ndim != 2 or out.shape[0] != 1:
         raise GlobalcoopError(f"{what}: {what}(X) returned shape {out.shape} for a batch of 1, expected (1, k)")
     return out.shape[1]
-
-
-@dataclass(frozen=True)
-class SmoothConstraints:
-    """Values and Jacobians of the constraints at one point, for gradient methods (pymoo's signs).
-
-    Attributes
-    ----------
-    cost : float
-    violation : float
-        The total violation, from the same pass.
-    feasible : bool
-        The strict test of the same point.
-    grad : ndarray, shape (d,), or (0,) without Jacobians
-    G : ndarray, shape (k,)
-        Inequalities, satisfied where ``<= 0``.
-    G_jac : ndarray, shape (k, d), or (k, 0) without Jacobians
-    H : ndarray, shape (l,)
-        Equalities, satisfied where ``= 0``.
-    H_jac : ndarray, shape (l, d), or (l, 0)
-    """
-
-    cost: float
-    violation: float
-    feasible: bool
-    grad: np.ndarray
-    G: np.ndarray
-    G_jac: np.ndarray
-    H: np.ndarray
-    H_jac: np.ndarray
-
-    # computed once: SLSQP asks for them at every iteration, and a Jacobian of 30 robots is megabytes
-    @functools.cached_property
-    def ineq(self) -> np.ndarray:
-        """The inequalities in scipy's sign, ``-G >= 0``."""
-        return -self.G
-
-    @functools.cached_property
-    def ineq_jac(self) -> np.ndarray:
-        return -self.G_jac
-
-    @classmethod
-    def from_scipy(cls, cost, violation, feasible, grad, ineq, ineq_jac, H, H_jac) -> SmoothConstraints:
-        """From inequalities in scipy's sign (``ineq >= 0``), which it keeps as :attr:`ineq` and :attr:`ineq_jac`."""
-        out = cls(cost, violation, feasible, grad, -ineq, -ineq_jac, H, H_jac)
-        out.__dict__.update(ineq=ineq, ineq_jac=ineq_jac)  # the cached properties' values: the same numbers
-        return out
-
-    @property
-    def eq(self) -> np.ndarray:
-        """The equalities, ``H = 0`` (the same in both conventions)."""
-        return self.H
-
-    @property
-    def eq_jac(self) -> np.ndarray:
-        return self.H_jac
 
 
 @functools.singledispatch

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import inspect
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -13,6 +12,7 @@ from typing import Any
 from .._checks import boolean, check_name, instance
 from .._registry import Registry
 from ..errors import GlobalcoopError
+from .options import allowed_values, field_doc
 
 __all__ = [
     "MethodSpec",
@@ -252,41 +252,19 @@ def method_options(name: str) -> tuple[OptionInfo, ...]:
     instance(name, "name", str, "a method name (str)")
     spec = _spec(name)
     cls = spec.options
-    doc = inspect.getdoc(cls) or ""
-    out = []
     hints = typing.get_type_hints(cls)
+    out = []
     for f in dataclasses.fields(cls):
         if f.name in spec.ignores:  # not this method's option
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        allowed = ""
-        if f.name in getattr(cls, "_choices", {}):
-            allowed = "one of " + ", ".join(map(repr, cls._choices[f.name]))
-        elif f.name in getattr(cls, "_ranges", {}):
-            lo, hi = cls._ranges[f.name]
-            left = "(" if f.name in getattr(cls, "_open", ()) else "["
-            allowed = f"{left}{lo:g}, {'inf)' if hi is None else f'{hi:g}]'}"
-        out.append(OptionInfo(f.name, _type_name(hints[f.name]), default, allowed, _described(doc, f.name)))
+        doc = field_doc(cls, f.name)
+        out.append(OptionInfo(f.name, _type_name(hints[f.name]), default, allowed_values(cls, f.name), doc))
     return tuple(out)
 
 
 def _type_name(hint) -> str:
     return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
-
-
-def _described(doc: str, field: str) -> str:
-    """The paragraph of an options class's docstring that describes ``field`` (``field : text``), joined."""
-    lines = doc.splitlines()
-    for i, line in enumerate(lines):
-        names = [n.strip() for n in line.split(":", 1)[0].split(",")] if " : " in line or line.endswith(":") else []
-        if field in names:
-            text = [line.split(":", 1)[1].strip()]
-            for more in lines[i + 1 :]:
-                if not more.startswith(" ") or not more.strip():
-                    break
-                text.append(more.strip())
-            return " ".join(t for t in text if t)
-    return ""
 
 
 def parse_options(method: str, options: dict[str, Any] | None):

@@ -12,7 +12,7 @@ from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
 from .base import BudgetExhausted, Objective
-from .problem import SmoothConstraints
+from .outputs import SmoothConstraints
 
 __all__ = ["NO_SLACK_MARGINS", "RESTORATION_MARGINS", "SmoothView", "restoration_reserve", "restore_feasibility"]
 

@@ -19,12 +19,12 @@ converges long before its budget, and the restart spends the rest.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import Objective, Options, Stall, flat
+from .options import option
 from .registry import register_variants
 from .space import UnitCube, finite
 
@@ -34,34 +34,6 @@ __all__ = ["SHADEOptions"]
 @dataclass(frozen=True)
 class SHADEOptions(Options):
     """Options of ``de`` (L-SHADE by default, jSO on request).
-
-    variant : ``"lshade"`` (Tanabe & Fukunaga 2014) or ``"jso"`` (Brest et al. 2017);
-        the default chosen on COCO's ``bbob`` training instances 4 to 10 (below).
-    init_size : initial population as a multiple of the dimension, or None
-        for the variant's own (L-SHADE: 18 d; jSO: 25 ln(d) sqrt(d)); the
-        default, 5, chosen on ``bbob``'s training instances 4 to 10 (below).
-    init_floor : the initial population is at least this many points; the
-        default, 25, chosen on ``bbob``'s training instances 4 to 10 (below).
-    min_size : final population of the linear size reduction (both papers': 4).
-    memory : success-history size H (None: the variant's own, 6 for L-SHADE, 5 for jSO).
-    archive_rate : external archive size over the population size (None: the variant's own, 2.6 for
-        L-SHADE, 1.0 for jSO). The default, 1.0 (jSO's), chosen on ``bbob``'s training instances: in 2-D
-        over instances 4 to 15 it reached 0.905 of the targets against 0.873 with L-SHADE's 2.6; in 5 /
-        10 / 20-D over instances 4 to 6, 0.717 / 0.523 / 0.363 against 0.707 / 0.527 / 0.349
-        (``results/tuning/de-i04-15-d2.csv``, ``de-i04-06-archive.csv``).
-    p_best : share of the population the ``pbest`` is drawn from (L-SHADE 0.11;
-        jSO decreases it linearly from this value to half of it; None: 0.11 or 0.25).
-    cr_floor : jSO's floors on CR (at least 0.7 in the first quarter of the
-        budget, 0.6 in the second); None: the variant's own (jSO yes, L-SHADE no).
-    restarts : start again from a fresh population when the current one has
-        collapsed (values or points equal to 1e-12), while budget remains (not
-        in the papers, which stop at their budget; not tuned); rarely fires,
-        as the population shrinks over the whole budget.
-    patience : also restart when the best has not improved (by more than
-        1e-12 relative) for this many generations; None (the default): only
-        on collapse. Tried on ``bbob``'s training instances 4 to 10 in 2-D,
-        where L-SHADE is weakest: 60 and 120 generations changed nothing
-        (0.874 of the targets), 30 lost (0.842).
 
     Where the defaults come from: ``min_size``, ``memory`` and ``p_best`` are
     the papers'; ``archive_rate`` as above. ``variant``, ``init_size = 5`` and
@@ -74,28 +46,82 @@ class SHADEOptions(Options):
     against jSO's 0.61 at the same sizes, jSO better in 2-D, 0.91 against 0.88).
     """
 
-    variant: str = "lshade"
-    init_size: float | None = 5.0
-    init_floor: int = 25
-    min_size: int = 4
-    memory: int | None = None
-    archive_rate: float | None = 1.0
-    p_best: float | None = None
-    cr_floor: bool | None = None
-    restarts: bool = True
-    patience: int | None = None
-
-    _ranges: ClassVar[dict] = {
-        "init_size": (0, None),
-        "init_floor": (0, None),
-        "min_size": (4, None),
-        "memory": (1, None),
-        "archive_rate": (0, None),
-        "p_best": (0, 1),
-        "patience": (1, None),
-    }
-    _open: ClassVar[frozenset] = frozenset({"init_size", "p_best"})
-    _choices: ClassVar[dict] = {"variant": ("lshade", "jso")}
+    variant: str = option(
+        "lshade",
+        choices=("lshade", "jso"),
+        doc=(
+            '``"lshade"`` (Tanabe & Fukunaga 2014) or ``"jso"`` (Brest et al. 2017); the default chosen '
+            "on COCO's ``bbob`` training instances 4 to 10 (below)."
+        ),
+    )
+    init_size: float | None = option(
+        5.0,
+        low=0,
+        open_low=True,
+        doc=(
+            "initial population as a multiple of the dimension, or None for the variant's own (L-SHADE: "
+            "18 d; jSO: 25 ln(d) sqrt(d)); the default, 5, chosen on ``bbob``'s training instances 4 to "
+            "10 (below)."
+        ),
+    )
+    init_floor: int = option(
+        25,
+        low=0,
+        doc=(
+            "the initial population is at least this many points; the default, 25, chosen on ``bbob``'s "
+            "training instances 4 to 10 (below)."
+        ),
+    )
+    min_size: int = option(4, low=4, doc="final population of the linear size reduction (both papers': 4).")
+    memory: int | None = option(
+        None, low=1, doc="success-history size H (None: the variant's own, 6 for L-SHADE, 5 for jSO)."
+    )
+    archive_rate: float | None = option(
+        1.0,
+        low=0,
+        doc=(
+            "external archive size over the population size (None: the variant's own, 2.6 for L-SHADE, "
+            "1.0 for jSO). The default, 1.0 (jSO's), chosen on ``bbob``'s training instances: in 2-D over "
+            "instances 4 to 15 it reached 0.905 of the targets against 0.873 with L-SHADE's 2.6; in 5 / "
+            "10 / 20-D over instances 4 to 6, 0.717 / 0.523 / 0.363 against 0.707 / 0.527 / 0.349 "
+            "(``results/tuning/de-i04-15-d2.csv``, ``de-i04-06-archive.csv``)."
+        ),
+    )
+    p_best: float | None = option(
+        None,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "share of the population the ``pbest`` is drawn from (L-SHADE 0.11; jSO decreases it linearly "
+            "from this value to half of it; None: 0.11 or 0.25)."
+        ),
+    )
+    cr_floor: bool | None = option(
+        None,
+        doc=(
+            "jSO's floors on CR (at least 0.7 in the first quarter of the budget, 0.6 in the second); "
+            "None: the variant's own (jSO yes, L-SHADE no)."
+        ),
+    )
+    restarts: bool = option(
+        True,
+        doc=(
+            "start again from a fresh population when the current one has collapsed (values or points "
+            "equal to 1e-12), while budget remains (not in the papers, which stop at their budget; not "
+            "tuned); rarely fires, as the population shrinks over the whole budget."
+        ),
+    )
+    patience: int | None = option(
+        None,
+        low=1,
+        doc=(
+            "also restart when the best has not improved (by more than 1e-12 relative) for this many "
+            "generations; None (the default): only on collapse. Tried on ``bbob``'s training instances 4 "
+            "to 10 in 2-D, where L-SHADE is weakest: 60 and 120 generations changed nothing (0.874 of the "
+            "targets), 30 lost (0.842)."
+        ),
+    )
 
     def _check(self) -> None:
         if self.init_size is not None and self.init_size < 1:

@@ -242,7 +242,8 @@ class TrajectoryProblem(BatchProblem):
         """Strict feasibility (N,) bool of per-kind worst violations ``worst`` (N, 4)."""
         return np.all(worst <= self.tolerances, axis=-1)
 
-    def _evaluate(self, X: np.ndarray) -> BatchEvaluation:
+    def judge(self, X: np.ndarray) -> BatchEvaluation:
+        """The batch judged per kind of constraint (:data:`VIOLATION_COLUMNS`), in one pass; see the base class."""
         f = self.evaluator.forward(X, repair=self.constraints == "repair")
         if self.monte_carlo is not None:
             cost = self.monte_carlo(np.where(np.isfinite(f.cost)[:, None], f.inputs, np.nan))

@@ -146,7 +146,7 @@ def check_record(name: str, rec: dict[str, Any], scenario=None) -> None:
         raise GlobalcoopError(f"best_known: the record for {name!r} was made for a different scenario definition")
     U = np.asarray(rec["U"], dtype=float)
     pr = TrajectoryProblem(sc, "penalty")
-    ev = pr.evaluate_full(U[None])
+    ev = pr.evaluate(U[None])
     if not ev.feasible[0]:
         raise GlobalcoopError(f"best_known: the record for {name!r} is not strictly feasible")
     if not math.isclose(float(ev.cost[0]), float(rec["cost"]), abs_tol=1e-9):

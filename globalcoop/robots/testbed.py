@@ -279,7 +279,7 @@ def _draw(fam: Family, rng: np.random.Generator, name: str) -> Scenario | None:
             pr = TrajectoryProblem(sc, mode)
         except ScenarioError:
             return None
-        if not pr.evaluate_full(pr.from_full(U)[None]).feasible[0]:
+        if not pr.evaluate(pr.from_full(U)[None]).feasible[0]:
             return None
     return sc
 

@@ -31,9 +31,7 @@ __version__ = "1.2.3"
 
 @dataclass(frozen=True)
 class RandomSearchOptions(gc.Options):
-    batch: int = 16
-
-    _ranges = {"batch": (1, None)}
+    batch: int = gc.option(16, low=1, doc="points a batch; not tuned")
 
 
 @gc.register_method("random-search", RandomSearchOptions, "uniform random search (a user's plugin)", replace=True)

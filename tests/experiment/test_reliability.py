@@ -536,8 +536,8 @@ def test_empty_batches_give_empty_answers():
     assert ev.cost_batch(empty).shape == (0,)
     assert ev.violations_batch(empty).shape == (0, 4) == ev.worst_violations_batch(empty).shape
     pr = gc.TrajectoryProblem(sc)
-    obj, viol = pr.evaluate_batch(np.zeros((0, pr.n_var)))
-    assert obj.shape == viol.shape == (0,) and pr.nfev == 0
+    ev = pr.evaluate(np.zeros((0, pr.n_var)))
+    assert ev.objective.shape == ev.violation.shape == (0,) and pr.nfev == 0
 
 
 def test_minimize_refuses_bad_starts_and_seeds_and_never_calls_nan_a_success():

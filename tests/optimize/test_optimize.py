@@ -281,18 +281,18 @@ def test_strict_tolerances_are_settable_and_checked():
     U = np.array(sc.initial_guess("straight")).reshape(sc.n_segments, sc.n_robots, 2)
     U[3, 0, 0] += 5e-5  # robot 1 overshoots its goal by 5e-4 m
     pr = TrajectoryProblem(sc, "penalty")
-    assert not pr.evaluate_full(U.reshape(1, -1)).feasible[0]
+    assert not pr.evaluate(U.reshape(1, -1)).feasible[0]
     loose = TrajectoryProblem(sc, "penalty", eq_tol=1e-3)
-    assert loose.evaluate_full(U.reshape(1, -1)).feasible[0]
+    assert loose.evaluate(U.reshape(1, -1)).feasible[0]
     assert oracle_strictly_feasible(sc, U.reshape(-1), eq_tol=1e-3)
     assert not oracle_strictly_feasible(sc, U.reshape(-1))
     rep = TrajectoryProblem(sc, "repair")
     x = np.array(rep.initial_guess())
     x[2], x[8] = sc.v_max + 2e-8, 0.0  # robot 2: 2e-8 m/s too fast in segment 1, then waits in segment 2
-    assert not rep.evaluate_full(x[None]).feasible[0]
+    assert not rep.evaluate(x[None]).feasible[0]
     assert oracle_worst_violations(sc, rep.to_full(x[None])[0])[0] == pytest.approx(2e-8, rel=1e-6)
     assert rep.worst_violations(x[None])[0, 0] == pytest.approx(2e-8, rel=1e-6)
-    assert TrajectoryProblem(sc, "repair", ineq_tol=1e-7).evaluate_full(x[None]).feasible[0]
+    assert TrajectoryProblem(sc, "repair", ineq_tol=1e-7).evaluate(x[None]).feasible[0]
 
     for bad in (-1.0, float("nan"), "x"):
         with pytest.raises(ValueError, match="ineq_tol"):
@@ -303,3 +303,36 @@ def test_strict_tolerances_are_settable_and_checked():
         gc.minimize(gc.FunctionProblem(sphere, BOX), "cmaes", budget=10, seed=0, eq_tol=1e-3)
     r = gc.minimize(sc, "slsqp", budget=300, seed=0, eq_tol=1e-3, ineq_tol=1e-6)
     assert r.feasible
+
+
+def test_options_carry_their_checks_and_documentation_and_the_hybrid_reads_cmaes_own():
+    from dataclasses import dataclass
+
+    from globalcoop.optimize.evolution import CMAOptions
+    from globalcoop.optimize.gradient import HybridOptions, SLSQPOptions
+
+    # the hybrid's sigma0, popsize and maxiter are CMA-ES's and SLSQP's fields: defaults, checks and texts
+    for mine, theirs, name in (
+        (HybridOptions, CMAOptions, "sigma0"),
+        (HybridOptions, CMAOptions, "popsize"),
+        (HybridOptions, SLSQPOptions, "maxiter"),
+    ):
+        assert getattr(mine(), name) == getattr(theirs(), name)
+        assert gc.optimize.options.field_doc(mine, name) == gc.optimize.options.field_doc(theirs, name) != ""
+    with pytest.raises(ValueError, match="sigma0"):
+        HybridOptions(sigma0=0.0)  # (0, 1], as CMA-ES's
+    # a subclass that only changes a default keeps its base's checks
+    with pytest.raises(ValueError, match="restarts"):
+        gc.optimize.evolution.CMAIPOPOptions(restarts="sometimes")
+    # the docstring's Attributes section is written from the fields
+    assert "sigma0 : float, default 0.055" in CMAOptions.__doc__
+
+    with pytest.warns(DeprecationWarning, match="_ranges"):
+
+        @dataclass(frozen=True)
+        class Legacy(gc.Options):
+            batch: int = 16
+            _ranges = {"batch": (1, None)}  # noqa: RUF012  (the former form, still honoured)
+
+    with pytest.raises(ValueError, match="batch"):
+        Legacy(batch=0)

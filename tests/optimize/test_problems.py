@@ -180,7 +180,7 @@ def test_a_trajectory_problem_goes_out_to_pymoos_ga_and_comes_back_strictly_feas
     start = np.vstack([prob.initial_guess(), prob.random_starts(np.random.default_rng(0), 19)])
     res = pymoo_minimize(gc.to_pymoo(prob), GA(pop_size=20, sampling=start), ("n_eval", 400), seed=1)
     assert res.X is not None and prob.nfev == 400
-    ev = prob.evaluate_rows(res.X[None])
+    ev = prob.evaluate(res.X[None])
     assert ev.feasible[0] and float(ev.cost[0]) == pytest.approx(float(res.F[0]))
 
 
@@ -203,7 +203,7 @@ BAD = [
     (lambda: gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, ineq=lambda X: X[0]), "ineq"),
     (
         lambda: (
-            gc.FunctionProblem(f, BOX, eq=lambda X: np.zeros((len(X), 2))).evaluate_rows(np.zeros((3, 3)))
+            gc.FunctionProblem(f, BOX, eq=lambda X: np.zeros((len(X), 2))).evaluate(np.zeros((3, 3)))
             if False
             else gc.minimize(f, "cmaes", bounds=BOX, budget=10, seed=0, eq=lambda X: np.zeros(5))
         ),
@@ -501,3 +501,19 @@ def test_without_slack_a_gradient_method_ends_inside_g6_not_on_its_far_side():
         r = gc.minimize(gc.get_problem("pymoo:g6"), method, budget=1500, seed=1)
         assert r.feasible and max(r.violations.values()) == 0.0, method
         assert r.fun >= lib_optimum - 1e-9 * abs(lib_optimum), method
+
+
+@pytest.mark.parametrize("name", ["evaluate_batch", "evaluate_full", "evaluate_rows"])
+def test_the_former_evaluation_verbs_warn_and_count_as_evaluate_does(name):
+    X = np.array([[0.5, -0.25, 0.0], [2.0, 0.0, 0.0]])
+    pr = gc.FunctionProblem(lambda X: (X**2).sum(axis=1), BOX, ineq=lambda X: X[:, :1] - 1.0)
+    with pytest.warns(DeprecationWarning, match=f"{name} is deprecated.*evaluate"):
+        old = getattr(pr, name)(X)
+    new = pr.evaluate(X)
+    assert pr.nfev == 4
+    got = old if name == "evaluate_batch" else (old.objective, old.violation)
+    np.testing.assert_array_equal(got[0], new.objective)
+    np.testing.assert_array_equal(got[1], new.violation)
+    assert list(new.feasible) == [True, False]
+    pr.evaluate(X, count=False)
+    assert pr.nfev == 4

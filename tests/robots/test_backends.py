@@ -109,7 +109,7 @@ def test_repair_in_the_kernel_agrees_with_the_closed_form(n):
     b = gc.TrajectoryProblem(sc, "repair", backend="numba")
     X = inputs(sc, np.random.default_rng(n), 6)[:, : a.n_var]
     np.testing.assert_allclose(b.to_full(X), a.to_full(X), rtol=0, atol=1e-10)
-    ea, eb = a.evaluate_rows(X), b.evaluate_rows(X)
+    ea, eb = a.evaluate(X), b.evaluate(X)
     # random free segments can ask the solved one for hundreds of m/s, where the cost is steep in the inputs
     np.testing.assert_allclose(eb.cost, ea.cost, rtol=1e-8, atol=1e-9)
     np.testing.assert_allclose(eb.violation, ea.violation, rtol=0, atol=1e-10)

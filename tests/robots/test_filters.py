@@ -105,11 +105,11 @@ def test_monte_carlo_objective_is_deterministic_for_its_seed():
     b = gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", trials=20, seed=3)
     c = gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", trials=20, seed=4)
     X = np.vstack([a.initial_guess(), a.random_starts(np.random.default_rng(1), 4)])
-    fa = a.evaluate_full(X).cost
+    fa = a.evaluate(X).cost
     # the same candidates in another order and batch give the same values, bit for bit
-    fb = np.concatenate([b.evaluate_full(X[::-1][:2]).cost, b.evaluate_full(X[::-1][2:]).cost])[::-1]
+    fb = np.concatenate([b.evaluate(X[::-1][:2]).cost, b.evaluate(X[::-1][2:]).cost])[::-1]
     assert np.array_equal(fa, fb) and np.all(np.isfinite(fa))
-    assert not np.array_equal(fa, c.evaluate_full(X).cost)
+    assert not np.array_equal(fa, c.evaluate(X).cost)
     # every evaluation runs `trials` simulations and is counted as one evaluation
     assert a.nfev == 5 and a.simulations == 100
 
@@ -122,7 +122,7 @@ def test_monte_carlo_objective_is_the_empirical_criterion_of_validate():
     noise = Noise.draw(sc, 30, np.random.default_rng(np.random.SeedSequence(11)))
     err = simulate(sc, U[None], noise, filter="ukf").errors[0]
     e = err - err.mean(axis=0)
-    assert prob.evaluate_full(U[None]).cost[0] == pytest.approx(np.linalg.slogdet(e.T @ e / 29)[1], abs=1e-10)
+    assert prob.evaluate(U[None]).cost[0] == pytest.approx(np.linalg.slogdet(e.T @ e / 29)[1], abs=1e-10)
     assert prob.monte_carlo.filter == "ukf" and not prob.has_smooth_constraints
 
 

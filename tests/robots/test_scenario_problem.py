@@ -172,14 +172,15 @@ def test_penalty_and_repair_objectives_and_counting():
         x0 = pr.initial_guess()
         rng = np.random.default_rng(1)
         X = np.vstack([x0, rng.uniform(pr.lower, pr.upper, (5, pr.n_var))])
-        obj, viol = pr.evaluate_batch(X)
+        e = pr.evaluate(X)
+        obj, viol = e.objective, e.violation
         U = pr.to_full(X)
         cost, v4 = ev.evaluate(U)
         np.testing.assert_allclose(viol, v4.sum(axis=1))
         np.testing.assert_allclose(obj, cost + 10.0 * v4.sum(axis=1))
         assert viol[0] == 0 and obj[0] == pytest.approx(-54.11953189, abs=1e-8)
         assert pr.nfev == 6
-        pr.evaluate_batch(X[:2])
+        pr.evaluate(X[:2])
         assert pr.nfev == 8
         np.testing.assert_array_equal(pr.from_full(pr.to_full(X)), X)
     np.testing.assert_allclose(pr.upper[:2], [0.5, 1.0])
@@ -249,12 +250,12 @@ def test_smooth_constraint_jacobians_match_central_differences(mode, name):
 
 def test_function_problem_contract():
     pr = FunctionProblem(lambda X: (X**2).sum(axis=1), (np.full(3, -1.0), np.ones(3)))
-    obj, viol = pr.evaluate_batch(np.zeros((4, 3)))
-    assert obj.shape == viol.shape == (4,) and pr.nfev == 4
+    e = pr.evaluate(np.zeros((4, 3)))
+    assert e.objective.shape == e.violation.shape == (4,) and pr.nfev == 4
     with pytest.raises(ValueError, match="bounds"):
         FunctionProblem(lambda X: X[:, 0], ([0, 0], [1]))
     with pytest.raises(ValueError, match="X"):
-        pr.evaluate_batch(np.zeros((2, 4)))
+        pr.evaluate(np.zeros((2, 4)))
 
 
 @pytest.mark.parametrize("mode", ["repair", "penalty"])
@@ -273,7 +274,7 @@ def test_gradient_path_and_batch_path_agree_on_cost_and_feasibility(mode):
         U[-2, 0, 1] = 0.0
         xd = pr.from_full(U.reshape(-1)) if mode == "penalty" else rep.from_full(U.reshape(-1))
         xd = np.clip(xd, pr.lower, pr.upper)
-        ev = pr.evaluate_full(xd[None])
+        ev = pr.evaluate(xd[None])
         sm = pr.smooth_constraints(xd)
         assert sm.feasible == bool(ev.feasible[0])
         assert sm.cost == ev.cost[0] or (np.isinf(sm.cost) and np.isinf(ev.cost[0]))

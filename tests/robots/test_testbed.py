@@ -148,7 +148,7 @@ def test_every_committed_record_marked_feasible_is_strictly_feasible(experiment)
     for name, rs in by_scenario.items():
         sc = gc.get_scenario(name)
         # every record, with the compiled evaluator in one batch (itself checked against the oracle elsewhere)
-        ev = gc.TrajectoryProblem(sc, "penalty").evaluate_full(np.array([r["x"] for r in rs], dtype=float))
+        ev = gc.TrajectoryProblem(sc, "penalty").evaluate(np.array([r["x"] for r in rs], dtype=float))
         bad = [(r["method"], r["seed"]) for r, ok in zip(rs, ev.feasible, strict=True) if not ok]
         assert not bad, (name, bad[:3])
         np.testing.assert_allclose(ev.cost, [r["fun"] for r in rs], rtol=0, atol=1e-8)
