@@ -59,6 +59,7 @@ _DOMAIN = {
     ),
     "robots.targets": ("best_known",),
     "robots.refine": ("plan_then_refine",),
+    "robots.replan": ("Replanner", "replan"),
     "robots.testbed": ("families", "instances"),
 }
 #: The experiment's public names (the layer above the domain).
@@ -119,6 +120,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as if imported eagerl
     from .robots.montecarlo import Validation, validate  # noqa: F401
     from .robots.problem import TrajectoryProblem  # noqa: F401
     from .robots.refine import plan_then_refine  # noqa: F401
+    from .robots.replan import Replanner, replan  # noqa: F401
     from .robots.scenario import (  # noqa: F401
         Scenario,
         get_scenario,

@@ -20,7 +20,8 @@ def oracle_run(sc, U):
     n, m, dt = sc.n_robots, sc.n_segments, sc.dt
     V, w = unpack(U, n, m)
     x = np.array(sc.starts, dtype=float).copy()
-    P = np.diag(np.tile(np.asarray(sc.p0_std) ** 2, n))
+    # a full initial covariance if the scenario has one (a horizon continued from a ranging), else p0_std's
+    P = np.array(sc.p0_cov, dtype=float) if sc.p0_cov is not None else np.diag(np.tile(np.asarray(sc.p0_std) ** 2, n))
     Q1 = np.diag([sc.sigma_v**2, sc.sigma_w**2])
     Q = np.zeros((2 * n, 2 * n))
     for r in range(n):

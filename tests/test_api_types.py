@@ -59,6 +59,21 @@ CALLS = {
     "load_scenario": (gc.load_scenario, {"path": "nonexistent.toml"}),
     "make_formation": (gc.make_formation, {"n": 2, "m": 3, "shape": "circle", "seed": 0}),
     "method_options": (gc.method_options, {"name": "cmaes"}),
+    "option": (gc.option, {"default": 1, "low": 0, "high": 2, "open_low": False, "choices": None, "doc": "x"}),
+    "replan": (
+        gc.replan,
+        {
+            "scenario": CASE1,
+            "U": U1,
+            "segment": 0,
+            "estimate": np.ravel(CASE1.starts),
+            "covariance": CASE1.P0,
+            "method": "slsqp",
+            "budget": 0,
+            "seed": 0,
+            "options": None,
+        },
+    ),
     "minimize": (
         gc.minimize,
         {
@@ -138,7 +153,7 @@ CALLS = {
 # arguments whose callable is not called at once (the call it would make is where it is checked)
 DEFERRED = {("register_guess", "maker"), ("register_problem", "factory"), ("register_scenario", "factory")}
 # a path of the wrong type is its own test below (the valid call's file does not exist)
-SKIP = {("load_experiment", "path"), ("load_scenario", "path")}
+SKIP = {("load_experiment", "path"), ("load_scenario", "path"), ("option", "default")}  # any default is a default
 # calls whose valid form would do real work or register a name: the sweep alone calls them
 NOT_CALLED = {
     "load_experiment",

@@ -44,6 +44,9 @@ DOMAIN = (
     "_lanes",
     "robots.testbed",
     "robots.targets",
+    "robots.guesses",
+    "robots.outputs",
+    "robots.replan",
 )
 MAX_LINES = 700
 #: Names with a leading underscore that their library documents as public (a worker's hard exit)

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .._checks import choice, integer, number
+from .._checks import boolean, choice, instance, integer, number
 from ..errors import GlobalcoopError
 
 __all__ = ["Options", "allowed_values", "field_doc", "inherited", "option"]
@@ -64,15 +64,23 @@ def option(
 
     Examples
     --------
-    >>>     >>> import globalcoop as gc
+    >>> from dataclasses import dataclass
+    >>> import globalcoop as gc
     >>> @dataclass(frozen=True)
     ... class RandomOptions(gc.Options):
     ...     batch: int = gc.option(16, low=1, doc="points a batch (not tuned)")
     >>> RandomOptions(batch=0)
     Traceback (most recent call last):
     ...
-    globalcoop.errors.GlobalcoopError: batch must be >= 1, got 0
+    globalcoop.errors.GlobalcoopError: batch: must be a finite number >= 1, got 0
     """
+    for name, bound in (("low", low), ("high", high)):
+        if bound is not None:
+            number(bound, f"option: {name}")
+    boolean(open_low, "option: open_low")
+    if choices is not None:
+        instance(choices, "option: choices", tuple, "a tuple of the allowed values")
+    instance(doc, "option: doc", str, "text (str)")
     meta = {"low": low, "high": high, "open_low": bool(open_low), "choices": choices, "doc": str(doc)}
     return dataclasses.field(default=default, metadata=meta)
 

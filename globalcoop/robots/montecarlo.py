@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import joblib
@@ -188,11 +189,15 @@ class Trials:
     covariances : ndarray, shape (N, T, 3n, 3n)
         The filter's final ``P``.
     estimates : ndarray, shape (N, T, 3n)
+    separation : ndarray, shape (N, T), or None
+        The smallest true distance between two robots at any ranging [m]
+        (what the separation constraint bounds in truth).
     """
 
     errors: np.ndarray
     covariances: np.ndarray
     estimates: np.ndarray
+    separation: np.ndarray | None = None
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -213,7 +218,15 @@ def _track(est: np.ndarray, ref: np.ndarray, V, w, sc: Scenario):
     return np.clip(Vc, -sc.v_max, sc.v_max), np.clip(wc, -sc.turn_bound, sc.turn_bound)
 
 
-def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "ekf", tracking: bool = False) -> Trials:
+def simulate(
+    scenario: Scenario,
+    U: np.ndarray,
+    noise: Noise,
+    *,
+    filter: str = "ekf",
+    tracking: bool = False,
+    replan: Callable | None = None,
+) -> Trials:
     """Run a filter on ``T`` noisy realisations of each of ``N`` trajectories, with the same draws for all.
 
     Parameters
@@ -227,6 +240,13 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
     tracking : bool
         Follow each planned path with a feedback law on the estimated pose
         instead of replaying its inputs open-loop.
+    replan : callable, optional
+        Receding horizon (:class:`~globalcoop.robots.replan.Replanner`): after
+        the ranging that ends segment ``j`` (all but the last),
+        ``replan(scenario, j, est, P, V, w)`` gets the filter's estimates (N, T, 3n),
+        covariances (N, T, 3n, 3n) and every trial's inputs ``V``, ``w``
+        (N, T, m, n), and returns the inputs each trial drives from there on.
+        Not with ``tracking``.
 
     Returns
     -------
@@ -234,6 +254,8 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
         Leading shape ``(N, T)``. A trial whose filter broke down (a range
         of zero, a covariance no longer positive definite) has NaN errors.
     """
+    if replan is not None and tracking:
+        raise GlobalcoopError("replan: a replanned trajectory is driven open-loop; tracking must be false")
     sc = scenario
     update = UPDATES[filter]
     U = np.asarray(U, dtype=float)
@@ -251,12 +273,16 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
     q = (sc.sigma_v**2, sc.sigma_w**2)
     r_idx, s_idx = np.where(~np.eye(n, dtype=bool))  # ordered pairs, independent noise
     broken = np.zeros((N, T), dtype=bool)
+    separation = np.full((N, T), np.inf)
+    per_trial = False  # inputs (N, m, n) shared by the trials, until a replanning gives each trial its own
     k = 0
     for j, steps in enumerate(sc.steps):
-        Vj, wj = V[:, j], w[:, j]
+        Vj, wj = (V[:, :, j], w[:, :, j]) if per_trial else (V[:, j], w[:, j])
         for _ in range(steps):
             if tracking:
                 Vc, wc = _track(est.reshape(N, T, n, 3), plan[k], Vj, wj, sc)
+            elif per_trial:
+                Vc, wc = Vj, wj
             else:
                 Vc, wc = Vj[:, None], wj[:, None]
             e = noise.odometry[:, k] * sd  # (T, n, 2)
@@ -264,7 +290,9 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
             truth = euler_step(truth, Vc + e[..., 0], wc + e[..., 1], dt)
             est, P = predict(est, P, Vc, wc, dt, q)
             k += 1
-        z = ranges(truth, r_idx, s_idx) + sc.sigma_range * noise.ranges[:, j]
+        true_ranges = ranges(truth, r_idx, s_idx)
+        separation = np.minimum(separation, true_ranges.min(axis=-1))
+        z = true_ranges + sc.sigma_range * noise.ranges[:, j]
         try:
             est, P = update(est, P, z, r_idx, s_idx, sc.sigma_range**2)
         except np.linalg.LinAlgError:  # one trial's covariance broke (UKF's factor): the others go on
@@ -273,10 +301,15 @@ def simulate(scenario: Scenario, U: np.ndarray, noise: Noise, *, filter: str = "
         if bad.any():  # keep the arithmetic finite; the trial is reported as broken
             broken |= bad
             est[bad], P[bad] = x0, sc.P0
+        if replan is not None and j < sc.n_segments - 1:
+            if not per_trial:
+                V, w = (np.broadcast_to(a[:, None], (N, T, *a.shape[1:])).copy() for a in (V, w))
+                per_trial = True
+            V, w = replan(sc, j, np.where(broken[..., None], np.nan, est), P, V, w)
     err = truth.reshape(N, T, d) - est
     err[..., 2::3] = _wrap(err[..., 2::3])
     err[broken] = np.nan
-    return Trials(err, P, est)
+    return Trials(err, P, est, separation)
 
 
 def _update_each(update, est, P, z, r_idx, s_idx, var):
@@ -365,9 +398,9 @@ class MonteCarloObjective:
         return out
 
 
-def _chunk(sc: Scenario, U: np.ndarray, trials: int, ss: np.random.SeedSequence, filter: str, tracking: bool):
+def _chunk(sc: Scenario, U: np.ndarray, trials: int, ss: np.random.SeedSequence, filter: str, tracking: bool, replan):
     noise = Noise.draw(sc, trials, np.random.default_rng(ss))
-    sim = simulate(sc, U[None], noise, filter=filter, tracking=tracking)
+    sim = simulate(sc, U[None], noise, filter=filter, tracking=tracking, replan=replan)
     return sim.errors[0], sim.covariances[0], sim.estimates[0]
 
 
@@ -398,6 +431,7 @@ def validate(
     tracking: bool = False,
     filter: str = "ekf",
     bootstrap: int = 500,
+    replan: Callable | None = None,
 ) -> Validation:
     """Monte-Carlo check of a trajectory with a real filter.
 
@@ -418,6 +452,11 @@ def validate(
         The ranging update (:mod:`globalcoop.filters`); all share the EKF prediction.
     bootstrap : int
         Bootstrap resamples for the intervals.
+    replan : Replanner, optional
+        Drive with receding-horizon replanning from the filter's estimate
+        after every ranging (:class:`~globalcoop.robots.replan.Replanner`)
+        instead of the fixed inputs ``U``; the same draws either way, so the
+        two validations are paired trial by trial.
 
     Returns
     -------
@@ -449,7 +488,7 @@ def validate(
     ss = seed_sequence(seed)
     sizes = [CHUNK] * (trials // CHUNK) + ([trials % CHUNK] if trials % CHUNK else [])
     children = ss.spawn(len(sizes) + 1)
-    calls = [(scenario, U, t, c, filter, tracking) for t, c in zip(sizes, children, strict=False)]
+    calls = [(scenario, U, t, c, filter, tracking, replan) for t, c in zip(sizes, children, strict=False)]
     if n_jobs == 1:
         parts = [_chunk(*a) for a in calls]
     else:

@@ -87,6 +87,13 @@ class Scenario:
         Label used in records and reports.
     source : str
         Where the scenario came from (a file path or ``"builtin"``), quoted in errors.
+    p0_cov : array_like, shape (3n, 3n), optional
+        A full initial covariance in place of ``diag(p0_std^2)`` per robot: a
+        filter's covariance after some rangings, from which the rest of a plan
+        is computed again (:func:`globalcoop.replan`). Symmetric, positive
+        definite. ``p0_std`` still draws the truth's start in a simulation.
+        Such a horizon starts at a ranging already made, so its starts need
+        not be ``rho_min`` apart (the model bounds separation at rangings).
     """
 
     dt: float
@@ -102,6 +109,7 @@ class Scenario:
     goals: np.ndarray
     name: str = "scenario"
     source: str = "<memory>"
+    p0_cov: np.ndarray | None = None
     steps: tuple[int, ...] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -183,13 +191,16 @@ class Scenario:
         gap = np.linalg.norm(starts[:, None, :2] - starts[None, :, :2], axis=-1)
         gap[np.diag_indices(len(starts))] = np.inf
         r, s = np.unravel_index(np.argmin(gap), gap.shape)
-        if gap[r, s] < self.rho_min:
+        # a horizon continued from a ranging (p0_cov given) starts where that ranging left the robots
+        if gap[r, s] < self.rho_min and self.p0_cov is None:
             raise fail(
                 "robots",
                 f"robots {r + 1} and {s + 1} start {gap[r, s]:.6g} m apart, closer than rho_min = {self.rho_min}",
             )
         object.__setattr__(self, "starts", _frozen(starts))
         object.__setattr__(self, "goals", _frozen(goals))
+        if self.p0_cov is not None:
+            object.__setattr__(self, "p0_cov", _frozen(_covariance(self.p0_cov, 3 * len(starts), fail)))
         reach = self.v_max * self.horizon
         dist = np.linalg.norm(goals - starts[:, :2], axis=1)
         far = int(np.argmax(dist))
@@ -223,7 +234,9 @@ class Scenario:
 
     @property
     def P0(self) -> np.ndarray:
-        """Initial covariance, shape (3n, 3n), block-diagonal over robots."""
+        """Initial covariance, shape (3n, 3n): ``p0_cov`` if given, else block-diagonal over robots."""
+        if self.p0_cov is not None:
+            return np.array(self.p0_cov)
         return np.diag(np.tile(self.p0_std**2, self.n_robots))
 
     @property
@@ -306,7 +319,7 @@ class Scenario:
             "r_min": self.r_min,
             "rho_min": self.rho_min,
             "robots": [{"start": s.tolist(), "goal": g.tolist()} for s, g in zip(self.starts, self.goals, strict=True)],
-        }
+        } | ({"p0_cov": self.p0_cov.tolist()} if self.p0_cov is not None else {})
 
     def __repr__(self) -> str:
         return f"Scenario(name={self.name!r}, n={self.n_robots}, m={self.n_segments}, steps={self.steps}, dt={self.dt})"
@@ -326,7 +339,24 @@ _INIT_FIELDS = (
     "goals",
     "name",
     "source",
+    "p0_cov",
 )
+
+
+def _covariance(a: Any, d: int, fail) -> np.ndarray:
+    """``a`` as a symmetric positive-definite (d, d) matrix, or the scenario's error naming ``p0_cov``."""
+    if not _is_numeric_seq(a) or np.shape(a) != (d, d):
+        raise fail("p0_cov", f"expected a ({d}, {d}) matrix of numbers, got shape {np.shape(a)}")
+    C = np.array(a, dtype=float)
+    if not np.all(np.isfinite(C)):
+        raise fail("p0_cov", "must be finite")
+    if not np.allclose(C, C.T, rtol=1e-9, atol=0.0):
+        raise fail("p0_cov", "must be symmetric")
+    try:
+        np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        raise fail("p0_cov", "must be positive definite") from None
+    return 0.5 * (C + C.T)
 
 
 def _is_numeric_seq(a: Any) -> bool:
@@ -497,7 +527,7 @@ _REQUIRED = (
     "rho_min",
     "robots",
 )
-_OPTIONAL = ("name",)
+_OPTIONAL = ("name", "p0_cov")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -582,6 +612,7 @@ def scenario_from_dict(data: dict[str, Any], *, source: str, default_name: str =
         goals=[r["goal"] for r in robots],
         name=name,
         source=source,
+        p0_cov=data.get("p0_cov"),
     )
 
 
