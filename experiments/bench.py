@@ -304,8 +304,8 @@ class _Split:
         import dataclasses
         import functools
 
-        from globalcoop import evaluator
         from globalcoop.optimize import base
+        from globalcoop.robots import evaluator
 
         mod = sys.modules["globalcoop.optimize.minimize"]
         self.acc = {"evaluator": 0.0, "objective": 0.0, "solve": 0.0, "objective in solve": 0.0}
@@ -330,10 +330,20 @@ class _Split:
             return wrapper
 
         C = evaluator._CompiledEvaluator
-        for name in ("_forward_checked", "_repair_checked", "_gradient_checked", "_smooth_checked", "_forward"):
-            setattr(C, name, timed("evaluator", getattr(C, name)))
-        base.Objective.evaluate = timed("objective", base.Objective.evaluate)
-        base.Objective.smooth = timed("objective", base.Objective.smooth)
+        names = (
+            "_forward_checked",
+            "_repair_checked",
+            "_gradient_checked",
+            "_smooth_checked",
+            "_forward",
+            "smooth_values",
+        )
+        for name in names:
+            if hasattr(C, name):  # smooth_values: the batched form of _smooth_checked (not in older trees)
+                setattr(C, name, timed("evaluator", getattr(C, name)))
+        for name in ("evaluate", "smooth", "smooth_values"):
+            if hasattr(base.Objective, name):
+                setattr(base.Objective, name, timed("objective", getattr(base.Objective, name)))
         spec = mod.method_spec
         mod.method_spec = lambda name: dataclasses.replace(spec(name), solve=timed("solve", spec(name).solve))
 

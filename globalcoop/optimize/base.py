@@ -298,6 +298,47 @@ class Objective:
         self._after_batch()
         return sm
 
+    def smooth_values(self, X: np.ndarray) -> list[SmoothConstraints]:
+        """Values at every row of ``X`` (N, d) as ``N`` calls would give them, from one batched evaluation.
+
+        For a problem with smooth constraints, each row is ``smooth(x, jac=False)``; otherwise its objective
+        (``self(x[None])``) with no constraints. Rows are charged, recorded and reported to the callback one
+        by one in order, as ``N`` calls would be, so a run is the same whether its forward differences come
+        one point at a time or in batches. Rows past the budget are not evaluated: then, once the rows it
+        allowed are recorded, :class:`BudgetExhausted` is raised, where the call past the budget would raise.
+        """
+        X = np.asarray(X, dtype=float)
+        if self.problem.integers:
+            X = round_integers(X, self.problem)
+        take = min(len(X), self.remaining)
+        if take == 0:
+            if len(X):
+                raise BudgetExhausted
+            return []
+        self._check_deadline()
+        rows = X[:take]
+        if self.problem.has_smooth_constraints:
+            values = self.problem.smooth_values(rows)
+            cost = np.array([v.cost for v in values])
+            violation = np.array([v.violation for v in values])
+            objective = self.problem.penalised_value(cost, violation)
+            feasible = [v.feasible for v in values]
+        else:
+            ev = self.problem.evaluate(rows, count=False)
+            objective, cost, violation, feasible = ev.objective, ev.cost, ev.violation, ev.feasible
+            d, empty = rows.shape[1], np.zeros(0)
+            values = [
+                SmoothConstraints(float(f), 0.0, True, empty, empty, np.zeros((0, d)), empty, np.zeros((0, d)))
+                for f in objective
+            ]
+        for i in range(take):
+            self.problem.charge(1)
+            self._record_one(rows[i], float(objective[i]), float(cost[i]), float(violation[i]), bool(feasible[i]))
+            self._after_batch()
+        if take < len(X):
+            raise BudgetExhausted
+        return values
+
     def _check_deadline(self) -> None:
         """Both ways of evaluating stop here once the run's ``timeout_s`` has passed."""
         if self.deadline is not None and time.perf_counter() > self.deadline:

@@ -55,7 +55,8 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
         jac=(lambda x: view.at(x, True).grad) if exact else "2-point",
         bounds=Bounds(obj.lower, obj.upper),
         constraints=view.constraints(x0, exact),
-        options={"maxiter": opts.maxiter, "ftol": opts.ftol},
+        # without exact gradients, scipy's forward differences: each stencil one batch (the same points)
+        options={"maxiter": opts.maxiter, "ftol": opts.ftol} | ({} if exact else {"workers": view.batch_map}),
     )
     return int(res.nit), str(res.message)
 

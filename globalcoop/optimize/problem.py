@@ -354,6 +354,36 @@ class BatchProblem:
             float(F[0]), float(ev.violation[0]), bool(ev.feasible[0]), grad, G[0], G_jac, H[0], H_jac
         )
 
+    def smooth_values(self, X: np.ndarray) -> list[SmoothConstraints]:
+        """:meth:`smooth_constraints` without Jacobians at every row of ``X`` (N, d), from one batch (not counted).
+
+        The forward differences of the gradient methods ask for many points
+        at once; each row's values are those of ``smooth_constraints(x,
+        jac=False)`` (for functions whose rows do not depend on their batch).
+        A subclass that overrides :meth:`smooth_constraints` overrides this too.
+        """
+        X = self._check(X)
+        F, G, H = self._functions(X)
+        ev = self.evaluation(F, G, H)
+        d = X.shape[1]
+        return (
+            [
+                SmoothConstraints(
+                    float(F[i]),
+                    float(ev.violation[i]),
+                    bool(ev.feasible[i]),
+                    np.zeros(0),
+                    G[i],
+                    np.zeros((self.n_ieq, 0)),
+                    H[i],
+                    np.zeros((self.n_eq, 0)),
+                )
+                for i in range(len(F))
+            ]
+            if d
+            else []
+        )
+
     def smooth_charge(self, jac: bool) -> int:
         """Evaluations one :meth:`smooth_constraints` call costs: ``d + 1`` with forward-difference Jacobians."""
         return self.n_var + 1 if jac else 1

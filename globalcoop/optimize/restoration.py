@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
+from scipy.optimize._numdiff import approx_derivative
 
 from .base import BudgetExhausted, Objective
 from .outputs import SmoothConstraints
@@ -46,8 +47,38 @@ class SmoothView:
         self._cache[key] = (sm, jac)
         return sm
 
+    def prefetch(self, X: np.ndarray) -> None:
+        """Evaluate the rows of ``X`` (N, d) not cached yet as one batch, each charged as its own call would be."""
+        new: dict[bytes, np.ndarray] = {}
+        for x in X:
+            key = x.tobytes()
+            if key not in self._cache:
+                new.setdefault(key, x)
+        if new:
+            values = self.obj.smooth_values(np.array(list(new.values())))
+            for key, sm in zip(new, values, strict=True):
+                self._cache[key] = (sm, False)
+
+    def batch_map(self, fun, points) -> list:
+        """A map-like for scipy's finite differences (its ``workers``): every point of a stencil in one batch.
+
+        scipy calls ``workers(f, points)`` for the ``d`` points of a forward
+        difference; they are evaluated together (:meth:`prefetch`), then ``f``
+        reads each from the cache, so the run is the one it would be point by
+        point, in ``d`` times fewer calls.
+        """
+        X = np.array([np.asarray(p, dtype=float) for p in points])
+        if len(X):
+            self.prefetch(X)
+        return [fun(x) for x in X]
+
     def constraints(self, x0: np.ndarray, exact: bool, margin: float = 0.0) -> list[dict]:
-        """scipy's constraint dicts: ``ineq >= margin`` and ``eq == 0``, with exact Jacobians if ``exact``."""
+        """scipy's constraint dicts: ``ineq >= margin`` and ``eq == 0``, with exact Jacobians if ``exact``.
+
+        Without ``exact`` the Jacobians are scipy's own forward differences
+        (the same steps and bounds as SLSQP takes them), each stencil one
+        batch through :meth:`batch_map`.
+        """
         if not self.smooth:
             return []
         n_eq = self.at(x0, exact).eq.size
@@ -58,7 +89,20 @@ class SmoothView:
             cons[0]["jac"] = lambda x: self.at(x, True).ineq_jac
             if n_eq:
                 cons[1]["jac"] = lambda x: self.at(x, True).eq_jac
+        else:
+            for con in cons:
+                con["jac"] = self._differences(con["fun"])
         return cons
+
+    def _differences(self, fun):
+        """SLSQP's Jacobian of a constraint without one (scipy's ``cjac``: clip into the box, 2-point), batched."""
+        lower, upper = np.asarray(self.obj.lower, dtype=float), np.asarray(self.obj.upper, dtype=float)
+
+        def jac(x):
+            x = np.clip(x, lower, upper) if (x < lower).any() or (x > upper).any() else x
+            return approx_derivative(fun, x, method="2-point", bounds=(lower, upper), workers=self.batch_map)
+
+        return jac
 
 
 #: Margins on the smooth inequalities that the restoration tries in turn (their units: m^2/s^2 and m^2).

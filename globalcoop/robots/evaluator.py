@@ -249,6 +249,16 @@ class CostEvaluator:
         """
         return self._smooth_checked(np.asarray(x, dtype=float), repair, jac)
 
+    def smooth_values(self, X: np.ndarray, *, repair: bool = False) -> list[SmoothValues]:
+        """:meth:`smooth_constraints` without Jacobians at every row of ``X`` (N, d), one :class:`SmoothValues` a row.
+
+        The compiled backend answers from one batched pass, each row to the
+        bit as ``smooth_constraints(x, jac=False)`` (a row's pass does not
+        depend on its batch); the reference computes row by row.
+        """
+        X = self._check(X, repair)[0]
+        return [self._smooth_checked(x, repair, False) for x in X]
+
     def judge(
         self, cost: np.ndarray, violations: np.ndarray, worst: np.ndarray, tolerances: np.ndarray, weight: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
@@ -399,6 +409,21 @@ class _CompiledEvaluator(CostEvaluator):
         no_dpos, no_dlast, no_cols = self._no_jac
         g, g_jac = smooth_constraints_row(U[0], pos[0], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
         return SmoothValues(float(cost[0]), float(total[0].sum()), worst[0], no_dlast[0], g, g_jac, pos[0], no_dpos)
+
+    def smooth_values(self, X: np.ndarray, *, repair: bool = False) -> list[SmoothValues]:
+        X = self._check(X, repair)[0]
+        cost, pos, total, worst, U = self._compiled(X, repair=repair)
+        n, m = self.scenario.n_robots, self.scenario.n_segments
+        self._no_jac = self._no_jac or (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
+        no_dpos, no_dlast, no_cols = self._no_jac
+        rows = kernel_modules()[0].smooth_constraints_row
+        out = []
+        for i in range(len(cost)):  # the compiled algebra of _smooth_checked, row by row on the batch's pass
+            g, g_jac = rows(U[i], pos[i], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
+            out.append(
+                SmoothValues(float(cost[i]), float(total[i].sum()), worst[i], no_dlast[0], g, g_jac, pos[i], no_dpos)
+            )
+        return out
 
     def judge(self, cost, violations, worst, tolerances, weight):
         # one call where numpy takes twenty

@@ -307,7 +307,13 @@ class TrajectoryProblem(BatchProblem):
         meets them by construction). Without ``jac`` the Jacobians are empty
         (``(k, 0)``) and only the real pass is made.
         """
-        sm = self.evaluator.smooth_constraints(x, repair=self.constraints == "repair", jac=jac)
+        return self._contract(self.evaluator.smooth_constraints(x, repair=self.constraints == "repair", jac=jac))
+
+    def smooth_values(self, X: np.ndarray) -> list[SmoothConstraints]:
+        """:meth:`smooth_constraints` without Jacobians at every row of ``X`` (N, d), from one batched pass."""
+        return [self._contract(sm) for sm in self.evaluator.smooth_values(X, repair=self.constraints == "repair")]
+
+    def _contract(self, sm) -> SmoothConstraints:
         feasible = bool((sm.worst <= self.tolerances).all()) and math.isfinite(sm.cost)
         h, h_jac = self._goal(sm.positions, sm.positions_jac)
         # the evaluator's inequalities are in scipy's sign (>= 0); the contract's G is their negation (exact)

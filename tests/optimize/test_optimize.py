@@ -336,3 +336,32 @@ def test_options_carry_their_checks_and_documentation_and_the_hybrid_reads_cmaes
 
     with pytest.raises(ValueError, match="batch"):
         Legacy(batch=0)
+
+
+@pytest.mark.parametrize("method", ["slsqp-fd", "sa"])
+@pytest.mark.parametrize("problem", ["case1", "rosenbrock-constrained"])
+def test_forward_differences_in_batches_are_the_point_by_point_run_to_the_bit(monkeypatch, method, problem):
+    from globalcoop.optimize.restoration import SmoothView
+
+    def make():
+        if problem == "case1":
+            return gc.get_scenario("case1")
+        f = lambda X: (100 * (X[:, 1:] - X[:, :-1] ** 2) ** 2 + (1 - X[:, :-1]) ** 2).sum(axis=1)  # noqa: E731
+        ring = lambda X: (X**2).sum(axis=1, keepdims=True) - 2.0  # noqa: E731
+        return gc.FunctionProblem(f, ([-2.0] * 5, [2.0] * 5), eq=ring, ineq=lambda X: X[:, :1] - 1.5)
+
+    sizes = []
+    real = gc.Objective.smooth_values
+
+    def counted(self, X):
+        sizes.append(len(X))
+        return real(self, X)
+
+    monkeypatch.setattr(gc.Objective, "smooth_values", counted)
+    batched = gc.minimize(make(), method, budget=3000, seed=2)
+    assert max(sizes) > 1  # the stencils came as batches
+    monkeypatch.setattr(SmoothView, "prefetch", lambda self, X: None)  # every point asked for on its own
+    alone = gc.minimize(make(), method, budget=3000, seed=2)
+    assert (batched.fun, batched.nfev, batched.nit) == (alone.fun, alone.nfev, alone.nit)
+    np.testing.assert_array_equal(batched.x, alone.x)
+    assert batched.history == alone.history
