@@ -249,16 +249,15 @@ def validate_instance(name: str, index: int, filt: str, plans: dict, plan: Plan,
 
 def check_robust(plan: Plan, runs: list[dict]) -> str:
     """The UKF open-loop figures on all 1,000 draws against results/robust's: the same to the bit?"""
-    robust = {
-        v["scenario"]: v for v in read_jsonl(ROBUST / "validation.jsonl") if v["filter"] == "ukf" and not v["tracking"]
-    }
+    robust: dict[str, dict] = {}  # every part of an instance's UKF open-loop validation (each on the same draws)
+    for v in read_jsonl(ROBUST / "validation.jsonl"):
+        if v["filter"] == "ukf" and not v["tracking"]:
+            part = {(t["arm"], t["seed"]): e for t, e in zip(v["trajectories"], v["empirical"], strict=True)}
+            robust.setdefault(v["scenario"], {}).update(part)
     worst, count = 0.0, 0
     for i, name in enumerate(plan.test):
-        v = robust.get(name)
-        if v is None:
-            continue
+        want = robust.get(name, {})
         sc = gc.get_scenario(name)
-        want = {(t["arm"], t["seed"]): e for t, e in zip(v["trajectories"], v["empirical"], strict=True)}
         plans = plans_of(name, runs, plan.seeds)
         keys = [("straight", -1)] + [(a, s) for a in ("planned", "unscented") for s in range(plan.seeds)]
         U = np.vstack([plans["straight"], plans["planned"], plans["unscented"]])
@@ -306,11 +305,12 @@ def tables(vals: list[dict]) -> dict[str, pd.DataFrame]:
             per.append({"scenario": v["scenario"], "filter": v["filter"], "arm": arm, **row.to_dict()})
         best = "planned" if mean["planned"] >= mean["unscented"] else "unscented"
         boot = {a: np.asarray(b) for a, b in v["boot"].items()}
-        for arm, base in (
-            ("replanned", best),
-            ("replanned", "planned"),
-            ("replanned", "unscented"),
-            ("replanned-unscented", "unscented"),
+        for arm, base, against in (
+            ("replanned", best, "best open-loop"),
+            ("replanned", "planned", "planned"),
+            ("replanned", "unscented", "unscented"),
+            ("replanned-unscented", "unscented", "unscented"),
+            ("replanned-unscented", best, "best open-loop"),
         ):
             if arm not in mean:
                 continue
@@ -324,7 +324,7 @@ def tables(vals: list[dict]) -> dict[str, pd.DataFrame]:
                     "scenario": v["scenario"],
                     "filter": v["filter"],
                     "arm": arm,
-                    "against": "best open-loop" if base == best and (arm, base) == ("replanned", best) else base,
+                    "against": against,
                     "base_arm": base,
                     "difference": d,
                     "lo": lo,
@@ -333,7 +333,7 @@ def tables(vals: list[dict]) -> dict[str, pd.DataFrame]:
                 }
             )
     per = pd.DataFrame(per)
-    cmp = pd.DataFrame(cmp_rows).drop_duplicates(["scenario", "filter", "arm", "against"])
+    cmp = pd.DataFrame(cmp_rows)
     cmp["holm_seeds"] = np.nan
     for _, g in cmp.groupby(["filter", "arm", "against"]):
         cmp.loc[g.index, "holm_seeds"] = holm(g.p_seeds.to_numpy())
@@ -434,13 +434,13 @@ def report(plan: Plan, chosen: dict, check: str) -> str:
     L += ["", markdown(t["truth"]), ""]
     L += ["## Per instance", ""]
     L.append(
-        "The replanned arm against the best open-loop arm: the difference of seed-mean gains, its 95% "
+        "Each replanned arm against the best open-loop arm: the difference of seed-mean gains, its 95% "
         "bootstrap interval over the trials, Wilcoxon's p over the seeds and Holm's over the instances."
     )
     c = t["comparisons"]
     c = c[c.against == "best open-loop"][
-        ["scenario", "filter", "base_arm", "difference", "lo", "hi", "p_seeds", "holm_seeds"]
-    ]
+        ["scenario", "filter", "arm", "base_arm", "difference", "lo", "hi", "p_seeds", "holm_seeds"]
+    ].sort_values(["filter", "arm", "scenario"], ascending=[False, True, True])
     L += ["", markdown(c), ""]
     statuses: Counter = Counter()
     for v in vals:
