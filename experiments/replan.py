@@ -1,6 +1,6 @@
 """Plans that keep their promise: replanning the rest of the plan from the filter's estimate at every ranging.
 
-    python experiments/replan.py            # train (if not done), validate, report: about 35 min on 2 cores
+    python experiments/replan.py            # train (if not done), validate, report: about 25 min on 2 cores
     python experiments/replan.py --quick    # a 2-minute rehearsal of every step, into /tmp/replan-quick
 
 Writes ``results/replan/``: ``training.csv`` and ``training.json`` (the replanning method and budget, chosen on

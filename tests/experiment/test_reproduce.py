@@ -13,20 +13,29 @@ only on the CPU that made them.
 
 Elementwise work is not CPU-proof either: numpy's float64 ``power``, ``exp``,
 ``log`` and the trigonometric ufuncs have AVX-512 code of their own, which
-rounds some arguments one ulp away from the AVX2 path, and ``np.dot`` is
-BLAS. The committed records were made on AVX-512 machines (x86-64-v4), where
-every cell below reproduces. On an AVX2-only machine (AMD EPYC, x86-64-v3,
-2026-12-22) ten of the twelve did, and the other two (``de-lshade`` and
-``ga`` on case2, both ending at -57.330236562475...) part from their records
-at the 14th digit of one cost after 2,928 evaluations. So the cells split:
-:data:`PORTABLE`, seen to reproduce on both, run everywhere; the rest run
-where numpy has AVX-512, as on the machines that made the records, and are
-skipped elsewhere with the reason.
+rounds some arguments one ulp away from the AVX2 path, and ``np.dot`` (in
+numpy and in the compiled kernels) is OpenBLAS, whose kernels are chosen by
+CPU model, not by instruction set. The committed records were made where
+numpy runs its AVX-512 code and OpenBLAS its SkylakeX kernels (x86-64-v4),
+and every cell below reproduces there. Elsewhere two did not: on an AVX2-only
+AMD EPYC (2026-12-22) ``de-lshade`` and ``ga`` on case2 part from their
+records at the 14th digit of one cost after 2,928 evaluations; on an AMD EPYC
+with AVX-512 for which OpenBLAS 0.3.30/0.3.31 picks its Haswell kernels
+(2026-12-24) ``ga`` reproduces and ``de-lshade`` ends 0.014 nats away, and
+with ``OPENBLAS_CORETYPE=SkylakeX`` both reproduce. So the cells split by
+what they need: :data:`PORTABLE` runs everywhere; :data:`NUMPY_AVX512` where
+numpy has AVX-512; :data:`BLAS_AVX512` where OpenBLAS also runs AVX-512
+kernels, in a child process with ``OPENBLAS_CORETYPE=SkylakeX`` where the
+CPU has AVX-512 and OpenBLAS chose otherwise; anything else is skipped with
+the reason.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -52,13 +61,14 @@ CELLS = [
 ]
 
 
-#: the cells that part from their records on x86-64-v3 (AVX2 only); the others reproduce there too
-AVX512_ONLY = {
-    ("paper", "case2", "straight", "de-lshade", "repair", 3),
-    ("paper", "case2", "straight", "ga", "repair", 2),
-}
+#: cells that reproduce only where numpy runs its AVX-512 ufuncs, as on the records' machines
+NUMPY_AVX512 = {("paper", "case2", "straight", "ga", "repair", 2)}
+#: cells that also need OpenBLAS's AVX-512 (SkylakeX) kernels, as on the records' machines
+BLAS_AVX512 = {("paper", "case2", "straight", "de-lshade", "repair", 3)}
 #: cells seen to reproduce bit for bit on x86-64-v4 (the records' machines) and on x86-64-v3
-PORTABLE = set(CELLS) - AVX512_ONLY
+PORTABLE = set(CELLS) - NUMPY_AVX512 - BLAS_AVX512
+#: OpenBLAS's names of its AVX-512 kernels (``openblas_get_corename``, read by threadpoolctl)
+AVX512_CORES = {"skylakex", "cooperlake", "sapphirerapids"}
 
 
 def _avx512() -> bool:
@@ -68,6 +78,15 @@ def _avx512() -> bool:
     except ImportError:  # a numpy without the table: unknown, treated as not
         return False
     return bool(__cpu_features__.get("AVX512_SKX"))
+
+
+def _blas_avx512() -> bool:
+    """Whether every OpenBLAS loaded here (numpy's and scipy's) runs its AVX-512 kernels."""
+    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, which the compiled kernels' np.dot calls)
+    from threadpoolctl import threadpool_info
+
+    blas = [i for i in threadpool_info() if i.get("user_api") == "blas"]
+    return bool(blas) and all(str(i.get("architecture", "")).lower() in AVX512_CORES for i in blas)
 
 
 def _records(name: str) -> list[dict]:
@@ -134,15 +153,8 @@ def test_the_heldout_experiment_is_the_committed_one():
     }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("name", "scenario", "guess", "method", "mode", "k"), CELLS)
-def test_committed_cell_reproduces(name, scenario, guess, method, mode, k):
-    pytest.importorskip("pygmo") if method.startswith("pygmo:") else None
-    if (name, scenario, guess, method, mode, k) not in PORTABLE and not _avx512():
-        pytest.skip(
-            "made on an AVX-512 machine, where it reproduces; numpy here has no AVX-512 code, whose "
-            "rounding this run follows (see the module's docstring)"
-        )
+def _reproduce(name: str, scenario: str, guess: str, method: str, mode: str, k: int) -> None:
+    """Run the cell again and compare it with its committed record, field by field."""
     exp = load_experiment(ROOT / "experiments" / f"{name}.toml")
     spec = RunSpec(scenario, guess, method, mode, exp.seeds[k])
     (old,) = [
@@ -156,3 +168,24 @@ def test_committed_cell_reproduces(name, scenario, guess, method, mode, k):
     assert (new["fun"], new["nfev"], new["feasible"]) == (old["fun"], old["nfev"], old["feasible"])
     assert new["x"] == old["x"]
     assert new["history"] == old["history"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "scenario", "guess", "method", "mode", "k"), CELLS)
+def test_committed_cell_reproduces(name, scenario, guess, method, mode, k):
+    cell = (name, scenario, guess, method, mode, k)
+    pytest.importorskip("pygmo") if method.startswith("pygmo:") else None
+    if cell not in PORTABLE and not _avx512():
+        pytest.skip(
+            "made where numpy runs AVX-512 code, where it reproduces; numpy here has none, whose rounding "
+            "this run follows (see the module's docstring)"
+        )
+    if cell in BLAS_AVX512 and not _blas_avx512():
+        # OpenBLAS reads its kernel choice once, when it loads: only a new process can take the records'
+        env = {**os.environ, "OPENBLAS_CORETYPE": "SkylakeX", "PYTHONPATH": str(ROOT)}
+        code = f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_reproduce as t; "
+        code += f"assert t._blas_avx512(), 'OpenBLAS took no AVX-512 kernels'; t._reproduce(*{cell!r})"
+        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return
+    _reproduce(*cell)
