@@ -58,6 +58,9 @@ from globalcoop.report.stats import bootstrap_medians, holm, percentile_interval
 from globalcoop.robots.montecarlo import Noise, empirical_logdet, simulate
 from globalcoop.robots.testbed import families, instance_name
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the study reads and extends results/robust's files
+from robust import append_jsonl, read_jsonl
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBUST = ROOT / "results" / "robust"
 ENTROPY = 2027  # results/robust's: its validation draws are SeedSequence(ENTROPY + 1, spawn_key=(index,))
@@ -98,17 +101,6 @@ def full_plan(out: Path, n_jobs: int) -> Plan:
 
 def quick_plan(out: Path, n_jobs: int) -> Plan:
     return Plan(["case1", "translate-test-0"], ["translate-train-0"], 2, 30, 20, 2000, GRID[:2], out, n_jobs)
-
-
-def read_jsonl(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
-def append_jsonl(path: Path, rows: list[dict]) -> None:
-    with path.open("a") as fh:  # one write per finished unit: an interrupted run loses at most the unit
-        fh.write("".join(json.dumps(r) + "\n" for r in rows))
 
 
 def robust_noise(sc: gc.Scenario, index: int, trials: int) -> Noise:
