@@ -102,6 +102,10 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "de 0.5, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.5}),
         "de alone": ("de", {}),
     },
+    "auto-separable": {
+        "probe, coordinate if separable (default)": ("auto", {}),
+        "no probe": ("auto", {"separable": "none"}),
+    },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
         "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),
@@ -116,7 +120,7 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 
-def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tuple[str, str, int, float, float]:
+def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tuple[str, str, int, float, float, str]:
     from threadpoolctl import threadpool_limits
 
     if method == "raw:bipop":  # the plugin registers it (in each worker process)
@@ -128,7 +132,7 @@ def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tup
     with threadpool_limits(1):
         r = gc.minimize(p, method, budget=1000 * d, seed=seed, options=options)
     share = float(np.mean(r.fun - p.target <= TARGETS))
-    return label, problem, d, share, r.wall_time
+    return label, problem, d, share, r.wall_time, r.message
 
 
 def _range(text: str) -> list[int]:
@@ -162,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = joblib.Parallel(n_jobs=args.n_jobs)(joblib.delayed(_one)(*j) for j in jobs)
     import pandas as pd
 
-    df = pd.DataFrame(rows, columns=["candidate", "problem", "dim", "share", "wall_time"])
+    df = pd.DataFrame(rows, columns=["candidate", "problem", "dim", "share", "wall_time", "message"])
     table = df.pivot_table(index="candidate", columns="dim", values="share", aggfunc="mean")
     table["all"] = df.groupby("candidate")["share"].mean()
     table["time [s]"] = df.groupby("candidate")["wall_time"].sum()

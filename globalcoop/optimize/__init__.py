@@ -18,7 +18,7 @@ Importing this package registers every built-in method, so the registry is
 complete before any lookup.
 """
 
-from . import annealing, evolution, gradient, peers, portfolio, shade  # noqa: F401  (registration)
+from . import annealing, coordinate, evolution, gradient, peers, portfolio, shade  # noqa: F401  (registration)
 from .asktell import Optimizer
 from .base import (
     GRADIENT_COST,

@@ -19,10 +19,11 @@ import numpy as np
 
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
+from .coordinate import probe_pairs, separability_probe
 from .options import option
 from .registry import method_spec, register_method
 
-__all__ = ["AutoOptions", "auto_choice"]
+__all__ = ["AutoDimOptions", "AutoOptions", "auto_choice"]
 
 
 #: The text of ``AutoOptions``'s ``small``, ``large``.
@@ -76,6 +77,23 @@ class AutoOptions(Options):
             "half by -0.011 to -0.130; so no lead is the default."
         ),
     )
+    separable: str = option(
+        "coordinate",
+        doc=(
+            "the method for an unconstrained problem of more than ``small_dim`` variables that "
+            ":func:`~globalcoop.optimize.coordinate.separability_probe` finds separable, after which "
+            "``large`` gets what is left, from the best point; ``'none'``: no probe. The probe costs ``d`` "
+            "to ``3 d`` evaluations, once, and runs only where that is at most 5% of the budget. On ``bbob`` "
+            "instances 4 to 6 at 1,000 x d (``experiments/tune_methods.py auto-separable``, "
+            "``results/tuning/auto-separable-i04-06.csv``) it told the five separable functions from the "
+            "19 others without a miss in 2, 5, 10 and 20-D, and ``coordinate`` reached every target of the "
+            "five in every dimension. In 10-D and 20-D that took the two separable Rastrigins (f3, f4) from "
+            "0.14 / 0.11 and 0.08 / 0.07 of their targets to 1.0, and ``auto`` from 0.655 to 0.728 and from "
+            "0.525 to 0.602 of all; in 2-D and 5-D ``de`` reaches those targets already, and the probe's "
+            "evaluations only reshuffled its runs on the other functions (+0.003 and -0.022 over all, "
+            "Gallagher's functions swinging most), so there the probe does not run."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -85,9 +103,9 @@ class AutoOptions(Options):
             raise GlobalcoopError(
                 f"lead_share: must be below 1 (the rest is the chosen method's), got {self.lead_share}"
             )
-        for field in ("constrained", "small", "large", "lead"):
+        for field in ("constrained", "small", "large", "lead", "separable"):
             name = getattr(self, field)
-            if field == "lead" and name == "none":
+            if field in ("lead", "separable") and name == "none":
                 continue
             if name == "auto":
                 raise GlobalcoopError(f"{field}: auto cannot pick itself")
@@ -107,28 +125,66 @@ def auto_choice(problem, opts: AutoOptions | None = None) -> str:
     return opts.small if problem.n_var <= opts.small_dim else opts.large
 
 
+#: the largest share of the budget the separability probe may take
+PROBE_SHARE = 0.05
+
+
 @register_method(
     "auto",
     AutoOptions,
-    "picks a method from the problem's constraints and dimension (mbh, de or cmaes) and gives it the whole budget",
+    "picks a method from the problem's constraints, dimension and separability (mbh, coordinate, de or cmaes)",
 )
 def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions):
     name = auto_choice(obj.problem, opts)
     spec = method_spec(name)
+    d = obj.problem.n_var
+    if (
+        opts.separable != "none"
+        and name == opts.large
+        and obj.problem.n_constraints == 0
+        and d + len(probe_pairs(d)) <= PROBE_SHARE * obj.remaining
+        and separability_probe(obj, x0)
+    ):
+        return _schedule(obj, x0, rng, method_spec(opts.separable), obj.remaining, spec)
     if opts.lead == "none" or name != opts.large:
         nit, message = spec.solve(obj, x0, rng, spec.options())
         return nit, f"auto ran {name}: {message}" if message else f"auto ran {name}"
-    # a schedule: the lead on its share, then the large problem's method from the best point, on the rest
-    lead = method_spec(opts.lead)
-    first, second = rng.spawn(2)
-    share = max(1, int(opts.lead_share * obj.remaining))
-    nit = 0
+    return _schedule(obj, x0, rng, method_spec(opts.lead), max(1, int(opts.lead_share * obj.remaining)), spec)
+
+
+def _schedule(obj: Objective, x0: np.ndarray, rng: np.random.Generator, first, share: int, then):
+    """``first`` on ``share`` evaluations at most, then ``then`` from the best point so far on what is left."""
+    first_rng, then_rng = rng.spawn(2)
+    start, nit = obj.nfev, 0
     with obj.limit(obj.nfev + share):
         try:
-            nit, _ = lead.solve(obj, x0, first, lead.options())
-        except BudgetExhausted:  # the lead's share is spent: the schedule goes on
+            nit, _ = first.solve(obj, x0, first_rng, first.options())
+        except BudgetExhausted:  # the first method's share is spent: the schedule goes on
             pass
+    head = f"auto ran {first.name} ({obj.nfev - start} evaluations)"
+    if obj.exhausted:
+        return nit, head
     best = obj.best
-    start = x0 if best is None else best[0]  # a point of the decision space, as evaluated
-    more, message = spec.solve(obj, np.clip(start, obj.lower, obj.upper), second, spec.options())
-    return nit + more, f"auto ran {opts.lead} ({share} evaluations), then {name}: {message}"
+    begin = x0 if best is None else best[0]  # a point of the decision space, as evaluated
+    more, message = then.solve(obj, np.clip(begin, obj.lower, obj.upper), then_rng, then.options())
+    return nit + more, f"{head}, then {then.name}: {message}"
+
+
+@dataclass(frozen=True)
+class AutoDimOptions(AutoOptions):
+    """Options of ``auto-dim``: ``auto`` before its separability probe, by constraints and dimension alone."""
+
+    separable: str = option(
+        "none",
+        doc=(
+            '``"none"``: no probe, the first portfolio (the committed studies\' ``auto`` until the probe came); '
+            "a method name makes it ``auto``."
+        ),
+    )
+
+
+register_method(
+    "auto-dim",
+    AutoDimOptions,
+    "auto without the separability probe (the first portfolio): mbh, de or cmaes by constraints and dimension",
+)(_auto)

@@ -66,6 +66,7 @@ ROSEN_TOL = dict.fromkeys(OWN, 1e-6) | {
     "cmaes-single": 3.99,
     "de": 1e-3,
     "de-lshade": 0.01,
+    "coordinate": 8.5,  # coordinate descent crawls along the curved valley: 8.14
 }
 
 

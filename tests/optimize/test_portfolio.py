@@ -1,4 +1,5 @@
-"""``auto`` picks by the problem's constraints and dimension, and its run is the picked method's, to the bit."""
+"""``auto`` picks by the problem's constraints, dimension and separability; without the probe its run is the
+picked method's, to the bit (the probe and what follows it: ``test_coordinate.py``)."""
 
 from __future__ import annotations
 
@@ -22,9 +23,15 @@ def _same(a, b) -> None:
 def test_unconstrained_problems_go_to_de_up_to_seven_variables_and_to_cmaes_above(d, picked):
     box = ([-2.0] * d, [2.0] * d)
     assert auto_choice(gc.FunctionProblem(sphere, box)) == picked
-    a = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5)
+    a = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5, options={"separable": "none"})
     _same(a, gc.minimize(sphere, picked, bounds=box, budget=900, seed=5))
     assert f"auto ran {picked}" in a.message
+    probed = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5)  # the sphere is separable
+    if picked == "de":  # the probe runs only on what goes to ``large``
+        _same(probed, a)
+    else:
+        assert "auto ran coordinate (" in probed.message and f"then {picked}" in probed.message
+        assert probed.fun < 1e-12 and probed.nfev == 900
 
 
 def test_constrained_problems_go_to_mbh_trajectories_and_functions_alike():
@@ -41,7 +48,7 @@ def test_constrained_problems_go_to_mbh_trajectories_and_functions_alike():
 def test_the_rules_are_options_and_bad_ones_are_refused_naming_the_field():
     box = ([-1.0] * 4, [1.0] * 4)
     assert auto_choice(gc.FunctionProblem(sphere, box), AutoOptions(small_dim=3)) == "cmaes"
-    a = gc.minimize(sphere, "auto", bounds=box, budget=400, seed=0, options={"small": "sa"})
+    a = gc.minimize(sphere, "auto", bounds=box, budget=400, seed=0, options={"small": "sa", "separable": "none"})
     _same(a, gc.minimize(sphere, "sa", bounds=box, budget=400, seed=0))
     with pytest.raises(ValueError, match=r"small: .*unknown 'nope'"):
         gc.minimize(sphere, "auto", bounds=box, budget=50, seed=0, options={"small": "nope"})
@@ -56,13 +63,13 @@ def test_a_schedule_spends_the_budget_exactly_and_is_the_same_whatever_n_jobs():
         return 10 * X.shape[1] + (X**2 - 10 * np.cos(2 * np.pi * X)).sum(axis=1)
 
     box = ([-5.0] * 10, [5.0] * 10)
-    options = {"lead": "de", "lead_share": 0.25}
+    options = {"lead": "de", "lead_share": 0.25, "separable": "none"}  # (rastrigin is separable)
     one = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options=options)
     two = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options=options, n_jobs=2)
     assert one.nfev == 1500 and (one.fun, one.x.tolist()) == (two.fun, two.x.tolist())
     assert "auto ran de (374 evaluations), then cmaes" in one.message
     assert one.fun == pytest.approx(float(rastrigin(one.x[None])[0]), rel=1e-12, abs=1e-300)
-    alone = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box)
+    alone = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options={"separable": "none"})
     assert alone.message.startswith("evaluation budget spent; auto ran cmaes:")  # no lead: cmaes alone
     with pytest.raises(ValueError, match="lead"):
         AutoOptions(lead="no-such-method")

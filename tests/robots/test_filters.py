@@ -63,7 +63,7 @@ def test_filter_logdet_is_the_logdet_of_the_trial_averaged_covariance():
     U = sc.initial_guess()
     v = gc.validate(sc, U, trials=200, seed=7)
     # validate draws its one chunk from the first child of the seed
-    err, P, _ = _chunk(sc, U, 200, np.random.SeedSequence(7).spawn(2)[0], "ekf", False)
+    err, P, _ = _chunk(sc, U, 200, np.random.SeedSequence(7).spawn(2)[0], "ekf", False, None)
     assert 200 <= CHUNK
     assert v.filter_logdet == pytest.approx(np.linalg.slogdet(P.mean(axis=0))[1], abs=1e-12)
     assert v.mean_filter_logdet == pytest.approx(np.mean([np.linalg.slogdet(p)[1] for p in P]), abs=1e-12)
