@@ -43,14 +43,8 @@ class RawBipopOptions(gc.Options):
     popsize: int | None = None
 
 
-@gc.register_method(
-    "raw:bipop",
-    RawBipopOptions,
-    "pycma's own BIPOP: cma.fmin2 with bipop=True on the box",
-    replace=True,
-    library="cma",
-    module="cma",
-)
+@gc.register_method("raw:bipop", RawBipopOptions, "pycma's own BIPOP: cma.fmin2 with bipop=True on the box",
+                    replace=True, library="cma", module="cma")  # fmt: skip
 def raw_bipop(obj, x0, rng, opts):
     import cma
 
@@ -64,13 +58,8 @@ def raw_bipop(obj, x0, rng, opts):
         v = float(obj(np.asarray(x, dtype=float)[None])[0])
         return v if np.isfinite(v) else 1e10
 
-    options = {
-        "bounds": [obj.lower.tolist(), obj.upper.tolist()],
-        "maxfevals": obj.remaining,
-        "randn": lambda *shape: rng.standard_normal(shape),
-        "seed": np.nan,
-        "verbose": -9,
-    }
+    options = {"bounds": [obj.lower.tolist(), obj.upper.tolist()], "maxfevals": obj.remaining,
+               "randn": lambda *shape: rng.standard_normal(shape), "seed": np.nan, "verbose": -9}  # fmt: skip
     if opts.popsize:
         options["popsize"] = opts.popsize
     with _numpy_global_state(int(rng.integers(2**31 - 1))):

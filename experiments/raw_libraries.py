@@ -65,14 +65,8 @@ class RawCMAOptions(gc.Options):
     popsize: int | None = None
 
 
-@gc.register_method(
-    "raw:cma",
-    RawCMAOptions,
-    "pycma's own ask/tell loop on the box, IPOP restarts",
-    replace=True,
-    library="cma",
-    module="cma",
-)
+@gc.register_method("raw:cma", RawCMAOptions, "pycma's own ask/tell loop on the box, IPOP restarts", replace=True,
+                    library="cma", module="cma")  # fmt: skip
 def raw_cma(obj, x0, rng, opts):
     import cma
 
@@ -84,18 +78,10 @@ def raw_cma(obj, x0, rng, opts):
             popsize *= 2
             start = rng.uniform(obj.lower, obj.upper)
         runs += 1
-        es = cma.CMAEvolutionStrategy(
-            start,
-            opts.sigma0,
-            {
-                "bounds": [obj.lower.tolist(), obj.upper.tolist()],
-                "popsize": popsize,
-                "maxfevals": obj.remaining,
-                "randn": lambda *shape: rng.standard_normal(shape),
-                "seed": np.nan,
-                "verbose": -9,
-            },
-        )
+        es = cma.CMAEvolutionStrategy(start, opts.sigma0, {
+            "bounds": [obj.lower.tolist(), obj.upper.tolist()], "popsize": popsize, "maxfevals": obj.remaining,
+            "randn": lambda *shape: rng.standard_normal(shape), "seed": np.nan, "verbose": -9,
+        })  # fmt: skip
         while not es.stop():
             X = es.ask()
             es.tell(X, [f(x) for x in X])
@@ -103,36 +89,19 @@ def raw_cma(obj, x0, rng, opts):
     return nit, f"{runs} pycma run(s)"
 
 
-@gc.register_method(
-    "raw:de",
-    DEOptions,
-    "scipy's differential_evolution on the box, the de settings",
-    replace=True,
-    library="scipy",
-    module="scipy",
-)
+@gc.register_method("raw:de", DEOptions, "scipy's differential_evolution on the box, the de settings", replace=True,
+                    library="scipy", module="scipy")  # fmt: skip
 def raw_de(obj, x0, rng, opts):
     from scipy.optimize import differential_evolution
 
     f = _scalar(obj)
     pop = opts.popsize * len(x0)
     res = differential_evolution(
-        lambda X: np.array([f(x) for x in X.T]),
-        list(zip(obj.lower, obj.upper, strict=True)),
-        strategy=opts.strategy,
-        popsize=opts.popsize,
-        mutation=tuple(opts.mutation),
-        recombination=opts.recombination,
-        maxiter=max(0, obj.remaining // pop - 1),
-        tol=0.0,
-        atol=0.0,
-        polish=False,
-        init="latinhypercube",
-        x0=x0,
-        rng=rng,
-        vectorized=True,
-        updating="deferred",
-    )
+        lambda X: np.array([f(x) for x in X.T]), list(zip(obj.lower, obj.upper, strict=True)),
+        strategy=opts.strategy, popsize=opts.popsize, mutation=tuple(opts.mutation),
+        recombination=opts.recombination, maxiter=max(0, obj.remaining // pop - 1), tol=0.0, atol=0.0,
+        polish=False, init="latinhypercube", x0=x0, rng=rng, vectorized=True, updating="deferred",
+    )  # fmt: skip
     return int(res.nit), str(res.message)
 
 
@@ -141,20 +110,13 @@ class NoOptions(gc.Options):
     """No options: the library's defaults."""
 
 
-@gc.register_method(
-    "raw:dual_annealing",
-    NoOptions,
-    "scipy's dual_annealing on the box, its defaults",
-    replace=True,
-    library="scipy",
-    module="scipy",
-)
+@gc.register_method("raw:dual_annealing", NoOptions, "scipy's dual_annealing on the box, its defaults",
+                    replace=True, library="scipy", module="scipy")  # fmt: skip
 def raw_dual_annealing(obj, x0, rng, opts):
     from scipy.optimize import dual_annealing
 
-    res = dual_annealing(
-        _scalar(obj), list(zip(obj.lower, obj.upper, strict=True)), x0=x0, maxfun=obj.remaining, rng=rng
-    )
+    res = dual_annealing(_scalar(obj), list(zip(obj.lower, obj.upper, strict=True)), x0=x0,
+                         maxfun=obj.remaining, rng=rng)  # fmt: skip
     return int(res.nit), str(res.message)
 
 
@@ -181,14 +143,8 @@ class _Box:
 _PYGMO: dict[int, object] = {}  # pygmo deep-copies a problem: it holds a key to the one objective
 
 
-@gc.register_method(
-    "raw:pso",
-    RawPsoOptions,
-    "pygmo's pso, its own population, all generations in one evolve",
-    replace=True,
-    library="pygmo",
-    module="pygmo",
-)
+@gc.register_method("raw:pso", RawPsoOptions, "pygmo's pso, its own population, all generations in one evolve",
+                    replace=True, library="pygmo", module="pygmo")  # fmt: skip
 def raw_pso(obj, x0, rng, opts):
     import pygmo as pg
 
@@ -224,14 +180,8 @@ def _numpy_global_state(seed: int):
         np.random.set_state(saved)  # noqa: NPY002
 
 
-@gc.register_method(
-    "raw:NGOpt",
-    RawNevergradOptions,
-    "nevergrad's NGOpt.minimize on the box",
-    replace=True,
-    library="nevergrad",
-    module="nevergrad",
-)
+@gc.register_method("raw:NGOpt", RawNevergradOptions, "nevergrad's NGOpt.minimize on the box", replace=True,
+                    library="nevergrad", module="nevergrad")  # fmt: skip
 def raw_ngopt(obj, x0, rng, opts):
     with _numpy_global_state(_seed(rng)):
         import nevergrad as ng
