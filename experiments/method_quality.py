@@ -75,7 +75,8 @@ def bbob_table() -> pd.DataFrame:
     runs["dim"] = runs.scenario.str.extract(r"_d(\d+)$")[0].astype(int)
     out = []
     for method in dict.fromkeys(
-        [m for pair in PAIRS for m in pair] + ["raw:dual_annealing", "raw:bipop", "raw:cma", "auto", "COCO best 2009"]
+        [m for pair in PAIRS for m in pair]
+        + ["raw:dual_annealing", "raw:bipop", "raw:cma", "auto", "auto-dim", "coordinate", "COCO best 2009"]
     ):
         s = suite[(suite.method == method) & (suite.suite == "bbob") & (suite.group == "all")]
         if s.empty:

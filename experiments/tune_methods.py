@@ -101,6 +101,10 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "de 0.3, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.3}),
         "de 0.5, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.5}),
         "de alone": ("de", {}),
+        "slsqp-multistart 0.1, then cmaes": ("auto", {"lead": "slsqp-multistart", "lead_share": 0.1}),
+        "slsqp-multistart 0.2, then cmaes": ("auto", {"lead": "slsqp-multistart", "lead_share": 0.2}),
+        "slsqp-multistart 0.3, then cmaes": ("auto", {"lead": "slsqp-multistart", "lead_share": 0.3}),
+        "mbh 0.2, then cmaes": ("auto", {"lead": "mbh", "lead_share": 0.2}),
     },
     "auto-separable": {
         "probe, coordinate if separable (default)": ("auto", {}),

@@ -1,14 +1,20 @@
 """``auto``: one method that picks, for a user who does not know which to pick.
 
 It chooses from what is known before the run (whether the problem has
-constraints, its dimension) and hands the whole budget, the generator and
-the start point to the method it picks: its run is that method's run,
-evaluation for evaluation. A schedule (``lead``: one method on a share of
-the budget, then the chosen one from the best point) is an option, not the
-default, which the training runs did not support. Every rule, and the training data
-it was read from, is in :class:`AutoOptions`; nothing was chosen on what the
-findings report (``bbob`` instances 1 to 3, the paper cases, the test
-instances).
+constraints, its dimension) and, for a problem of more than ``small_dim``
+variables without constraints, from one probe during it: whether the
+problem is separable (:func:`~globalcoop.optimize.coordinate.separability_probe`,
+``d`` to ``3 d`` evaluations). A separable problem goes to ``coordinate``,
+which solves it one coordinate at a time, and what is left of the budget to
+``large`` from the best point; any other to its method with the rest of the
+budget, the generator and the start point, so that without the probe its
+run is that method's, evaluation for evaluation (``auto-dim``, the first
+``auto``, is that). A schedule (``lead``: one method on a share of the
+budget, then the chosen one from the best point) is an option, not the
+default, which the training runs did not support. Every rule, and the
+training data it was read from, is in :class:`AutoOptions`; nothing was
+chosen on what the findings report (``bbob`` instances 1 to 3, the paper
+cases, the test instances).
 """
 
 from __future__ import annotations
@@ -74,7 +80,12 @@ class AutoOptions(Options):
             "``results/tuning/auto-lead-i04-06.csv``), ``de`` first on a tenth of the budget changed "
             "CMA-ES's share of the targets by +0.018 / +0.014 (95% bootstrap intervals over the 72 "
             "problems [-0.016, +0.063] and [-0.023, +0.053]: not told from noise), and on a fifth to a "
-            "half by -0.011 to -0.130; so no lead is the default."
+            "half by -0.011 to -0.130. With the separability probe, ``slsqp-multistart`` first on a tenth "
+            "(``results/tuning/auto-lead-slsqp-i04-06.csv``, ``-i07-09.csv``) changed it by +0.027 / +0.033 on "
+            "instances 4 to 6 and by -0.019 / +0.012 on 7 to 9 (over the 144 problems of each dimension: "
+            "+0.004 [-0.029, +0.038] and +0.022 [-0.001, +0.048]), ``mbh`` first on a fifth by -0.009 / "
+            "+0.026 (4 to 6), a fifth to three tenths of ``slsqp-multistart`` by less; none told from noise, "
+            "so no lead is the default."
         ),
     )
     separable: str = option(

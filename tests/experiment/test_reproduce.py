@@ -32,6 +32,7 @@ the reason.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -151,6 +152,23 @@ def test_the_heldout_experiment_is_the_committed_one():
     assert {r["scenario"] for r in before} == {"crossing-test-0"} and {r["fingerprint"] for r in before} == {
         r["fingerprint"] for r in older
     }
+
+
+def test_the_bbob_experiment_resumes_from_its_committed_records():
+    """Rerunning ``bbob.toml`` into ``results/bbob`` runs nothing: every cell of its grid has its record, and
+    its plugins are the bytes those records ran with (a plugin's version is the hash of its file, so a
+    reformatted plugin would set aside and rerun every record of the study)."""
+    pytest.importorskip("cocoex")
+    from globalcoop.experiment.cell import Cell
+
+    manifest = json.loads((ROOT / "results" / "bbob" / "experiment.json").read_text())
+    for plugin in manifest["plugins"]:
+        source = (ROOT / "results" / "bbob" / plugin["path"]).resolve()
+        assert hashlib.sha256(source.read_bytes()).hexdigest()[:12] == plugin["version"], plugin["name"]
+    exp = load_experiment(ROOT / "experiments" / "bbob.toml")
+    assert exp.fingerprint == manifest["fingerprint"]
+    records = _records("bbob")
+    assert sorted(r["cell"] for r in records) == sorted(Cell.of(exp, spec).id for spec in exp.grid())
 
 
 def _reproduce(name: str, scenario: str, guess: str, method: str, mode: str, k: int) -> None:
