@@ -98,20 +98,34 @@ def _records(name: str) -> list[dict]:
 #: the methods issue 33 added to the committed grids (the strong defaults, and former ones a grid had not run);
 #: ga-g3pcx and de-lshade hold its first ga and de records, renamed when those defaults moved on
 ADDED = {
-    "paper": {"cmaes", "ga", "de", "sa", "cmaes-single", "de-rand1bin", "ga-g3pcx", "de-lshade", "auto"},
+    "paper": {
+        "cmaes",
+        "ga",
+        "de",
+        "sa",
+        "cmaes-single",
+        "de-rand1bin",
+        "ga-g3pcx",
+        "de-lshade",
+        "auto",
+        "auto-dim",
+        "coordinate",
+    },
     "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx", "de-lshade", "auto"},
 }
-#: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto
+#: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto; in the paper grid since,
+#: auto-dim (the first auto, now probing for separability on unconstrained problems only) and coordinate
 NEWEST = {"auto"}
+NEWEST_PAPER = {"auto-dim", "coordinate"}
 #: the growth before it: issue 33's new ga and de
 BEFORE = {"ga", "de"}
 
 
 def test_the_paper_experiment_is_the_committed_one():
     """Grown by issue 33 (the four strong defaults, then two more variants, then the new ga and de, their first
-    records renamed): the records of the methods it added carry the grown experiments' fingerprints, the newest
-    on the last two's, every other record (the former methods' under their new names among them) the one of
-    the experiment before it."""
+    records renamed), then by issue 34 (auto, then auto-dim and coordinate): the records of the methods they
+    added carry the grown experiments' fingerprints, the newest on the last two's, every other record (the
+    former methods' under their new names among them) the one of the experiment before them."""
     exp = load_experiment(ROOT / "experiments" / "paper.toml")
     manifest = json.loads((ROOT / "results" / "paper" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
@@ -119,8 +133,10 @@ def test_the_paper_experiment_is_the_committed_one():
     assert len(records) == len(exp.grid())
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
-    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown four times
-    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
+    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown five times
+    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST_PAPER
+    (auto,) = {r["fingerprint"] for r in records if r["method"] in NEWEST}
+    assert {r["method"] for r in records if r["fingerprint"] == auto} == NEWEST
     (before,) = {r["fingerprint"] for r in records if r["method"] in BEFORE}
     assert {r["method"] for r in records if r["fingerprint"] == before} == BEFORE
 
