@@ -25,24 +25,16 @@ import os
 import sys
 from pathlib import Path
 
-from globalcoop.experiment.cell import _identity, problem_tolerances
-from globalcoop.experiment.spec import RunSpec, fingerprint
+from globalcoop.experiment.cell import problem_tolerances, record_cell
 from globalcoop.optimize.problem import EQ_TOL, INEQ_TOL
 
 RENAMES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
 
 
-def record_cell(record: dict, defined: dict[str, dict]) -> str:
+def rebuilt_cell(record: dict, defined: dict[str, dict]) -> str:
     """The cell a record's fields give, under the tolerance rule its problem runs by (issue 35: COCO's own)."""
-    name = record["scenario"]
-    problem = defined.get(name, name)
-    ineq, eq = (INEQ_TOL, EQ_TOL) if name in defined else problem_tolerances(name)
-    objective = (
-        {"objective": record["objective"]} | (record.get("objective_options") or {}) if record.get("objective") else {}
-    )
-    spec = RunSpec(name, record["guess"], record["method"], record["constraints"], record["seed"])
-    rule = {"ineq_tol": ineq, "eq_tol": eq}
-    return fingerprint(_identity(problem, spec, record.get("options") or {}, record.get("budget"), rule, objective))
+    ineq, eq = (INEQ_TOL, EQ_TOL) if record["scenario"] in defined else problem_tolerances(record["scenario"])
+    return record_cell(record, defined, {"ineq_tol": ineq, "eq_tol": eq})
 
 
 def rename(directory: Path, renames: dict[str, str] = RENAMES) -> int:
@@ -59,12 +51,12 @@ def rename(directory: Path, renames: dict[str, str] = RENAMES) -> int:
             r["method"] = renames[r["method"]]
             if "cell" in r:
                 stored = r.pop("cell")
-                r["cell"] = record_cell(r, defined)
+                r["cell"] = rebuilt_cell(r, defined)
                 assert r["cell"] != stored
             renamed += 1
         elif "cell" in r:
             stored = r.pop("cell")
-            rebuilt = record_cell(r, defined)
+            rebuilt = rebuilt_cell(r, defined)
             if rebuilt != stored:
                 raise SystemExit(f"{runs}:{no}: the rebuilt cell differs from the stored one; nothing renamed")
             r["cell"] = stored

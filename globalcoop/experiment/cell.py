@@ -152,11 +152,13 @@ def cell_tolerances(exp: Experiment, spec: RunSpec) -> dict[str, float]:
     }
 
 
-def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
+def record_cell(record: dict, scenarios: dict[str, dict], rule: dict[str, float] | None = None) -> str | None:
     """A record's cell: its own ``cell``, or for a record written before cells, rebuilt from what it says.
 
     ``scenarios``: the run directory's scenario definitions (its manifest's).
-    Such an older record was made with the default tolerances.
+    ``rule``: the strict tolerances ``{"ineq_tol", "eq_tol"}`` the record ran
+    under; by default the trajectory model's, under which every record
+    written before cells was made.
     """
     if "cell" in record:
         return record["cell"]
@@ -173,7 +175,7 @@ def record_cell(record: dict, scenarios: dict[str, dict]) -> str | None:
             spec,
             record.get("options") or {},
             record.get("budget"),
-            {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL},
+            rule or {"ineq_tol": INEQ_TOL, "eq_tol": EQ_TOL},
             objective,
         )
     )

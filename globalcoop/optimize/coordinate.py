@@ -72,17 +72,17 @@ def separability_probe(obj: Objective, x0: np.ndarray, rel_tol: float = 1e-9) ->
         return True
     h = 0.1 * (obj.upper - obj.lower)
     h = np.where(x0 + h <= obj.upper, h, -h)
-    pairs = probe_pairs(d)
-    singles = np.repeat(x0[None], d, axis=0) + np.diag(h)
-    doubles = np.array([x0 + h * np.isin(np.arange(d), p) for p in pairs])
+    i, j = np.array(probe_pairs(d)).T
+    singles = x0 + np.diag(h)
+    doubles = singles[i]
+    doubles[np.arange(len(j)), j] = singles[j, j]
     f0 = obj.start_value if obj.start_value is not None else float(obj(x0[None])[0])
     f = obj(np.vstack([singles, doubles]))
     if not (np.isfinite(f).all() and np.isfinite(f0)):
         return False
     fi, fij = f[:d], f[d:]
-    i, j = np.array(pairs).T
     mixed = fij - fi[i] - fi[j] + f0
-    scale = np.max(np.abs(np.stack([fij, fi[i], fi[j], np.full(len(pairs), f0)])), axis=0)
+    scale = np.max(np.abs(np.stack([fij, fi[i], fi[j], np.full(len(i), f0)])), axis=0)
     return bool(np.all(np.abs(mixed) <= rel_tol * scale))
 
 
@@ -149,15 +149,15 @@ class _Pass:
         return x, fx
 
     def _brent(self, x: np.ndarray, fx: float, k: int, a: float, b: float, maxiter: int) -> tuple[np.ndarray, float]:
+        if not b > a:
+            return x, fx
         obj, trial = self.obj, x.copy()
 
         def g(t: float) -> float:
             trial[k] = t
             return float(obj(trial[None])[0])
 
-        if not b > a:
-            return x, fx
-        xatol = 1e-12 * float(self.obj.upper[k] - self.obj.lower[k])  # Brent's own sqrt(eps) |x| term rules
+        xatol = 1e-12 * float(obj.upper[k] - obj.lower[k])  # Brent's own sqrt(eps) |x| term rules
         res = minimize_scalar(g, bounds=(a, b), method="bounded", options={"xatol": xatol, "maxiter": maxiter})
         if res.fun < fx:
             x = x.copy()

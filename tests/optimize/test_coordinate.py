@@ -118,10 +118,10 @@ def test_problems_that_go_to_de_are_not_probed_de_reaches_their_separable_target
     box = ([-5.0] * 5, [5.0] * 5)
     a = gc.minimize(rastrigin, "auto", bounds=BOX, budget=10_000, seed=4, options={"small_dim": 10})
     assert a.message.startswith("evaluation budget spent; auto ran de:")
-    small = gc.minimize(
-        lambda X: rastrigin(np.hstack([X, np.tile(SHIFT[5:], (len(X), 1))])), "auto", bounds=box, budget=5000, seed=1
-    )
-    direct = gc.minimize(
-        lambda X: rastrigin(np.hstack([X, np.tile(SHIFT[5:], (len(X), 1))])), "de", bounds=box, budget=5000, seed=1
-    )
+
+    def first_five(X):  # rastrigin's first 5 coordinates, the others at their optimum
+        return rastrigin(np.hstack([X, np.tile(SHIFT[5:], (len(X), 1))]))
+
+    small = gc.minimize(first_five, "auto", bounds=box, budget=5000, seed=1)
+    direct = gc.minimize(first_five, "de", bounds=box, budget=5000, seed=1)
     assert (small.fun, small.nfev, small.x.tolist()) == (direct.fun, direct.nfev, direct.x.tolist())
