@@ -95,7 +95,7 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "scipy's dual annealing (reference)": ("scipy:dual_annealing", {}),
     },
     "auto": {
-        "cmaes alone": ("auto", {"small_dim": 0}),
+        "cmaes alone": ("auto", {"small_dim": 0, "basins": "none"}),
         "de 0.1, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.1}),
         "de 0.2, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.2}),
         "de 0.3, then cmaes": ("auto", {"small_dim": 0, "lead": "de", "lead_share": 0.3}),
@@ -107,8 +107,14 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "mbh 0.2, then cmaes": ("auto", {"lead": "mbh", "lead_share": 0.2}),
     },
     "auto-separable": {
-        "probe, coordinate if separable (default)": ("auto", {}),
-        "no probe": ("auto", {"separable": "none"}),
+        "probe, coordinate if separable (default)": ("auto", {"basins": "none"}),
+        "no probe": ("auto", {"separable": "none", "basins": "none"}),
+    },
+    "auto-basins": {
+        "no basin probe (auto-sep)": ("auto", {"basins": "none"}),
+        "basin probe on 0.1": ("auto", {"basin_share": 0.1}),
+        "basin probe on 0.15": ("auto", {"basin_share": 0.15}),
+        "basin probe on 0.25 (default)": ("auto", {}),
     },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),

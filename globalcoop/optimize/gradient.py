@@ -16,14 +16,14 @@ from scipy.optimize import Bounds
 from scipy.optimize import minimize as scipy_minimize
 
 from ..errors import GlobalcoopError
-from .base import Objective, Options
+from .base import BudgetExhausted, Objective, Options
 from .evolution import CMAOptions
 from .options import inherited, option
 from .registry import register_method
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite, reflect
 
-__all__ = ["SLSQPOptions", "slsqp_local"]
+__all__ = ["SLSQPOptions", "basin_probe", "slsqp_local"]
 
 
 @dataclass(frozen=True)
@@ -42,13 +42,19 @@ class SLSQPOptions(Options):
 
 
 def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> tuple[int, str]:
+    res = _slsqp_result(obj, x0, opts, exact)
+    return int(res.nit), str(res.message)
+
+
+def _slsqp_result(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool):
+    """scipy's result of one SLSQP search from ``x0`` (``nit``, ``message``, ``success``)."""
     view = SmoothView(obj)
     exact = exact and view.smooth
 
     def fun(x):  # a degenerate point (inf cost) is large and finite to SLSQP, so it backs off
         return float(finite(np.array([view.at(x, False).cost]), LARGE)[0])
 
-    res = scipy_minimize(
+    return scipy_minimize(
         fun,
         x0,
         method="SLSQP",
@@ -58,7 +64,6 @@ def _slsqp(obj: Objective, x0: np.ndarray, opts: SLSQPOptions, exact: bool) -> t
         # without exact gradients, scipy's forward differences: each stencil one batch (the same points)
         options={"maxiter": opts.maxiter, "ftol": opts.ftol} | ({} if exact else {"workers": view.batch_map}),
     )
-    return int(res.nit), str(res.message)
 
 
 def slsqp_local(
@@ -112,6 +117,78 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
             break
         x = _best_of_random(obj, rng)
     return nit, f"{starts} start(s)"
+
+
+def basin_probe(
+    obj: Objective,
+    x0: np.ndarray,
+    rng: np.random.Generator,
+    budget: int,
+    same: float = 1e-6,
+    apart: float = 1e-3,
+    long: int = 30,
+    fails: int = 3,
+) -> tuple[bool, int, int]:
+    """Whether a problem has few large basins: ``slsqp-multistart``'s local searches, on ``budget`` evaluations at most.
+
+    The searches start from ``x0``, then from the best of 32 random
+    points each, as ``slsqp-multistart``'s. A search counts when SLSQP
+    says it converged after more than one iteration, away from its start and
+    after more than five gradients' evaluations (a plateau's zero gradient,
+    or a step SLSQP cannot take, stops it at once). Few large basins means
+    that one basin was found twice among several: two counted ends agree
+    (to ``same``, relative to ``max(1, |f|)``) and another lies ``apart``
+    from them (so that the imprecise ends of an ill-conditioned basin are
+    not taken for two basins). Every end distinct (a rugged landscape), all
+    in one basin, or the budget spent first: not few. (The probe does not
+    stop early on ends that all agree: a dominant basin found three times
+    in a row is no proof that there is no other.) It stops early, not few,
+    when a counted search needed more than ``long`` gradients' evaluations
+    (Gallagher's peaks take 11 to 30 on the training instances in 10-D and
+    20-D; rugged and ill-conditioned landscapes, where restarting a local
+    search is not the method, 20 to 130), or when its first ``fails``
+    searches all failed to count (plateaus).
+
+    Returns
+    -------
+    few : bool
+        True if a basin was found twice and another besides.
+    nit : int
+        SLSQP's iterations over all searches.
+    starts : int
+        The searches run.
+    """
+    ends: list[float] = []
+    nit = starts = 0
+    x = x0
+    d = obj.problem.n_var
+
+    def close(a: float, b: float, rtol: float) -> bool:
+        return abs(a - b) <= rtol * max(1.0, abs(a), abs(b))
+
+    with obj.limit(obj.nfev + budget):
+        try:
+            while obj.remaining >= 64 or starts == 0:
+                spent = obj.nfev
+                starts += 1
+                with obj.tracking() as t:
+                    res = _slsqp_result(obj, x, SLSQPOptions(), exact=True)
+                nit += int(res.nit)
+                moved = t.best is not None and not np.array_equal(t.best[0], x)
+                gradients = (obj.nfev - spent) / (d + 1)
+                if res.success and res.nit > 1 and moved and gradients > 5:
+                    ends.append(float(t.best[1]))
+                    twice = any(close(a, b, same) for i, a in enumerate(ends) for b in ends[i + 1 :])
+                    if twice and any(not close(a, b, apart) for i, a in enumerate(ends) for b in ends[i + 1 :]):
+                        return True, nit, starts
+                    if gradients > long:
+                        break
+                elif not ends and starts >= fails:
+                    break
+                x = _best_of_random(obj, rng)
+        except BudgetExhausted:  # the probe's share is spent
+            pass
+    return False, nit, starts
 
 
 @dataclass(frozen=True)

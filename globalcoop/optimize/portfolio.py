@@ -2,14 +2,18 @@
 
 It chooses from what is known before the run (whether the problem has
 constraints, its dimension) and, for a problem of more than ``small_dim``
-variables without constraints, from one probe during it: whether the
-problem is separable (:func:`~globalcoop.optimize.coordinate.separability_probe`,
+variables without constraints, from two probes during it. The first asks
+whether the problem is separable (:func:`~globalcoop.optimize.coordinate.separability_probe`,
 ``d`` to ``3 d`` evaluations). A separable problem goes to ``coordinate``,
 which solves it one coordinate at a time, and what is left of the budget to
-``large`` from the best point; any other to its method with the rest of the
-budget, the generator and the start point, so that without the probe its
-run is that method's, evaluation for evaluation (``auto-dim``, the first
-``auto``, is that). A schedule (``lead``: one method on a share of the
+``large`` from the best point. Any other meets the second, which asks
+whether it has few large basins (:func:`~globalcoop.optimize.gradient.basin_probe`:
+``slsqp-multistart``'s first local searches, on at most a quarter of the
+budget): if so, restarting local searches (``slsqp-multistart``) gets the
+rest of the budget, else ``large`` gets it from the run's start. Without the
+probes a run is the picked method's, evaluation for evaluation
+(``auto-dim``, the first ``auto``, is that; ``auto-sep``, the second, has
+the first probe only). A schedule (``lead``: one method on a share of the
 budget, then the chosen one from the best point) is an option, not the
 default, which the training runs did not support. Every rule, and the
 training data it was read from, is in :class:`AutoOptions`; nothing was
@@ -26,10 +30,11 @@ import numpy as np
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
 from .coordinate import probe_pairs, separability_probe
-from .options import option
+from .gradient import basin_probe
+from .options import inherited, option
 from .registry import method_spec, register_method
 
-__all__ = ["AutoDimOptions", "AutoOptions", "auto_choice"]
+__all__ = ["AutoDimOptions", "AutoOptions", "AutoSepOptions", "auto_choice"]
 
 
 #: The text of ``AutoOptions``'s ``small``, ``large``.
@@ -105,6 +110,35 @@ class AutoOptions(Options):
             "Gallagher's functions swinging most), so there the probe does not run."
         ),
     )
+    basins: str = option(
+        "slsqp-multistart",
+        doc=(
+            "the method for an unconstrained problem of more than ``small_dim`` variables that is not separable "
+            "and that :func:`~globalcoop.optimize.gradient.basin_probe` finds to have few large basins (two of "
+            "its local searches end at one value and another elsewhere), on what is left of the budget; "
+            "otherwise ``large`` gets it, from the run's start. The probe is ``slsqp-multistart``'s first local "
+            "searches, on ``basin_share`` of the budget at most, and stops early on a long search or on "
+            "searches that fail at once. ``'none'``: no probe. On ``bbob`` instances 4 to 9 in 10-D and 20-D "
+            "at 1,000 x d (``experiments/tune_methods.py auto-basins``, ``results/tuning/auto-basins-i04-09.csv``) "
+            "it found few large basins only on Gallagher's functions (f21, f22), whose share of the targets "
+            "went from 0.20 / 0.17 to 0.85 / 0.82 in 10-D and from 0.33 / 0.14 to 0.71 / 0.56 in 20-D; over "
+            "all 24 functions ``auto`` went from 0.680 to 0.721 in 10-D (+0.041, 95% bootstrap interval over "
+            "the 144 problems [+0.003, +0.081]) and from 0.620 to 0.657 in 20-D (+0.037 [+0.001, +0.075]). "
+            "What it costs elsewhere shows on CMA-ES's functions with the budget it takes (f12: 0.90 / 0.89 "
+            "to 0.74 / 0.62)."
+        ),
+    )
+    basin_share: float = option(
+        0.25,
+        low=0,
+        high=1,
+        open_low=True,
+        doc=(
+            "the largest share of the budget the basin probe may take, in (0, 1): 0.25, which reached 0.721 / "
+            "0.657 of the targets on the training runs above against 0.710 / 0.659 with 0.15 (not told apart; "
+            "the larger share finds Gallagher's 101 peaks twice more often in 10-D: f21 0.85 against 0.60)."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -114,9 +148,9 @@ class AutoOptions(Options):
             raise GlobalcoopError(
                 f"lead_share: must be below 1 (the rest is the chosen method's), got {self.lead_share}"
             )
-        for field in ("constrained", "small", "large", "lead", "separable"):
+        for field in ("constrained", "small", "large", "lead", "separable", "basins"):
             name = getattr(self, field)
-            if field in ("lead", "separable") and name == "none":
+            if field in ("lead", "separable", "basins") and name == "none":
                 continue
             if name == "auto":
                 raise GlobalcoopError(f"{field}: auto cannot pick itself")
@@ -143,7 +177,8 @@ PROBE_SHARE = 0.05
 @register_method(
     "auto",
     AutoOptions,
-    "picks a method from the problem's constraints, dimension and separability (mbh, coordinate, de or cmaes)",
+    "picks a method from the problem's constraints, dimension, separability and basins "
+    "(mbh, coordinate, de, slsqp-multistart or cmaes)",
 )
 def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions):
     name = auto_choice(obj.problem, opts)
@@ -157,6 +192,8 @@ def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOp
         and separability_probe(obj, x0)
     ):
         return _schedule(obj, x0, rng, method_spec(opts.separable), obj.remaining, spec)
+    if opts.basins != "none" and opts.lead == "none" and name == opts.large and obj.problem.n_constraints == 0:
+        return _basins(obj, x0, rng, opts, spec)
     if opts.lead == "none" or name != opts.large:
         nit, message = spec.solve(obj, x0, rng, spec.options())
         return nit, f"auto ran {name}: {message}" if message else f"auto ran {name}"
@@ -181,6 +218,48 @@ def _schedule(obj: Objective, x0: np.ndarray, rng: np.random.Generator, first, s
     return nit + more, f"{head}, then {then.name}: {message}"
 
 
+def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions, then):
+    """The basin probe, then ``opts.basins`` from the best point (few large basins) or ``then`` from ``x0``."""
+    probe_rng, rest_rng = rng.spawn(2)
+    start = obj.nfev
+    few, nit, starts = basin_probe(obj, x0, probe_rng, max(1, int(opts.basin_share * obj.remaining)))
+    head = f"auto's basin probe ran {starts} local search(es) ({obj.nfev - start} evaluations)"
+    if obj.exhausted:
+        return nit, head
+    verdict = "few large basins" if few else "not few large basins"
+    try:
+        if few:  # restarts go on from the best end
+            chosen = method_spec(opts.basins)
+            more, message = chosen.solve(obj, np.clip(obj.best[0], obj.lower, obj.upper), rest_rng, chosen.options())
+        else:  # from the run's start, as without the probe (better than from the probe's best on training runs)
+            chosen = then
+            more, message = then.solve(obj, x0, rest_rng, then.options())
+    except BudgetExhausted:  # a local search stopped by the budget: the run ends, its account kept
+        more, message = 0, "evaluation budget exhausted"
+    return nit + more, f"{head}: {verdict}, then {chosen.name}: {message}"
+
+
+@dataclass(frozen=True)
+class AutoSepOptions(AutoOptions):
+    """Options of ``auto-sep``: ``auto`` before its basin probe (dimension, constraints and separability)."""
+
+    basins: str = option(
+        "none",
+        doc=(
+            '``"none"``: no basin probe, the second portfolio (the committed studies\' ``auto`` until the basin '
+            "probe came); a method name makes it ``auto``."
+        ),
+    )
+
+
+register_method(
+    "auto-sep",
+    AutoSepOptions,
+    "auto without the basin probe (the second portfolio): mbh, de, coordinate or cmaes by constraints, "
+    "dimension and separability",
+)(_auto)
+
+
 @dataclass(frozen=True)
 class AutoDimOptions(AutoOptions):
     """Options of ``auto-dim``: ``auto`` before its separability probe, by constraints and dimension alone."""
@@ -192,6 +271,7 @@ class AutoDimOptions(AutoOptions):
             "a method name makes it ``auto``."
         ),
     )
+    basins: str = inherited(AutoSepOptions, "basins")
 
 
 register_method(

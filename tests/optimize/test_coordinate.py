@@ -94,8 +94,8 @@ def test_auto_runs_coordinate_on_a_separable_problem_and_the_rest_of_the_budget_
     assert "auto ran coordinate (" in a.message and "then cmaes" in a.message
     b = gc.minimize(rastrigin, "auto", bounds=BOX, budget=10_000, seed=4, n_jobs=2)
     assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
-    # the probe found it separable; without it, cmaes alone, which misses the global minimum here
-    c = gc.minimize(rastrigin, "auto", bounds=BOX, budget=10_000, seed=4, options={"separable": "none"})
+    # the probe found it separable; without the probes, cmaes alone, which misses the global minimum here
+    c = gc.minimize(rastrigin, "auto-dim", bounds=BOX, budget=10_000, seed=4)
     assert c.message.startswith("evaluation budget spent; auto ran cmaes:") and c.fun > 0.5
 
 
@@ -108,7 +108,7 @@ def test_on_a_coupled_problem_auto_spends_the_probe_and_then_runs_cmaes_on_the_r
 
     box, budget = ([-2.0] * d, [2.0] * d), 100 * d
     cost = d + len(probe_pairs(d))
-    a = gc.minimize(f, "auto", bounds=box, budget=budget, seed=5)
+    a = gc.minimize(f, "auto", bounds=box, budget=budget, seed=5, options={"basins": "none"})  # (the next probe)
     b = gc.minimize(f, "cmaes", bounds=box, budget=budget - cost, seed=5)
     assert a.nfev == budget and a.message == b.message.replace("; ", "; auto ran cmaes: ", 1)
     assert (a.fun, a.x.tolist()) == (b.fun, b.x.tolist())

@@ -1,5 +1,5 @@
-"""``auto`` picks by the problem's constraints, dimension and separability; without the probe its run is the
-picked method's, to the bit (the probe and what follows it: ``test_coordinate.py``)."""
+"""``auto`` picks by the problem's constraints, dimension and separability; without the probes its run is the
+picked method's, to the bit (the probes and what follows them: ``test_coordinate.py``, ``test_basins.py``)."""
 
 from __future__ import annotations
 
@@ -23,8 +23,9 @@ def _same(a, b) -> None:
 def test_unconstrained_problems_go_to_de_up_to_seven_variables_and_to_cmaes_above(d, picked):
     box = ([-2.0] * d, [2.0] * d)
     assert auto_choice(gc.FunctionProblem(sphere, box)) == picked
-    a = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5, options={"separable": "none"})
+    a = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5, options={"separable": "none", "basins": "none"})
     _same(a, gc.minimize(sphere, picked, bounds=box, budget=900, seed=5))
+    _same(a, gc.minimize(sphere, "auto-dim", bounds=box, budget=900, seed=5))
     assert f"auto ran {picked}" in a.message
     probed = gc.minimize(sphere, "auto", bounds=box, budget=900, seed=5)  # the sphere is separable
     if picked == "de":  # the probe runs only on what goes to ``large``
@@ -69,8 +70,8 @@ def test_a_schedule_spends_the_budget_exactly_and_is_the_same_whatever_n_jobs():
     assert one.nfev == 1500 and (one.fun, one.x.tolist()) == (two.fun, two.x.tolist())
     assert "auto ran de (374 evaluations), then cmaes" in one.message
     assert one.fun == pytest.approx(float(rastrigin(one.x[None])[0]), rel=1e-12, abs=1e-300)
-    alone = gc.minimize(rastrigin, "auto", budget=1500, seed=5, bounds=box, options={"separable": "none"})
-    assert alone.message.startswith("evaluation budget spent; auto ran cmaes:")  # no lead: cmaes alone
+    alone = gc.minimize(rastrigin, "auto-dim", budget=1500, seed=5, bounds=box)
+    assert alone.message.startswith("evaluation budget spent; auto ran cmaes:")  # no lead, no probe: cmaes alone
     with pytest.raises(ValueError, match="lead"):
         AutoOptions(lead="no-such-method")
     with pytest.raises(ValueError, match="lead_share"):

@@ -1,0 +1,87 @@
+"""The basin probe (``auto``'s second probe) against landscapes whose basins are known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import globalcoop as gc
+from globalcoop.optimize.base import Objective
+from globalcoop.optimize.coordinate import probe_pairs
+from globalcoop.optimize.gradient import basin_probe
+
+D = 10
+BOX = ([-5.0] * D, [5.0] * D)
+ROTATION = np.linalg.qr(np.random.default_rng(3).standard_normal((D, D)))[0]
+PEAKS = np.random.default_rng(11).uniform(-4.0, 4.0, (4, D))
+HEIGHTS = np.array([10.0, 8.0, 6.0, 4.0])
+
+
+def peaks(X):
+    """Four Gaussian wells as in Gallagher's functions: local minima 0, 2, 4 and 6 at PEAKS, the global one 0."""
+    sq = ((X[:, None, :] - PEAKS[None]) ** 2).sum(axis=2)
+    return 10.0 - (HEIGHTS * np.exp(-sq / (2 * D))).max(axis=1)
+
+
+def _rotate(X):
+    # row by row (no matrix product, whose rounding may depend on how many rows a batch has)
+    return ((X - 0.7)[:, None, :] * ROTATION[None]).sum(axis=2)
+
+
+def ellipsoid(X):
+    """One basin: a rotated ellipsoid of condition 100."""
+    return (10.0 ** np.linspace(0, 2, D) * _rotate(X) ** 2).sum(axis=1)
+
+
+def rastrigin(X):
+    """Rugged: a rotated Rastrigin, about 10^D local minima."""
+    Z = _rotate(X)
+    return (10 + Z**2 - 10 * np.cos(2 * np.pi * Z)).sum(axis=1)
+
+
+def steps(X):
+    """Plateaus: the ellipsoid rounded down, a zero gradient almost everywhere."""
+    return np.floor(ellipsoid(X))
+
+
+def _probe(f, seed, budget=1500):
+    obj = Objective(gc.FunctionProblem(f, BOX), 10_000)
+    few, _, starts = basin_probe(obj, np.zeros(D), np.random.default_rng(seed), budget)
+    return few, obj.nfev, starts
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_probe_finds_few_large_basins_where_there_are_few_and_not_elsewhere(seed):
+    few, nfev, starts = _probe(peaks, seed)
+    assert few and starts >= 3 and nfev <= 1500
+    for f in (rastrigin, steps, ellipsoid):
+        few, nfev, starts = _probe(f, seed)
+        assert not few and nfev <= 1500 and starts >= 2  # (the start's value is evaluated by the probe itself)
+
+
+def test_auto_restarts_local_searches_on_few_basins_and_reaches_the_global_well():
+    a = gc.minimize(peaks, "auto", bounds=BOX, budget=10 * 1000, seed=2)
+    assert "not separable" not in a.message  # (the separability probe says nothing in the message)
+    assert "few large basins, then slsqp-multistart" in a.message and "not few" not in a.message
+    assert a.fun < 1e-8 and np.max(np.abs(a.x - PEAKS[0])) < 1e-3 and a.nfev <= 10_000
+    b = gc.minimize(peaks, "auto", bounds=BOX, budget=10 * 1000, seed=2, n_jobs=2)
+    assert (b.fun, b.nfev, b.x.tolist(), b.message) == (a.fun, a.nfev, a.x.tolist(), a.message)
+
+
+@pytest.mark.parametrize("f", [rastrigin, ellipsoid])
+def test_elsewhere_auto_gives_cmaes_the_rest_of_the_budget_from_the_best_point(f):
+    a = gc.minimize(f, "auto", bounds=BOX, budget=5000, seed=3)
+    assert a.nfev == 5000 and "not few large basins, then cmaes" in a.message
+    b = gc.minimize(f, "auto", bounds=BOX, budget=5000, seed=3, n_jobs=2)
+    assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
+
+
+def test_auto_sep_is_auto_without_the_basin_probe_cmaes_on_all_but_the_separability_probe():
+    budget = 1000
+    a = gc.minimize(ellipsoid, "auto-sep", bounds=BOX, budget=budget, seed=5)
+    b = gc.minimize(ellipsoid, "auto", bounds=BOX, budget=budget, seed=5, options={"basins": "none"})
+    c = gc.minimize(ellipsoid, "cmaes", bounds=BOX, budget=budget - D - len(probe_pairs(D)), seed=5)
+    assert (a.fun, a.x.tolist(), a.message) == (b.fun, b.x.tolist(), b.message)
+    assert (a.fun, a.x.tolist()) == (c.fun, c.x.tolist()) and a.message.endswith(c.message.split("; ", 1)[1])
+    with pytest.raises(ValueError, match="basins"):
+        gc.minimize(ellipsoid, "auto", bounds=BOX, budget=50, seed=0, options={"basins": "nope"})
