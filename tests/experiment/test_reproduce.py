@@ -109,23 +109,26 @@ ADDED = {
         "de-lshade",
         "auto",
         "auto-dim",
+        "auto-sep",
         "coordinate",
     },
     "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx", "de-lshade", "auto"},
 }
 #: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto; in the paper grid since,
-#: auto-dim (the first auto, now probing for separability on unconstrained problems only) and coordinate
+#: auto-dim (the first auto, now probing for separability on unconstrained problems only) and coordinate, then
+#: auto-sep (the second auto, before its basin probe)
 NEWEST = {"auto"}
-NEWEST_PAPER = {"auto-dim", "coordinate"}
+NEWEST_PAPER = {"auto-sep"}
+PREVIOUS_PAPER = {"auto-dim", "coordinate"}
 #: the growth before it: issue 33's new ga and de
 BEFORE = {"ga", "de"}
 
 
 def test_the_paper_experiment_is_the_committed_one():
     """Grown by issue 33 (the four strong defaults, then two more variants, then the new ga and de, their first
-    records renamed), then by issue 34 (auto, then auto-dim and coordinate): the records of the methods they
-    added carry the grown experiments' fingerprints, the newest on the last two's, every other record (the
-    former methods' under their new names among them) the one of the experiment before them."""
+    records renamed), then by issue 34 (auto, then auto-dim and coordinate, then auto-sep): the records of the
+    methods they added carry the grown experiments' fingerprints, the newest on the last one's, every other record
+    (the former methods' under their new names among them) the one of the experiment before them."""
     exp = load_experiment(ROOT / "experiments" / "paper.toml")
     manifest = json.loads((ROOT / "results" / "paper" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
@@ -133,8 +136,10 @@ def test_the_paper_experiment_is_the_committed_one():
     assert len(records) == len(exp.grid())
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
-    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown five times
+    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown six times
     assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST_PAPER
+    (previous,) = {r["fingerprint"] for r in records if r["method"] in PREVIOUS_PAPER}
+    assert {r["method"] for r in records if r["fingerprint"] == previous} == PREVIOUS_PAPER
     (auto,) = {r["fingerprint"] for r in records if r["method"] in NEWEST}
     assert {r["method"] for r in records if r["fingerprint"] == auto} == NEWEST
     (before,) = {r["fingerprint"] for r in records if r["method"] in BEFORE}
