@@ -76,7 +76,7 @@ def bbob_table() -> pd.DataFrame:
     out = []
     for method in dict.fromkeys(
         [m for pair in PAIRS for m in pair]
-        + ["raw:dual_annealing", "raw:bipop", "raw:cma", "auto", "auto-dim", "coordinate", "COCO best 2009"]
+        + ["raw:dual_annealing", "raw:bipop", "raw:cma", "auto", "auto-sep", "auto-dim", "coordinate", "COCO best 2009"]
     ):
         s = suite[(suite.method == method) & (suite.suite == "bbob") & (suite.group == "all")]
         if s.empty:
