@@ -128,14 +128,18 @@ def basin_probe(
     apart: float = 1e-3,
     long: int = 30,
     fails: int = 3,
+    stall: float = 1e-3,
 ) -> tuple[bool, int, int]:
     """Whether a problem has few large basins: ``slsqp-multistart``'s local searches, on ``budget`` evaluations at most.
 
     The searches start from ``x0``, then from the best of 32 random
     points each, as ``slsqp-multistart``'s. A search counts when SLSQP
-    says it converged after more than one iteration, away from its start and
-    after more than five gradients' evaluations (a plateau's zero gradient,
-    or a step SLSQP cannot take, stops it at once). Few large basins means
+    says it converged, away from its start (a plateau's zero gradient stops
+    it at once), at a stationary point: its last gradient times the box's
+    mean width at most ``stall`` times ``max(1, |f|)`` (SLSQP also says it
+    converged where its line search stalls, as on the bent cigar, with that
+    product 2 to 40 times ``|f|``; at Gallagher's peaks and Rastrigin's
+    minima it is 1e-8 to 1e-5 times ``|f|``). Few large basins means
     that one basin was found twice among several: two counted ends agree
     (to ``same``, relative to ``max(1, |f|)``) and another lies ``apart``
     from them (so that the imprecise ends of an ill-conditioned basin are
@@ -162,6 +166,7 @@ def basin_probe(
     nit = starts = 0
     x = x0
     d = obj.problem.n_var
+    width = float(np.mean(obj.upper - obj.lower))
 
     def close(a: float, b: float, rtol: float) -> bool:
         return abs(a - b) <= rtol * max(1.0, abs(a), abs(b))
@@ -176,7 +181,9 @@ def basin_probe(
                 nit += int(res.nit)
                 moved = t.best is not None and not np.array_equal(t.best[0], x)
                 gradients = (obj.nfev - spent) / (d + 1)
-                if res.success and res.nit > 1 and moved and gradients > 5:
+                slope = np.inf if getattr(res, "jac", None) is None else np.linalg.norm(np.asarray(res.jac)[:d])
+                stationary = slope * width <= stall * max(1.0, abs(float(res.fun)))
+                if res.success and moved and stationary:
                     ends.append(float(t.best[1]))
                     twice = any(close(a, b, same) for i, a in enumerate(ends) for b in ends[i + 1 :])
                     if twice and any(not close(a, b, apart) for i, a in enumerate(ends) for b in ends[i + 1 :]):

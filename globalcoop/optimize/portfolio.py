@@ -122,10 +122,10 @@ class AutoOptions(Options):
             "at 1,000 x d (``experiments/tune_methods.py auto-basins``, ``results/tuning/auto-basins-i04-09.csv``) "
             "it found few large basins only on Gallagher's functions (f21, f22), whose share of the targets "
             "went from 0.20 / 0.17 to 0.85 / 0.82 in 10-D and from 0.33 / 0.14 to 0.71 / 0.56 in 20-D; over "
-            "all 24 functions ``auto`` went from 0.680 to 0.721 in 10-D (+0.041, 95% bootstrap interval over "
-            "the 144 problems [+0.003, +0.081]) and from 0.620 to 0.657 in 20-D (+0.037 [+0.001, +0.075]). "
+            "all 24 functions ``auto`` went from 0.680 to 0.723 in 10-D (+0.042, 95% bootstrap interval over "
+            "the 144 problems [+0.003, +0.083]) and from 0.620 to 0.661 in 20-D (+0.041 [+0.009, +0.075]). "
             "What it costs elsewhere shows on CMA-ES's functions with the budget it takes (f12: 0.90 / 0.89 "
-            "to 0.74 / 0.62)."
+            "to 0.79 / 0.75)."
         ),
     )
     basin_share: float = option(
@@ -134,9 +134,10 @@ class AutoOptions(Options):
         high=1,
         open_low=True,
         doc=(
-            "the largest share of the budget the basin probe may take, in (0, 1): 0.25, which reached 0.721 / "
-            "0.657 of the targets on the training runs above against 0.710 / 0.659 with 0.15 (not told apart; "
-            "the larger share finds Gallagher's 101 peaks twice more often in 10-D: f21 0.85 against 0.60)."
+            "the largest share of the budget the basin probe may take, in (0, 1): 0.25, which reached 0.723 / "
+            "0.661 of the targets on the training runs above against 0.710 / 0.662 with 0.15 and 0.705 / 0.651 "
+            "with 0.1 (not told apart in 20-D; in 10-D the larger share finds Gallagher's 101 peaks twice more "
+            "often: f21 0.85 against 0.60)."
         ),
     )
     lead_share: float = option(

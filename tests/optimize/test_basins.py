@@ -44,6 +44,12 @@ def steps(X):
     return np.floor(ellipsoid(X))
 
 
+def cigar(X):
+    """One basin, condition 1e6 (bbob's bent cigar without its bend), where SLSQP's line searches stall."""
+    Z = _rotate(X)
+    return Z[:, 0] ** 2 + 1e6 * (Z[:, 1:] ** 2).sum(axis=1)
+
+
 def _probe(f, seed, budget=1500):
     obj = Objective(gc.FunctionProblem(f, BOX), 10_000)
     few, _, starts = basin_probe(obj, np.zeros(D), np.random.default_rng(seed), budget)
@@ -57,6 +63,12 @@ def test_the_probe_finds_few_large_basins_where_there_are_few_and_not_elsewhere(
     for f in (rastrigin, steps, ellipsoid):
         few, nfev, starts = _probe(f, seed)
         assert not few and nfev <= 1500 and starts >= 2  # (the start's value is evaluated by the probe itself)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_stalled_searches_do_not_count_and_three_of_them_end_the_probe_early(seed):
+    few, nfev, starts = _probe(cigar, seed, budget=3000)
+    assert not few and starts == 3 and nfev < 1000  # three stalled searches, a fraction of the share
 
 
 def test_auto_restarts_local_searches_on_few_basins_and_reaches_the_global_well():
