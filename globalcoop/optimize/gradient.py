@@ -153,6 +153,27 @@ def basin_probe(
     search is not the method, 20 to 130), or when its first ``fails``
     searches all failed to count (plateaus).
 
+    Parameters
+    ----------
+    obj : Objective
+        The run's objective; the probe's evaluations are charged to it.
+    x0 : ndarray, shape (d,)
+        The first search's start.
+    rng : numpy.random.Generator
+        Draws the later starts.
+    budget : int
+        The most evaluations the probe may spend.
+    same, apart : float
+        Relative tolerances (of ``max(1, |f|)``): two ends within ``same`` are
+        one basin, two beyond ``apart`` two basins.
+    long : int
+        A counted search longer than this many gradients (``d + 1``
+        evaluations each) ends the probe.
+    fails : int
+        The probe ends if its first ``fails`` searches all failed to count.
+    stall : float
+        The stationarity test's tolerance (see above).
+
     Returns
     -------
     few : bool
