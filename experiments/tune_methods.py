@@ -115,6 +115,8 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "basin probe on 0.1": ("auto", {"basin_share": 0.1}),
         "basin probe on 0.15": ("auto", {"basin_share": 0.15}),
         "basin probe on 0.25 (default)": ("auto", {}),
+        "basin probe on 0.25, long 25": ("auto", {"basin_long": 25}),
+        "basin probe on 0.25, long 20": ("auto", {"basin_long": 20}),
     },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),

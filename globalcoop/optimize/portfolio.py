@@ -140,6 +140,18 @@ class AutoOptions(Options):
             "often: f21 0.85 against 0.60)."
         ),
     )
+    basin_long: int = option(
+        30,
+        low=1,
+        doc=(
+            "the basin probe stops, not few, after a converged search longer than this many gradients "
+            "(``d + 1`` evaluations each): Gallagher's peaks took 11 to 30 on the training instances (a "
+            "pilot of ``slsqp-multistart``'s searches on ``bbob`` instances 4 to 9 in 10-D and 20-D), the "
+            "rugged and ill-conditioned functions 17 to 130. On the training runs of ``basins`` "
+            "(``results/tuning/auto-basins-i04-09.csv``) 25 and 20 reached 0.710 / 0.650 and 0.704 / 0.644 "
+            "of the targets in 10-D / 20-D, against 30's 0.723 / 0.661."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -223,7 +235,8 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
     """The basin probe, then ``opts.basins`` from the best point (few large basins) or ``then`` from ``x0``."""
     probe_rng, rest_rng = rng.spawn(2)
     start = obj.nfev
-    few, nit, starts = basin_probe(obj, x0, probe_rng, max(1, int(opts.basin_share * obj.remaining)))
+    budget = max(1, int(opts.basin_share * obj.remaining))
+    few, nit, starts = basin_probe(obj, x0, probe_rng, budget, long=opts.basin_long)
     head = f"auto's basin probe ran {starts} local search(es) ({obj.nfev - start} evaluations)"
     if obj.exhausted:
         return nit, head
