@@ -184,6 +184,7 @@ def basin_probe(
         The searches run.
     """
     ends: list[float] = []
+    twice = split = False  # some two ends in one basin; some two in different ones
     nit = starts = 0
     x = x0
     d = obj.problem.n_var
@@ -205,9 +206,11 @@ def basin_probe(
                 slope = np.inf if getattr(res, "jac", None) is None else np.linalg.norm(np.asarray(res.jac)[:d])
                 stationary = slope * width <= stall * max(1.0, abs(float(res.fun)))
                 if res.success and moved and stationary:
-                    ends.append(float(t.best[1]))
-                    twice = any(close(a, b, same) for i, a in enumerate(ends) for b in ends[i + 1 :])
-                    if twice and any(not close(a, b, apart) for i, a in enumerate(ends) for b in ends[i + 1 :]):
+                    f = float(t.best[1])
+                    twice |= any(close(f, e, same) for e in ends)
+                    split |= any(not close(f, e, apart) for e in ends)
+                    ends.append(f)
+                    if twice and split:
                         return True, nit, starts
                     if gradients > long:
                         break

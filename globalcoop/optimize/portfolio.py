@@ -197,15 +197,15 @@ def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOp
     name = auto_choice(obj.problem, opts)
     spec = method_spec(name)
     d = obj.problem.n_var
+    probed = name == opts.large and obj.problem.n_constraints == 0  # (constrained may name large's method too)
     if (
-        opts.separable != "none"
-        and name == opts.large
-        and obj.problem.n_constraints == 0
+        probed
+        and opts.separable != "none"
         and d + len(probe_pairs(d)) <= PROBE_SHARE * obj.remaining
         and separability_probe(obj, x0)
     ):
         return _schedule(obj, x0, rng, method_spec(opts.separable), obj.remaining, spec)
-    if opts.basins != "none" and opts.lead == "none" and name == opts.large and obj.problem.n_constraints == 0:
+    if probed and opts.basins != "none" and opts.lead == "none":
         return _basins(obj, x0, rng, opts, spec)
     if opts.lead == "none" or name != opts.large:
         nit, message = spec.solve(obj, x0, rng, spec.options())
