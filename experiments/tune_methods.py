@@ -118,6 +118,14 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "basin probe on 0.25, long 25": ("auto", {"basin_long": 25}),
         "basin probe on 0.25, long 20": ("auto", {"basin_long": 20}),
     },
+    "auto-plateau": {
+        "no plateau rule": ("auto", {"plateau_popsize": 1}),
+        "plateau population x2": ("auto", {"plateau_popsize": 2}),
+        "plateau population x4": ("auto", {"plateau_popsize": 4}),
+        "plateau population x8 (default)": ("auto", {}),
+        "plateau population x16": ("auto", {"plateau_popsize": 16}),
+        "plateau population x32": ("auto", {"plateau_popsize": 32}),
+    },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
         "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),

@@ -10,6 +10,7 @@ scipy's finite differences as fmincon does by default, and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import Bounds
@@ -23,7 +24,7 @@ from .registry import register_method
 from .restoration import SmoothView
 from .space import LARGE, UnitCube, finite, reflect
 
-__all__ = ["SLSQPOptions", "basin_probe", "slsqp_local"]
+__all__ = ["BasinVerdict", "SLSQPOptions", "basin_probe", "slsqp_local"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,19 @@ def _slsqp_multistart(obj: Objective, x0: np.ndarray, rng: np.random.Generator, 
     return nit, f"{starts} start(s)"
 
 
+class BasinVerdict(NamedTuple):
+    """What :func:`basin_probe` found."""
+
+    #: a basin was found twice and another besides
+    few: bool
+    #: the first searches all stopped at their start on a zero gradient: a landscape of plateaus
+    flat: bool
+    #: SLSQP's iterations over all searches
+    nit: int
+    #: the searches run
+    starts: int
+
+
 def basin_probe(
     obj: Objective,
     x0: np.ndarray,
@@ -129,7 +143,7 @@ def basin_probe(
     long: int = 30,
     fails: int = 3,
     stall: float = 1e-3,
-) -> tuple[bool, int, int]:
+) -> BasinVerdict:
     """Whether a problem has few large basins: ``slsqp-multistart``'s local searches, on ``budget`` evaluations at most.
 
     The searches start from ``x0``, then from the best of 32 random
@@ -151,7 +165,10 @@ def basin_probe(
     (Gallagher's peaks take 11 to 30 on the training instances in 10-D and
     20-D; rugged and ill-conditioned landscapes, where restarting a local
     search is not the method, 20 to 130), or when its first ``fails``
-    searches all failed to count (plateaus).
+    searches all failed to count. When each of those stopped at its start on
+    a gradient of exactly zero (forward differences inside one plateau of a
+    piecewise-constant landscape, as on the step ellipsoid), the landscape
+    is ``flat``.
 
     Parameters
     ----------
@@ -176,16 +193,12 @@ def basin_probe(
 
     Returns
     -------
-    few : bool
-        True if a basin was found twice and another besides.
-    nit : int
-        SLSQP's iterations over all searches.
-    starts : int
-        The searches run.
+    BasinVerdict
+        ``few``, ``flat``, and SLSQP's iterations ``nit`` over the ``starts`` searches run.
     """
     ends: list[float] = []
     twice = split = False  # some two ends in one basin; some two in different ones
-    nit = starts = 0
+    nit = starts = stuck = 0  # stuck: searches that stopped at their start on a zero gradient
     x = x0
     d = obj.problem.n_var
     width = float(np.mean(obj.upper - obj.lower))
@@ -205,21 +218,22 @@ def basin_probe(
                 gradients = (obj.nfev - spent) / (d + 1)
                 slope = np.inf if getattr(res, "jac", None) is None else np.linalg.norm(np.asarray(res.jac)[:d])
                 stationary = slope * width <= stall * max(1.0, abs(float(res.fun)))
+                stuck += int(not moved and slope == 0.0)
                 if res.success and moved and stationary:
                     f = float(t.best[1])
                     twice |= any(close(f, e, same) for e in ends)
                     split |= any(not close(f, e, apart) for e in ends)
                     ends.append(f)
                     if twice and split:
-                        return True, nit, starts
+                        return BasinVerdict(True, False, nit, starts)
                     if gradients > long:
                         break
                 elif not ends and starts >= fails:
-                    break
+                    return BasinVerdict(False, stuck == starts, nit, starts)
                 x = _best_of_random(obj, rng)
         except BudgetExhausted:  # the probe's share is spent
             pass
-    return False, nit, starts
+    return BasinVerdict(False, False, nit, starts)
 
 
 @dataclass(frozen=True)

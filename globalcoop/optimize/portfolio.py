@@ -10,7 +10,9 @@ which solves it one coordinate at a time, and what is left of the budget to
 whether it has few large basins (:func:`~globalcoop.optimize.gradient.basin_probe`:
 ``slsqp-multistart``'s first local searches, on at most a quarter of the
 budget): if so, restarting local searches (``slsqp-multistart``) gets the
-rest of the budget, else ``large`` gets it from the run's start. Without the
+rest of the budget, else ``large`` gets it from the run's start, with a
+larger population where the probe's searches all stopped at once on a zero
+gradient (a landscape of plateaus, ``plateau_popsize``). Without the
 probes a run is the picked method's, evaluation for evaluation
 (``auto-dim``, the first ``auto``, is that; ``auto-sep``, the second, has
 the first probe only). A schedule (``lead``: one method on a share of the
@@ -23,7 +25,7 @@ cases, the test instances).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -152,6 +154,24 @@ class AutoOptions(Options):
             "of the targets in 10-D / 20-D, against 30's 0.723 / 0.661."
         ),
     )
+    plateau_popsize: float = option(
+        8.0,
+        low=1,
+        doc=(
+            "on a landscape of plateaus (the basin probe's first searches all stopped at their start on a "
+            "gradient of exactly zero), ``large`` starts with this many times CMA-ES's default population "
+            "``4 + 3 ln d`` (its restarts grow from there), where ``large`` has a ``popsize`` option; 1: its "
+            "default, as elsewhere. On ``bbob``'s step ellipsoid (f7), the one ``bbob`` function the probe "
+            "calls flat, instances 4 to 15 at 1,000 x d (``experiments/tune_methods.py auto-plateau``, "
+            "``results/tuning/auto-plateau-f07-i04-15.csv``), ``auto`` reached 0.938 / 0.219 of the targets "
+            "in 10-D / 20-D with the default population, 0.877 / 0.667 with twice it, 0.948 / 0.866 with 4 "
+            "times, 1.000 / 0.933 with 8, 1.000 / 0.395 with 16 and 0.933 / 0.245 with 32 (too few "
+            "generations in the budget). Over all 24 functions, instances 4 to 9 "
+            "(``results/tuning/auto-plateau-i04-09.csv``), the rule fired on f7's 12 runs and no other, and "
+            "took ``auto`` from 0.723 / 0.661 to 0.723 / 0.687 (20-D: +0.026, 95% bootstrap interval over "
+            "the 144 problems [+0.006, +0.052])."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -236,7 +256,7 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
     probe_rng, rest_rng = rng.spawn(2)
     start = obj.nfev
     budget = max(1, int(opts.basin_share * obj.remaining))
-    few, nit, starts = basin_probe(obj, x0, probe_rng, budget, long=opts.basin_long)
+    few, flat, nit, starts = basin_probe(obj, x0, probe_rng, budget, long=opts.basin_long)
     head = f"auto's basin probe ran {starts} local search(es) ({obj.nfev - start} evaluations)"
     if obj.exhausted:
         return nit, head
@@ -246,8 +266,13 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
             chosen = method_spec(opts.basins)
             more, message = chosen.solve(obj, np.clip(obj.best[0], obj.lower, obj.upper), rest_rng, chosen.options())
         else:  # from the run's start, as without the probe (better than from the probe's best on training runs)
-            chosen = then
-            more, message = then.solve(obj, x0, rest_rng, then.options())
+            chosen, options = then, then.options()
+            if flat and opts.plateau_popsize != 1 and "popsize" in {f.name for f in fields(then.options)}:
+                # a large population sees across the plateaus
+                popsize = round(opts.plateau_popsize * (4 + int(3 * np.log(obj.problem.n_var))))
+                options = replace(options, popsize=popsize)
+                verdict = f"plateaus, a population of {popsize}"
+            more, message = then.solve(obj, x0, rest_rng, options)
     except BudgetExhausted:  # a local search stopped by the budget: the run ends, its account kept
         more, message = 0, "evaluation budget exhausted"
     return nit + more, f"{head}: {verdict}, then {chosen.name}: {message}"

@@ -50,10 +50,19 @@ def cigar(X):
     return Z[:, 0] ** 2 + 1e6 * (Z[:, 1:] ** 2).sum(axis=1)
 
 
-def _probe(f, seed, budget=1500):
+def floor(X):
+    """One flat floor around the origin (the ellipsoid below 1 is cut to 0), a slope everywhere else."""
+    return np.maximum(ellipsoid(X + 0.7) - 1.0, 0.0)
+
+
+def _verdict(f, seed, budget=1500):
     obj = Objective(gc.FunctionProblem(f, BOX), 10_000)
-    few, _, starts = basin_probe(obj, np.zeros(D), np.random.default_rng(seed), budget)
-    return few, obj.nfev, starts
+    return basin_probe(obj, np.zeros(D), np.random.default_rng(seed), budget), obj.nfev
+
+
+def _probe(f, seed, budget=1500):
+    v, nfev = _verdict(f, seed, budget)
+    return v.few, nfev, v.starts
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -97,3 +106,25 @@ def test_auto_sep_is_auto_without_the_basin_probe_cmaes_on_all_but_the_separabil
     assert (a.fun, a.x.tolist()) == (c.fun, c.x.tolist()) and a.message.endswith(c.message.split("; ", 1)[1])
     with pytest.raises(ValueError, match="basins"):
         gc.minimize(ellipsoid, "auto", bounds=BOX, budget=50, seed=0, options={"basins": "nope"})
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_probe_calls_a_landscape_of_plateaus_flat_and_nothing_else(seed):
+    v, nfev = _verdict(steps, seed)
+    assert v.flat and not v.few and v.starts == 3 and nfev < 200  # three searches stopped at once
+    for f in (peaks, rastrigin, ellipsoid, cigar, floor):
+        assert not _verdict(f, seed)[0].flat
+    assert floor(np.zeros((1, D)))[0] == 0.0  # the start lies on the floor: one flat search is not a landscape
+
+
+def test_on_plateaus_auto_gives_cmaes_a_larger_population():
+    a = gc.minimize(steps, "auto", bounds=BOX, budget=5000, seed=1)
+    assert "plateaus, a population of 80, then cmaes" in a.message and a.nfev == 5000  # 8 x (4 + 3 ln 10)
+    b = gc.minimize(steps, "auto", bounds=BOX, budget=5000, seed=1, n_jobs=2)
+    assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
+    c = gc.minimize(steps, "auto", bounds=BOX, budget=5000, seed=1, options={"plateau_popsize": 1})
+    assert "not few large basins, then cmaes" in c.message and "population of" not in c.message
+    d = gc.minimize(steps, "auto", bounds=BOX, budget=5000, seed=1, options={"large": "de"})
+    assert "not few large basins, then de" in d.message  # de has no CMA population to scale: the rule stands aside
+    with pytest.raises(ValueError, match="plateau_popsize"):
+        gc.minimize(steps, "auto", bounds=BOX, budget=50, seed=0, options={"plateau_popsize": 0.5})
