@@ -26,6 +26,9 @@ import numpy as np
 
 import globalcoop as gc
 
+#: auto's basin probe as the auto-basins runs had it: before the plateau and rugged rules
+BASINS_ONLY = {"plateau_popsize": 1, "rugged_popsize": 1}
+
 #: method -> label -> (registered method, options): the configurations compared for each choice of a default
 CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
     "de": {
@@ -112,19 +115,25 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
     },
     "auto-basins": {
         "no basin probe (auto-sep)": ("auto", {"basins": "none"}),
-        "basin probe on 0.1": ("auto", {"basin_share": 0.1}),
-        "basin probe on 0.15": ("auto", {"basin_share": 0.15}),
-        "basin probe on 0.25 (default)": ("auto", {}),
-        "basin probe on 0.25, long 25": ("auto", {"basin_long": 25}),
-        "basin probe on 0.25, long 20": ("auto", {"basin_long": 20}),
+        "basin probe on 0.1": ("auto", {"basin_share": 0.1} | BASINS_ONLY),
+        "basin probe on 0.15": ("auto", {"basin_share": 0.15} | BASINS_ONLY),
+        "basin probe on 0.25 (default)": ("auto", BASINS_ONLY),
+        "basin probe on 0.25, long 25": ("auto", {"basin_long": 25} | BASINS_ONLY),
+        "basin probe on 0.25, long 20": ("auto", {"basin_long": 20} | BASINS_ONLY),
     },
     "auto-plateau": {
-        "no plateau rule": ("auto", {"plateau_popsize": 1}),
-        "plateau population x2": ("auto", {"plateau_popsize": 2}),
-        "plateau population x4": ("auto", {"plateau_popsize": 4}),
-        "plateau population x8 (default)": ("auto", {}),
-        "plateau population x16": ("auto", {"plateau_popsize": 16}),
-        "plateau population x32": ("auto", {"plateau_popsize": 32}),
+        "no plateau rule": ("auto", {"plateau_popsize": 1, "rugged_popsize": 1}),
+        "plateau population x2": ("auto", {"plateau_popsize": 2, "rugged_popsize": 1}),
+        "plateau population x4": ("auto", {"plateau_popsize": 4, "rugged_popsize": 1}),
+        "plateau population x8 (default)": ("auto", {"rugged_popsize": 1}),
+        "plateau population x16": ("auto", {"plateau_popsize": 16, "rugged_popsize": 1}),
+        "plateau population x32": ("auto", {"plateau_popsize": 32, "rugged_popsize": 1}),
+    },
+    "auto-rugged": {
+        "no rugged rule": ("auto", {"rugged_popsize": 1}),
+        "rugged population x2": ("auto", {"rugged_popsize": 2}),
+        "rugged population x4 (default)": ("auto", {}),
+        "rugged population x8": ("auto", {"rugged_popsize": 8}),
     },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),

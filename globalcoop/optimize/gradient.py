@@ -127,6 +127,8 @@ class BasinVerdict(NamedTuple):
     few: bool
     #: the first searches all stopped at their start on a zero gradient: a landscape of plateaus
     flat: bool
+    #: the probe stopped on long searches (``longs`` of them) whose ends are each in a basin of its own
+    rugged: bool
     #: SLSQP's iterations over all searches
     nit: int
     #: the searches run
@@ -143,6 +145,7 @@ def basin_probe(
     long: int = 30,
     fails: int = 3,
     stall: float = 1e-3,
+    longs: int = 1,
 ) -> BasinVerdict:
     """Whether a problem has few large basins: ``slsqp-multistart``'s local searches, on ``budget`` evaluations at most.
 
@@ -161,10 +164,13 @@ def basin_probe(
     in one basin, or the budget spent first: not few. (The probe does not
     stop early on ends that all agree: a dominant basin found three times
     in a row is no proof that there is no other.) It stops early, not few,
-    when a counted search needed more than ``long`` gradients' evaluations
-    (Gallagher's peaks take 11 to 30 on the training instances in 10-D and
-    20-D; rugged and ill-conditioned landscapes, where restarting a local
-    search is not the method, 20 to 130), or when its first ``fails``
+    when ``longs`` counted searches needed more than ``long`` gradients'
+    evaluations each (Gallagher's peaks take 11 to 30 on the training
+    instances in 10-D and 20-D; rugged and ill-conditioned landscapes, where
+    restarting a local search is not the method, 20 to 130): ``rugged`` if
+    their ends then lie in basins of their own (no two ends agree, some two
+    are apart), as on Rastrigin's and Schaffer's functions, where one
+    basin's ends agree on the ill-conditioned ones. Or when its first ``fails``
     searches all failed to count. When each of those stopped at its start on
     a gradient of exactly zero (forward differences inside one plateau of a
     piecewise-constant landscape, as on the step ellipsoid), the landscape
@@ -185,7 +191,9 @@ def basin_probe(
         one basin, two beyond ``apart`` two basins.
     long : int
         A counted search longer than this many gradients (``d + 1``
-        evaluations each) ends the probe.
+        evaluations each) is long.
+    longs : int
+        The probe ends after this many long searches.
     fails : int
         The probe ends if its first ``fails`` searches all failed to count.
     stall : float
@@ -194,11 +202,11 @@ def basin_probe(
     Returns
     -------
     BasinVerdict
-        ``few``, ``flat``, and SLSQP's iterations ``nit`` over the ``starts`` searches run.
+        ``few``, ``flat``, ``rugged``, and SLSQP's iterations ``nit`` over the ``starts`` searches run.
     """
     ends: list[float] = []
     twice = split = False  # some two ends in one basin; some two in different ones
-    nit = starts = stuck = 0  # stuck: searches that stopped at their start on a zero gradient
+    nit = starts = stuck = n_long = 0  # stuck: searches that stopped at their start on a zero gradient
     x = x0
     d = obj.problem.n_var
     width = float(np.mean(obj.upper - obj.lower))
@@ -225,15 +233,16 @@ def basin_probe(
                     split |= any(not close(f, e, apart) for e in ends)
                     ends.append(f)
                     if twice and split:
-                        return BasinVerdict(True, False, nit, starts)
-                    if gradients > long:
-                        break
+                        return BasinVerdict(True, False, False, nit, starts)
+                    n_long += int(gradients > long)
+                    if n_long >= longs:
+                        return BasinVerdict(False, False, split and not twice, nit, starts)
                 elif not ends and starts >= fails:
-                    return BasinVerdict(False, stuck == starts, nit, starts)
+                    return BasinVerdict(False, stuck == starts, False, nit, starts)
                 x = _best_of_random(obj, rng)
         except BudgetExhausted:  # the probe's share is spent
             pass
-    return BasinVerdict(False, False, nit, starts)
+    return BasinVerdict(False, False, False, nit, starts)
 
 
 @dataclass(frozen=True)

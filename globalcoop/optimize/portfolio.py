@@ -172,6 +172,29 @@ class AutoOptions(Options):
             "the 144 problems [+0.006, +0.052])."
         ),
     )
+    rugged_popsize: float = option(
+        4.0,
+        low=1,
+        doc=(
+            "on a rugged landscape, ``large`` starts with this many times CMA-ES's default population, as "
+            "on plateaus; 1: its default, and the basin probe stops after its first long search (as before "
+            "this rule). Otherwise the probe stops after its second long search (more than ``basin_long`` "
+            "gradients), and the landscape is rugged when the ends of its searches then lie in basins of "
+            "their own. On ``bbob`` instances 4 to 9 at 1,000 x d (``experiments/tune_methods.py "
+            "auto-rugged``, ``results/tuning/auto-rugged-i04-09.csv``) the probe called rugged Rastrigin's, "
+            "Schaffer's, Schwefel's and Lunacek's functions (f15, f17, f18, f20, f24: 27 and 28 of their 30 "
+            "runs in 10-D and 20-D; and two Rosenbrock runs in 10-D, whose searches ended at its two "
+            "minima), and ``auto`` went from 0.723 / 0.687 of the targets to 0.754 / 0.696 with 4 times the "
+            "population (10-D: +0.031, 95% bootstrap interval over the 144 problems [+0.015, +0.051]; 20-D: "
+            "+0.009 [-0.007, +0.026]) and to 0.742 / 0.682 with twice it. The gains: Schaffer's f17 and f18 "
+            "(0.44 / 0.49 and 0.33 / 0.30 to 0.67 / 0.56 and 0.53 / 0.50) and Gallagher's functions, whose "
+            "probe, now longer, finds few basins more often (f21 0.85 / 0.71 to 0.97 / 0.82, f22 0.82 to "
+            "0.96 in 10-D); the losses: Rosenbrock's f8 in 20-D (1.00 to 0.90) and Lunacek's f24 (0.05 to "
+            "0.02). A pilot of ``cmaes`` alone (its default population against 4 times it, on all 24 "
+            "functions, same instances) had shown where a large population pays: f15 to f18 (f16 0.28 to "
+            "0.80 in 20-D), and where it costs: f6, f8, f9 and f12 (f12 0.80 to 0.49)."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -256,22 +279,25 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
     probe_rng, rest_rng = rng.spawn(2)
     start = obj.nfev
     budget = max(1, int(opts.basin_share * obj.remaining))
-    few, flat, nit, starts = basin_probe(obj, x0, probe_rng, budget, long=opts.basin_long)
-    head = f"auto's basin probe ran {starts} local search(es) ({obj.nfev - start} evaluations)"
+    longs = 1 if opts.rugged_popsize == 1 else 2  # (two long searches tell a rugged landscape from one basin)
+    v = basin_probe(obj, x0, probe_rng, budget, long=opts.basin_long, longs=longs)
+    nit = v.nit
+    head = f"auto's basin probe ran {v.starts} local search(es) ({obj.nfev - start} evaluations)"
     if obj.exhausted:
         return nit, head
-    verdict = "few large basins" if few else "not few large basins"
+    verdict = "few large basins" if v.few else "not few large basins"
     try:
-        if few:  # restarts go on from the best end
+        if v.few:  # restarts go on from the best end
             chosen = method_spec(opts.basins)
             more, message = chosen.solve(obj, np.clip(obj.best[0], obj.lower, obj.upper), rest_rng, chosen.options())
         else:  # from the run's start, as without the probe (better than from the probe's best on training runs)
             chosen, options = then, then.options()
-            if flat and opts.plateau_popsize != 1 and "popsize" in {f.name for f in fields(then.options)}:
-                # a large population sees across the plateaus
-                popsize = round(opts.plateau_popsize * (4 + int(3 * np.log(obj.problem.n_var))))
+            factor = opts.plateau_popsize if v.flat else opts.rugged_popsize if v.rugged else 1
+            if factor != 1 and "popsize" in {f.name for f in fields(then.options)}:
+                # a large population sees across plateaus and ripples to the global structure
+                popsize = round(factor * (4 + int(3 * np.log(obj.problem.n_var))))
                 options = replace(options, popsize=popsize)
-                verdict = f"plateaus, a population of {popsize}"
+                verdict = f"{'plateaus' if v.flat else 'rugged'}, a population of {popsize}"
             more, message = then.solve(obj, x0, rest_rng, options)
     except BudgetExhausted:  # a local search stopped by the budget: the run ends, its account kept
         more, message = 0, "evaluation budget exhausted"

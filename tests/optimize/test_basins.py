@@ -128,3 +128,26 @@ def test_on_plateaus_auto_gives_cmaes_a_larger_population():
     assert "not few large basins, then de" in d.message  # de has no CMA population to scale: the rule stands aside
     with pytest.raises(ValueError, match="plateau_popsize"):
         gc.minimize(steps, "auto", bounds=BOX, budget=50, seed=0, options={"plateau_popsize": 0.5})
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_two_long_searches_ending_in_basins_of_their_own_make_a_landscape_rugged(seed):
+    def verdict(f, longs):  # every counted search long, so that the probe stops on its first or second
+        obj = Objective(gc.FunctionProblem(f, BOX), 10_000)
+        return basin_probe(obj, np.zeros(D), np.random.default_rng(seed), 2500, long=1, longs=longs)
+
+    v = verdict(rastrigin, 2)
+    assert v.rugged and not v.few and not v.flat and v.starts <= 3
+    for f in (ellipsoid, cigar, steps, floor):  # one basin found twice, stalls, plateaus, a floor
+        assert not verdict(f, 2).rugged
+    assert not verdict(rastrigin, 1).rugged  # one end cannot lie apart from another
+
+
+def test_on_a_rugged_landscape_auto_gives_cmaes_a_larger_population():
+    opts = {"basin_long": 1}  # every counted search long: the probe stops on its second
+    a = gc.minimize(rastrigin, "auto", bounds=BOX, budget=5000, seed=0, options=opts)
+    assert "rugged, a population of 40, then cmaes" in a.message and a.nfev == 5000  # 4 x (4 + 3 ln 10)
+    b = gc.minimize(rastrigin, "auto", bounds=BOX, budget=5000, seed=0, options=opts, n_jobs=2)
+    assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
+    c = gc.minimize(rastrigin, "auto", bounds=BOX, budget=5000, seed=0, options=opts | {"rugged_popsize": 1})
+    assert "ran 1 local search(es)" in c.message and "not few large basins, then cmaes" in c.message
