@@ -129,6 +129,8 @@ class BasinVerdict(NamedTuple):
     flat: bool
     #: the probe stopped on long searches (``longs`` of them) whose ends are each in a basin of its own
     rugged: bool
+    #: the first searches were all long and ended where SLSQP converged but the gradient is not small
+    rough: bool
     #: SLSQP's iterations over all searches
     nit: int
     #: the searches run
@@ -174,7 +176,10 @@ def basin_probe(
     searches all failed to count. When each of those stopped at its start on
     a gradient of exactly zero (forward differences inside one plateau of a
     piecewise-constant landscape, as on the step ellipsoid), the landscape
-    is ``flat``.
+    is ``flat``; when each was long and SLSQP said it converged where the
+    gradient is not small (ripples on every scale, as on Weierstrass's
+    function), ``rough`` (also when the probe's share runs out after two or
+    more such searches).
 
     Parameters
     ----------
@@ -202,11 +207,11 @@ def basin_probe(
     Returns
     -------
     BasinVerdict
-        ``few``, ``flat``, ``rugged``, and SLSQP's iterations ``nit`` over the ``starts`` searches run.
+        ``few``, ``flat``, ``rugged``, ``rough``, and SLSQP's iterations ``nit`` over the ``starts`` searches run.
     """
     ends: list[float] = []
     twice = split = False  # some two ends in one basin; some two in different ones
-    nit = starts = stuck = n_long = 0  # stuck: searches that stopped at their start on a zero gradient
+    nit = starts = stuck = n_long = rough = done = 0  # stuck: searches that stopped at their start on a zero gradient
     x = x0
     d = obj.problem.n_var
     width = float(np.mean(obj.upper - obj.lower))
@@ -227,22 +232,24 @@ def basin_probe(
                 slope = np.inf if getattr(res, "jac", None) is None else np.linalg.norm(np.asarray(res.jac)[:d])
                 stationary = slope * width <= stall * max(1.0, abs(float(res.fun)))
                 stuck += int(not moved and slope == 0.0)
+                rough += int(res.success and moved and not stationary and gradients > long)
+                done += 1
                 if res.success and moved and stationary:
                     f = float(t.best[1])
                     twice |= any(close(f, e, same) for e in ends)
                     split |= any(not close(f, e, apart) for e in ends)
                     ends.append(f)
                     if twice and split:
-                        return BasinVerdict(True, False, False, nit, starts)
+                        return BasinVerdict(True, False, False, False, nit, starts)
                     n_long += int(gradients > long)
                     if n_long >= longs:
-                        return BasinVerdict(False, False, split and not twice, nit, starts)
+                        return BasinVerdict(False, False, split and not twice, False, nit, starts)
                 elif not ends and starts >= fails:
-                    return BasinVerdict(False, stuck == starts, False, nit, starts)
+                    return BasinVerdict(False, stuck == starts, False, rough == starts, nit, starts)
                 x = _best_of_random(obj, rng)
         except BudgetExhausted:  # the probe's share is spent
             pass
-    return BasinVerdict(False, False, False, nit, starts)
+    return BasinVerdict(False, False, False, not ends and done >= 2 and rough == done, nit, starts)
 
 
 @dataclass(frozen=True)

@@ -195,6 +195,21 @@ class AutoOptions(Options):
             "0.80 in 20-D), and where it costs: f6, f8, f9 and f12 (f12 0.80 to 0.49)."
         ),
     )
+    rough_popsize: float = option(
+        4.0,
+        low=1,
+        doc=(
+            "on a rough landscape (the basin probe's first searches all long, each ending where SLSQP "
+            "converged but the gradient is not small), ``large`` starts with this many times CMA-ES's "
+            "default population, as on plateaus; 1: its default. The factor is the rugged rule's, not tuned "
+            "apart. On ``bbob`` instances 4 to 9 at 1,000 x d (``experiments/tune_methods.py auto-rough``, "
+            "``results/tuning/auto-rough-i04-09.csv``) the probe called rough Weierstrass's function (f16: 6 "
+            "and 4 of its 6 runs in 10-D and 20-D), the different powers (f14: 6 and 3), f23 (2 in 10-D) "
+            "and 3 ellipsoid runs; f16 went from 0.28 / 0.24 of its targets to 0.78 / 0.59, f14 in 20-D "
+            "from 1.00 to 0.96, and ``auto`` from 0.754 / 0.696 to 0.774 / 0.709 (10-D: +0.021, 95% "
+            "bootstrap interval over the 144 problems [+0.005, +0.041]; 20-D: +0.013 [-0.000, +0.030])."
+        ),
+    )
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
@@ -274,6 +289,15 @@ def _schedule(obj: Objective, x0: np.ndarray, rng: np.random.Generator, first, s
     return nit + more, f"{head}, then {then.name}: {message}"
 
 
+def _landscapes(opts: AutoOptions, v) -> tuple:
+    """The basin probe's verdicts that scale ``large``'s population: (name, factor, seen)."""
+    return (
+        ("plateaus", opts.plateau_popsize, v.flat),
+        ("rugged", opts.rugged_popsize, v.rugged),
+        ("rough", opts.rough_popsize, v.rough),
+    )
+
+
 def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions, then):
     """The basin probe, then ``opts.basins`` from the best point (few large basins) or ``then`` from ``x0``."""
     probe_rng, rest_rng = rng.spawn(2)
@@ -292,12 +316,12 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
             more, message = chosen.solve(obj, np.clip(obj.best[0], obj.lower, obj.upper), rest_rng, chosen.options())
         else:  # from the run's start, as without the probe (better than from the probe's best on training runs)
             chosen, options = then, then.options()
-            factor = opts.plateau_popsize if v.flat else opts.rugged_popsize if v.rugged else 1
+            kind, factor = next(((k, f) for k, f, seen in _landscapes(opts, v) if seen and f != 1), ("", 1.0))
             if factor != 1 and "popsize" in {f.name for f in fields(then.options)}:
                 # a large population sees across plateaus and ripples to the global structure
                 popsize = round(factor * (4 + int(3 * np.log(obj.problem.n_var))))
                 options = replace(options, popsize=popsize)
-                verdict = f"{'plateaus' if v.flat else 'rugged'}, a population of {popsize}"
+                verdict = f"{kind}, a population of {popsize}"
             more, message = then.solve(obj, x0, rest_rng, options)
     except BudgetExhausted:  # a local search stopped by the budget: the run ends, its account kept
         more, message = 0, "evaluation budget exhausted"

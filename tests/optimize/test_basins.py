@@ -50,6 +50,15 @@ def cigar(X):
     return Z[:, 0] ** 2 + 1e6 * (Z[:, 1:] ** 2).sum(axis=1)
 
 
+def weierstrass(X):
+    """Rough: ripples on every scale (bbob's Weierstrass terms, 12 of them) over a shallow bowl."""
+    Z = _rotate(X)[..., None] + 0.5
+    return (0.5**K * np.cos(2 * np.pi * 3.0**K * Z)).sum(axis=(1, 2)) + 0.01 * (_rotate(X) ** 2).sum(axis=1)
+
+
+K = np.arange(12)
+
+
 def floor(X):
     """One flat floor around the origin (the ellipsoid below 1 is cut to 0), a slope everywhere else."""
     return np.maximum(ellipsoid(X + 0.7) - 1.0, 0.0)
@@ -151,3 +160,20 @@ def test_on_a_rugged_landscape_auto_gives_cmaes_a_larger_population():
     assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
     c = gc.minimize(rastrigin, "auto", bounds=BOX, budget=5000, seed=0, options=opts | {"rugged_popsize": 1})
     assert "ran 1 local search(es)" in c.message and "not few large basins, then cmaes" in c.message
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_long_searches_that_converge_where_the_gradient_is_large_make_a_landscape_rough(seed):
+    v, nfev = _verdict(weierstrass, seed, budget=2500)
+    assert v.rough and not (v.few or v.flat or v.rugged) and nfev <= 2500
+    for f in (peaks, rastrigin, ellipsoid, cigar, steps, floor):
+        assert not _verdict(f, seed, budget=2500)[0].rough
+
+
+def test_on_a_rough_landscape_auto_gives_cmaes_a_larger_population():
+    a = gc.minimize(weierstrass, "auto", bounds=BOX, budget=10_000, seed=0)
+    assert "rough, a population of 40, then cmaes" in a.message and a.nfev == 10_000
+    b = gc.minimize(weierstrass, "auto", bounds=BOX, budget=10_000, seed=0, n_jobs=2)
+    assert (b.fun, b.x.tolist(), b.message) == (a.fun, a.x.tolist(), a.message)
+    c = gc.minimize(weierstrass, "auto", bounds=BOX, budget=10_000, seed=0, options={"rough_popsize": 1})
+    assert "not few large basins, then cmaes" in c.message
