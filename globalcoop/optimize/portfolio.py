@@ -11,8 +11,11 @@ whether it has few large basins (:func:`~globalcoop.optimize.gradient.basin_prob
 ``slsqp-multistart``'s first local searches, on at most a quarter of the
 budget): if so, restarting local searches (``slsqp-multistart``) gets the
 rest of the budget, else ``large`` gets it from the run's start, with a
-larger population where the probe's searches all stopped at once on a zero
-gradient (a landscape of plateaus, ``plateau_popsize``). Without the
+larger first population where the probe's searches saw plateaus (they all
+stopped at once on a zero gradient, ``plateau_popsize``), a rugged landscape
+(two long searches ended in basins of their own, ``rugged_popsize``) or a
+rough one (long searches ended where the gradient is not small,
+``rough_popsize``). Without the
 probes a run is the picked method's, evaluation for evaluation
 (``auto-dim``, the first ``auto``, is that; ``auto-sep``, the second, has
 the first probe only). A schedule (``lead``: one method on a share of the
