@@ -26,8 +26,9 @@ import numpy as np
 
 import globalcoop as gc
 
-#: auto's basin probe as the auto-basins runs had it: before the plateau and rugged rules
-BASINS_ONLY = {"plateau_popsize": 1, "rugged_popsize": 1, "rough_popsize": 1}
+#: auto before its rugged and rough rules (the auto-plateau runs), and before its plateau rule too (auto-basins)
+NO_RUGGED = {"rugged_popsize": 1, "rough_popsize": 1}
+BASINS_ONLY = {"plateau_popsize": 1} | NO_RUGGED
 
 #: method -> label -> (registered method, options): the configurations compared for each choice of a default
 CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
@@ -122,15 +123,15 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "basin probe on 0.25, long 20": ("auto", {"basin_long": 20} | BASINS_ONLY),
     },
     "auto-plateau": {
-        "no plateau rule": ("auto", {"plateau_popsize": 1, "rugged_popsize": 1, "rough_popsize": 1}),
-        "plateau population x2": ("auto", {"plateau_popsize": 2, "rugged_popsize": 1, "rough_popsize": 1}),
-        "plateau population x4": ("auto", {"plateau_popsize": 4, "rugged_popsize": 1, "rough_popsize": 1}),
-        "plateau population x8 (default)": ("auto", {"rugged_popsize": 1, "rough_popsize": 1}),
-        "plateau population x16": ("auto", {"plateau_popsize": 16, "rugged_popsize": 1, "rough_popsize": 1}),
-        "plateau population x32": ("auto", {"plateau_popsize": 32, "rugged_popsize": 1, "rough_popsize": 1}),
+        "no plateau rule": ("auto", {"plateau_popsize": 1} | NO_RUGGED),
+        "plateau population x2": ("auto", {"plateau_popsize": 2} | NO_RUGGED),
+        "plateau population x4": ("auto", {"plateau_popsize": 4} | NO_RUGGED),
+        "plateau population x8 (default)": ("auto", NO_RUGGED),
+        "plateau population x16": ("auto", {"plateau_popsize": 16} | NO_RUGGED),
+        "plateau population x32": ("auto", {"plateau_popsize": 32} | NO_RUGGED),
     },
     "auto-rugged": {
-        "no rugged rule": ("auto", {"rugged_popsize": 1, "rough_popsize": 1}),
+        "no rugged rule": ("auto", NO_RUGGED),
         "rugged population x2": ("auto", {"rugged_popsize": 2, "rough_popsize": 1}),
         "rugged population x4 (default)": ("auto", {"rough_popsize": 1}),
         "rugged population x8": ("auto", {"rugged_popsize": 8, "rough_popsize": 1}),

@@ -17,7 +17,7 @@ from .options import option
 from .registry import register_method, register_variants
 from .space import UnitCube, finite, reflect
 
-__all__ = ["CMAOptions", "DEOptions", "GAOptions"]
+__all__ = ["CMAOptions", "DEOptions", "GAOptions", "cma_popsize"]
 
 
 # ------------------------------------------------------------------- CMA-ES
@@ -73,6 +73,11 @@ class CMAOptions(Options):
     )
 
 
+def cma_popsize(d: int) -> int:
+    """CMA-ES's default population in ``d`` dimensions, pycma's ``4 + int(3 ln d)``."""
+    return 4 + int(3 * np.log(d))
+
+
 def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CMAOptions) -> tuple[int, str]:
     """CMA-ES with BIPOP or IPOP restarts (or none) until ``obj``'s budget is spent.
 
@@ -87,7 +92,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     cube = UnitCube(obj.lower, obj.upper, integers)  # integer coordinates on their lattice, for pycma's handling
     d = cube.d
     z0 = cube.to_cube(x0)
-    popsize0 = opts.popsize or 4 + int(3 * np.log(d))
+    popsize0 = opts.popsize or cma_popsize(d)
     # pycma needs two coordinates: one variable searches beside a second that nothing reads
     dim, z0 = (2, np.append(z0, 0.5)) if d == 1 else (d, z0)
     zlower, zupper = np.append(cube.zlower, 0.0)[:dim], np.append(cube.zupper, 1.0)[:dim]

@@ -245,7 +245,7 @@ def basin_probe(
                     if n_long >= longs:
                         return BasinVerdict(False, False, split and not twice, False, nit, starts)
                 elif not ends and starts >= fails:
-                    return BasinVerdict(False, stuck == starts, False, rough == starts, nit, starts)
+                    return BasinVerdict(False, stuck == done, False, rough == done, nit, starts)
                 x = _best_of_random(obj, rng)
         except BudgetExhausted:  # the probe's share is spent
             pass

@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import GlobalcoopError
 from .base import BudgetExhausted, Objective, Options
 from .coordinate import probe_pairs, separability_probe
+from .evolution import cma_popsize
 from .gradient import basin_probe
 from .options import inherited, option
 from .registry import method_spec, register_method
@@ -292,15 +293,6 @@ def _schedule(obj: Objective, x0: np.ndarray, rng: np.random.Generator, first, s
     return nit + more, f"{head}, then {then.name}: {message}"
 
 
-def _landscapes(opts: AutoOptions, v) -> tuple:
-    """The basin probe's verdicts that scale ``large``'s population: (name, factor, seen)."""
-    return (
-        ("plateaus", opts.plateau_popsize, v.flat),
-        ("rugged", opts.rugged_popsize, v.rugged),
-        ("rough", opts.rough_popsize, v.rough),
-    )
-
-
 def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOptions, then):
     """The basin probe, then ``opts.basins`` from the best point (few large basins) or ``then`` from ``x0``."""
     probe_rng, rest_rng = rng.spawn(2)
@@ -319,10 +311,12 @@ def _basins(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Auto
             more, message = chosen.solve(obj, np.clip(obj.best[0], obj.lower, obj.upper), rest_rng, chosen.options())
         else:  # from the run's start, as without the probe (better than from the probe's best on training runs)
             chosen, options = then, then.options()
-            kind, factor = next(((k, f) for k, f, seen in _landscapes(opts, v) if seen and f != 1), ("", 1.0))
+            kind = "plateaus" if v.flat else "rugged" if v.rugged else "rough" if v.rough else ""  # (exclusive)
+            factors = {"plateaus": opts.plateau_popsize, "rugged": opts.rugged_popsize, "rough": opts.rough_popsize}
+            factor = factors.get(kind, 1.0)
             if factor != 1 and "popsize" in {f.name for f in fields(then.options)}:
                 # a large population sees across plateaus and ripples to the global structure
-                popsize = round(factor * (4 + int(3 * np.log(obj.problem.n_var))))
+                popsize = round(factor * cma_popsize(obj.problem.n_var))
                 options = replace(options, popsize=popsize)
                 verdict = f"{kind}, a population of {popsize}"
             more, message = then.solve(obj, x0, rest_rng, options)
