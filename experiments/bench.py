@@ -337,9 +337,10 @@ class _Split:
             "_smooth_checked",
             "_forward",
             "smooth_values",
+            "_smooth_arrays",
         )
         for name in names:
-            if hasattr(C, name):  # smooth_values: the batched form of _smooth_checked (not in older trees)
+            if hasattr(C, name):  # smooth_values, _smooth_arrays: batched _smooth_checked (not in older trees)
                 setattr(C, name, timed("evaluator", getattr(C, name)))
         for name in ("evaluate", "smooth", "smooth_values"):
             if hasattr(base.Objective, name):

@@ -293,7 +293,7 @@ class Objective:
         sm = self.problem.smooth_constraints(x, jac=jac)
         self.problem.charge(charge)
         self.njev += int(jac)
-        objective = float(self.problem.penalised_value(np.array([sm.cost]), np.array([sm.violation]))[0])
+        objective = self.problem.penalised_one(float(sm.cost), float(sm.violation))
         self._record_one(np.asarray(x, dtype=float), objective, float(sm.cost), float(sm.violation), bool(sm.feasible))
         self._after_batch()
         return sm
@@ -318,26 +318,57 @@ class Objective:
         self._check_deadline()
         rows = X[:take]
         if self.problem.has_smooth_constraints:
-            values = self.problem.smooth_values(rows)
-            cost = np.array([v.cost for v in values])
-            violation = np.array([v.violation for v in values])
+            values, cost, violation, feasible = self.problem._smooth_batch(rows)
             objective = self.problem.penalised_value(cost, violation)
-            feasible = [v.feasible for v in values]
         else:
             ev = self.problem.evaluate(rows, count=False)
             objective, cost, violation, feasible = ev.objective, ev.cost, ev.violation, ev.feasible
-            d, empty = rows.shape[1], np.zeros(0)
-            values = [
-                SmoothConstraints(float(f), 0.0, True, empty, empty, np.zeros((0, d)), empty, np.zeros((0, d)))
-                for f in objective
-            ]
-        for i in range(take):
-            self.problem.charge(1)
-            self._record_one(rows[i], float(objective[i]), float(cost[i]), float(violation[i]), bool(feasible[i]))
-            self._after_batch()
+            none = np.zeros((take, 0))
+            values = SmoothConstraints.values_rows(
+                objective, np.zeros(take), np.ones(take, dtype=bool), none, none, jac_cols=rows.shape[1]
+            )
+        self._record_rows(rows, objective, cost, violation, feasible)
         if take < len(X):
             raise BudgetExhausted
         return values
+
+    def _record_rows(self, X, objective, cost, violation, feasible) -> None:
+        """Charge and record the rows of ``X`` (N, d) one by one in order, as ``N`` one-point calls would.
+
+        Without a callback only the rows that can change what is recorded are
+        visited: a row whose objective, feasible cost or (infeasible)
+        violation is not below every earlier row's of the batch cannot, since
+        the records after that earlier row are already at least as low (each
+        comparison is strict), so the run is the same to the bit in a few
+        calls instead of ``N``. NaN counts as a candidate (``~(a >= b)``).
+        """
+        n = len(X)
+        if self.callback is not None:
+            for i in range(n):
+                self.problem.charge(1)
+                self._record_one(X[i], float(objective[i]), float(cost[i]), float(violation[i]), bool(feasible[i]))
+                self._after_batch()
+            return
+
+        # per row: its objective, its cost if feasible and its violation if not (else inf), each to be
+        # compared with the lowest of the earlier rows (the first row is always visited)
+        V = np.empty((3, n))
+        V[0] = objective
+        np.copyto(V[1], np.where(feasible, cost, np.inf))
+        np.copyto(V[2], np.where(feasible, np.inf, violation))
+        before = np.empty_like(V)
+        before[:, 0] = np.inf
+        np.minimum.accumulate(V[:, :-1], axis=1, out=before[:, 1:])
+        with np.errstate(invalid="ignore"):
+            visit = ~(V >= before).all(axis=0)
+        visit[0] = True
+        charged = 0
+        for i in np.flatnonzero(visit).tolist():
+            self.problem.charge(i + 1 - charged)  # the counter as the i-th one-point call would see it
+            charged = i + 1
+            self._record_one(X[i], float(objective[i]), float(cost[i]), float(violation[i]), bool(feasible[i]))
+        self.problem.charge(n - charged)
+        self.batches += n
 
     def _check_deadline(self) -> None:
         """Both ways of evaluating stop here once the run's ``timeout_s`` has passed."""
@@ -414,7 +445,7 @@ class _Tracker:
         self.best: tuple[np.ndarray, float] | None = None
 
     def offer(self, x: np.ndarray, cost: float) -> None:
-        if np.isfinite(cost) and (self.best is None or cost < self.best[1]):
+        if math.isfinite(cost) and (self.best is None or cost < self.best[1]):
             self.best = (x.copy(), cost)
 
 

@@ -107,8 +107,51 @@ class SmoothConstraints:
     @classmethod
     def from_scipy(cls, cost, violation, feasible, grad, ineq, ineq_jac, H, H_jac) -> SmoothConstraints:
         """From inequalities in scipy's sign (``ineq >= 0``), which it keeps as :attr:`ineq` and :attr:`ineq_jac`."""
-        out = cls(cost, violation, feasible, grad, -ineq, -ineq_jac, H, H_jac)
-        out.__dict__.update(ineq=ineq, ineq_jac=ineq_jac)  # the cached properties' values: the same numbers
+        out = object.__new__(cls)  # frozen: the fields go in as the dataclass's own __init__ puts them
+        out.__dict__.update(
+            cost=cost,
+            violation=violation,
+            feasible=feasible,
+            grad=grad,
+            G=-ineq,
+            G_jac=-ineq_jac,
+            H=H,
+            H_jac=H_jac,
+            ineq=ineq,  # the cached properties' values: the same numbers
+            ineq_jac=ineq_jac,
+        )
+        return out
+
+    @classmethod
+    def values_rows(cls, cost, violation, feasible, ineq, H, jac_cols: int = 0) -> list[SmoothConstraints]:
+        """One value-only instance per row of a batch, as :meth:`from_scipy` would make each.
+
+        ``cost``, ``violation``, ``feasible`` (N,), ``ineq`` (N, k) in scipy's sign, ``H`` (N, l); the
+        Jacobians are empty, ``(k, jac_cols)`` and ``(l, jac_cols)`` (``jac_cols`` is 0 or, with no
+        constraint, may be ``d``). The rows are views of the batch's arrays, and the empty arrays are
+        shared (they hold no element): gradient methods' forward differences ask for thousands of points.
+        """
+        N, k = ineq.shape
+        d0 = np.zeros(0)
+        G_jac, H_jac = np.zeros((k, jac_cols)), np.zeros((H.shape[1], jac_cols))
+        G = -ineq
+        cost, violation, feasible = cost.tolist(), violation.tolist(), feasible.tolist()
+        out = []
+        for i in range(N):
+            row = object.__new__(cls)  # frozen: the fields go in as the dataclass's own __init__ puts them
+            row.__dict__.update(
+                cost=cost[i],
+                violation=violation[i],
+                feasible=feasible[i],
+                grad=d0,
+                G=G[i],
+                G_jac=G_jac,
+                H=H[i],
+                H_jac=H_jac,
+                ineq=ineq[i],
+                ineq_jac=G_jac,
+            )
+            out.append(row)
         return out
 
     @property

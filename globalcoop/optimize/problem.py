@@ -309,15 +309,20 @@ class BatchProblem:
         if self.n_constraints == 0:
             return np.asarray(cost, dtype=float)
         cost, violation = np.asarray(cost, dtype=float), np.asarray(violation, dtype=float)
-        if cost.shape == violation.shape == (1,):  # one point (gradient methods): Python floats are numpy's doubles
-            v = float(violation[0])
-            v = math.inf if math.isnan(v) else v
-            o = float(cost[0]) + self.penalty_weight * v
-            return np.array([math.inf if math.isnan(o) else o])
+        if cost.shape == violation.shape == (1,):  # one point (gradient methods)
+            return np.array([self.penalised_one(float(cost[0]), float(violation[0]))])
         violation = np.where(np.isnan(violation), np.inf, violation)
         with np.errstate(invalid="ignore"):
             objective = np.asarray(cost, dtype=float) + self.penalty_weight * violation
         return np.where(np.isnan(objective), np.inf, objective)
+
+    def penalised_one(self, cost: float, violation: float) -> float:
+        """:meth:`penalised_value` of one point, in Python floats (numpy's doubles: the same bits)."""
+        if self.n_constraints == 0:
+            return cost
+        v = math.inf if math.isnan(violation) else violation
+        o = cost + self.penalty_weight * v
+        return math.inf if math.isnan(o) else o
 
     def violation_report(self, x: np.ndarray) -> dict[str, float]:
         """Per constraint, its violation at one point (not counted): ``g1..gk`` and ``h1..hl``; empty if none."""
@@ -362,27 +367,21 @@ class BatchProblem:
         jac=False)`` (for functions whose rows do not depend on their batch).
         A subclass that overrides :meth:`smooth_constraints` overrides this too.
         """
+        return self._smooth_batch(X)[0]
+
+    def _smooth_batch(self, X: np.ndarray) -> tuple[list[SmoothConstraints], np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`smooth_values` and, from the same pass, the rows' cost, violation and strict feasibility (N,)."""
+        if type(self).smooth_values is not BatchProblem.smooth_values:  # a subclass's own values come first
+            values = self.smooth_values(X)
+            cost, violation = (np.array([getattr(v, f) for v in values], dtype=float) for f in ("cost", "violation"))
+            return values, cost, violation, np.array([v.feasible for v in values], dtype=bool)
         X = self._check(X)
         F, G, H = self._functions(X)
         ev = self.evaluation(F, G, H)
-        d = X.shape[1]
-        return (
-            [
-                SmoothConstraints(
-                    float(F[i]),
-                    float(ev.violation[i]),
-                    bool(ev.feasible[i]),
-                    np.zeros(0),
-                    G[i],
-                    np.zeros((self.n_ieq, 0)),
-                    H[i],
-                    np.zeros((self.n_eq, 0)),
-                )
-                for i in range(len(F))
-            ]
-            if d
-            else []
-        )
+        if not X.shape[1]:
+            return [], F[:0], ev.violation[:0], ev.feasible[:0]
+        # values_rows's G is -(-G): negation is exact, so each row's G is G's row to the bit
+        return SmoothConstraints.values_rows(F, ev.violation, ev.feasible, -G, H), F, ev.violation, ev.feasible
 
     def smooth_charge(self, jac: bool) -> int:
         """Evaluations one :meth:`smooth_constraints` call costs: ``d + 1`` with forward-difference Jacobians."""

@@ -259,6 +259,12 @@ class CostEvaluator:
         X = self._check(X, repair)[0]
         return [self._smooth_checked(x, repair, False) for x in X]
 
+    def _smooth_arrays(self, X: np.ndarray, repair: bool):
+        """:meth:`smooth_values` as arrays: cost, violation (N,), worst (N, 4), ineq (N, k), positions (N, m, n, 2)."""
+        rows = self.smooth_values(X, repair=repair)
+        fields = ("cost", "violation", "worst", "ineq", "positions")
+        return tuple(np.array([getattr(v, f) for v in rows]) for f in fields)
+
     def judge(
         self, cost: np.ndarray, violations: np.ndarray, worst: np.ndarray, tolerances: np.ndarray, weight: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
@@ -370,6 +376,7 @@ class _CompiledEvaluator(CostEvaluator):
 
         _notice_compilation("evaluations")
         self._arrays = _kernel.scenario_arrays(scenario)
+        self._pairs = np.triu_indices(scenario.n_robots, k=1)  # unordered pairs, the order of the violations
         self._no_jac: tuple | None = None  # the values-only pass's empty Jacobians, made once
         self._cols: dict[bool, np.ndarray] = {}
         super().__init__(scenario, backend)
@@ -411,19 +418,40 @@ class _CompiledEvaluator(CostEvaluator):
         return SmoothValues(float(cost[0]), float(total[0].sum()), worst[0], no_dlast[0], g, g_jac, pos[0], no_dpos)
 
     def smooth_values(self, X: np.ndarray, *, repair: bool = False) -> list[SmoothValues]:
+        cost, violation, worst, ineq, pos = self._smooth_arrays(X, repair)
+        no_dpos, no_dlast = self._no_jac[0], self._no_jac[1]
+        no_jac = np.zeros((ineq.shape[1], 0))
+        return [
+            SmoothValues(float(cost[i]), float(violation[i]), worst[i], no_dlast[0], ineq[i], no_jac, pos[i], no_dpos)
+            for i in range(len(cost))
+        ]
+
+    def _smooth_arrays(self, X: np.ndarray, repair: bool):
+        # the algebra of smooth_constraints_row on the whole batch: the same operations in the same order
+        # on the same doubles (no fused multiply-adds either side), so each row's bits are the row kernel's
         X = self._check(X, repair)[0]
         cost, pos, total, worst, U = self._compiled(X, repair=repair)
         n, m = self.scenario.n_robots, self.scenario.n_segments
         self._no_jac = self._no_jac or (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
-        no_dpos, no_dlast, no_cols = self._no_jac
-        rows = kernel_modules()[0].smooth_constraints_row
-        out = []
-        for i in range(len(cost)):  # the compiled algebra of _smooth_checked, row by row on the batch's pass
-            g, g_jac = rows(U[i], pos[i], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
-            out.append(
-                SmoothValues(float(cost[i]), float(total[i].sum()), worst[i], no_dlast[0], g, g_jac, pos[i], no_dpos)
-            )
-        return out
+        params = self._arrays[3]
+        v_max, r_min, rho_min = params[4], params[5], params[6]
+        V, w = U[:, 0::2], U[:, 1::2]  # (N, m n), segment-major as the row kernel's
+        VV = V * V
+        r, s = self._pairs
+        u = pos[:, :, r] - pos[:, :, s]  # (N, m, pairs, 2)
+        uu = u * u
+        ineq = np.concatenate(
+            [
+                # v_max^2 - V^2
+                v_max * v_max - VV,
+                # V^2 - r_min^2 w^2
+                VV - r_min * r_min * w * w,
+                # rho_rs^2 - rho_min^2
+                (uu[..., 0] + uu[..., 1] - rho_min * rho_min).reshape(len(X), -1),
+            ],
+            axis=1,
+        )
+        return cost, total.sum(axis=1), worst, ineq, pos
 
     def judge(self, cost, violations, worst, tolerances, weight):
         # one call where numpy takes twenty

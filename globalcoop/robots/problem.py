@@ -311,10 +311,21 @@ class TrajectoryProblem(BatchProblem):
 
     def smooth_values(self, X: np.ndarray) -> list[SmoothConstraints]:
         """:meth:`smooth_constraints` without Jacobians at every row of ``X`` (N, d), from one batched pass."""
-        return [self._contract(sm) for sm in self.evaluator.smooth_values(X, repair=self.constraints == "repair")]
+        return self._smooth_batch(X)[0]
+
+    def _smooth_batch(self, X: np.ndarray) -> tuple[list[SmoothConstraints], np.ndarray, np.ndarray, np.ndarray]:
+        cost, violation, worst, ineq, pos = self.evaluator._smooth_arrays(X, self.constraints == "repair")
+        # _contract's tests and goal equalities on the whole batch: the same comparisons and subtractions
+        feasible = np.all(worst <= self.tolerances, axis=1) & np.isfinite(cost)
+        if self.constraints == "repair":
+            H = np.zeros((len(cost), 0))
+        else:
+            H = (pos[:, -1] - self.scenario.goals).reshape(len(cost), -1)
+        return SmoothConstraints.values_rows(cost, violation, feasible, ineq, H), cost, violation, feasible
 
     def _contract(self, sm) -> SmoothConstraints:
-        feasible = bool((sm.worst <= self.tolerances).all()) and math.isfinite(sm.cost)
+        # the strict test in Python floats (a NaN fails it, as in numpy): a tenth of numpy's time on 4 numbers
+        feasible = math.isfinite(sm.cost) and all(map(float.__le__, sm.worst.tolist(), self.tolerances.tolist()))
         h, h_jac = self._goal(sm.positions, sm.positions_jac)
         # the evaluator's inequalities are in scipy's sign (>= 0); the contract's G is their negation (exact)
         return SmoothConstraints.from_scipy(sm.cost, sm.violation, feasible, sm.grad, sm.ineq, sm.ineq_jac, h, h_jac)

@@ -365,3 +365,57 @@ def test_forward_differences_in_batches_are_the_point_by_point_run_to_the_bit(mo
     assert (batched.fun, batched.nfev, batched.nit) == (alone.fun, alone.nfev, alone.nit)
     np.testing.assert_array_equal(batched.x, alone.x)
     assert batched.history == alone.history
+
+
+def _recorded(obj: gc.Objective, tracker) -> tuple:
+    best = obj.best
+    bo = obj.best_objective
+    return (
+        obj.nfev,
+        obj.batches,
+        list(obj.history),
+        None if best is None else (best[0].tobytes(), *best[1:]),
+        None if bo is None else (bo[0], bo[1].tobytes(), bo[2]),
+        None if tracker.best is None else (tracker.best[0].tobytes(), tracker.best[1]),
+    )
+
+
+@pytest.mark.parametrize("prior", [False, True])
+@pytest.mark.parametrize("with_callback", [False, True])
+def test_a_batch_of_values_is_recorded_as_its_points_one_by_one(with_callback, prior):
+    # cost x0 on the disc x0^2 + x1^2 <= 1 (penalty weight 100): a first row with no finite value, rows whose
+    # violation falls while their objective rises, a feasible row whose objective is above an infeasible
+    # one's, ties, NaN, rows that improve, do not, and improve again; the budget ends inside the second batch
+    f = lambda X: np.where(X[:, 2] > 0.9, np.nan, X[:, 0])  # noqa: E731
+    disc = lambda X: (X[:, :2] ** 2).sum(axis=1, keepdims=True) - 1.0  # noqa: E731
+    problem = gc.FunctionProblem(f, ([-2.0] * 3, [2.0] * 3), ineq=disc)
+    X = np.random.default_rng(3).uniform(-2, 2, (40, 3))
+    X[0] = np.nan
+    X[1:4] = [[-1.01, 0.0, 0.0], [1.005, 0.0, 0.0], [-1.0000001, 0.0, 0.0]]  # objectives 1.0, 2.0, -1.0
+    X[4:6] = [[0.4, 0.0, 0.0], [0.4, 0.0, 0.0]]  # feasible, objective above row 3's, then a tie
+    X[12, 2] = 0.95  # NaN cost
+    X[20:25] = [[0.5, 0.0, 0.0], [0.3, 0.0, 0.0], [0.3, 0.0, 0.0], [0.6, 0.0, 0.0], [-0.9, 0.1, 0.0]]
+    seen = [[], []]
+    runs = []
+    for batched in (True, False):
+        obj = gc.Objective(problem, 35)
+        if with_callback:
+            obj.callback = lambda info, s=seen[batched]: s.append((info.nfev, info.fun, info.feasible))
+        with obj.tracking() as tracker:
+            if prior:
+                obj(X[30:31])  # something recorded before
+            states = []
+            for part in (X[:1], X[1:3], X[3:20], X[20:]):  # what is recorded after each batch, too
+                try:
+                    if batched:
+                        obj.smooth_values(part)
+                    else:
+                        for x in part:  # the one-point path
+                            obj.smooth(x, jac=False)
+                except gc.BudgetExhausted:
+                    pass
+                states.append(_recorded(obj, tracker))
+            runs.append(states)
+    assert repr(runs[0]) == repr(runs[1])  # NaN as NaN
+    assert runs[0][-1][0] == 35 and len(runs[0][-1][2]) >= 2  # improvements were recorded along the way
+    assert repr(seen[0]) == repr(seen[1])  # NaN as NaN

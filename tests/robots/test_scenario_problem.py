@@ -286,3 +286,34 @@ def test_a_problem_says_whether_its_constraints_are_met_by_the_penalty():
     sc = gc.get_scenario("case1")
     assert TrajectoryProblem(sc, "penalty").penalty_mode and not TrajectoryProblem(sc, "repair").penalty_mode
     assert FunctionProblem(lambda X: X.sum(1), ([0.0], [1.0])).penalty_mode
+
+
+def _fleet(name: str) -> gc.Scenario:
+    if name == "case1":
+        return gc.get_scenario("case1")
+    if name == "10x10":
+        return gc.make_formation(10, 10)
+    # limits that are not powers of two, so that the order of each product shows in the last bit
+    return gc.make_formation(3, 7, v_max=0.7, r_min=0.3, rho_min=0.9)
+
+
+@pytest.mark.parametrize("mode", ["repair", "penalty"])
+@pytest.mark.parametrize("name", ["case1", "10x10", "3x7"])
+def test_smooth_values_of_a_batch_are_each_points_own_to_the_bit(mode, name):
+    # the batched values (forward differences ask for them) against the one-point path, row by row
+    pr = TrajectoryProblem(_fleet(name), mode)
+    rng = np.random.default_rng(5)
+    X = pr.random_starts(rng, 12)
+    X[3] *= 40.0  # far past the speed limit
+    X[5, 1] = np.nan  # refused: no finite cost
+    X[7] = X[6]  # two equal rows
+    rows = pr.smooth_values(X)
+    assert len(rows) == len(X)
+    for x, got in zip(X, rows, strict=True):
+        want = pr.smooth_constraints(x, jac=False)
+        assert (got.violation, got.feasible) == (want.violation, want.feasible)
+        assert got.cost == want.cost or (math.isnan(got.cost) and math.isnan(want.cost))
+        for field in ("grad", "G", "G_jac", "H", "H_jac", "ineq", "ineq_jac", "eq", "eq_jac"):
+            a, b = getattr(got, field), getattr(want, field)
+            assert a.shape == b.shape and a.tobytes() == b.tobytes(), field
+    assert not rows[3].feasible and rows[3].violation > 0 and math.isinf(rows[5].violation)
