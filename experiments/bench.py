@@ -126,6 +126,40 @@ FIRST_CALL = (
 )
 
 
+def gradient_profile(scenarios: list[gc.Scenario], repeat: int) -> list[dict]:
+    """Where one point's gradient with every constraint's Jacobian goes, in the kernels' own entry points.
+
+    ``forward``: the real kernel on one row (what an evaluation computes); ``adjoint``: the gradient kernel
+    (its forward pass and the reverse pass); ``jacobians``: the constraints' Jacobians filled from it;
+    ``smooth``: the whole ``smooth_constraints`` call, so ``smooth - adjoint - jacobians`` is the Python
+    around them (checks, the contract's negated copies); ``one``: a whole one-row ``evaluate``.
+    """
+    return [_gradient_parts(sc, repeat if sc.n_robots <= 10 else 3) for sc in scenarios]
+
+
+def _gradient_parts(sc: gc.Scenario, reps: int) -> dict:
+    from globalcoop import _kernel
+    from globalcoop.robots.evaluator import _NO_COVS
+
+    pr = TrajectoryProblem(sc, "repair")
+    ev = pr.evaluator
+    x = pr.initial_guess() + np.random.default_rng(0).normal(0, 0.01, pr.n_var)
+    X1 = x[None].copy()
+    cols = ev._columns(True)
+    g = _kernel.gradient_row(x.copy(), *ev._arrays, True)
+    U, pos, dpos, dlast = g[2], g[3], g[4], g[5]
+    fns = {
+        "forward": lambda: _kernel.forward_real(X1, *ev._arrays, _NO_COVS[X1.dtype], True),
+        "adjoint": lambda: _kernel.gradient_row(x, *ev._arrays, True),
+        "jacobians": lambda: _kernel.smooth_constraints_row(U, pos, dpos, dlast, cols, ev._arrays[3], True),
+        "smooth": lambda: pr.smooth_constraints(x),
+        "one": lambda: pr.evaluate(X1),
+    }
+    inner = 3 if sc.n_robots <= 10 else 1
+    times = {k: min(best_time(f, inner) for _ in range(reps)) for k, f in fns.items()}
+    return {"scenario": sc.name, "n": sc.n_robots, "d": pr.n_var, **times}
+
+
 def first_call(tree: Path = ROOT, cached: bool = True) -> dict:
     """Seconds from a fresh interpreter to the first cost and gradient of ``tree``'s code: compiling (an empty
     numba cache) and, with ``cached``, from the cache."""
@@ -613,6 +647,7 @@ def main(argv=None) -> int:
         oracle["n = m = 10"] = min(best_time(lambda: oracle_cost(big10, big10.initial_guess()), 1) for _ in range(2))
         rows = by_batch(case1, repeat)
         grads = gradients([case1, gc.get_scenario("case2"), gc.make_formation(10, 4), thirty_robots()], repeat)
+        anatomy = gradient_profile([case1, gc.make_formation(10, 4), thirty_robots()], repeat)
         sc = scaling(repeat, args.quick)
         runs = whole_runs(2000 if args.quick else 20000, 300 if args.quick else 1000)
     be = joblib_break_even(repeat)
@@ -683,6 +718,25 @@ def main(argv=None) -> int:
         L.append(
             f"| {r['scenario']} | {r['n']} | {r['d']} | {r['mode']} | {r['backend']} | {r['one'] * 1e6:.0f} "
             f"| {r['grad'] * 1e6:.0f} | {r['smooth'] * 1e6:.0f} | **{r['smooth'] / r['one']:.1f}** | {vs} |"
+        )
+    L += [
+        "",
+        "### Where a gradient goes (repair mode, one point)",
+        "",
+        "Each part timed at its own entry point, in units of the real kernel on one row (`forward`): the "
+        "adjoint kernel (its own forward pass, then the reverse pass), the constraints' Jacobians filled from "
+        "it, and the Python around them in `smooth_constraints` (checks, the contract's negated copies). "
+        "`smooth / one` is the target's ratio (one: a whole one-row `evaluate`).",
+        "",
+        "| scenario | n | d | forward [us] | adjoint / forward | Jacobians / forward | Python / forward "
+        "| smooth / one |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in anatomy:
+        py = r["smooth"] - r["adjoint"] - r["jacobians"]
+        L.append(
+            f"| {r['scenario']} | {r['n']} | {r['d']} | {r['forward'] * 1e6:.0f} | {r['adjoint'] / r['forward']:.2f} "
+            f"| {r['jacobians'] / r['forward']:.2f} | {py / r['forward']:.2f} | **{r['smooth'] / r['one']:.2f}** |"
         )
     L += [
         "",

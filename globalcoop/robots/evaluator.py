@@ -32,6 +32,7 @@ from ..model import (
     segment_sums,
     shear_propagate,
 )
+from . import compiling
 from .outputs import Forward, Gradient, Rollout, SmoothValues
 from .scenario import Scenario
 
@@ -330,16 +331,33 @@ _KERNELS = {"evaluations": ("_kernel.forward_real", "_lanes.forward_lanes"), "gr
 _COMPILE_NOTICE = dict.fromkeys(_KERNELS, False)
 
 
+def _cache_folder() -> Path:
+    """Where numba keeps the kernels' compiled code: beside the module (``__pycache__``), or ``NUMBA_CACHE_DIR``."""
+    from .. import _kernel
+
+    return Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
+
+
+def _cached(kind: str) -> bool:
+    folder = _cache_folder()
+    return all(any(folder.rglob(f"{f}-*.nbi")) for f in _KERNELS[kind])
+
+
 def _notice_compilation(kind: str) -> None:
-    """One line on stderr, once a process, when a kernel of ``kind`` is not in numba's on-disk cache yet."""
+    """One line on stderr, once a process, when a kernel of ``kind`` is not in numba's on-disk cache yet.
+
+    With an empty cache, the first evaluator starts compiling the gradient
+    kernels in the background (:mod:`~globalcoop.robots.compiling`); the
+    first gradient waits for it here, then finds them in the cache.
+    """
     if _COMPILE_NOTICE[kind]:
         return
     _COMPILE_NOTICE[kind] = True
-    from .. import _kernel
-
-    # numba keeps compiled code beside the module (``__pycache__``), or in ``NUMBA_CACHE_DIR``
-    folder = Path(os.environ.get("NUMBA_CACHE_DIR") or Path(_kernel.__file__).parent / "__pycache__")
-    if not all(any(folder.rglob(f"{f}-*.nbi")) for f in _KERNELS[kind]):
+    if kind == "gradients":
+        compiling.wait()
+    elif kind == "evaluations":
+        compiling.start(_cache_folder(), _cached("gradients"))
+    if not _cached(kind):
         print(
             f"globalcoop: compiling the evaluator's kernels for {kind} (numba) for this environment, once: about "
             "10 s (`globalcoop warmup` does it ahead of time)",

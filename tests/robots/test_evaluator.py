@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -246,3 +249,63 @@ def test_the_compile_notice_is_said_only_for_kernels_not_yet_compiled(tmp_path, 
         evaluator._notice_compilation(kind)
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 2 and "for evaluations" in err[0] and "for gradients" in err[1]
+
+
+class _FakeChild:
+    """A stand-in for the background interpreter: records its command, finishes at once."""
+
+    started: typing.ClassVar[list] = []
+
+    def __init__(self, args, **kwargs) -> None:
+        _FakeChild.started.append((args, kwargs["env"]))
+
+    def poll(self):
+        return 0
+
+    def wait(self, timeout=None):
+        return 0
+
+
+def test_an_empty_cache_starts_one_background_compilation_of_the_gradient_kernels(tmp_path, monkeypatch):
+    from globalcoop.robots import compiling
+
+    monkeypatch.setenv(compiling.SWITCH, "1")
+    monkeypatch.setattr(compiling.subprocess, "Popen", _FakeChild)
+    monkeypatch.setattr(_FakeChild, "started", [])
+    monkeypatch.setattr(compiling, "_child", None)
+    assert not compiling.start(tmp_path, cached=True)  # nothing to compile
+    assert compiling.start(tmp_path, cached=False)
+    ((args, env),) = _FakeChild.started
+    assert "compile_gradient_kernels" in args[-1] and env[compiling.SWITCH] == "0"  # the child starts none
+    assert (tmp_path / compiling.LOCK_NAME).exists()
+    assert not compiling.start(tmp_path, cached=False)  # once a process
+    monkeypatch.setattr(compiling, "_child", None)  # another process: the lock says it is under way
+    assert not compiling.start(tmp_path, cached=False)
+    old = time.time() - 2 * compiling.STALE_S  # a crashed compilation's lock is taken over
+    os.utime(tmp_path / compiling.LOCK_NAME, (old, old))
+    assert compiling.start(tmp_path, cached=False) and len(_FakeChild.started) == 2
+    compiling.wait()
+    monkeypatch.setattr(compiling, "_child", None)
+    monkeypatch.setenv(compiling.SWITCH, "0")
+    (tmp_path / compiling.LOCK_NAME).unlink()
+    assert not compiling.start(tmp_path, cached=False)  # switched off
+
+
+def test_the_background_compilation_compiles_the_signatures_the_evaluator_calls(tmp_path):
+    # the child's kernels are of use only if the parent's gradients ask for the same types: then each kernel
+    # has one signature however the two were called (another would be compiled again, not loaded)
+    from globalcoop import _kernel
+    from globalcoop.robots import compiling
+
+    lock = tmp_path / compiling.LOCK_NAME
+    lock.touch()
+    compiling.compile_gradient_kernels(str(lock))
+    assert not lock.exists()
+    for name in ("case1", "case2"):
+        for mode in ("repair", "penalty"):
+            pr = gc.TrajectoryProblem(gc.get_scenario(name), mode)
+            x = pr.initial_guess()
+            pr.smooth_constraints(x, jac=True), pr.smooth_constraints(x, jac=False)
+            pr.evaluator.gradient(pr.to_full(x[None])[0] if mode == "penalty" else x, repair=mode == "repair")
+    sigs = [str(s) for s in _kernel.gradient_row.signatures]
+    assert len(sigs) == 1 and len(_kernel.smooth_constraints_row.signatures) == 1, sigs
