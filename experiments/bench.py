@@ -524,6 +524,7 @@ def methods_only(methods: list[str], out: Path, repeat: int) -> int:
     ]
     L += [f"| {r['rows']} | {r['function_us']:.1f} | {r['harness_us']:.1f} |" for r in over]
     text = "\n".join(L) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
     (out / "bench-methods.md").write_text(text)
     print(text)
     return 0
@@ -623,7 +624,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--before",
         metavar="COMMIT",
-        default="05a0b8d",
+        default="1ec63da",
         help="the commit whose figures the targets table puts beside this tree's (default: %(default)s)",
     )
     ap.add_argument("--paper", metavar="COMMIT", help="also time the paper experiment here and at COMMIT")
