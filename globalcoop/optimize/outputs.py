@@ -108,19 +108,29 @@ class SmoothConstraints:
     def from_scipy(cls, cost, violation, feasible, grad, ineq, ineq_jac, H, H_jac) -> SmoothConstraints:
         """From inequalities in scipy's sign (``ineq >= 0``), which it keeps as :attr:`ineq` and :attr:`ineq_jac`."""
         out = object.__new__(cls)  # frozen: the fields go in as the dataclass's own __init__ puts them
+        # G and G_jac are left to __getattr__, made at first use: SLSQP reads only the scipy-sign pair, and a
+        # 30-robot Jacobian's negated copy costs more than its own computation
         out.__dict__.update(
             cost=cost,
             violation=violation,
             feasible=feasible,
             grad=grad,
-            G=-ineq,
-            G_jac=-ineq_jac,
             H=H,
             H_jac=H_jac,
-            ineq=ineq,  # the cached properties' values: the same numbers
+            ineq=ineq,  # the cached properties' values
             ineq_jac=ineq_jac,
         )
         return out
+
+    def __getattr__(self, name: str):
+        # only reached for an attribute not in the instance: the pymoo-sign pair of a from_scipy instance
+        if name in ("G", "G_jac"):
+            d = self.__dict__
+            if "ineq" in d:
+                value = -d["ineq" if name == "G" else "ineq_jac"]  # negation is exact: the same numbers
+                d[name] = value
+                return value
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @classmethod
     def values_rows(cls, cost, violation, feasible, ineq, H, jac_cols: int = 0) -> list[SmoothConstraints]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from oracle import oracle_strictly_feasible, oracle_worst_violations
@@ -419,3 +421,24 @@ def test_a_batch_of_values_is_recorded_as_its_points_one_by_one(with_callback, p
     assert repr(runs[0]) == repr(runs[1])  # NaN as NaN
     assert runs[0][-1][0] == 35 and len(runs[0][-1][2]) >= 2  # improvements were recorded along the way
     assert repr(seen[0]) == repr(seen[1])  # NaN as NaN
+
+
+def test_smooth_constraints_from_scipy_signs_make_the_contracts_pair_when_asked():
+    import copy
+    import pickle
+
+    from globalcoop.optimize import SmoothConstraints
+
+    rng = np.random.default_rng(0)
+    ineq, ineq_jac, H, H_jac = rng.normal(size=5), rng.normal(size=(5, 3)), rng.normal(size=2), rng.normal(size=(2, 3))
+    lazy = SmoothConstraints.from_scipy(1.5, 0.0, True, rng.normal(size=3), ineq, ineq_jac, H, H_jac)
+    eager = SmoothConstraints(lazy.cost, 0.0, True, lazy.grad, -ineq, -ineq_jac, H, H_jac)
+    for sm in (lazy, pickle.loads(pickle.dumps(lazy)), copy.deepcopy(lazy)):
+        assert sm.G.tobytes() == eager.G.tobytes() and sm.G_jac.tobytes() == eager.G_jac.tobytes()
+        assert sm.ineq.tobytes() == ineq.tobytes() and sm.ineq_jac.tobytes() == eager.ineq_jac.tobytes()
+    assert lazy.G is lazy.G  # made once
+    assert repr(lazy) == repr(eager)
+    with pytest.raises(AttributeError, match="no attribute 'G_hess'"):
+        lazy.G_hess  # noqa: B018
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        lazy.G = ineq
