@@ -293,12 +293,14 @@ def _fleet(name: str) -> gc.Scenario:
         return gc.get_scenario("case1")
     if name == "10x10":
         return gc.make_formation(10, 10)
+    if name == "30x3":
+        return gc.make_formation(30, 3, "line")
     # limits that are not powers of two, so that the order of each product shows in the last bit
     return gc.make_formation(3, 7, v_max=0.7, r_min=0.3, rho_min=0.9)
 
 
 @pytest.mark.parametrize("mode", ["repair", "penalty"])
-@pytest.mark.parametrize("name", ["case1", "10x10", "3x7"])
+@pytest.mark.parametrize("name", ["case1", "10x10", "30x3", "3x7"])
 def test_smooth_values_of_a_batch_are_each_points_own_to_the_bit(mode, name):
     # the batched values (forward differences ask for them) against the one-point path, row by row
     pr = TrajectoryProblem(_fleet(name), mode)
