@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -293,8 +294,10 @@ def _fleet(name: str) -> gc.Scenario:
         return gc.get_scenario("case1")
     if name == "10x10":
         return gc.make_formation(10, 10)
-    if name == "30x3":
-        return gc.make_formation(30, 3, "line")
+    if name == "30x3":  # formations stop at 20 robots: a line of 30, as experiments/bench.py builds it
+        base = gc.make_formation(20, 3, "line")
+        starts = np.array([(2.0 * i, 0.0, np.pi / 2) for i in range(30)])
+        return dataclasses.replace(base, name="line-30", starts=starts, goals=starts[:, :2] + [0.0, 10.0])
     # limits that are not powers of two, so that the order of each product shows in the last bit
     return gc.make_formation(3, 7, v_max=0.7, r_min=0.3, rho_min=0.9)
 
