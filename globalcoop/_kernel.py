@@ -763,6 +763,12 @@ def scenario_arrays(scenario) -> tuple:
     )
 
 
+def decision_columns(n: int, free: int) -> np.ndarray:
+    """Robot k's decision variables, (n, 2 free) int64: (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
+    seg = np.arange(free)[None, :, None] * n + np.arange(n)[:, None, None]
+    return (2 * seg + np.arange(2)).reshape(n, 2 * free)
+
+
 # ----------------------------------------------------------------------------------------------------------------
 # Exact gradients by the adjoint method: one forward pass that keeps every segment's state, one backward pass.
 # Each segment's closed forms are differentiated locally by complex step on a handful of scalars (one robot's

@@ -141,28 +141,12 @@ class SmoothConstraints:
         constraint, may be ``d``). The rows are views of the batch's arrays, and the empty arrays are
         shared (they hold no element): gradient methods' forward differences ask for thousands of points.
         """
-        N, k = ineq.shape
-        d0 = np.zeros(0)
-        G_jac, H_jac = np.zeros((k, jac_cols)), np.zeros((H.shape[1], jac_cols))
-        G = -ineq
-        cost, violation, feasible = cost.tolist(), violation.tolist(), feasible.tolist()
-        out = []
-        for i in range(N):
-            row = object.__new__(cls)  # frozen: the fields go in as the dataclass's own __init__ puts them
-            row.__dict__.update(
-                cost=cost[i],
-                violation=violation[i],
-                feasible=feasible[i],
-                grad=d0,
-                G=G[i],
-                G_jac=G_jac,
-                H=H[i],
-                H_jac=H_jac,
-                ineq=ineq[i],
-                ineq_jac=G_jac,
-            )
-            out.append(row)
-        return out
+        k, d0 = ineq.shape[1], np.zeros(0)
+        ineq_jac, H_jac = np.zeros((k, jac_cols)), np.zeros((H.shape[1], jac_cols))
+        return [
+            cls.from_scipy(c, v, f, d0, ineq[i], ineq_jac, H[i], H_jac)
+            for i, (c, v, f) in enumerate(zip(cost.tolist(), violation.tolist(), feasible.tolist(), strict=True))
+        ]
 
     @property
     def eq(self) -> np.ndarray:

@@ -96,8 +96,7 @@ def compile_gradient_kernels(lock: str | None = None) -> None:
             free = m - 1 if repair else m
             x = np.array(sc.initial_guess("straight")[: 2 * n * free], dtype=float)  # writable, as _writable gives
             _, _, U, pos, dpos, dlast, _, _ = _kernel.gradient_row(x, *arrays, repair)
-            seg = np.arange(free)[None, :, None] * n + np.arange(n)[:, None, None]
-            cols = (2 * seg + np.arange(2)).reshape(n, 2 * free)
+            cols = _kernel.decision_columns(n, free)
             _kernel.smooth_constraints_row(U, pos, dpos, dlast, cols, arrays[3], repair)
     finally:
         if lock is not None:

@@ -429,15 +429,20 @@ class _CompiledEvaluator(CostEvaluator):
         # the values alone, from the real pass, through the same compiled algebra (and the same empty
         # Jacobians each time: gradient methods ask for values as often as for gradients)
         cost, pos, total, worst, U = self._compiled(_writable(x[None]), repair=repair)
-        n, m = self.scenario.n_robots, self.scenario.n_segments
-        self._no_jac = self._no_jac or (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
-        no_dpos, no_dlast, no_cols = self._no_jac
+        no_dpos, no_dlast, no_cols = self._values_only()
         g, g_jac = smooth_constraints_row(U[0], pos[0], no_dpos, no_dlast, no_cols, self._arrays[3], repair)
         return SmoothValues(float(cost[0]), float(total[0].sum()), worst[0], no_dlast[0], g, g_jac, pos[0], no_dpos)
 
+    def _values_only(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The values-only pass's empty position and repair Jacobians and columns, made once (never written)."""
+        if self._no_jac is None:
+            n, m = self.scenario.n_robots, self.scenario.n_segments
+            self._no_jac = (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
+        return self._no_jac
+
     def smooth_values(self, X: np.ndarray, *, repair: bool = False) -> list[SmoothValues]:
         cost, violation, worst, ineq, pos = self._smooth_arrays(X, repair)
-        no_dpos, no_dlast = self._no_jac[0], self._no_jac[1]
+        no_dpos, no_dlast, _ = self._values_only()
         no_jac = np.zeros((ineq.shape[1], 0))
         return [
             SmoothValues(float(cost[i]), float(violation[i]), worst[i], no_dlast[0], ineq[i], no_jac, pos[i], no_dpos)
@@ -449,8 +454,6 @@ class _CompiledEvaluator(CostEvaluator):
         # on the same doubles (no fused multiply-adds either side), so each row's bits are the row kernel's
         X = self._check(X, repair)[0]
         cost, pos, total, worst, U = self._compiled(X, repair=repair)
-        n, m = self.scenario.n_robots, self.scenario.n_segments
-        self._no_jac = self._no_jac or (np.zeros((m, n, 2, 0)), np.zeros((2 * n, 0)), np.zeros((n, 0), np.int64))
         params = self._arrays[3]
         v_max, r_min, rho_min = params[4], params[5], params[6]
         V, w = U[:, 0::2], U[:, 1::2]  # (N, m n), segment-major as the row kernel's
@@ -483,9 +486,7 @@ class _CompiledEvaluator(CostEvaluator):
         """Robot k's decision variables, (n, 2 free): (V, w) of each free segment, ``x[2 (j n + k) + {0, 1}]``."""
         if repair not in self._cols:  # asked at every gradient: made once per mode
             sc = self.scenario
-            free = sc.n_segments - (1 if repair else 0)
-            seg = np.arange(free)[None, :, None] * sc.n_robots + np.arange(sc.n_robots)[:, None, None]
-            self._cols[repair] = (2 * seg + np.arange(2)).reshape(sc.n_robots, 2 * free)
+            self._cols[repair] = kernel_modules()[0].decision_columns(sc.n_robots, sc.n_segments - int(repair))
         return self._cols[repair]
 
     def _compiled(self, X: np.ndarray, keep: bool = False, repair: bool = False):

@@ -316,7 +316,7 @@ class TrajectoryProblem(BatchProblem):
     def _smooth_batch(self, X: np.ndarray) -> tuple[list[SmoothConstraints], np.ndarray, np.ndarray, np.ndarray]:
         cost, violation, worst, ineq, pos = self.evaluator._smooth_arrays(X, self.constraints == "repair")
         # _contract's tests and goal equalities on the whole batch: the same comparisons and subtractions
-        feasible = np.all(worst <= self.tolerances, axis=1) & np.isfinite(cost)
+        feasible = self.feasible_mask(worst) & np.isfinite(cost)
         if self.constraints == "repair":
             H = np.zeros((len(cost), 0))
         else:
