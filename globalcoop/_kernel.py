@@ -312,11 +312,35 @@ def _downdate(P, A, C, rows):
                 P[i, k] -= a * C[v, k]
 
 
+#: Fleets of 6 to :data:`MAX_BLOCKED` robots take the pairs' ranges :data:`PAIR_BLOCK` pairs at a time, each
+#: block an information update of its own. The same posterior (the ranges are independent, linearised at one
+#: point); a block's system is small and positive definite, so it needs no pivoting and runs in vector lanes
+#: (:mod:`globalcoop._lanes`). Measured at 6 to 20 robots (a side script, the figures in docs/speed.md): blocks
+#: of 3, 4 and 6 within noise of each other; the blocked rows cost about what the push-through form does up to
+#: 10 robots (1.0 to 1.3 x), 1.5 x at 12 and 2.5 x at 20, where the push-through's 2n-sized system wins.
+PAIR_BLOCK = 4
+
+#: The largest fleet whose ranging update goes block by block; larger fleets take the push-through form.
+MAX_BLOCKED = 10
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def pair_block(n):
+    """How many pairs one information update takes: all of them up to 5 robots (at most ``2n`` pairs), then
+    :data:`PAIR_BLOCK` up to :data:`MAX_BLOCKED` robots, 0 above (the push-through form)."""
+    npairs = n * (n - 1) // 2
+    if npairs <= 2 * n:
+        return npairs
+    return PAIR_BLOCK if n <= MAX_BLOCKED else 0
+
+
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _range_update(P, px, py, sigma_range, ws):
     """``P <- (P^-1 + H^T R^-1 H)^-1`` for all pairs' ranges (:func:`globalcoop.model.information_update`).
 
-    Returns False when two robots coincide (no update is made).
+    Up to :data:`MAX_BLOCKED` robots as information updates of :func:`pair_block` pairs at a time (one block
+    up to 5 robots), above that in the push-through form. Returns False when two robots coincide (no update is
+    made).
     """
     n = px.shape[0]
     D = 3 * n
@@ -334,20 +358,30 @@ def _range_update(P, px, py, sigma_range, ws):
             return False
         f = scale / np.sqrt(rho2)
         ex[c], ey[c] = ux * f, uy * f
-    if npairs <= 2 * n:
-        # B = L^T E P (pairs, 3n)
-        for c in range(npairs):
-            r3, s3 = 3 * pr[c], 3 * ps[c]
-            for k in range(D):
-                B[c, k] = ex[c] * (P[s3, k] - P[r3, k]) + ey[c] * (P[s3 + 1, k] - P[r3 + 1, k])
+    G = pair_block(n)
+    push = G == 0 and npairs > 0
+    for c0 in range(0, 0 if push else npairs, max(G, 1)):
+        g = min(G, npairs - c0)
+        # B = L^T E P (g, 3n): P's rows at the first block; after it only the upper triangle is current
+        for c in range(g):
+            r3, s3 = 3 * pr[c0 + c], 3 * ps[c0 + c]
+            lx, ly = ex[c0 + c], ey[c0 + c]
+            if c0 == 0:
+                for k in range(D):
+                    B[c, k] = lx * (P[s3, k] - P[r3, k]) + ly * (P[s3 + 1, k] - P[r3 + 1, k])
+            else:
+                for k in range(D):
+                    B[c, k] = lx * (P[min(s3, k), max(s3, k)] - P[min(r3, k), max(r3, k)]) + ly * (
+                        P[min(s3 + 1, k), max(s3 + 1, k)] - P[min(r3 + 1, k), max(r3 + 1, k)]
+                    )
         # M = I + L^T P_pp L = I + B E^T L, symmetric positive definite with eigenvalues >= 1
-        for c in range(npairs):
-            for d in range(c, npairs):
-                r3, s3 = 3 * pr[d], 3 * ps[d]
-                M[c, d] = ex[d] * (B[c, s3] - B[c, r3]) + ey[d] * (B[c, s3 + 1] - B[c, r3 + 1])
+        for c in range(g):
+            for d in range(c, g):
+                r3, s3 = 3 * pr[c0 + d], 3 * ps[c0 + d]
+                M[c, d] = ex[c0 + d] * (B[c, s3] - B[c, r3]) + ey[c0 + d] * (B[c, s3 + 1] - B[c, r3 + 1])
             M[c, c] += 1.0
         # M = C C^T (C lower, stored in M's lower triangle); W = C^-1 B, so that B^T M^-1 B = W^T W
-        for c in range(npairs):
+        for c in range(g):
             for d in range(c):
                 acc = M[d, c]
                 for e in range(d):
@@ -357,7 +391,7 @@ def _range_update(P, px, py, sigma_range, ws):
             for e in range(c):
                 acc -= M[c, e] * M[c, e]
             M[c, c] = np.sqrt(acc)
-        for c in range(npairs):
+        for c in range(g):
             inv = 1.0 / M[c, c]
             for k in range(D):
                 acc = B[c, k]
@@ -365,8 +399,8 @@ def _range_update(P, px, py, sigma_range, ws):
                     acc -= M[c, e] * B[e, k]
                 B[c, k] = acc * inv
         # P+ = P - W^T W, upper triangle
-        _downdate(P, B, B, npairs)
-    else:
+        _downdate(P, B, B, g)
+    if push:
         # push-through: P+ = P - (E P)^T (I + J P_pp)^{-1} J E P with J = L L^T (2n, 2n)
         Pp = B
         for r in range(n):

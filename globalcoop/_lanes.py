@@ -17,9 +17,11 @@ row (two robots that coincide, a pivot that is not positive, a non-finite
 row) a lane carries a flag and computes on; its result is discarded in the
 same way as the row kernel's.
 
-Only real rows and the information form of the ranging update (pairs at most
-``2n``, so up to 5 robots) have a lane kernel; the evaluator uses it for real
-batches of at least :data:`MIN_BATCH` rows and the row kernel otherwise.
+Only real rows and the information form of the ranging update (all pairs at
+once up to 5 robots, a few pairs at a time up to
+:data:`~globalcoop._kernel.MAX_BLOCKED`) have a lane kernel; the evaluator uses it
+for real batches of at least :data:`MIN_BATCH` rows and the row kernel
+otherwise.
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ from numba import njit
 from ._kernel import (
     FAST,
     INTERNAL,
+    MAX_BLOCKED,
     arc,
     combine,
     copy2,
     dims,
     finish_sums,
     noise_terms,
+    pair_block,
     pair_table,
     refused_row,
     unpack_params,
@@ -54,8 +58,12 @@ LANES = 64
 #: (case1 and 5 robots); shorter vector loops were not measured to gain.
 MIN_BATCH = 8
 
-#: The largest fleet with a lane kernel: the information form needs ``n (n - 1) / 2 <= 2 n`` pairs.
-MAX_ROBOTS = 5
+#: The largest fleet with a lane kernel: above it the row kernel's push-through form, which pivots row by row.
+MAX_ROBOTS = MAX_BLOCKED
+
+#: Rows a block computes together from 6 robots: a 10-robot state is 30 x 30 x 32 doubles (230 kB). At 6, 10
+#: and 12 robots (a side script, docs/speed.md) 32 lanes were 1.0 to 1.6 x as fast as 16 and within noise of 64.
+WIDE_LANES = 32
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
@@ -195,7 +203,8 @@ def _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st, pos, ws):
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
 def _range_update(P, st, sigma_range, pairs, ws, bad):
-    """:func:`globalcoop._kernel._range_update` (the information form) for a block of lanes.
+    """:func:`globalcoop._kernel._range_update` (information updates of :func:`~globalcoop._kernel.pair_block`
+    pairs at a time) for a block of lanes.
 
     A lane whose robots coincide gets ``bad`` set (the row kernel returns False there) and computes on.
     """
@@ -213,57 +222,84 @@ def _range_update(P, st, sigma_range, pairs, ws, bad):
             bad[lane] |= not rho2 > 0.0
             f = scale / np.sqrt(rho2)
             ex[c, lane], ey[c, lane] = ux * f, uy * f
-    # B = L^T E P (pairs, 3n)
-    for c in range(npairs):
-        r3, s3 = 3 * pairs[0, c], 3 * pairs[1, c]
-        for k in range(D):
-            for lane in range(nl):
-                B[c, k, lane] = ex[c, lane] * (P[s3, k, lane] - P[r3, k, lane]) + ey[c, lane] * (
-                    P[s3 + 1, k, lane] - P[r3 + 1, k, lane]
-                )
-    # M = I + B E^T L
-    for c in range(npairs):
-        for d in range(c, npairs):
-            r3, s3 = 3 * pairs[0, d], 3 * pairs[1, d]
-            for lane in range(nl):
-                M[c, d, lane] = ex[d, lane] * (B[c, s3, lane] - B[c, r3, lane]) + ey[d, lane] * (
-                    B[c, s3 + 1, lane] - B[c, r3 + 1, lane]
-                )
-        for lane in range(nl):
-            M[c, c, lane] += 1.0
-    # M = C C^T (C lower, in M's lower triangle); W = C^-1 B
-    for c in range(npairs):
-        for d in range(c):
-            for lane in range(nl):
-                acc[lane] = M[d, c, lane]
-            for e in range(d):
+    G = pair_block(n)
+    for c0 in range(0, npairs, max(G, 1)):
+        g = min(G, npairs - c0)
+        # B = L^T E P (g, 3n): P's rows at the first block; after it only the upper triangle is current
+        for c in range(g):
+            r3, s3 = 3 * pairs[0, c0 + c], 3 * pairs[1, c0 + c]
+            for k in range(D):
+                if c0 == 0:
+                    a0, a1, b0, b1, e0, e1, f0, f1 = s3, k, r3, k, s3 + 1, k, r3 + 1, k
+                else:
+                    a0, a1, b0, b1 = min(s3, k), max(s3, k), min(r3, k), max(r3, k)
+                    e0, e1, f0, f1 = min(s3 + 1, k), max(s3 + 1, k), min(r3 + 1, k), max(r3 + 1, k)
                 for lane in range(nl):
-                    acc[lane] -= M[c, e, lane] * M[d, e, lane]
+                    B[c, k, lane] = ex[c0 + c, lane] * (P[a0, a1, lane] - P[b0, b1, lane]) + ey[c0 + c, lane] * (
+                        P[e0, e1, lane] - P[f0, f1, lane]
+                    )
+        # M = I + B E^T L
+        for c in range(g):
+            for d in range(c, g):
+                r3, s3 = 3 * pairs[0, c0 + d], 3 * pairs[1, c0 + d]
+                for lane in range(nl):
+                    M[c, d, lane] = ex[c0 + d, lane] * (B[c, s3, lane] - B[c, r3, lane]) + ey[c0 + d, lane] * (
+                        B[c, s3 + 1, lane] - B[c, r3 + 1, lane]
+                    )
             for lane in range(nl):
-                M[c, d, lane] = acc[lane] / M[d, d, lane]
-        for lane in range(nl):
-            acc[lane] = M[c, c, lane]
-        for e in range(c):
+                M[c, c, lane] += 1.0
+        # M = C C^T (C lower, in M's lower triangle); W = C^-1 B
+        for c in range(g):
+            for d in range(c):
+                for lane in range(nl):
+                    acc[lane] = M[d, c, lane]
+                for e in range(d):
+                    for lane in range(nl):
+                        acc[lane] -= M[c, e, lane] * M[d, e, lane]
+                for lane in range(nl):
+                    M[c, d, lane] = acc[lane] / M[d, d, lane]
             for lane in range(nl):
-                acc[lane] -= M[c, e, lane] * M[c, e, lane]
-        for lane in range(nl):
-            M[c, c, lane] = np.sqrt(acc[lane])
-    inv = ws[10]
-    for c in range(npairs):
-        for lane in range(nl):
-            inv[lane] = 1.0 / M[c, c, lane]
-        for k in range(D):
-            for lane in range(nl):
-                acc[lane] = B[c, k, lane]
+                acc[lane] = M[c, c, lane]
             for e in range(c):
                 for lane in range(nl):
-                    acc[lane] -= M[c, e, lane] * B[e, k, lane]
+                    acc[lane] -= M[c, e, lane] * M[c, e, lane]
             for lane in range(nl):
-                B[c, k, lane] = acc[lane] * inv[lane]
-    # P+ = P - W^T W, upper triangle, row by row; three pairs at a time, each element still taking them in order
-    # (the same bits), so that P is read and written a third as often
+                M[c, c, lane] = np.sqrt(acc[lane])
+        inv = ws[10]
+        for c in range(g):
+            for lane in range(nl):
+                inv[lane] = 1.0 / M[c, c, lane]
+            for k in range(D):
+                for lane in range(nl):
+                    acc[lane] = B[c, k, lane]
+                for e in range(c):
+                    for lane in range(nl):
+                        acc[lane] -= M[c, e, lane] * B[e, k, lane]
+                for lane in range(nl):
+                    B[c, k, lane] = acc[lane] * inv[lane]
+        _downdate(P, B, g)
+    for i in range(D):
+        for k in range(i + 1, D):
+            for lane in range(nl):
+                P[k, i, lane] = P[i, k, lane]
+
+
+@njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
+def _downdate(P, B, rows):
+    """``P -= W^T W`` on the upper triangle, ``W = B[:rows]``: four or three rows at a time, each element still
+    taking them in order (the row kernel's bits), so that ``P`` is read and written a quarter as often."""
+    D, nl = P.shape[0], P.shape[2]
     c = 0
-    while c + 3 <= npairs:
+    while c + 4 <= rows:
+        for i in range(D):
+            for k in range(i, D):
+                for lane in range(nl):
+                    p = P[i, k, lane] - B[c, i, lane] * B[c, k, lane]
+                    p -= B[c + 1, i, lane] * B[c + 1, k, lane]
+                    p -= B[c + 2, i, lane] * B[c + 2, k, lane]
+                    P[i, k, lane] = p - B[c + 3, i, lane] * B[c + 3, k, lane]
+        c += 4
+    if c + 3 <= rows:
         for i in range(D):
             for k in range(i, D):
                 for lane in range(nl):
@@ -271,15 +307,11 @@ def _range_update(P, st, sigma_range, pairs, ws, bad):
                     p -= B[c + 1, i, lane] * B[c + 1, k, lane]
                     P[i, k, lane] = p - B[c + 2, i, lane] * B[c + 2, k, lane]
         c += 3
-    for e in range(c, npairs):
+    for e in range(c, rows):
         for i in range(D):
             for k in range(i, D):
                 for lane in range(nl):
                     P[i, k, lane] -= B[e, i, lane] * B[e, k, lane]
-    for i in range(D):
-        for k in range(i + 1, D):
-            for lane in range(nl):
-                P[k, i, lane] = P[i, k, lane]
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
@@ -289,7 +321,7 @@ def _logdet(P, A, out, bad):
     D, nl = P.shape[0], P.shape[2]
     for i in range(D):
         copy2(A[i], P[i])
-    piv, inv = np.empty(nl), np.empty(nl)
+    piv, inv, f = np.empty(nl), np.empty(nl), np.empty(nl)
     for lane in range(nl):
         out[lane] = A[0, 0, lane] * 0.0
     for k in range(D):
@@ -301,10 +333,12 @@ def _logdet(P, A, out, bad):
         for lane in range(nl):
             inv[lane] = 1.0 / piv[lane]
         for i in range(k + 1, D):
+            # the multipliers first, then each row's update lane-innermost (a lane-outer loop strides by LANES)
             for lane in range(nl):
-                f = A[i, k, lane] * inv[lane]
-                for j in range(k + 1, D):
-                    A[i, j, lane] -= f * A[k, j, lane]
+                f[lane] = A[i, k, lane] * inv[lane]
+            for j in range(k + 1, D):
+                for lane in range(nl):
+                    A[i, j, lane] -= f[lane] * A[k, j, lane]
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST)
@@ -317,14 +351,19 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
     dt, sigma_v, sigma_w, sigma_range, v_max, r_min, rho_min = unpack_params(params)
     N, d, n, m, D, full, last = dims(X, starts, steps)
     npairs = n * (n - 1) // 2
+    G = pair_block(n)
+    if G == 0 and npairs > 0:
+        raise ValueError("forward_lanes: more robots than MAX_ROBOTS (the push-through form has no lanes)")
     cost = np.empty(N)
     pos = np.zeros((N, m, n, 2))
     total = np.empty((N, 4))
     worst = np.empty((N, 4))
     U = np.empty((N, full))
     pairs = pair_table(n)
-    # blocks of equal width, at most LANES: the last one pads fewer lanes than the number of blocks
-    blocks = max(1, (N + LANES - 1) // LANES)
+    # blocks of equal width, at most LANES (WIDE_LANES for larger fleets): the last one pads fewer lanes than
+    # the number of blocks
+    width = LANES if npairs <= 2 * n else WIDE_LANES
+    blocks = max(1, (N + width - 1) // width)
     L = max(1, (N + blocks - 1) // blocks)
     ws = (
         np.empty(L),  # 0: theta
@@ -334,8 +373,8 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
         np.empty((n, 8, L)),  # 4: displacements and process-noise entries
         np.empty((npairs, L)),  # 5, 6: e_rs per pair
         np.empty((npairs, L)),
-        np.empty((npairs, D, L)),  # 7: B
-        np.empty((npairs, npairs, L)),  # 8: M
+        np.empty((G, D, L)),  # 7: B
+        np.empty((G, G, L)),  # 8: M
         np.empty(L),  # 9, 10: accumulators
         np.empty(L),
     )

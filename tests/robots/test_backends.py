@@ -171,7 +171,7 @@ def fleet(n: int, m: int = 2) -> gc.Scenario:
     )
 
 
-@pytest.mark.parametrize("n", [2, 3, 4, 5])
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 8, 10])
 @pytest.mark.parametrize("repair", [False, True])
 def test_the_lane_kernel_gives_the_row_kernels_bits(n, repair):
     """Rows in vector lanes: the same operations in the same order as one row at a time, so the same bits,
@@ -193,9 +193,10 @@ def test_the_lane_kernel_gives_the_row_kernels_bits(n, repair):
         assert np.isinf(rows[0][3]) and np.isfinite(rows[0][:3]).all()
 
 
-@pytest.mark.parametrize("n", [30, 50])
+@pytest.mark.parametrize("n", [6, 7, 10, 11, 30, 50])
 def test_large_fleets_agree_with_the_reference_and_the_oracle(n):
-    """Up to 50 robots (1,225 pairs ranging): the row kernel against numpy, and its cost against the
+    """Up to 50 robots (1,225 pairs ranging), each form of the ranging update (pairs in blocks from 6 to 10
+    robots, the push-through form from 11): the row kernel against numpy, and its cost against the
     step-by-step oracle on one row."""
     from oracle import oracle_cost
 
