@@ -2,8 +2,9 @@
 
 The maths is that of :mod:`globalcoop.model` (docs/model.md), line for line:
 the moment sums by binary doubling, the shear, the block-diagonal process
-noise, the information update through the smaller of the pair and position
-systems, ``ln det`` from the pivots of an elimination. What changes is the
+noise, the information update (all pairs at once, a few pairs at a time, or
+the push-through form on the positions, by fleet size), ``ln det`` from the
+pivots of an elimination. What changes is the
 shape of the computation. numpy pays a few microseconds per array operation,
 and a case1 row needs a few hundred of them; here a row is plain scalar
 loops, so a batch of one costs what its floating-point work costs.
