@@ -37,6 +37,10 @@ STAGES = {
     ),
     "P -= W^T W (the downdates)": ("        _downdate(P, B, g)\n", "        pass\n"),
     "ln det": ("        _logdet(P, A, out, bad)\n", ""),
+    "propagation (motion, shear, process noise)": (
+        "            _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st, bpos, ws)\n",
+        "            pass\n",
+    ),
 }
 
 
@@ -86,9 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     for stage in STAGES:
         part = whole - best[stage]
         print(f"| {stage} | {1e6 * part:.1f} | {part / whole:.0%} |")
-    # what is left without the ranging update, less ln det's share: the propagation, the inputs and outputs
-    rest = best["ranging update (all of it)"] - (whole - best["ln det"])
-    print(f"| the rest (propagation, inputs, outputs) | {1e6 * rest:.1f} | {rest / whole:.0%} |")
+    # what no stage above holds: the inputs, the repair, the outputs and the constraints' sums
+    rest = whole - sum(whole - best[s] for s in STAGES if s != "P -= W^T W (the downdates)")
+    print(f"| the rest (inputs, outputs, constraint sums) | {1e6 * rest:.1f} | {rest / whole:.0%} |")
     return 0
 
 

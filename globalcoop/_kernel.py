@@ -152,14 +152,14 @@ def _solve(M, B):
 
 
 @njit(cache=True, error_model="numpy", fastmath=FAST, **INTERNAL)
-def noise_terms(V, p0, sums, K, dt, a, q):
+def noise_terms(V, cp, sp, sums, K, dt, a, q):
     """Displacement ``(dx, dy)`` and process noise ``S`` (00, 11, 01, 02, 12, 22) of one robot's segment.
 
-    :func:`globalcoop.model.segment_noise` for scalars: ``V`` and ``p0`` the speed and start heading, ``sums``
-    the nine numbers of :func:`_segment_sums`, ``a = dt^2 sigma_v^2``, ``q = dt^2 sigma_w^2``.
+    :func:`globalcoop.model.segment_noise` for scalars: ``V`` the speed, ``cp, sp`` the cosine and sine of the
+    start heading (computed by the caller: the lane kernel takes them in a loop of their own), ``sums`` the nine
+    numbers of :func:`_segment_sums`, ``a = dt^2 sigma_v^2``, ``q = dt^2 sigma_w^2``.
     """
     gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi = sums
-    cp, sp = np.cos(p0), np.sin(p0)
     # c = dt V e^{i phi0}
     cr, ci = dt * V * cp, dt * V * sp
     # displacement c g(K)
@@ -213,7 +213,7 @@ def _propagate(x, j, steps, dt, sigma_v, sigma_w, P, phi, px, py, pos, ws, sums,
                 c9[0], c9[1], c9[2], c9[3], c9[4], c9[5], c9[6], c9[7], c9[8] = gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi
         p0 = phi[r]
         disp[r, 0], disp[r, 1], S[r, 0], S[r, 1], S[r, 2], S[r, 3], S[r, 4], S[r, 5] = noise_terms(
-            V, p0, (gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi), K, dt, a, q
+            V, np.cos(p0), np.sin(p0), (gr, gi, d1r, d1i, d2, ddr, ddi, hr, hi), K, dt, a, q
         )
         # phi after the segment; positions at its ranging
         phi[r] = p0 + K * theta
@@ -823,11 +823,11 @@ def _local_jacobian(V, theta, p0, K, dt, a, q, out):
     sums_c = _segment_sums(theta + 1j * _H, K)
     for col in range(3):
         if col == 0:
-            vals = noise_terms(V + 1j * _H, p0 + 0j, sums, K, dt, a, q)
+            vals = noise_terms(V + 1j * _H, np.cos(p0 + 0j), np.sin(p0 + 0j), sums, K, dt, a, q)
         elif col == 1:
-            vals = noise_terms(V + 0j, p0 + 0j, sums_c, K, dt, a, q)
+            vals = noise_terms(V + 0j, np.cos(p0 + 0j), np.sin(p0 + 0j), sums_c, K, dt, a, q)
         else:
-            vals = noise_terms(V + 0j, p0 + 1j * _H, sums, K, dt, a, q)
+            vals = noise_terms(V + 0j, np.cos(p0 + 1j * _H), np.sin(p0 + 1j * _H), sums, K, dt, a, q)
         for row in range(8):
             out[row, col] = vals[row].imag / _H
 

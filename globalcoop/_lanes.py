@@ -145,11 +145,15 @@ def _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st, pos, ws):
     a = dt * dt * sigma_v * sigma_v
     q = dt * dt * sigma_w * sigma_w
     theta, sums, acc, blk, disp = ws[0], ws[1], ws[2], ws[3], ws[4]
+    cp, sp = ws[11], ws[12]
     for r in range(n):
         iv = 2 * (j * n + r)
         for lane in range(nl):
             theta[lane] = dt * u[iv + 1, lane]
         _sums(theta, K, acc, blk, sums)
+        for lane in range(nl):  # the heading's cosine and sine in a loop of their own
+            cp[lane] = np.cos(st[0, r, lane])
+            sp[lane] = np.sin(st[0, r, lane])
         for lane in range(nl):
             p0 = st[0, r, lane]
             s9 = (
@@ -163,7 +167,7 @@ def _propagate(u, j, steps, dt, sigma_v, sigma_w, P, st, pos, ws):
                 sums[7, lane],
                 sums[8, lane],
             )
-            dx, dy, s00, s11, s01, s02, s12, s22 = noise_terms(u[iv, lane], p0, s9, K, dt, a, q)
+            dx, dy, s00, s11, s01, s02, s12, s22 = noise_terms(u[iv, lane], cp[lane], sp[lane], s9, K, dt, a, q)
             disp[r, 0, lane], disp[r, 1, lane] = dx, dy
             disp[r, 2, lane], disp[r, 3, lane], disp[r, 4, lane] = s00, s11, s01
             disp[r, 5, lane], disp[r, 6, lane], disp[r, 7, lane] = s02, s12, s22
@@ -376,6 +380,8 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
         np.empty((G, D, L)),  # 7: B
         np.empty((G, G, L)),  # 8: M
         np.empty(L),  # 9, 10: accumulators
+        np.empty(L),
+        np.empty(L),  # 11, 12: cosine and sine of the headings
         np.empty(L),
     )
     P = np.empty((D, D, L))
