@@ -771,7 +771,8 @@ def main(argv=None) -> int:
         a, b = paper.values()
         L += [f"- ratio: {a / b:.2f}x", ""]
     small = [(n, t) for n, t in sc["n"] if n <= 5]
-    large = [(n, t) for n, t in sc["n"] if n >= 10]
+    blocked = [(n, t) for n, t in sc["n"] if 6 <= n <= 10]
+    large = [(n, t) for n, t in sc["n"] if n > 10]
     L += [
         "",
         "## Scaling (`results/scaling.png`)",
@@ -789,8 +790,12 @@ def main(argv=None) -> int:
         "",
         "Measured exponents (least squares of log time against log size) beside the operation count's:",
         "",
-        f"- robots, n >= 10 (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
+        f"- robots, n > 10 (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
         if len(large) > 1
+        else "",
+        f"- robots, 6 <= n <= 10 (the information form four pairs at a time, O(n^4) a segment, in vector lanes): "
+        f"**{exponent(blocked):.2f}**"
+        if len(blocked) > 1
         else "",
         f"- robots, n <= 5 (the information form, O(n^4) flops a segment, in vector lanes; per-row "
         f"overheads dominate at these sizes): **{exponent(small):.2f}**"
