@@ -152,13 +152,22 @@ def test_the_heldout_experiment_is_the_committed_one():
     into the same directory, the experiment set those 45 cells aside as changed and ran them again: the other
     records carry the fingerprint of the experiment with the one-ulp heading, and nothing else differs. Grown
     again by issue 33, the records of the seven methods it added carry a newer fingerprint, and those of the
-    new ga and de, run after their first records were renamed ga-g3pcx and de-lshade, the newest."""
+    new ga and de, run after their first records were renamed ga-g3pcx and de-lshade, the newest. The
+    6-robot ``line-test-0`` was run again, every method, when fleets of 6 to 10 robots got the blocked ranging
+    update (new rounding): its 95 records carry the newest fingerprint, the former ones are set aside."""
     exp = load_experiment(ROOT / "experiments" / "heldout.toml")
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
     assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
     records = _records("heldout")
     assert len(records) == len(exp.grid()) == 950  # 450, 9 methods x 50 added by issue 33, auto's 50 by issue 34
+    rerun = [r for r in records if r["scenario"] == "line-test-0"]
+    assert len(rerun) == 95 and {r["fingerprint"] for r in rerun} == {exp.fingerprint}
+    (former,) = (ROOT / "results" / "heldout").glob("runs.jsonl.rounding-n6-*")
+    former = [json.loads(line) for line in former.read_text().splitlines()]
+    assert {(r["method"], r["seed"]) for r in former} == {(r["method"], r["seed"]) for r in rerun}
+    assert {r["scenario"] for r in former} == {"line-test-0"}
+    records = [r for r in records if r["scenario"] != "line-test-0"] + former  # the history below is of these
     assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST
     (before,) = {r["fingerprint"] for r in records if r["method"] in BEFORE}
     assert {r["method"] for r in records if r["fingerprint"] == before} == BEFORE
