@@ -318,7 +318,8 @@ def _downdate(P, A, C, rows):
 #: point); a block's system is small and positive definite, so it needs no pivoting and runs in vector lanes
 #: (:mod:`globalcoop._lanes`). Measured at 6 to 20 robots (a side script, the figures in docs/speed.md): blocks
 #: of 3, 4 and 6 within noise of each other; the blocked rows cost about what the push-through form does up to
-#: 10 robots (1.0 to 1.3 x), 1.5 x at 12 and 2.5 x at 20, where the push-through's 2n-sized system wins.
+#: 10 robots (0.85 to 1.44 x; 1.0 to 1.12 x for blocks of 4), 1.5 x at 12 and 2.5 x at 20, where the
+#: push-through's 2n-sized system wins.
 PAIR_BLOCK = 4
 
 #: The largest fleet whose ranging update goes block by block; larger fleets take the push-through form.
