@@ -29,6 +29,7 @@ import joblib  # noqa: E402
 from oracle import oracle_cost  # noqa: E402
 
 import globalcoop as gc  # noqa: E402
+from globalcoop._kernel import MAX_BLOCKED  # noqa: E402
 from globalcoop.optimize import Objective  # noqa: E402
 from globalcoop.robots.problem import TrajectoryProblem  # noqa: E402
 
@@ -771,8 +772,8 @@ def main(argv=None) -> int:
         a, b = paper.values()
         L += [f"- ratio: {a / b:.2f}x", ""]
     small = [(n, t) for n, t in sc["n"] if n <= 5]
-    blocked = [(n, t) for n, t in sc["n"] if 6 <= n <= 10]
-    large = [(n, t) for n, t in sc["n"] if n > 10]
+    blocked = [(n, t) for n, t in sc["n"] if 6 <= n <= MAX_BLOCKED]
+    large = [(n, t) for n, t in sc["n"] if n > MAX_BLOCKED]
     L += [
         "",
         "## Scaling (`results/scaling.png`)",
@@ -790,10 +791,11 @@ def main(argv=None) -> int:
         "",
         "Measured exponents (least squares of log time against log size) beside the operation count's:",
         "",
-        f"- robots, n > 10 (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
+        f"- robots, n > {MAX_BLOCKED} (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
         if len(large) > 1
         else "",
-        f"- robots, 6 <= n <= 10 (the information form four pairs at a time, O(n^4) a segment, in vector lanes): "
+        f"- robots, 6 <= n <= {MAX_BLOCKED} (the information form a few pairs at a time, O(n^4) a segment, in "
+        "vector lanes): "
         f"**{exponent(blocked):.2f}**"
         if len(blocked) > 1
         else "",

@@ -366,7 +366,7 @@ def forward_lanes(X, starts, goals, steps, params, P0, repair):
     pairs = pair_table(n)
     # blocks of equal width, at most LANES (WIDE_LANES for larger fleets): the last one pads fewer lanes than
     # the number of blocks
-    width = LANES if npairs <= 2 * n else WIDE_LANES
+    width = LANES if G == npairs else WIDE_LANES  # one block of all pairs: up to 5 robots
     blocks = max(1, (N + width - 1) // width)
     L = max(1, (N + blocks - 1) // blocks)
     ws = (
