@@ -794,9 +794,8 @@ def main(argv=None) -> int:
         f"- robots, n > {MAX_BLOCKED} (the push-through update, O(n^3) a segment): **{exponent(large):.2f}**"
         if len(large) > 1
         else "",
-        f"- robots, 6 <= n <= {MAX_BLOCKED} (the information form a few pairs at a time, O(n^4) a segment, in "
-        "vector lanes): "
-        f"**{exponent(blocked):.2f}**"
+        f"- robots, 6 <= n <= {MAX_BLOCKED} (the information form four pairs at a time, O(n^4) a segment, in "
+        f"vector lanes): **{exponent(blocked):.2f}**"
         if len(blocked) > 1
         else "",
         f"- robots, n <= 5 (the information form, O(n^4) flops a segment, in vector lanes; per-row "
