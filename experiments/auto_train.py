@@ -14,9 +14,19 @@ Two kinds of constrained problem, neither of them reported:
 Writes ``results/tuning/auto-constrained.csv`` (every run) and prints the
 mean share and the median gap of each candidate.
 
+``--lead`` asks a second question on the same kinds of training data: does
+``auto``'s constrained branch do better with a lead (``constrained_lead``:
+another method on a share of the budget, then ``mbh`` from its best point)?
+It runs the schedules beside ``mbh`` and the single methods a held-out cell
+compares ``auto`` with, on the families' ``-train-1`` to ``-train-4``
+instances (3 seeds) and the same ``bbob-constrained`` instances, and prints,
+besides the means, in how many training instances each candidate's median
+is within 0.05 nats of the best single method's median (the held-out
+criterion). Writes ``results/tuning/auto-constrained-lead.csv``.
+
 Usage::
 
-    python experiments/auto_train.py
+    python experiments/auto_train.py [--lead]
 """
 
 from __future__ import annotations
@@ -38,28 +48,75 @@ FAMILIES = [f"{f}-train-0" for f in ("translate", "line", "crossing", "rendezvou
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 
-def _one(method: str, name: str, seed: int) -> tuple:
+#: ``--lead``'s candidates: (label, method, options); the single methods first
+SINGLE = ("mbh", "slsqp-multistart", "cmaes+slsqp", "sa")
+LEADS = [(m, m, None) for m in SINGLE] + [
+    (f"{lead} {share} then mbh", "auto", {"constrained_lead": lead, "constrained_lead_share": share})
+    for lead, share in (("slsqp-multistart", 0.25), ("slsqp-multistart", 0.5), ("cmaes+slsqp", 0.25))
+]
+LEAD_FAMILIES = [
+    f"{f}-train-{k}" for f in ("translate", "line", "crossing", "rendezvous", "disperse") for k in (1, 2, 3, 4)
+]
+
+
+def _one(method: str, name: str, seed: int, options: dict | None = None, label: str | None = None) -> tuple:
     with threadpool_limits(1):
         if name.startswith("coco:"):
             p = gc.get_problem(name)
-            r = gc.minimize(p, method, budget=1000 * p.n_var, seed=seed)
+            r = gc.minimize(p, method, budget=1000 * p.n_var, seed=seed, options=options)
             kind = "bbob-constrained"
         else:
-            r = gc.minimize(gc.get_scenario(name), method, budget=20_000, seed=seed)
+            r = gc.minimize(gc.get_scenario(name), method, budget=20_000, seed=seed, options=options)
             kind = "trajectories"
-    return kind, method, name, seed, r.fun if r.feasible else np.inf, r.feasible, r.wall_time
+    return kind, label or method, name, seed, r.fun if r.feasible else np.inf, r.feasible, r.wall_time
 
 
-def main() -> int:
-    jobs = [(m, n, s) for m in CANDIDATES for n in COCO for s in (0,)]
-    jobs += [(m, n, s) for m in CANDIDATES for n in FAMILIES for s in (0, 1)]
-    rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)
+def _scored(rows: list) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every run with its gap to the best run on its problem, and the ``bbob-constrained`` runs' shares."""
     df = pd.DataFrame(rows, columns=["kind", "method", "problem", "seed", "fun", "feasible", "wall_time"])
     df["best"] = df.problem.map(df[np.isfinite(df.fun)].groupby("problem").fun.min())
     df["gap"] = df.fun - df.best
     coco = df[df.kind == "bbob-constrained"].copy()
     coco["share"] = [float(np.mean(g <= TARGETS)) for g in np.maximum(coco.gap, 1e-8)]
     coco["dim"] = coco.problem.str.extract(r"_d(\d+)$")[0].astype(int)
+    return df, coco
+
+
+def lead() -> int:
+    """``--lead``: schedules for the constrained branch against ``mbh`` alone, on training data."""
+    jobs = [(m, n, s, o, label) for label, m, o in LEADS for n in COCO for s in (0,)]
+    jobs += [(m, n, s, o, label) for label, m, o in LEADS for n in LEAD_FAMILIES for s in (0, 1, 2)]
+    rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)
+    df, coco = _scored(rows)
+    print("bbob-constrained, instances 2-4: share of (run, target) pairs over the best run here")
+    print(coco.pivot_table(index="method", columns="dim", values="share").round(3).to_string())
+    traj = df[df.kind == "trajectories"]
+    medians = traj.pivot_table(index="problem", columns="method", values="gap", aggfunc="median")
+    best_single = medians[list(SINGLE)].min(axis=1)
+    summary = pd.DataFrame(
+        {
+            "median gap": traj.groupby("method").gap.median(),
+            "mean of medians": medians.mean(),
+            "within 0.05 of the best single": (medians.sub(best_single, axis=0) <= 0.05).sum(),
+            "wall [s]": traj.groupby("method").wall_time.median(),
+        }
+    )
+    print(f"families' -train-1 to -train-4 ({medians.shape[0]} instances), 3 seeds: gaps to the best run here [nats]")
+    print(summary.round(3).to_string())
+    print("all feasible:", bool(df.feasible.all()))
+    df.merge(coco[["problem", "method", "seed", "share"]], on=["problem", "method", "seed"], how="left").to_csv(
+        OUT / "auto-constrained-lead.csv", index=False
+    )
+    return 0
+
+
+def main() -> int:
+    if "--lead" in sys.argv[1:]:
+        return lead()
+    jobs = [(m, n, s) for m in CANDIDATES for n in COCO for s in (0,)]
+    jobs += [(m, n, s) for m in CANDIDATES for n in FAMILIES for s in (0, 1)]
+    rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)
+    df, coco = _scored(rows)
     print("bbob-constrained, instances 2-4: share of (run, target) pairs over the best run here")
     print(coco.pivot_table(index="method", columns="dim", values="share").round(3).to_string())
     traj = df[df.kind == "trajectories"]

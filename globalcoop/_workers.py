@@ -8,18 +8,42 @@ each worker's first instruction and exits within half a second of its death.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import joblib
+from threadpoolctl import ThreadpoolController
 
-__all__ = ["LOKY_IDLE_TIMEOUT", "loky_parallel", "watch_coordinator"]
+__all__ = ["LOKY_IDLE_TIMEOUT", "loky_parallel", "one_blas_thread", "watch_coordinator"]
 
 #: Seconds an idle loky worker waits for work before it exits (loky's default is 300).
 LOKY_IDLE_TIMEOUT = 10
+
+
+@functools.cache
+def _controller() -> ThreadpoolController:
+    # made once (threadpoolctl's own limits look the libraries up each time: 1.5 ms a run); the BLAS of
+    # numpy and scipy, which globalcoop imports first, are loaded by the first run
+    return ThreadpoolController()
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """Within the block, BLAS and OpenMP run on one thread, as in the experiment runner's runs.
+
+    A run's numbers must not depend on the machine's core count:
+    OpenBLAS's threaded kernels sum in another order with another thread
+    count, and SLSQP's steps (its least-squares subproblems are BLAS calls)
+    then differ in the last bits, which a long run turns into another
+    result. Parallel work is the workers' (``n_jobs``), not BLAS's.
+    """
+    with _controller().limit(limits=1):
+        yield
 
 
 def watch_coordinator(coordinator: int) -> None:

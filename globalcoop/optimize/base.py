@@ -195,6 +195,8 @@ class Objective:
         self.problem = problem
         self.budget = budget
         self.parallel = parallel
+        #: the problem evaluates as the base class does (checks, then judges): :meth:`evaluate` calls those two
+        self._direct = type(problem).evaluate is BatchProblem.evaluate
         self._nfev0 = problem.nfev  # the problem's counter is the one counter; this run's share is the rise
         self.njev = 0
         self.lower = problem.lower
@@ -256,15 +258,17 @@ class Objective:
 
     def evaluate(self, X: np.ndarray) -> BatchEvaluation:
         """Objective, violation, true cost and constraint excess of a batch, within the budget."""
+        # every batch of every method passes here: attributes read once, no property or wrapper calls
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None]
-        if self.problem.integers:  # the points evaluated, and so the points recorded, are whole there
-            X = round_integers(X, self.problem)
+        problem = self.problem
+        if problem.integers:  # the points evaluated, and so the points recorded, are whole there
+            X = round_integers(X, problem)
         n = len(X)
         if n == 0:  # nothing to evaluate, nothing to count
-            return self.problem.evaluate(X, count=False)
-        remaining = self.remaining
+            return problem.evaluate(X, count=False)
+        remaining = self.budget - (problem.nfev - self._nfev0)
         if remaining <= 0:
             raise BudgetExhausted
         if self.deadline is not None:
@@ -272,11 +276,16 @@ class Objective:
         if n > remaining:
             X = X[:remaining]
         take = len(X)
-        ev = self._evaluate(X)
-        self.problem.charge(take)
+        if self._direct and (self.parallel is None or take < 2 * self.parallel.n_jobs):
+            ev = problem.judge(problem._check(X))  # problem.evaluate(X, count=False), one call fewer
+        else:
+            ev = self._evaluate(X)
+        problem.charge(take)
         self._record(X, ev.objective, ev.cost, ev.violation, ev.feasible)
-        self._after_batch()
-        return ev.pad(n - take)
+        self.batches += 1
+        if self.callback is not None:
+            self._report()
+        return ev.pad(n - take) if take < n else ev
 
     def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost and smooth constraints at ``x`` (with exact Jacobians if ``jac``), charged to the budget."""
@@ -377,7 +386,12 @@ class Objective:
 
     def _after_batch(self) -> None:
         self.batches += 1
-        if self.callback is not None and self._best is not None:
+        if self.callback is not None:
+            self._report()
+
+    def _report(self) -> None:
+        """Tell the callback the best point so far (none yet: nothing to tell); its ``True`` stops the run."""
+        if self._best is not None:
             _, x, cost, _, feasible = self._best
             info = IntermediateResult(x.copy(), cost, self.nfev, self.batches, feasible)
             if self.callback(info) is True:
@@ -392,9 +406,17 @@ class Objective:
 
     def _record(self, X, objective, cost, violation, feasible) -> None:
         # every batch passes here: array methods and scalars, not numpy's wrappers (a tenth of the time each)
-        if len(objective) == 1:
+        n = len(objective)
+        if n == 1:
             self._record_one(X[0], float(objective[0]), float(cost[0]), float(violation[0]), bool(feasible[0]))
-            return
+        elif n <= FEW_ROWS:
+            same = objective is cost
+            self._record_few(X, objective.tolist(), cost.tolist(), violation.tolist(), feasible.tolist(), same)
+        else:
+            self._record_many(X, objective, cost, violation, feasible)
+
+    def _record_many(self, X, objective, cost, violation, feasible) -> None:
+        """:meth:`_record` of a batch in numpy: its first lowest objective, then its best row by the rule."""
         # the lowest penalised objective, whatever its feasibility (the restoration's start)
         j = int(objective.argmin())
         oj = float(objective[j])
@@ -408,6 +430,26 @@ class Objective:
         # feasible first, then the lower true cost; while none is feasible, the lower violation
         i = int(np.where(feasible, cost, np.inf).argmin()) if feasible.any() else int(violation.argmin())
         self._record_one(X[i], None, float(cost[i]), float(violation[i]), bool(feasible[i]))
+
+    def _record_few(self, X, objective: list, cost: list, violation: list, feasible: list, same: bool) -> None:
+        """:meth:`_record_many` of a few rows given as lists (``same``: the objective is the cost), the same rows.
+
+        A G3 family or a batch of annealing chains is two to eight rows, where
+        each numpy call on them costs more than the arithmetic; the rows
+        chosen are numpy's (:func:`_first_lowest` is its ``argmin``).
+        """
+        j = _first_lowest(objective)
+        oj = objective[j]
+        if math.isfinite(oj) and (self._best_objective is None or oj < self._best_objective[0]):
+            self._best_objective = (oj, X[j].copy(), cost[j])
+        if same and math.isfinite(oj) and feasible[j]:
+            self._record_one(X[j], None, oj, violation[j], True)
+            return
+        if any(feasible):
+            i = _first_lowest([c if ok else math.inf for c, ok in zip(cost, feasible, strict=True)])
+        else:
+            i = _first_lowest(violation)
+        self._record_one(X[i], None, cost[i], violation[i], feasible[i])
 
     def _record_one(self, x, objective: float | None, cost: float, violation: float, feasible: bool) -> None:
         """:meth:`_record` of one point (``objective`` None: the batch's lowest objective is recorded already)."""
@@ -447,6 +489,24 @@ class _Tracker:
     def offer(self, x: np.ndarray, cost: float) -> None:
         if math.isfinite(cost) and (self.best is None or cost < self.best[1]):
             self.best = (x.copy(), cost)
+
+
+#: Batches of at most this many rows are recorded in Python floats (:meth:`Objective._record_few`).
+FEW_ROWS = 8
+
+
+def _first_lowest(values: list[float]) -> int:
+    """numpy's ``argmin`` of a list: the index of the first lowest value, or of the first NaN if any is NaN."""
+    best, low = 0, values[0]
+    if low != low:
+        return 0
+    for k in range(1, len(values)):
+        v = values[k]
+        if v != v:
+            return k
+        if v < low:
+            best, low = k, v
+    return best
 
 
 # ------------------------------------------------------------------ restart rules

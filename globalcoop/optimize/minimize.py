@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .._checks import boolean, integer, number, seed_sequence
-from .._workers import loky_parallel
+from .._workers import loky_parallel, one_blas_thread
 from ..errors import GlobalcoopError
 from .base import (
     BudgetExhausted,
@@ -247,8 +247,9 @@ class _Run:
         try:
             if self.parallel is not None:
                 self.parallel.__enter__()
-            self._solve(alarm)
-            self._finish()
+            with one_blas_thread():  # the same numbers whatever the machine's core count
+                self._solve(alarm)
+                self._finish()
         finally:
             alarm.close()
             if self.parallel is not None:

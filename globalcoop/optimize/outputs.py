@@ -40,6 +40,21 @@ class BatchEvaluation:
     #: :attr:`feasible`, when whoever made the evaluation computed it already (the compiled kernel does)
     known_feasible: np.ndarray | None = field(default=None, repr=False, compare=False)
 
+    @classmethod
+    def _of(cls, objective, violation, cost, excess, feasible) -> BatchEvaluation:
+        """The instance ``cls(objective, violation, cost, excess, feasible)`` makes, without its field-by-field
+        frozen ``__init__`` (every batch of every run makes one)."""
+        out = object.__new__(cls)
+        d = out.__dict__
+        d["objective"], d["violation"], d["cost"], d["excess"], d["known_feasible"] = (
+            objective,
+            violation,
+            cost,
+            excess,
+            feasible,
+        )
+        return out
+
     @property
     def feasible(self) -> np.ndarray:
         """Strictly feasible rows with a finite cost, shape (N,) bool."""

@@ -217,15 +217,34 @@ class AutoOptions(Options):
     lead_share: float = option(
         0.2, low=0, high=1, open_low=True, doc="the share of the budget ``lead`` gets, in (0, 1)."
     )
+    constrained_lead: str = option(
+        "none",
+        doc=(
+            "a method run first, on ``constrained_lead_share`` of the budget, before ``constrained`` (which "
+            'then starts from the best point found so far) on a problem with constraints; ``"none"`` (the '
+            "default): ``constrained`` alone, which the training runs supported (``experiments/auto_train.py "
+            "--lead``, ``results/tuning/auto-constrained-lead.csv``). On the families' ``-train-1`` to "
+            "``-train-4`` instances (20 instances, 3 seeds, 20,000 evaluations) ``mbh`` alone had a median gap "
+            "of 0.055 nats to the best run and was within 0.05 nats of the best single method's median on 17 "
+            "of the 20; ``slsqp-multistart`` first on a quarter or a half of the budget 0.072 / 0.038 and 15 / "
+            "16, ``cmaes+slsqp`` first on a quarter 0.057 and 16 (``slsqp-multistart`` alone 0.128 and 13). On "
+            "``bbob-constrained`` instances 2 to 4 in 2-D and 5-D every lead lowered the share of the targets: "
+            "0.894 to 0.927 and 0.676 to 0.725 against ``mbh``'s 0.938 and 0.784."
+        ),
+    )
+    constrained_lead_share: float = option(
+        0.25, low=0, high=1, open_low=True, doc="the share of the budget ``constrained_lead`` gets, in (0, 1)."
+    )
 
     def _check(self) -> None:
-        if self.lead_share >= 1:
-            raise GlobalcoopError(
-                f"lead_share: must be below 1 (the rest is the chosen method's), got {self.lead_share}"
-            )
-        for field in ("constrained", "small", "large", "lead", "separable", "basins"):
+        for share in ("lead_share", "constrained_lead_share"):
+            if getattr(self, share) >= 1:
+                raise GlobalcoopError(
+                    f"{share}: must be below 1 (the rest is the chosen method's), got {getattr(self, share)}"
+                )
+        for field in ("constrained", "small", "large", "lead", "constrained_lead", "separable", "basins"):
             name = getattr(self, field)
-            if field in ("lead", "separable", "basins") and name == "none":
+            if field in ("lead", "constrained_lead", "separable", "basins") and name == "none":
                 continue
             if name == "auto":
                 raise GlobalcoopError(f"{field}: auto cannot pick itself")
@@ -269,6 +288,9 @@ def _auto(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: AutoOp
         return _schedule(obj, x0, rng, method_spec(opts.separable), obj.remaining, spec)
     if probed and opts.basins != "none" and opts.lead == "none":
         return _basins(obj, x0, rng, opts, spec)
+    if obj.problem.n_constraints > 0 and opts.constrained_lead != "none":
+        share = max(1, int(opts.constrained_lead_share * obj.remaining))
+        return _schedule(obj, x0, rng, method_spec(opts.constrained_lead), share, spec)
     if opts.lead == "none" or name != opts.large:
         nit, message = spec.solve(obj, x0, rng, spec.options())
         return nit, f"auto ran {name}: {message}" if message else f"auto ran {name}"

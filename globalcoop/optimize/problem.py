@@ -390,10 +390,9 @@ class BatchProblem:
     # ------------------------------------------------------------------ internals
     def evaluation(self, F: np.ndarray, G: np.ndarray, H: np.ndarray) -> BatchEvaluation:
         """The :class:`BatchEvaluation` of checked functions ``F`` (N,), ``G`` (N, k), ``H`` (N, l)."""
-        cost = np.fmin(F, math.inf)  # NaN -> inf, in a copy (fmin returns the argument that is not NaN)
         if G.shape[1] == 0 and H.shape[1] == 0:  # unconstrained: the same values, without a dozen empty-array ops
-            n = len(cost)
-            return BatchEvaluation(cost, np.zeros(n), cost, np.zeros((n, 0)), known_feasible=np.isfinite(cost))
+            return _unconstrained(F)
+        cost = np.fmin(F, math.inf)  # NaN -> inf, in a copy (fmin returns the argument that is not NaN)
         G = np.fmin(G, math.inf)
         absH = np.fmin(np.abs(H), math.inf)
         violation = np.maximum(G, 0.0).sum(axis=1) + absH.sum(axis=1)
@@ -520,6 +519,19 @@ class FunctionProblem(BatchProblem):
         if integers is not None:
             self.integers = integer_indices(integers, self)
 
+    def judge(self, X: np.ndarray) -> BatchEvaluation:
+        if self._plain and type(self).functions is FunctionProblem.functions:
+            # a vectorised objective alone, the commonest problem of all: :meth:`functions`, :meth:`_functions`
+            # and :meth:`evaluation`'s unconstrained branch in one call (every batch of every run passes here)
+            X = X.view()
+            X.flags.writeable = False
+            return _unconstrained(as_rows(self.f(X), (X.shape[0],), "objective f(X)", self.name))
+        return super().judge(X)
+
+    @property
+    def _plain(self) -> bool:
+        return self.vectorized and self.ineq is None and self.eq is None and not self.integers
+
     def functions(self, X: np.ndarray):
         if not self.vectorized:
             return tuple(None if g is None else g(X) for g in self._batch)
@@ -529,6 +541,13 @@ class FunctionProblem(BatchProblem):
         G = self.ineq(X) if self.ineq is not None else None
         H = self.eq(X) if self.eq is not None else None
         return F, G, H
+
+
+def _unconstrained(F: np.ndarray) -> BatchEvaluation:
+    """The :class:`BatchEvaluation` of checked objective values ``F`` (N,) of a problem without constraints."""
+    cost = np.fmin(F, math.inf)  # NaN -> inf, in a copy (fmin returns the argument that is not NaN)
+    n = len(cost)
+    return BatchEvaluation._of(cost, np.zeros(n), cost, np.zeros((n, 0)), np.isfinite(cost))
 
 
 def _short(v: float) -> str:

@@ -442,3 +442,64 @@ def test_smooth_constraints_from_scipy_signs_make_the_contracts_pair_when_asked(
         lazy.G_hess  # noqa: B018
     with pytest.raises(dataclasses.FrozenInstanceError):
         lazy.G = ineq
+
+
+@pytest.mark.parametrize("constrained", [False, True])
+def test_a_few_rows_are_recorded_as_numpy_records_a_batch(constrained, monkeypatch):
+    # the few-row path (Python floats) against the numpy one, batch for batch: ties, NaN and inf costs,
+    # feasible rows above infeasible ones' objectives, -0.0 against 0.0, batches of 2 to base.FEW_ROWS rows
+    from globalcoop.optimize import base
+
+    f = lambda X: np.select([X[:, 2] > 0.8, X[:, 2] < -0.8], [np.nan, np.inf], np.round(X[:, 0], 1))  # noqa: E731
+    disc = lambda X: (X[:, :2] ** 2).sum(axis=1, keepdims=True) - 1.0  # noqa: E731
+    problem = gc.FunctionProblem(f, ([-1.5] * 3, [1.5] * 3), ineq=disc if constrained else None)
+    rng = np.random.default_rng(11)
+    sizes = rng.integers(2, base.FEW_ROWS + 1, 80)
+    X = rng.uniform(-0.5, 0.5, (sizes.sum(), 3))
+    # each batch's values from a few levels that fall from batch to batch: ties at new bests are common
+    level = np.repeat(np.linspace(1.2, -1.2, len(sizes)).round(1), sizes)
+    X[:, 0] = level + rng.integers(0, 3, len(X)) / 10
+    X[rng.random(len(X)) < 0.1, 0] = -0.0
+    runs = []
+    for few in (base.FEW_ROWS, 0):
+        monkeypatch.setattr(base, "FEW_ROWS", few)
+        obj = gc.Objective(problem, 10**6)
+        states, at = [], 0
+        with obj.tracking() as tracker:
+            for n in sizes:
+                obj(X[at : at + n])
+                at += n
+                states.append(_recorded(obj, tracker))
+        runs.append(states)
+    assert repr(runs[0]) == repr(runs[1])
+    assert len(runs[0][-1][2]) >= 2  # the best improved along the way
+
+
+def test_first_lowest_is_numpys_argmin():
+    from globalcoop.optimize.base import _first_lowest
+
+    rng = np.random.default_rng(5)
+    pool = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1.0, 1.0, -2.0])
+    for _ in range(2000):
+        v = rng.choice(pool, rng.integers(1, 9))
+        assert _first_lowest(v.tolist()) == int(np.argmin(v)), v
+
+
+def test_a_plain_function_is_judged_as_the_generic_path_judges_it():
+    from globalcoop.optimize.problem import BatchProblem
+
+    X = np.random.default_rng(2).uniform(-1, 1, (7, 2))
+    outputs = {
+        "values": lambda X: X[:, 0] * 3,
+        "NaN and infinities": lambda X: np.array([np.nan, np.inf, -np.inf, 1.0, -0.0, 0.0, 2.0]),
+        "a list": lambda X: [1, 2, 3, 4, 5, 6, 7],
+        "a column": lambda X: X[:, :1],
+    }
+    for what, f in outputs.items():
+        problem = gc.FunctionProblem(f, ([-1.0] * 2, [1.0] * 2))
+        fast, generic = problem.judge(X), BatchProblem.judge(problem, X)
+        for name in ("objective", "violation", "cost", "excess", "feasible"):
+            a, b = getattr(fast, name), getattr(generic, name)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (what, name)
+    with pytest.raises(gc.GlobalcoopError, match="shape"):
+        gc.FunctionProblem(lambda X: X, ([-1.0] * 2, [1.0] * 2)).judge(X)
