@@ -11,6 +11,10 @@ Usage::
 
     python experiments/ga_trajectories_train.py
     python experiments/ga_trajectories_train.py --only "ga-sbx;G3PCX spread 0.055, share 0.5" --tag -2
+    python experiments/ga_trajectories_train.py --only "ga;ga-sbx" --instances 1-4 --seeds 3 --tag -6
+
+``--instances`` takes other training instances (``-train-1`` to ``-train-4``:
+20 instances), ``--seeds`` more seeds.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import globalcoop as gc
 OUT = Path(__file__).resolve().parent.parent / "results" / "tuning"
 NAMES = [f"{f}-train-0" for f in ["translate", "line", "crossing", "rendezvous", "disperse"]]
 CANDIDATES = {
+    "ga": ("ga", {}),
     "ga (G3PCX, pop 300)": ("ga", {}),
     "ga-sbx": ("ga-sbx", {}),
     "G3PCX pop 100": ("ga", {"pop_size": 100}),
@@ -62,9 +67,13 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=None, help="candidate labels separated by semicolons (default: all)")
     ap.add_argument("--tag", default="", help="suffix of the output files' names")
+    ap.add_argument("--instances", default="0", help="training instance numbers, e.g. 0 or 1-4 (default: 0)")
+    ap.add_argument("--seeds", type=int, default=2, help="seeds 0 to this - 1 (default: 2)")
     args = ap.parse_args(argv)
     cands = CANDIDATES if args.only is None else {k: CANDIDATES[k] for k in args.only.split(";")}
-    jobs = [(lab, m, o, n, s) for lab, (m, o) in cands.items() for n in NAMES for s in (0, 1)]
+    first, _, last = args.instances.partition("-")
+    names = [n.replace("-train-0", f"-train-{k}") for k in range(int(first), int(last or first) + 1) for n in NAMES]
+    jobs = [(lab, m, o, n, s) for lab, (m, o) in cands.items() for n in names for s in range(args.seeds)]
     rows = joblib.Parallel(n_jobs=2)(joblib.delayed(one)(*j) for j in jobs)
     df = pd.DataFrame(rows, columns=["cand", "scen", "seed", "fun", "feas"])
     df["gap"] = df.fun - df.scen.map(df.groupby("scen").fun.min())

@@ -80,6 +80,7 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "g3pcx, 1 family, pop growth 2": ("ga", {"families": 1, "pop_growth": 2.0}),
         "g3pcx, 1 family, pop 50, growth 2": ("ga", {"families": 1, "pop_size": 50, "pop_growth": 2.0}),
         "g3pcx + sbx, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
+        "g3pcx + sbx, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
         "g3pcx + sbx, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
         "g3pcx + sbx, pop 300": ("ga", {"sbx": True}),
     },

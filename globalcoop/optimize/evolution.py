@@ -273,13 +273,19 @@ class G3PCXOptions(Options):
     """
 
     pop_size: int = option(
-        200,
+        150,
         low=4,
         doc=(
-            "the population. Deb et al. use 100; the default, 200, chosen with ``sbx`` on the same "
-            "training data: with PCX + SBX, 100 / 200 / 300 reached 0.48 / 0.53 / 0.53 of the ``bbob`` "
-            "targets (instances 4 and 5, all four dimensions) and median gaps of 0.14 / 0.12 / 0.22 nats "
-            "on the trajectories' training instances (150: 0.05 there, not run on ``bbob``). G3PCX alone "
+            "the population. Deb et al. use 100; the default, 150, chosen with ``sbx`` on training data only. "
+            "On the families' training instances (``experiments/ga_trajectories_train.py``) 100 / 150 / 200 "
+            "had median gaps of 0.14 / 0.05 / 0.12 nats on ``-train-0`` (2 seeds, ``results/tuning/"
+            "ga-trajectories-train-5.csv``) and 0.21 / 0.07 / 0.20 on ``-train-1`` to ``-train-4`` (20 "
+            "instances, 3 seeds, ``-6.csv``; ``ga-sbx`` 0.15): over those 60 runs, 150 against 200 -0.060 "
+            "nats (Wilcoxon p = 0.026), against ``ga-sbx`` -0.022 (p = 0.56). On ``bbob``'s instances 4 and "
+            "5 (``experiments/tune_methods.py ga``, ``results/tuning/ga-i04-05-pop150.csv``) 150 and 200 "
+            "reached 0.791 / 0.568 / 0.406 / 0.364 and 0.799 / 0.536 / 0.411 / 0.360 of the targets in 2 / 5 "
+            "/ 10 / 20-D (150 - 200 over the 192 problems: +0.006, 95% bootstrap interval [-0.022, +0.035]); "
+            "earlier, 100 / 200 / 300 0.48 / 0.53 / 0.53 over all four (``ga-i04-05-pop*.csv``). G3PCX alone "
             "(``sbx=False``) at 100 / 200 / 300 / 400 reached 0.64 / 0.37 / 0.35 / 0.32, 0.73 / 0.44 / "
             "0.35 / 0.33, 0.72 / 0.43 / 0.36 / 0.36 and 0.69 / 0.41 / 0.36 / 0.35 in 2 / 5 / 10 / 20-D; "
             "below 100 it stalls (30: 0.16 in all)."
