@@ -171,8 +171,15 @@ def _one(label: str, method: str, options: dict, problem: str, seed: int) -> tup
 
 
 def _range(text: str) -> list[int]:
-    a, _, b = text.partition("-")
-    return list(range(int(a), int(b or a) + 1))
+    """``"4-6"``, ``"12,13,17"`` or ``"1-3,7"`` as the numbers they name."""
+    out = []
+    for part in text.split(","):
+        a, _, b = part.strip().partition("-")
+        try:
+            out += range(int(a), int(b or a) + 1)
+        except ValueError:
+            raise SystemExit(f"tune_methods: expected numbers such as 4-6 or 12,13,17, got {text!r}") from None
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

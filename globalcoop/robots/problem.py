@@ -254,7 +254,7 @@ class TrajectoryProblem(BatchProblem):
         judged = self.evaluator.judge(cost, f.violations, f.worst, self.tolerances, self.penalty_weight)
         if judged is not None:
             objective, violation, excess, feasible = judged
-            return BatchEvaluation._of(objective, violation, cost, excess, feasible)
+            return BatchEvaluation(objective, violation, cost, excess, feasible)
         return self.penalised(cost, f.violations.sum(axis=1), f.worst)
 
     def charge(self, n: int) -> None:

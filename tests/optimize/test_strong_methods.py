@@ -120,7 +120,7 @@ def test_cmaes_bipop_doubles_large_populations_and_interleaves_small_ones():
     assert small and all(lam0 <= s <= max(large) for s in small)
 
 
-@pytest.mark.parametrize(("method", "pop"), [("ga", 200), ("ga-g3pcx", 300)])
+@pytest.mark.parametrize(("method", "pop"), [("ga", 150), ("ga-g3pcx", 300)])
 def test_ga_breeds_one_family_of_two_a_batch(method, pop):
     rec = Recorder(lambda X: (X**2).sum(axis=1))
     r = gc.minimize(rec, method, bounds=([-1.0] * 3, [1.0] * 3), budget=1000, seed=0)
