@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import joblib
 import numpy as np
@@ -32,18 +33,8 @@ from threadpoolctl import threadpool_limits
 
 import globalcoop as gc
 
-TARGETS = 10.0 ** np.linspace(2, -8, 51)
-
-
-def _numbers(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.strip().partition("-")
-        try:
-            out += range(int(a), int(b or a) + 1)
-        except ValueError:
-            raise SystemExit(f"cma_bounds: expected numbers such as 4-15 or 12,13, got {text!r}") from None
-    return out
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tune_methods import TARGETS, _range
 
 
 def one(problem: str, seed: int, space: str, bounded: bool) -> tuple:
@@ -84,14 +75,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    instances = _numbers(args.instances)
+    instances = _range(args.instances)
     if min(instances) < 4 or max(instances) > 15:
         print("cma_bounds: --instances must lie within 4-15 (1-3 are reported, never tuned on)", file=sys.stderr)
         return 2
     problems = [
         f"coco:bbob_f{f:03d}_i{i:02d}_d{d:02d}"
-        for d in _numbers(args.dims)
-        for f in _numbers(args.functions)
+        for d in _range(args.dims)
+        for f in _range(args.functions)
         for i in instances
     ]
     jobs = [

@@ -178,7 +178,8 @@ def _range(text: str) -> list[int]:
         try:
             out += range(int(a), int(b or a) + 1)
         except ValueError:
-            raise SystemExit(f"tune_methods: expected numbers such as 4-6 or 12,13,17, got {text!r}") from None
+            script = Path(sys.argv[0]).stem
+            raise SystemExit(f"{script}: expected numbers such as 4-6 or 12,13,17, got {text!r}") from None
     return out
 
 

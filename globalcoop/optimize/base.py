@@ -195,8 +195,6 @@ class Objective:
         self.problem = problem
         self.budget = budget
         self.parallel = parallel
-        #: the problem evaluates as the base class does (checks, then judges): :meth:`evaluate` calls those two
-        self._direct = type(problem).evaluate is BatchProblem.evaluate
         self._nfev0 = problem.nfev  # the problem's counter is the one counter; this run's share is the rise
         self.njev = 0
         self.lower = problem.lower
@@ -276,16 +274,11 @@ class Objective:
         if n > remaining:
             X = X[:remaining]
         take = len(X)
-        if self._direct and (self.parallel is None or take < 2 * self.parallel.n_jobs):
-            ev = problem.judge(problem._check(X))  # problem.evaluate(X, count=False), one call fewer
-        else:
-            ev = self._evaluate(X)
+        ev = self._evaluate(X)
         problem.charge(take)
         self._record(X, ev.objective, ev.cost, ev.violation, ev.feasible)
-        self.batches += 1
-        if self.callback is not None:
-            self._report()
-        return ev.pad(n - take) if take < n else ev
+        self._after_batch()
+        return ev.pad(n - take)
 
     def smooth(self, x: np.ndarray, jac: bool = True) -> SmoothConstraints:
         """Cost and smooth constraints at ``x`` (with exact Jacobians if ``jac``), charged to the budget."""
@@ -386,12 +379,7 @@ class Objective:
 
     def _after_batch(self) -> None:
         self.batches += 1
-        if self.callback is not None:
-            self._report()
-
-    def _report(self) -> None:
-        """Tell the callback the best point so far (none yet: nothing to tell); its ``True`` stops the run."""
-        if self._best is not None:
+        if self.callback is not None and self._best is not None:
             _, x, cost, _, feasible = self._best
             info = IntermediateResult(x.copy(), cost, self.nfev, self.batches, feasible)
             if self.callback(info) is True:

@@ -519,19 +519,6 @@ class FunctionProblem(BatchProblem):
         if integers is not None:
             self.integers = integer_indices(integers, self)
 
-    def judge(self, X: np.ndarray) -> BatchEvaluation:
-        if self._plain and type(self).functions is FunctionProblem.functions:
-            # a vectorised objective alone, the commonest problem of all: :meth:`functions`, :meth:`_functions`
-            # and :meth:`evaluation`'s unconstrained branch in one call (every batch of every run passes here)
-            X = X.view()
-            X.flags.writeable = False
-            return _unconstrained(as_rows(self.f(X), (X.shape[0],), "objective f(X)", self.name))
-        return super().judge(X)
-
-    @property
-    def _plain(self) -> bool:
-        return self.vectorized and self.ineq is None and self.eq is None and not self.integers
-
     def functions(self, X: np.ndarray):
         if not self.vectorized:
             return tuple(None if g is None else g(X) for g in self._batch)

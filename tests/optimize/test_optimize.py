@@ -483,23 +483,3 @@ def test_first_lowest_is_numpys_argmin():
     for _ in range(2000):
         v = rng.choice(pool, rng.integers(1, 9))
         assert _first_lowest(v.tolist()) == int(np.argmin(v)), v
-
-
-def test_a_plain_function_is_judged_as_the_generic_path_judges_it():
-    from globalcoop.optimize.problem import BatchProblem
-
-    X = np.random.default_rng(2).uniform(-1, 1, (7, 2))
-    outputs = {
-        "values": lambda X: X[:, 0] * 3,
-        "NaN and infinities": lambda X: np.array([np.nan, np.inf, -np.inf, 1.0, -0.0, 0.0, 2.0]),
-        "a list": lambda X: [1, 2, 3, 4, 5, 6, 7],
-        "a column": lambda X: X[:, :1],
-    }
-    for what, f in outputs.items():
-        problem = gc.FunctionProblem(f, ([-1.0] * 2, [1.0] * 2))
-        fast, generic = problem.judge(X), BatchProblem.judge(problem, X)
-        for name in ("objective", "violation", "cost", "excess", "feasible"):
-            a, b = getattr(fast, name), getattr(generic, name)
-            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (what, name)
-    with pytest.raises(gc.GlobalcoopError, match="shape"):
-        gc.FunctionProblem(lambda X: X, ([-1.0] * 2, [1.0] * 2)).judge(X)
