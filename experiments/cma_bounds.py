@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 import globalcoop as gc
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from tune_methods import TARGETS, _range
+from tune_methods import TARGETS, _range, training_instances
 
 
 def one(problem: str, seed: int, space: str, bounded: bool) -> tuple:
@@ -75,10 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    instances = _range(args.instances)
-    if min(instances) < 4 or max(instances) > 15:
-        print("cma_bounds: --instances must lie within 4-15 (1-3 are reported, never tuned on)", file=sys.stderr)
-        return 2
+    instances = training_instances(args.instances)
     problems = [
         f"coco:bbob_f{f:03d}_i{i:02d}_d{d:02d}"
         for d in _range(args.dims)

@@ -183,6 +183,16 @@ def _range(text: str) -> list[int]:
     return out
 
 
+def training_instances(text: str) -> list[int]:
+    """The bbob instances ``text`` names, all within the training ones (4 to 15), or exit with code 2."""
+    instances = _range(text)
+    if min(instances) < 4 or max(instances) > 15:
+        script = Path(sys.argv[0]).stem
+        print(f"{script}: --instances must lie within 4-15 (1-3 are reported, never tuned on)", file=sys.stderr)
+        raise SystemExit(2)
+    return instances
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("method", choices=sorted(CANDIDATES))
@@ -194,10 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    instances = _range(args.instances)
-    if min(instances) < 4 or max(instances) > 15:
-        print("tune_methods: --instances must lie within 4-15 (1-3 are reported, never tuned on)", file=sys.stderr)
-        return 2
+    instances = training_instances(args.instances)
     dims = [int(x) for x in args.dims.split(",")]
     cands = CANDIDATES[args.method]
     if args.only:
