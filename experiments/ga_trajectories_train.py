@@ -12,6 +12,10 @@ Usage::
     python experiments/ga_trajectories_train.py
     python experiments/ga_trajectories_train.py --only "ga-sbx;G3PCX spread 0.055, share 0.5" --tag -2
     python experiments/ga_trajectories_train.py --only "ga;ga-sbx" --instances 1-4 --seeds 3 --tag -6
+    python experiments/ga_trajectories_train.py --only "cmaes;cmaes, box" --instances 1-4 --seeds 3 --tag=-cmaes-space
+
+The last two candidates are ``cmaes`` on the unit cube and on the box
+(``results/tuning/ga-trajectories-train-cmaes-space*.csv``).
 
 ``--instances`` takes other training instances (``-train-1`` to ``-train-4``:
 20 instances), ``--seeds`` more seeds.
@@ -54,6 +58,9 @@ CANDIDATES = {
     "G3PCX + SBX, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
     "G3PCX + SBX, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
     "G3PCX + SBX, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
+    # CMA-ES on the unit cube (its default) against the problem's own box (pycma's boundary margins differ)
+    "cmaes": ("cmaes", {}),
+    "cmaes, box": ("cmaes", {"space": "box"}),
 }
 
 

@@ -57,6 +57,9 @@ from globalcoop._io import atomic_write
 from globalcoop.report import GAPS, bootstrap_medians, percentile_interval
 from globalcoop.robots.montecarlo import FILTERS, validation_row
 
+#: The CMA-ES that made the committed results: ``cmaes`` on the unit cube, as it was before it moved to the box.
+CMAES = "cmaes-cube"
+
 #: (scenario, guess) pairs planned: the paper cases (case2 from both of the paper's guesses) and held-out instances.
 PROBLEMS = (
     ("case1", "straight"),
@@ -78,7 +81,7 @@ VALIDATION_SEED = 20261215
 def _mc_run(name: str, guess: str, seed: int, budget: int, sigma0: float, trials: int) -> dict:
     sc = gc.get_scenario(name)
     prob = gc.TrajectoryProblem(sc, "repair", objective="monte-carlo", seed=seed, **(MC | {"trials": trials}))
-    r = gc.minimize(prob, "cmaes", budget=budget, seed=seed, x0=prob.initial_guess(guess), options={"sigma0": sigma0})
+    r = gc.minimize(prob, CMAES, budget=budget, seed=seed, x0=prob.initial_guess(guess), options={"sigma0": sigma0})
     return {
         "scenario": name,
         "guess": guess,
@@ -104,7 +107,7 @@ def _planned_run(name: str, guess: str, seed: int, seconds: float) -> dict:
     t0 = time.perf_counter()
     r = gc.minimize(
         prob,
-        "cmaes",
+        CMAES,
         budget=10**7,
         seed=seed,
         x0=prob.initial_guess(guess),

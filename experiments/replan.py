@@ -61,6 +61,9 @@ from globalcoop.robots.testbed import families, instance_name
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the study reads and extends results/robust's files
 from robust import append_jsonl, read_jsonl
 
+#: The CMA-ES that made the committed results: ``cmaes`` on the unit cube, as it was before it moved to the box.
+CMAES = "cmaes-cube"
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBUST = ROOT / "results" / "robust"
 ENTROPY = 2027  # results/robust's: its validation draws are SeedSequence(ENTROPY + 1, spawn_key=(index,))
@@ -74,7 +77,7 @@ OPEN = ("straight", "planned", "unscented")
 SOURCE = {"replanned": "planned", "replanned-unscented": "unscented"}
 FAILING = ("crossing-test-1", "rendezvous-test-0", "rendezvous-test-1", "rendezvous-test-3")
 #: (method, budget a ranging) tried on the training instances
-GRID = (("slsqp", 40), ("slsqp", 100), ("slsqp", 200), ("cmaes", 100))
+GRID = (("slsqp", 40), ("slsqp", 100), ("slsqp", 200), (CMAES, 100))
 TRAIN_TRIALS = 100
 TRAIN_BUDGET = 20_000
 
@@ -127,9 +130,7 @@ def train(plan: Plan) -> dict:
     rows = []
     for i, name in enumerate(plan.train):
         sc = gc.get_scenario(name)
-        res = gc.minimize(
-            sc, "cmaes", budget=plan.train_budget, seed=np.random.SeedSequence(ENTROPY + 4, spawn_key=(i,))
-        )
+        res = gc.minimize(sc, CMAES, budget=plan.train_budget, seed=np.random.SeedSequence(ENTROPY + 4, spawn_key=(i,)))
         U = np.asarray(res.x)[None]
         noise = Noise.draw(
             sc, plan.train_trials, np.random.default_rng(np.random.SeedSequence(ENTROPY + 5, spawn_key=(i,)))

@@ -60,6 +60,9 @@ from globalcoop.robots.montecarlo import MonteCarloObjective, Noise, empirical_l
 from globalcoop.robots.perturbed import PerturbedObjective
 from globalcoop.robots.testbed import families, instance_name
 
+#: The CMA-ES that made the committed results: ``cmaes`` on the unit cube, as it was before it moved to the box.
+CMAES = "cmaes-cube"
+
 ROOT = Path(__file__).resolve().parents[1]
 ENTROPY = 2027
 BUDGET = 20_000
@@ -178,7 +181,13 @@ def hybrid(
     """:func:`globalcoop.plan_then_refine` and the evaluations of the Monte-Carlo objective it spent."""
     problem = mc_problem(sc, trials, mc_ss)
     res = gc.plan_then_refine(
-        problem, budget=budget, seed=ss, plan_share=1.0 - refine / budget, refine_options={"sigma0": sigma0}
+        problem,
+        budget=budget,
+        seed=ss,
+        plan_share=1.0 - refine / budget,
+        plan_method=CMAES,
+        refine_method=CMAES,
+        refine_options={"sigma0": sigma0},
     )
     return res, problem.nfev  # the planning run has a problem of its own: this counter is the refinement's
 
@@ -203,7 +212,7 @@ def run_cell(
 
     def on(kind, seed):
         return lambda: gc.minimize(
-            gc.TrajectoryProblem(sc, "repair", objective=kind), "cmaes", budget=plan.budget, seed=seed
+            gc.TrajectoryProblem(sc, "repair", objective=kind), CMAES, budget=plan.budget, seed=seed
         )
 
     for arm, kind, seed_of in (
@@ -229,7 +238,7 @@ def run_cell(
     wall = timed(
         "mc-wall",
         lambda: gc.minimize(
-            problem, "cmaes", budget=100 * plan.budget, seed=s_mc, callback=watch, options={"sigma0": MC_SIGMA0}
+            problem, CMAES, budget=100 * plan.budget, seed=s_mc, callback=watch, options={"sigma0": MC_SIGMA0}
         ),
         dear=True,
     )
@@ -319,7 +328,7 @@ def train(plan: Plan) -> dict:
         sc = gc.get_scenario(name)
         ss, mc_ss = np.random.SeedSequence(ENTROPY + 3, spawn_key=(plan.train.index(name), seed)).spawn(2)
         if cfg is None:  # the plan alone, at the whole budget
-            res = gc.minimize(gc.TrajectoryProblem(sc, "repair"), "cmaes", budget=plan.budget, seed=ss)
+            res = gc.minimize(gc.TrajectoryProblem(sc, "repair"), CMAES, budget=plan.budget, seed=ss)
         else:
             res, _ = hybrid(sc, plan.budget, *cfg, ss, mc_ss)
         return {

@@ -141,6 +141,10 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "no rough rule": ("auto", {"rough_popsize": 1}),
         "rough population x4 (default)": ("auto", {}),
     },
+    "auto-space": {
+        "auto (cmaes on the box)": ("auto", {}),
+        "auto, cmaes on the cube": ("auto", {"large": "cmaes-cube"}),
+    },
     "cmaes": {
         "bipop, sigma0 0.2": ("cmaes", {"sigma0": 0.2}),
         "ipop, sigma0 0.2": ("cmaes-ipop", {"sigma0": 0.2}),
@@ -148,6 +152,7 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
         "bipop, restart sigma 0.2": ("cmaes", {"restart_sigma": 0.2}),
         "bipop, restart sigma 0.3": ("cmaes", {"restart_sigma": 0.3}),
         "bipop, sigma0 0.2, restart sigma 0.2": ("cmaes", {"sigma0": 0.2, "restart_sigma": 0.2}),
+        "bipop, sigma0 0.2, box": ("cmaes", {"sigma0": 0.2, "space": "box"}),
         "pycma's own bipop (reference)": ("raw:bipop", {}),
     },
 }

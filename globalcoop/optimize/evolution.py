@@ -1,8 +1,10 @@
 """Population methods on their libraries: CMA-ES (``cma``), GAs (``pymoo``), DE (``scipy``; ``de`` is in :mod:`.shade`).
 
-All three search the unit cube mapped affinely onto the problem's bounds, so
-one step size fits every coordinate (speeds and turn rates have different
-ranges).
+The GAs and DE search the unit cube mapped affinely onto the problem's
+bounds, so that one step size fits every coordinate (speeds and turn rates
+have different ranges); CMA-ES gets the same steps from pycma's per-coordinate
+spreads (``CMA_stds``) in the problem's own box, where pycma's bound handling
+works as its authors use it (``cmaes-cube`` keeps the cube).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ __all__ = ["CMAOptions", "DEOptions", "GAOptions", "cma_popsize"]
 # ------------------------------------------------------------------- CMA-ES
 @dataclass(frozen=True)
 class CMAOptions(Options):
-    """Options of ``cmaes`` (and of ``cmaes-ipop`` and ``cmaes-single``, which differ in ``restarts``)."""
+    """Options of ``cmaes`` (and of ``cmaes-cube``, ``-ipop`` and ``-single``: other ``space`` and ``restarts``)."""
 
     popsize: int | None = option(None, low=2, doc="population of the first run (default: cma's own, ``4 + 3 ln d``).")
     sigma0: float = option(
@@ -48,12 +50,33 @@ class CMAOptions(Options):
             "``fmin(..., bipop=True)`` schedules them: runs with a doubling large population alternate "
             "with runs of a small population and a smaller step, each regime given the same share of "
             'evaluations; ``"ipop"`` doubles the population at every restart (Auger & Hansen 2005; the '
-            'default of ``cmaes-ipop``, the former ``cmaes``); ``"none"`` runs once (``cmaes-single``). '
+            'default of ``cmaes-ipop``, the first ``cmaes``); ``"none"`` runs once (``cmaes-single``). '
             "Every restart starts from a uniform random point."
         ),
     )
     active: bool = option(
         True, doc="pycma's active covariance update (``CMA_active``, Jastrebski & Arnold 2006), pycma's default."
+    )
+    space: str = option(
+        "box",
+        choices=("cube", "box"),
+        doc=(
+            "where pycma searches. ``\"box\"`` (the default): the problem's own coordinates, each one's first "
+            "spread scaled to its range (``CMA_stds``), so that the steps are those of the cube and only "
+            "pycma's boundary transformation differs: its margins, ``min((ub - lb) / 2, (1 + |lb|) / 20)``, "
+            "are 3% of the range on bbob's ``[-5, 5]`` (where pycma's own users and ``raw:bipop`` search) and "
+            '5% on the unit cube. ``"cube"``: the unit cube mapped affinely onto the bounds (``cmaes-cube``, '
+            "the default before). Chosen on training data only: on ``bbob`` instances 4 to 9, all 24 "
+            "functions in 2 / 5 / 10 / 20-D at 1,000 x d and ``sigma0`` 0.2 (``experiments/tune_methods.py "
+            "cmaes``, ``results/tuning/cmaes-space-i04-09.csv``), the box reached 0.799 / 0.673 / 0.592 / "
+            "0.545 of the targets, the cube 0.792 / 0.655 / 0.590 / 0.517 (over the 576 problems +0.014, 95% "
+            "bootstrap interval [-0.004, +0.033], Wilcoxon p = 0.04, 133 problems better and 103 worse) and "
+            "pycma's BIPOP called directly 0.798 / 0.659 / 0.595 / 0.522; on the families' ``-train-1`` to "
+            "``-train-4`` (20 instances, 3 seeds, 20,000 evaluations, repair; "
+            "``experiments/ga_trajectories_train.py``, ``results/tuning/ga-trajectories-train-cmaes-space.csv``) "
+            "the median gap to the best run was 0.040 nats against the cube's 0.068 (paired: 32 runs lower, "
+            "26 higher, 2 equal; Wilcoxon p = 0.23)."
+        ),
     )
     restart_sigma: float | None = option(
         0.2,
@@ -73,6 +96,20 @@ class CMAOptions(Options):
     )
 
 
+class _Box:
+    """The problem's own coordinates behind :class:`~.space.UnitCube`'s interface (``cmaes`` with ``space="box"``)."""
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.d = len(lower)
+        self.zlower, self.zupper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+
+    def to_cube(self, x: np.ndarray) -> np.ndarray:
+        return np.array(x, dtype=float)
+
+    def from_cube(self, z: np.ndarray) -> np.ndarray:
+        return z
+
+
 def cma_popsize(d: int) -> int:
     """CMA-ES's default population in ``d`` dimensions, pycma's ``4 + int(3 ln d)``."""
     return 4 + int(3 * np.log(d))
@@ -89,13 +126,15 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     import cma
 
     integers = list(obj.problem.integers)
-    cube = UnitCube(obj.lower, obj.upper, integers)  # integer coordinates on their lattice, for pycma's handling
+    # on the cube, integer coordinates stay on their lattice for pycma's handling
+    cube = _Box(obj.lower, obj.upper) if opts.space == "box" else UnitCube(obj.lower, obj.upper, integers)
     d = cube.d
     z0 = cube.to_cube(x0)
     popsize0 = opts.popsize or cma_popsize(d)
     # pycma needs two coordinates: one variable searches beside a second that nothing reads
     dim, z0 = (2, np.append(z0, 0.5)) if d == 1 else (d, z0)
     zlower, zupper = np.append(cube.zlower, 0.0)[:dim], np.append(cube.zupper, 1.0)[:dim]
+    stds = None if opts.space == "cube" and not integers else (zupper - zlower).tolist()
     nit, runs, n_large = 0, 0, 0
     small_evals, large_evals = 0, 0
     maxiter0: float | None = None
@@ -104,7 +143,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     while not obj.exhausted:
         regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
         if runs:
-            z0 = rng.uniform(0.0, 1.0, dim) if not integers else rng.uniform(zlower, zupper)
+            z0 = rng.uniform(0.0, 1.0, dim) if stds is None else rng.uniform(zlower, zupper)
             if opts.restarts == "ipop":
                 n_large += 1
                 popsize, sigma = popsize0 * 2**n_large, sigma_r
@@ -133,12 +172,10 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         }
         if maxiter is not None:
             settings["maxiter"] = max(1.0, maxiter)
-        if integers:  # pycma's own integer handling, on the lattice coordinates (steps scaled to each range)
-            settings |= {
-                "bounds": [zlower.tolist(), zupper.tolist()],
-                "integer_variables": integers,
-                "CMA_stds": (zupper - zlower).tolist(),
-            }
+        if stds is not None:  # steps scaled to each range (pycma's integer handling on the lattice coordinates)
+            settings |= {"bounds": [zlower.tolist(), zupper.tolist()], "CMA_stds": stds}
+        if integers:
+            settings["integer_variables"] = integers
         es = cma.CMAEvolutionStrategy(z0, sigma, settings)
         if maxiter0 is None:
             maxiter0 = float(es.opts["maxiter"])
@@ -158,26 +195,34 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
 
 
 @dataclass(frozen=True)
-class CMAIPOPOptions(CMAOptions):
-    """Options of ``cmaes-ipop``: those of :class:`CMAOptions`, IPOP restarts at ``sigma0`` (the former ``cmaes``)."""
+class CMACubeOptions(CMAOptions):
+    """Options of ``cmaes-cube``: those of :class:`CMAOptions`, on the unit cube (``cmaes`` before ``space``)."""
+
+    space: str = "cube"
+
+
+@dataclass(frozen=True)
+class CMAIPOPOptions(CMACubeOptions):
+    """Options of ``cmaes-ipop``: IPOP restarts at ``sigma0`` on the unit cube (the first ``cmaes``)."""
 
     restarts: str = "ipop"
     restart_sigma: float | None = None
 
 
 @dataclass(frozen=True)
-class CMASingleOptions(CMAOptions):
-    """Options of ``cmaes-single``: those of :class:`CMAOptions`, one run by default."""
+class CMASingleOptions(CMACubeOptions):
+    """Options of ``cmaes-single``: one run on the unit cube by default."""
 
     restarts: str = "none"
 
 
-# one solver, three names: the options class sets the restart rule (the former default keeps its behaviour)
+# one solver, four names: the options class sets the restart rule and the space (former defaults keep their bits)
 register_variants(
     run_cmaes,
     ("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, active update, cma's bound handling) with BIPOP restarts"),
-    ("cmaes-ipop", CMAIPOPOptions, "CMA-ES (cma) with IPOP restarts: the former default cmaes"),
-    ("cmaes-single", CMASingleOptions, "CMA-ES (cma), one run without restarts"),
+    ("cmaes-cube", CMACubeOptions, "CMA-ES (cma) with BIPOP restarts on the unit cube: the second default cmaes"),
+    ("cmaes-ipop", CMAIPOPOptions, "CMA-ES (cma) with IPOP restarts: the first default cmaes"),
+    ("cmaes-single", CMASingleOptions, "CMA-ES (cma), one run without restarts, on the unit cube"),
 )
 
 

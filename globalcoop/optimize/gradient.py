@@ -254,14 +254,15 @@ def basin_probe(
 
 @dataclass(frozen=True)
 class HybridOptions(Options):
-    """Options of ``cmaes+slsqp``: CMA-ES's ``sigma0`` and ``popsize``, SLSQP's ``maxiter``, and the polish's share.
+    """Options of ``cmaes+slsqp``: CMA-ES's ``sigma0``, ``popsize``, ``space``; SLSQP's ``maxiter``; the polish's share.
 
-    The first three are the fields of :class:`~globalcoop.optimize.evolution.CMAOptions` and
+    The first four are the fields of :class:`~globalcoop.optimize.evolution.CMAOptions` and
     :class:`SLSQPOptions`, defaults and documentation included.
     """
 
     sigma0: float = inherited(CMAOptions, "sigma0")
     popsize: int | None = inherited(CMAOptions, "popsize")
+    space: str = inherited(CMAOptions, "space")
     polish_fraction: float = option(
         0.2, low=0, high=1, open_low=True, doc="share of the budget left to SLSQP (not tuned)."
     )
@@ -277,7 +278,7 @@ def _hybrid(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: Hybr
     from .evolution import run_cmaes
 
     with obj.limit(obj.nfev + int((1 - opts.polish_fraction) * obj.remaining)):
-        nit, msg = run_cmaes(obj, x0, rng, CMAOptions(popsize=opts.popsize, sigma0=opts.sigma0))
+        nit, msg = run_cmaes(obj, x0, rng, CMAOptions(popsize=opts.popsize, sigma0=opts.sigma0, space=opts.space))
     polished = 0
     while not obj.exhausted and obj.best is not None:
         start = obj.best[0]

@@ -49,7 +49,11 @@ _AUTOOPTIONS_SMALL = (
     "``de`` (L-SHADE) and ``cmaes`` (BIPOP-aCMA), from the training runs that chose their own "
     "defaults (``results/tuning/``, ``bbob`` instances 4 to 15 at 1,000 x d): L-SHADE reached "
     "0.905 of the targets in 2-D and 0.717 in 5-D against CMA-ES's 0.811 and 0.663, and 0.523 / "
-    "0.363 in 10 / 20-D against 0.642 / 0.551."
+    "0.363 in 10 / 20-D against 0.642 / 0.551. ``cmaes`` searches the problem's box since its ``space`` "
+    "default moved there; on ``bbob`` instances 4 to 9 in 10-D / 20-D (``experiments/tune_methods.py "
+    "auto-space``, ``results/tuning/auto-space-i04-09.csv``) ``auto`` reached 0.780 / 0.716 of the targets "
+    "with it against 0.774 / 0.709 with ``cmaes-cube`` (+0.006 over the 288 problems, 95% bootstrap "
+    "interval [-0.002, +0.016])."
 )
 
 

@@ -1,9 +1,10 @@
 """The search space the population methods and the peers share: the unit cube, and values a library can rank.
 
-Every population method, simulated annealing, basin hopping and every peer
-searches the unit cube mapped affinely onto the problem's bounds, so that one
-step size fits every coordinate (a trajectory's speeds and turn rates have
-different ranges).
+The GAs, DE, simulated annealing, basin hopping and every peer search the
+unit cube mapped affinely onto the problem's bounds, so that one step size
+fits every coordinate (a trajectory's speeds and turn rates have different
+ranges); ``cmaes`` scales its steps per coordinate in the box instead
+(``cmaes-cube`` keeps the cube).
 """
 
 from __future__ import annotations

@@ -124,34 +124,44 @@ PREVIOUS_PAPER = {"auto-dim", "coordinate"}
 BEFORE = {"ga", "de"}
 
 
-def _population_rerun(name: str, records: list[dict], exp) -> list[dict]:
-    """``records`` with ga's as they were before its population became 150, the history the checks read.
+#: records made again under a new default, the methods and where their former records are set aside: ga's when its
+#: population became 150, cmaes's and cmaes+slsqp's (which runs it) when CMA-ES moved from the unit cube to the box
+REMAKES = ((frozenset({"ga"}), "pop150-"), (frozenset({"cmaes", "cmaes+slsqp"}), "box-"))
 
-    ga's records were made again then: they carry the newest fingerprint, and its former ones, set aside in
-    ``runs.jsonl.pop150-*``, are of the same cells. The first remake, set aside in ``runs.jsonl.contended-*``
-    for its wall times (reports ran beside it), has the same results to the bit.
+
+def _remade(name: str, records: list[dict], exp) -> list[dict]:
+    """``records`` with the remade ones (:data:`REMAKES`) as they were before, the history the checks read.
+
+    A remake's records carry the newest fingerprint, and its former ones, set aside in ``runs.jsonl.<kind>*``,
+    are of the same cells. ga's first remake, set aside in ``runs.jsonl.contended-*`` for its wall times
+    (reports ran beside it), has the same results to the bit.
     """
-    key = lambda r: (r["scenario"], r["guess"], r["constraints"], r["seed"])  # noqa: E731
-    now = [r for r in records if r["method"] == "ga"]
-    assert now and {r["fingerprint"] for r in now} == {exp.fingerprint}
+    key = lambda r: (r["method"], r["scenario"], r["guess"], r["constraints"], r["seed"])  # noqa: E731
     folder = ROOT / "results" / name
-    ((former,), (contended,)) = (folder.glob("runs.jsonl.pop150-*"), folder.glob("runs.jsonl.contended-*"))
-    former = [json.loads(line) for line in former.read_text().splitlines()]
-    contended = [json.loads(line) for line in contended.read_text().splitlines()]
-    assert sorted(map(key, former)) == sorted(map(key, now)) and {r["method"] for r in former} == {"ga"}
-    assert {key(r): (r["fun"], r["x"]) for r in contended} == {key(r): (r["fun"], r["x"]) for r in now}
-    return [r for r in records if r["method"] != "ga"] + former
+    for methods, kind in REMAKES:
+        now = [r for r in records if r["method"] in methods]
+        assert now and {r["fingerprint"] for r in now} == {exp.fingerprint}
+        (former,) = folder.glob(f"runs.jsonl.{kind}*")
+        former = [json.loads(line) for line in former.read_text().splitlines()]
+        assert sorted(map(key, former)) == sorted(map(key, now)) and {r["method"] for r in former} == methods
+        if kind == "pop150-":
+            (contended,) = folder.glob("runs.jsonl.contended-*")
+            contended = [json.loads(line) for line in contended.read_text().splitlines()]
+            assert {key(r): (r["fun"], r["x"]) for r in contended} == {key(r): (r["fun"], r["x"]) for r in now}
+        records = [r for r in records if r["method"] not in methods] + former
+    return records
 
 
 def test_the_paper_experiment_is_the_committed_one():
     """Grown by issue 33 (the four strong defaults, then two more variants, then the new ga and de, their first
     records renamed), then by issue 34 (auto, then auto-dim and coordinate, then auto-sep): the records of the
     methods they added carry the grown experiments' fingerprints, the newest on the last one's, every other record
-    (the former methods' under their new names among them) the one of the experiment before them."""
+    (the former methods' under their new names among them) the one of the experiment before them. The records
+    remade under new defaults (:data:`REMAKES`) are read as they were before."""
     exp = load_experiment(ROOT / "experiments" / "paper.toml")
     manifest = json.loads((ROOT / "results" / "paper" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
-    records = _population_rerun("paper", _records("paper"), exp)
+    records = _remade("paper", _records("paper"), exp)
     assert len(records) == len(exp.grid())
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
@@ -174,12 +184,13 @@ def test_the_heldout_experiment_is_the_committed_one():
     new ga and de, run after their first records were renamed ga-g3pcx and de-lshade, the newest. The
     6-robot ``line-test-0`` was run again, every method, when fleets of 6 to 10 robots got the blocked ranging
     update (new rounding): its 95 records carry the newest fingerprint, the former ones are set aside; so do
-    ga's 50, made again when its population became 150 (:func:`_population_rerun`)."""
+    ga's 50, made again when its population became 150, and cmaes's and cmaes+slsqp's 100, made again when
+    CMA-ES moved to the box (:func:`_remade`)."""
     exp = load_experiment(ROOT / "experiments" / "heldout.toml")
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
     assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
-    records = _population_rerun("heldout", _records("heldout"), exp)
+    records = _remade("heldout", _records("heldout"), exp)
     assert len(records) == len(exp.grid()) == 950  # 450, 9 methods x 50 added by issue 33, auto's 50 by issue 34
     rerun = [r for r in records if r["scenario"] == "line-test-0"]
     assert len(rerun) == 95 and {r["fingerprint"] for r in rerun} == {exp.fingerprint}

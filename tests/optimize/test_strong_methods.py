@@ -165,3 +165,28 @@ def test_cmaes_restarts_from_a_random_point_take_the_restart_step():
     spread = [np.std(rec.batches[i] / 6.0, axis=0).mean() for i in (1, second)]  # in units of the range
     # the first run around x0 at sigma0 = 0.055 of the range, the restart at restart_sigma = 0.2
     assert spread[0] < 0.08 < 0.12 < spread[1] < 0.3
+
+
+def test_cmaes_on_the_box_is_the_cube_search_where_the_box_is_the_cube():
+    """On [0, 1]^d both spaces are the identity map: the same search, bit for bit."""
+    f = lambda X: ((X - 0.3) ** 2).sum(axis=1) + np.sin(7 * X).sum(axis=1)  # noqa: E731
+    runs = [
+        gc.minimize(f, "cmaes", bounds=(np.zeros(4), np.ones(4)), budget=3000, seed=3, options={"space": s})
+        for s in ("cube", "box")
+    ]
+    assert runs[0].fun == runs[1].fun and np.array_equal(runs[0].x, runs[1].x)
+    assert [h[1] for h in runs[0].history] == [h[1] for h in runs[1].history]
+
+
+@pytest.mark.parametrize("integers", [(), (0,)])
+def test_cmaes_on_the_box_steps_in_each_coordinates_range_and_stays_within_the_bounds(integers):
+    lower, upper = np.array([-50.0, 0.0, 2.0]), np.array([50.0, 0.1, 2.5])
+    rec = Recorder(lambda X: (((X - lower) / (upper - lower) - 0.6) ** 2).sum(axis=1))
+    x0 = (lower + upper) / 2
+    r = gc.minimize(rec, "cmaes", bounds=(lower, upper), x0=x0, integers=integers, budget=600, seed=2,
+                    options={"space": "box"})  # fmt: skip
+    X = np.vstack(rec.batches)
+    assert np.all(X >= lower) and np.all(X <= upper)
+    spread = np.std(rec.batches[1], axis=0) / (upper - lower)  # the first generation, in units of each range
+    assert np.all((0.02 < spread[1:]) & (spread[1:] < 0.12))  # sigma0 = 0.055 of every range
+    assert r.nfev <= 600 and r.fun < 0.05  # (with integers, a reserve for the integer finish may go unspent)
