@@ -219,7 +219,7 @@ class CMASingleOptions(CMACubeOptions):
 # one solver, four names: the options class sets the restart rule and the space (former defaults keep their bits)
 register_variants(
     run_cmaes,
-    ("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, active update, cma's bound handling) with BIPOP restarts"),
+    ("cmaes", CMAOptions, "CMA-ES (cma, ask/tell, active update, cma's bound handling in the box) with BIPOP restarts"),
     ("cmaes-cube", CMACubeOptions, "CMA-ES (cma) with BIPOP restarts on the unit cube: the second default cmaes"),
     ("cmaes-ipop", CMAIPOPOptions, "CMA-ES (cma) with IPOP restarts: the first default cmaes"),
     ("cmaes-single", CMASingleOptions, "CMA-ES (cma), one run without restarts, on the unit cube"),
