@@ -246,8 +246,10 @@ def method_options(name: str) -> tuple[OptionInfo, ...]:
     Examples
     --------
     >>> import globalcoop as gc
-    >>> [(o.name, o.default) for o in gc.method_options("cmaes")]
-    [('popsize', None), ('sigma0', 0.055), ('restarts', 'bipop'), ('active', True), ('restart_sigma', 0.2)]
+    >>> [(o.name, o.default) for o in gc.method_options("cmaes")][:3]
+    [('popsize', None), ('sigma0', 0.055), ('restarts', 'bipop')]
+    >>> [(o.name, o.default) for o in gc.method_options("cmaes")][3:]
+    [('active', True), ('space', 'box'), ('restart_sigma', 0.2)]
     """
     instance(name, "name", str, "a method name (str)")
     spec = _spec(name)

@@ -111,13 +111,16 @@ ADDED = {
         "auto-dim",
         "auto-sep",
         "coordinate",
+        "cmaes-cube",
     },
     "heldout": {"cmaes", "ga", "de", "sa", "de-best1bin", "ga-sbx", "sa-metropolis", "ga-g3pcx", "de-lshade", "auto"},
 }
 #: the methods whose cells the last growth ran (the newest fingerprint): issue 34's auto; in the paper grid since,
 #: auto-dim (the first auto, now probing for separability on unconstrained problems only) and coordinate, then
-#: auto-sep (the second auto, before its basin probe)
+#: auto-sep (the second auto, before its basin probe), then cmaes-cube (the BIPOP cmaes on the unit cube, when
+#: cmaes moved to the box)
 NEWEST = {"auto"}
+GROWN_PAPER = {"cmaes-cube"}
 NEWEST_PAPER = {"auto-sep"}
 PREVIOUS_PAPER = {"auto-dim", "coordinate"}
 #: the growth before it: issue 33's new ga and de
@@ -129,18 +132,18 @@ BEFORE = {"ga", "de"}
 REMAKES = ((frozenset({"ga"}), "pop150-"), (frozenset({"cmaes", "cmaes+slsqp"}), "box-"))
 
 
-def _remade(name: str, records: list[dict], exp) -> list[dict]:
+def _remade(name: str, records: list[dict], fingerprint: str) -> list[dict]:
     """``records`` with the remade ones (:data:`REMAKES`) as they were before, the history the checks read.
 
-    A remake's records carry the newest fingerprint, and its former ones, set aside in ``runs.jsonl.<kind>*``,
-    are of the same cells. ga's first remake, set aside in ``runs.jsonl.contended-*`` for its wall times
-    (reports ran beside it), has the same results to the bit.
+    A remake's records carry ``fingerprint`` (the experiment's newest when it was made), and its former ones,
+    set aside in ``runs.jsonl.<kind>*``, are of the same cells. ga's first remake, set aside in
+    ``runs.jsonl.contended-*`` for its wall times (reports ran beside it), has the same results to the bit.
     """
     key = lambda r: (r["method"], r["scenario"], r["guess"], r["constraints"], r["seed"])  # noqa: E731
     folder = ROOT / "results" / name
     for methods, kind in REMAKES:
         now = [r for r in records if r["method"] in methods]
-        assert now and {r["fingerprint"] for r in now} == {exp.fingerprint}
+        assert now and {r["fingerprint"] for r in now} == {fingerprint}
         (former,) = folder.glob(f"runs.jsonl.{kind}*")
         former = [json.loads(line) for line in former.read_text().splitlines()]
         assert sorted(map(key, former)) == sorted(map(key, now)) and {r["method"] for r in former} == methods
@@ -154,19 +157,24 @@ def _remade(name: str, records: list[dict], exp) -> list[dict]:
 
 def test_the_paper_experiment_is_the_committed_one():
     """Grown by issue 33 (the four strong defaults, then two more variants, then the new ga and de, their first
-    records renamed), then by issue 34 (auto, then auto-dim and coordinate, then auto-sep): the records of the
-    methods they added carry the grown experiments' fingerprints, the newest on the last one's, every other record
-    (the former methods' under their new names among them) the one of the experiment before them. The records
-    remade under new defaults (:data:`REMAKES`) are read as they were before."""
+    records renamed), then by issue 34 (auto, then auto-dim and coordinate, then auto-sep), then by cmaes-cube when
+    cmaes moved to the box: the records of the methods they added carry the grown experiments' fingerprints, the
+    newest on the last one's, every other record (the former methods' under their new names among them) the one of
+    the experiment before them. The records remade under new defaults (:data:`REMAKES`) carry the fingerprint of
+    the experiment they were remade in, and are read as they were before."""
     exp = load_experiment(ROOT / "experiments" / "paper.toml")
     manifest = json.loads((ROOT / "results" / "paper" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
-    records = _remade("paper", _records("paper"), exp)
+    records = _records("paper")
     assert len(records) == len(exp.grid())
+    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == GROWN_PAPER
+    records = [r for r in records if r["method"] not in GROWN_PAPER]  # the history below is of the others
+    (newest,) = {r["fingerprint"] for r in records if r["method"] in NEWEST_PAPER}
+    records = _remade("paper", records, newest)
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
-    assert len(base) == 1 and not base & added and exp.fingerprint in added  # grown six times
-    assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == NEWEST_PAPER
+    assert len(base) == 1 and not base & added  # grown seven times
+    assert {r["method"] for r in records if r["fingerprint"] == newest} == NEWEST_PAPER
     (previous,) = {r["fingerprint"] for r in records if r["method"] in PREVIOUS_PAPER}
     assert {r["method"] for r in records if r["fingerprint"] == previous} == PREVIOUS_PAPER
     (auto,) = {r["fingerprint"] for r in records if r["method"] in NEWEST}
@@ -190,7 +198,7 @@ def test_the_heldout_experiment_is_the_committed_one():
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
     assert {k: v.to_dict() for k, v in exp.scenarios.items()} == manifest["scenarios"]
-    records = _remade("heldout", _records("heldout"), exp)
+    records = _remade("heldout", _records("heldout"), exp.fingerprint)
     assert len(records) == len(exp.grid()) == 950  # 450, 9 methods x 50 added by issue 33, auto's 50 by issue 34
     rerun = [r for r in records if r["scenario"] == "line-test-0"]
     assert len(rerun) == 95 and {r["fingerprint"] for r in rerun} == {exp.fingerprint}

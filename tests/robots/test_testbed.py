@@ -176,7 +176,7 @@ def test_the_paper_grid_has_fifteen_seeds_in_every_cell_every_project_method_and
     # the project's own methods: registered by its own modules (tests and plugins register others)
     specs = (gc.optimize.method_spec(m) for m in gc.methods())
     own = {s.name for s in specs if s.library == "globalcoop" and s.solve.__module__.startswith("globalcoop.")}
-    assert len(own) == 21 and own <= methods
+    assert len(own) == 22 and own <= methods
     assert {k[3] for k in cells} == {"repair", "penalty"}
 
 
