@@ -42,7 +42,9 @@ from threadpoolctl import threadpool_limits
 import globalcoop as gc
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "tuning"
-CANDIDATES = ("mbh", "slsqp-multistart", "sa", "cmaes", "de")
+#: (``cmaes-cube``: the CMA-ES of the committed tables, made while ``cmaes`` searched the unit cube; ``cmaes+slsqp``
+#: runs on it alone, but as a lead inside ``auto`` it takes ``cmaes``'s box now, so that row no longer reproduces)
+CANDIDATES = ("mbh", "slsqp-multistart", "sa", "cmaes-cube", "de")
 COCO = [f"coco:bbob-constrained_f{f:03d}_i{i:02d}_d{d:02d}" for d in (2, 5) for f in range(1, 50, 6) for i in (2, 3, 4)]
 FAMILIES = [f"{f}-train-0" for f in ("translate", "line", "crossing", "rendezvous", "disperse")]
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
@@ -50,7 +52,7 @@ TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 #: ``--lead``'s candidates: (label, method, options); the single methods first
 SINGLE = ("mbh", "slsqp-multistart", "cmaes+slsqp", "sa")
-LEADS = [(m, m, None) for m in SINGLE] + [
+LEADS = [(m, m, {"space": "cube"} if m == "cmaes+slsqp" else None) for m in SINGLE] + [
     (f"{lead} {share} then mbh", "auto", {"constrained_lead": lead, "constrained_lead_share": share})
     for lead, share in (("slsqp-multistart", 0.25), ("slsqp-multistart", 0.5), ("cmaes+slsqp", 0.25))
 ]

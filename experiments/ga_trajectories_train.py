@@ -58,8 +58,8 @@ CANDIDATES = {
     "G3PCX + SBX, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
     "G3PCX + SBX, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
     "G3PCX + SBX, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
-    # CMA-ES on the unit cube (its default) against the problem's own box (pycma's boundary margins differ)
-    "cmaes": ("cmaes", {}),
+    # CMA-ES on the unit cube (its default then) against the problem's own box (pycma's boundary margins differ)
+    "cmaes": ("cmaes", {"space": "cube"}),
     "cmaes, box": ("cmaes", {"space": "box"}),
 }
 

@@ -43,7 +43,8 @@ def _run(name: str, sigma0: float, seed: int, budget: int) -> float:
     sc = gc.get_scenario(name)
     c0 = gc.CostEvaluator(sc).cost(sc.initial_guess("straight"))
     with threadpool_limits(1):
-        r = gc.minimize(sc, "cmaes", budget=budget, seed=seed, options={"sigma0": sigma0})
+        # on the unit cube, where sigma0 was tuned (cmaes searched it then)
+        r = gc.minimize(sc, "cmaes", budget=budget, seed=seed, options={"sigma0": sigma0, "space": "cube"})
     return c0 - r.fun if r.feasible else 0.0
 
 

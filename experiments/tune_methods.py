@@ -157,6 +157,16 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
     },
 }
 
+#: the groups run while CMA-ES searched the unit cube (before its ``space`` default became the box): pinned to it,
+#: so that each reproduces its committed table (``auto-space`` and the box candidate compare the two)
+for _label, (_method, _options) in CANDIDATES["cmaes"].items():
+    if _method == "cmaes":
+        CANDIDATES["cmaes"][_label] = (_method, {"space": "cube"} | _options)
+for _group in ("auto", "auto-separable", "auto-basins", "auto-plateau", "auto-rugged", "auto-rough"):
+    for _label, (_method, _options) in CANDIDATES[_group].items():
+        if _method == "auto":
+            CANDIDATES[_group][_label] = (_method, {"large": "cmaes-cube"} | _options)
+
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 
