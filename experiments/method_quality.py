@@ -12,7 +12,8 @@ the best single method's median gap in every paper and held-out cell;
 - ``results/paper`` and ``results/heldout``: per cell (scenario, guess,
   constraint mode), the median over seeds of each run's gap to the
   best-known cost, new against replaced (and ``de`` and ``ga`` against
-  issue 33's first versions, ``de-lshade`` and ``ga-g3pcx``), with the
+  issue 33's first versions, ``de-lshade`` and ``ga-g3pcx``, and ``cmaes``
+  against ``cmaes-cube`` where the grid runs it), with the
   wall time, and whether every run is strictly feasible.
 
 Usage::
@@ -34,8 +35,9 @@ from globalcoop.report import load_runs
 ROOT = Path(__file__).resolve().parent.parent
 #: new default -> the method it replaces
 REPLACES = {"de": "de-best1bin", "ga": "ga-sbx", "sa": "sa-metropolis", "cmaes": "cmaes-ipop"}
-#: new default -> issue 33's first version of it, renamed when the default moved on (its records kept)
-FIRST = {"de": "de-lshade", "ga": "ga-g3pcx"}
+#: new default -> an earlier version of it: issue 33's first ``de`` and ``ga``, renamed when the default moved on
+#: (their records kept), and the BIPOP ``cmaes`` on the unit cube (run beside it in the paper grid)
+FIRST = {"de": "de-lshade", "ga": "ga-g3pcx", "cmaes": "cmaes-cube"}
 PAIRS = list(REPLACES.items()) + list(FIRST.items())
 #: the issue's targets at 2, 5, 10, 20-D: a share, or the method the new default must match
 TARGETS = {
@@ -62,6 +64,7 @@ SINGLES = (
     "ga-g3pcx",
     "de-lshade",
     "cmaes-single",
+    "cmaes-cube",
     "de-rand1bin",
     "slsqp-fd",
 )
