@@ -134,7 +134,13 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     # pycma needs two coordinates: one variable searches beside a second that nothing reads
     dim, z0 = (2, np.append(z0, 0.5)) if d == 1 else (d, z0)
     zlower, zupper = np.append(cube.zlower, 0.0)[:dim], np.append(cube.zupper, 1.0)[:dim]
-    stds = None if opts.space == "cube" and not integers else (zupper - zlower).tolist()
+    # what every run of this search shares: its bounds, steps scaled to each range where the ranges differ (the
+    # box, or the lattice coordinates of integers: pycma's integer handling), its integer coordinates
+    space = {"bounds": [0.0, 1.0]}
+    if opts.space == "box" or integers:
+        space = {"bounds": [zlower.tolist(), zupper.tolist()], "CMA_stds": (zupper - zlower).tolist()}
+    if integers:
+        space["integer_variables"] = integers
     nit, runs, n_large = 0, 0, 0
     small_evals, large_evals = 0, 0
     maxiter0: float | None = None
@@ -143,7 +149,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     while not obj.exhausted:
         regime = "small"  # the first run counts as a small one (pycma's fmin and Hansen 2009)
         if runs:
-            z0 = rng.uniform(0.0, 1.0, dim) if stds is None else rng.uniform(zlower, zupper)
+            z0 = rng.uniform(zlower, zupper)
             if opts.restarts == "ipop":
                 n_large += 1
                 popsize, sigma = popsize0 * 2**n_large, sigma_r
@@ -157,8 +163,7 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
                 n_large += 1
                 popsize, sigma, maxiter = popsize0 * 2**n_large, sigma_r, maxiter0
         runs += 1
-        settings = {
-            "bounds": [0.0, 1.0],
+        settings = space | {
             "popsize": popsize,
             "CMA_active": opts.active,
             # our generator, not numpy's global state (seed=nan: cma seeds nothing)
@@ -172,10 +177,6 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
         }
         if maxiter is not None:
             settings["maxiter"] = max(1.0, maxiter)
-        if stds is not None:  # steps scaled to each range (pycma's integer handling on the lattice coordinates)
-            settings |= {"bounds": [zlower.tolist(), zupper.tolist()], "CMA_stds": stds}
-        if integers:
-            settings["integer_variables"] = integers
         es = cma.CMAEvolutionStrategy(z0, sigma, settings)
         if maxiter0 is None:
             maxiter0 = float(es.opts["maxiter"])
