@@ -59,10 +59,7 @@ from globalcoop.robots.montecarlo import Noise, empirical_logdet, simulate
 from globalcoop.robots.testbed import families, instance_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the study reads and extends results/robust's files
-from robust import append_jsonl, read_jsonl
-
-#: The CMA-ES that made the committed results: ``cmaes`` on the unit cube, as it was before it moved to the box.
-CMAES = "cmaes-cube"
+from robust import CMAES, append_jsonl, read_jsonl  # (CMAES: the CMA-ES that made the committed results)
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBUST = ROOT / "results" / "robust"
