@@ -24,6 +24,7 @@ The last two candidates are ``cmaes`` on the unit cube and on the box
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import joblib
@@ -32,29 +33,34 @@ from threadpoolctl import threadpool_limits
 
 import globalcoop as gc
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tune_methods import _range
+
 OUT = Path(__file__).resolve().parent.parent / "results" / "tuning"
 NAMES = [f"{f}-train-0" for f in ["translate", "line", "crossing", "rendezvous", "disperse"]]
 CANDIDATES = {
-    "ga": ("ga", {}),
-    "ga (G3PCX, pop 300)": ("ga", {}),
+    # each candidate as it last ran: a default that has moved on since is written out (ga's population was 200
+    # in the -6 study; G3PCX alone, population 300, is ga-g3pcx)
+    "ga": ("ga", {"pop_size": 200}),
+    "ga (G3PCX, pop 300)": ("ga-g3pcx", {}),
     "ga-sbx": ("ga-sbx", {}),
-    "G3PCX pop 100": ("ga", {"pop_size": 100}),
-    "G3PCX spread 0.055": ("ga", {"init_spread": 0.055}),
-    "G3PCX pop 100 spread 0.055": ("ga", {"pop_size": 100, "init_spread": 0.055}),
-    "G3PCX no restarts": ("ga", {"restarts": False}),
-    "G3PCX spread 0.055, no restarts": ("ga", {"init_spread": 0.055, "restarts": False}),
-    "G3PCX spread 0.055, share 0.5": ("ga", {"init_spread": 0.055, "init_share": 0.5}),
-    "G3PCX spread 0.055, share 0.25": ("ga", {"init_spread": 0.055, "init_share": 0.25}),
-    "G3PCX spread 0.055, pop 600": ("ga", {"init_spread": 0.055, "pop_size": 600}),
-    "G3PCX spread 0.02": ("ga", {"init_spread": 0.02}),
-    "G3PCX spread 0.055, eta zeta 0.3": ("ga", {"init_spread": 0.055, "eta": 0.3, "zeta": 0.3}),
-    "G3PCX spread 0.055, 4 families": ("ga", {"init_spread": 0.055, "families": 4}),
-    "G3PCX eta zeta 0.05": ("ga", {"eta": 0.05, "zeta": 0.05}),
-    "G3PCX spread 0.02, eta zeta 0.05": ("ga", {"init_spread": 0.02, "eta": 0.05, "zeta": 0.05}),
-    "G3PCX spread 0.055, eta zeta 0.03": ("ga", {"init_spread": 0.055, "eta": 0.03, "zeta": 0.03}),
-    "G3PCX eta 0.05": ("ga", {"eta": 0.05}),
-    "G3PCX + SBX": ("ga", {"sbx": True}),
-    "G3PCX + SBX, spread 0.02": ("ga", {"sbx": True, "init_spread": 0.02}),
+    "G3PCX pop 100": ("ga-g3pcx", {"pop_size": 100}),
+    "G3PCX spread 0.055": ("ga-g3pcx", {"init_spread": 0.055}),
+    "G3PCX pop 100 spread 0.055": ("ga-g3pcx", {"pop_size": 100, "init_spread": 0.055}),
+    "G3PCX no restarts": ("ga-g3pcx", {"restarts": False}),
+    "G3PCX spread 0.055, no restarts": ("ga-g3pcx", {"init_spread": 0.055, "restarts": False}),
+    "G3PCX spread 0.055, share 0.5": ("ga-g3pcx", {"init_spread": 0.055, "init_share": 0.5}),
+    "G3PCX spread 0.055, share 0.25": ("ga-g3pcx", {"init_spread": 0.055, "init_share": 0.25}),
+    "G3PCX spread 0.055, pop 600": ("ga-g3pcx", {"init_spread": 0.055, "pop_size": 600}),
+    "G3PCX spread 0.02": ("ga-g3pcx", {"init_spread": 0.02}),
+    "G3PCX spread 0.055, eta zeta 0.3": ("ga-g3pcx", {"init_spread": 0.055, "eta": 0.3, "zeta": 0.3}),
+    "G3PCX spread 0.055, 4 families": ("ga-g3pcx", {"init_spread": 0.055, "families": 4}),
+    "G3PCX eta zeta 0.05": ("ga-g3pcx", {"eta": 0.05, "zeta": 0.05}),
+    "G3PCX spread 0.02, eta zeta 0.05": ("ga-g3pcx", {"init_spread": 0.02, "eta": 0.05, "zeta": 0.05}),
+    "G3PCX spread 0.055, eta zeta 0.03": ("ga-g3pcx", {"init_spread": 0.055, "eta": 0.03, "zeta": 0.03}),
+    "G3PCX eta 0.05": ("ga-g3pcx", {"eta": 0.05}),
+    "G3PCX + SBX": ("ga", {"sbx": True, "pop_size": 300}),
+    "G3PCX + SBX, spread 0.02": ("ga", {"sbx": True, "pop_size": 300, "init_spread": 0.02}),
     "G3PCX + SBX, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
     "G3PCX + SBX, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
     "G3PCX + SBX, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
@@ -78,8 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, default=2, help="seeds 0 to this - 1 (default: 2)")
     args = ap.parse_args(argv)
     cands = CANDIDATES if args.only is None else {k: CANDIDATES[k] for k in args.only.split(";")}
-    first, _, last = args.instances.partition("-")
-    names = [n.replace("-train-0", f"-train-{k}") for k in range(int(first), int(last or first) + 1) for n in NAMES]
+    names = [n.replace("-train-0", f"-train-{k}") for k in _range(args.instances) for n in NAMES]
     jobs = [(lab, m, o, n, s) for lab, (m, o) in cands.items() for n in names for s in range(args.seeds)]
     rows = joblib.Parallel(n_jobs=2)(joblib.delayed(one)(*j) for j in jobs)
     df = pd.DataFrame(rows, columns=["cand", "scen", "seed", "fun", "feas"])
