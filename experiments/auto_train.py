@@ -24,9 +24,13 @@ besides the means, in how many training instances each candidate's median
 is within 0.05 nats of the best single method's median (the held-out
 criterion). Writes ``results/tuning/auto-constrained-lead.csv``.
 
+``--patience`` runs ``mbh``'s restart rule (its ``patience``, failed hops
+in a row before a restart from random starts) on the same training data,
+beside the same single methods; writes ``results/tuning/mbh-patience.csv``.
+
 Usage::
 
-    python experiments/auto_train.py [--lead]
+    python experiments/auto_train.py [--lead | --patience]
 """
 
 from __future__ import annotations
@@ -56,6 +60,10 @@ LEADS = [(m, m, {"space": "cube"} if m == "cmaes+slsqp" else None) for m in SING
     (f"{lead} {share} then mbh", "auto", {"constrained_lead": lead, "constrained_lead_share": share})
     for lead, share in (("slsqp-multistart", 0.25), ("slsqp-multistart", 0.5), ("cmaes+slsqp", 0.25))
 ]
+#: ``--patience``'s candidates: ``mbh``'s failed hops before a restart (8, its default, is the row ``mbh``)
+PATIENCE = [(m, m, {"space": "cube"} if m == "cmaes+slsqp" else None) for m in SINGLE] + [
+    (f"mbh, patience {k}", "mbh", {"patience": k}) for k in (1, 2, 4, 16, 32)
+]
 LEAD_FAMILIES = [
     f"{f}-train-{k}" for f in ("translate", "line", "crossing", "rendezvous", "disperse") for k in (1, 2, 3, 4)
 ]
@@ -84,10 +92,13 @@ def _scored(rows: list) -> tuple[pd.DataFrame, pd.DataFrame]:
     return df, coco
 
 
-def lead() -> int:
-    """``--lead``: schedules for the constrained branch against ``mbh`` alone, on training data."""
-    jobs = [(m, n, s, o, label) for label, m, o in LEADS for n in COCO for s in (0,)]
-    jobs += [(m, n, s, o, label) for label, m, o in LEADS for n in LEAD_FAMILIES for s in (0, 1, 2)]
+def lead(candidates: list = LEADS, out: str = "auto-constrained-lead.csv") -> int:
+    """``--lead``: schedules for the constrained branch against ``mbh`` alone, on training data.
+
+    ``--patience`` asks the same of ``mbh``'s own restart rule (:data:`PATIENCE`).
+    """
+    jobs = [(m, n, s, o, label) for label, m, o in candidates for n in COCO for s in (0,)]
+    jobs += [(m, n, s, o, label) for label, m, o in candidates for n in LEAD_FAMILIES for s in (0, 1, 2)]
     rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)
     df, coco = _scored(rows)
     print("bbob-constrained, instances 2-4: share of (run, target) pairs over the best run here")
@@ -107,7 +118,7 @@ def lead() -> int:
     print(summary.round(3).to_string())
     print("all feasible:", bool(df.feasible.all()))
     df.merge(coco[["problem", "method", "seed", "share"]], on=["problem", "method", "seed"], how="left").to_csv(
-        OUT / "auto-constrained-lead.csv", index=False
+        OUT / out, index=False
     )
     return 0
 
@@ -115,6 +126,8 @@ def lead() -> int:
 def main() -> int:
     if "--lead" in sys.argv[1:]:
         return lead()
+    if "--patience" in sys.argv[1:]:
+        return lead(PATIENCE, "mbh-patience.csv")
     jobs = [(m, n, s) for m in CANDIDATES for n in COCO for s in (0,)]
     jobs += [(m, n, s) for m in CANDIDATES for n in FAMILIES for s in (0, 1)]
     rows = joblib.Parallel(n_jobs=2)(joblib.delayed(_one)(*j) for j in jobs)

@@ -202,6 +202,75 @@ def paired_table() -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def share_intervals() -> pd.DataFrame:
+    """Issue 33's and 34's share targets with the uncertainty of the share: a 95% bootstrap interval over problems.
+
+    For ``de``, ``ga`` and ``auto``, whose targets are numbers, per
+    dimension: the share of (run, target) pairs (one run on each of the 72
+    problems, the suite table's figure), and the 95% BCa bootstrap interval
+    of that mean over the problems (9,999 resamples, a fixed generator). A
+    target inside the interval is one this study's size cannot tell from
+    the share it measured, either way.
+    """
+    from scipy import stats
+
+    from globalcoop.report.suite import run_shares
+
+    runs = load_runs(ROOT / "results" / "bbob")
+    shares = run_shares(runs[runs.scenario.str.startswith("coco:bbob_")])
+    out = []
+    for method, target in ((m, t) for m, t in TARGETS.items() if not isinstance(t, str)):
+        for d, goal in zip(DIMS, target, strict=True):
+            x = shares[(shares.method == method) & (shares.dimension == d)].solved.to_numpy(dtype=float)
+            if len(x) < 2:
+                continue
+            ci = stats.bootstrap((x,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33))
+            low, high = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+            out.append(
+                {
+                    "method": method,
+                    "dimension": d,
+                    "problems": len(x),
+                    "share": float(x.mean()),
+                    "ci_low": low,
+                    "ci_high": high,
+                    "target": goal,
+                    "met": bool(x.mean() >= goal - 1e-12),
+                    "target_inside": bool(low <= goal <= high),
+                }
+            )
+    return pd.DataFrame(out)
+
+
+def fixed_method_cells() -> pd.DataFrame:
+    """Issue 34's trajectory criterion applied to every single project method, as to ``auto``.
+
+    Per method: in how many paper and held-out cells its median gap is
+    within 0.05 nats of the best single method's median in that cell (the
+    best single being the lowest of the methods' medians there, itself
+    included), and the median over cells of its excess over the best. It
+    shows how far any one fixed method gets on the criterion: the best of
+    several noisy medians is lower than any one method's expected median.
+    """
+    rows = []
+    for study in ("paper", "heldout"):
+        runs = load_runs(ROOT / "results" / study)
+        runs = runs[runs.method.isin(("auto", *SINGLES))]
+        best = {s: gc.best_known(s)[0] for s in runs.scenario.unique()}
+        runs["gap"] = runs.fun - runs.scenario.map(best)
+        for _, cell in runs.groupby(["scenario", "guess", "constraints"]):
+            medians = cell.groupby("method").gap.median()
+            floor = medians.drop("auto", errors="ignore").min()
+            rows += [(m, g - floor) for m, g in medians.items()]
+    df = pd.DataFrame(rows, columns=["method", "excess"])
+    return (
+        df.groupby("method")
+        .excess.agg(cells="size", within=lambda e: int((e <= 0.05 + 1e-12).sum()), median_excess="median")
+        .reset_index()
+        .sort_values(["within", "median_excess"], ascending=[False, True])
+    )
+
+
 def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
     target = TARGETS[method]
     marks = []
@@ -259,6 +328,25 @@ def main() -> int:
                 f"[{r.ci_low:+.3f}, {r.ci_high:+.3f}] | {r.wilcoxon_p:.2f} | {r.wins} / {r.losses} |"
             )
         pt.to_csv(ROOT / "results" / "methods_paired.csv", index=False)
+    si = share_intervals()
+    if not si.empty:
+        lines += [
+            "",
+            "### The share targets, with the share's uncertainty",
+            "",
+            "The share each method reached (one run on each of a dimension's 72 problems) and its 95% "
+            "bootstrap interval over the problems. A target inside the interval is one this study's size "
+            "cannot tell from the measured share, either way: met or missed, it is within seed noise.",
+            "",
+            "| method | dim | share | 95% interval | target | met | target inside the interval |",
+            "|---|---:|---:|---:|---:|---|---|",
+        ]
+        for r in si.itertuples():
+            lines.append(
+                f"| `{r.method}` | {r.dimension} | {r.share:.3f} | [{r.ci_low:.3f}, {r.ci_high:.3f}] | "
+                f"{r.target:.2f} | {'yes' if r.met else '**no**'} | {'yes' if r.target_inside else 'no'} |"
+            )
+        si.to_csv(ROOT / "results" / "methods_intervals.csv", index=False)
     lines += [
         "",
         "## Paper cases and held-out instances, 20,000 evaluations: median gap to the best-known cost",
@@ -331,6 +419,17 @@ def main() -> int:
             f"Within 0.05 nats in {within} of {len(au)} cells; every run strictly feasible: "
             f"{'yes' if au.auto_feasible.all() else '**no**'}.",
         ]
+        fixed = fixed_method_cells()
+        lines += [
+            "",
+            "The same criterion for every single project method (the best single in a cell is the lowest of "
+            "their medians there, its own included): the most cells any one fixed method reaches.",
+            "",
+            "| method | cells | within 0.05 of the best single | median excess over the best single |",
+            "|---|---:|---:|---:|",
+        ]
+        for r in fixed.itertuples():
+            lines.append(f"| `{r.method}` | {r.cells} | {r.within} | {r.median_excess:+.3f} |")
         au.to_csv(ROOT / "results" / "methods_auto.csv", index=False)
     text = "\n".join(lines) + "\n"
     (ROOT / "results" / "methods.md").write_text(text)

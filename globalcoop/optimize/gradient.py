@@ -311,7 +311,14 @@ class BasinHoppingOptions(Options):
         low=1,
         doc=(
             "failed hops in a row before the walk restarts from the best of 32 random feasible starts "
-            "(the best point found is kept); not tuned."
+            "(the best point found is kept). The default, 8, set by hand, was kept on training data: on the "
+            "families' ``-train-1`` to ``-train-4`` instances (20 instances, 3 seeds, 20,000 evaluations, "
+            "repair; ``experiments/auto_train.py --patience``, ``results/tuning/mbh-patience.csv``) 1 / 2 / "
+            "4 / 8 / 16 / 32 had medians per instance averaging 0.113 / 0.108 / 0.098 / 0.092 / 0.101 / "
+            "0.097 nats above the best run, within 0.05 nats of the best single method's in 12 / 14 / 14 / "
+            "17 / 14 / 14 of the 20, and on ``bbob-constrained`` instances 2 to 4 reached 0.879 / 0.816 / "
+            "0.893 / 0.938 / 0.938 / 0.938 of the targets in 2-D and 0.733 / 0.797 / 0.789 / 0.800 / 0.783 "
+            "/ 0.784 in 5-D."
         ),
     )
     maxiter: int = inherited(SLSQPOptions, "maxiter")
