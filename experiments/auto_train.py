@@ -54,22 +54,25 @@ FAMILIES = [f"{f}-train-0" for f in ("translate", "line", "crossing", "rendezvou
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 
 
+#: the options of single methods whose defaults moved after these runs were made, as they ran then (``cmaes+slsqp``
+#: on the unit cube, ``sa`` with 4 chains), so that the committed tables reproduce
+AS_RUN = {"cmaes+slsqp": {"space": "cube"}, "sa": {"chains": 4}}
+
 #: ``--lead``'s candidates: (label, method, options); the single methods first
 SINGLE = ("mbh", "slsqp-multistart", "cmaes+slsqp", "sa")
-LEADS = [(m, m, {"space": "cube"} if m == "cmaes+slsqp" else None) for m in SINGLE] + [
+LEADS = [(m, m, None) for m in SINGLE] + [
     (f"{lead} {share} then mbh", "auto", {"constrained_lead": lead, "constrained_lead_share": share})
     for lead, share in (("slsqp-multistart", 0.25), ("slsqp-multistart", 0.5), ("cmaes+slsqp", 0.25))
 ]
 #: ``--patience``'s candidates: ``mbh``'s failed hops before a restart (8, its default, is the row ``mbh``)
-PATIENCE = [(m, m, {"space": "cube"} if m == "cmaes+slsqp" else None) for m in SINGLE] + [
-    (f"mbh, patience {k}", "mbh", {"patience": k}) for k in (1, 2, 4, 16, 32)
-]
+PATIENCE = [(m, m, None) for m in SINGLE] + [(f"mbh, patience {k}", "mbh", {"patience": k}) for k in (1, 2, 4, 16, 32)]
 LEAD_FAMILIES = [
     f"{f}-train-{k}" for f in ("translate", "line", "crossing", "rendezvous", "disperse") for k in (1, 2, 3, 4)
 ]
 
 
 def _one(method: str, name: str, seed: int, options: dict | None = None, label: str | None = None) -> tuple:
+    options = AS_RUN.get(method) if options is None else options
     with threadpool_limits(1):
         if name.startswith("coco:"):
             p = gc.get_problem(name)

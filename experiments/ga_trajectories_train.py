@@ -14,8 +14,15 @@ Usage::
     python experiments/ga_trajectories_train.py --only "ga;ga-sbx" --instances 1-4 --seeds 3 --tag -6
     python experiments/ga_trajectories_train.py --only "cmaes;cmaes, box" --instances 1-4 --seeds 3 --tag=-cmaes-space
 
-The last two candidates are ``cmaes`` on the unit cube and on the box
-(``results/tuning/ga-trajectories-train-cmaes-space*.csv``).
+The last candidates are ``cmaes`` on the unit cube and on the box
+(``results/tuning/ga-trajectories-train-cmaes-space*.csv``), ``cmaes-ipop``, and
+``sa`` with 4 chains and with 8. Fresh training instances, ``-train-5`` to
+``-train-8``, checked what the first ones chose::
+
+    python experiments/ga_trajectories_train.py --only "G3PCX + SBX, pop 150;ga-sbx;cmaes;cmaes, box" \
+        --instances 5-8 --seeds 3 --tag=-i05-08
+    python experiments/ga_trajectories_train.py --only "G3PCX + SBX, pop 150, spread 0.055;G3PCX + SBX, \
+pop 150, spread 0.055, share 0.5;cmaes-ipop;sa;sa, chains 8" --instances 5-8 --seeds 3 --tag=-i05-08-b
 
 ``--instances`` takes other training instances (``-train-1`` to ``-train-4``:
 20 instances), ``--seeds`` more seeds.
@@ -64,9 +71,19 @@ CANDIDATES = {
     "G3PCX + SBX, pop 100": ("ga", {"sbx": True, "pop_size": 100}),
     "G3PCX + SBX, pop 150": ("ga", {"sbx": True, "pop_size": 150}),
     "G3PCX + SBX, pop 200": ("ga", {"sbx": True, "pop_size": 200}),
+    "G3PCX + SBX, pop 150, spread 0.055": ("ga", {"sbx": True, "pop_size": 150, "init_spread": 0.055}),
+    "G3PCX + SBX, pop 150, spread 0.055, share 0.5": (
+        "ga",
+        {"sbx": True, "pop_size": 150, "init_spread": 0.055, "init_share": 0.5},
+    ),
     # CMA-ES on the unit cube (its default then) against the problem's own box (pycma's boundary margins differ)
     "cmaes": ("cmaes", {"space": "cube"}),
     "cmaes, box": ("cmaes", {"space": "box"}),
+    # the method the box's BIPOP replaced as the default (issue 33's trajectory criterion compares the two)
+    "cmaes-ipop": ("cmaes-ipop", {}),
+    # the generalised SA with 4 chains (its default) and with 8
+    "sa": ("sa", {"chains": 4}),
+    "sa, chains 8": ("sa", {"chains": 8}),
 }
 
 

@@ -162,6 +162,10 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
 for _label, (_method, _options) in CANDIDATES["cmaes"].items():
     if _method == "cmaes":
         CANDIDATES["cmaes"][_label] = (_method, {"space": "cube"} | _options)
+# sa's candidates ran with 4 chains, its default then, which those that set no chains now name
+for _label, (_method, _options) in CANDIDATES["sa"].items():
+    if _method == "sa":
+        CANDIDATES["sa"][_label] = (_method, {"chains": 4} | _options)
 for _group in ("auto", "auto-separable", "auto-basins", "auto-plateau", "auto-rugged", "auto-rough"):
     for _label, (_method, _options) in CANDIDATES[_group].items():
         if _method == "auto":

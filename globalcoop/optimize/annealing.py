@@ -113,15 +113,22 @@ class GSAOptions(Options):
     """Options of ``sa`` (generalised simulated annealing, dual annealing's rules, batched)."""
 
     chains: int = option(
-        4,
+        8,
         low=1,
         doc=(
-            "chains run in lock-step (one batch a visit). The default, 4, was chosen on COCO's ``bbob`` "
-            "instances 4 to 9 only (``experiments/tune_methods.py sa``, ``results/tuning/sa-*.csv``), "
-            "never on those reported: over those six instances, 4 chains reached 0.73 / 0.54 / 0.40 / "
-            "0.35 of the targets in 2 / 5 / 10 / 20-D, one chain (dual annealing's own algorithm) 0.69 / "
-            "0.53 / 0.38 / 0.36, and scipy's ``dual_annealing`` 0.71 / 0.52 / 0.41 / 0.35, in a third of "
-            "one chain's time."
+            "chains run in lock-step (one batch a visit). Chosen on training data only, never on what is "
+            "reported. On COCO's ``bbob`` instances 4 to 9 (``experiments/tune_methods.py sa``, "
+            "``results/tuning/sa-*.csv``) 4 chains reached 0.73 / 0.54 / 0.40 / 0.35 of the targets in 2 "
+            "/ 5 / 10 / 20-D, one chain (dual annealing's own algorithm) 0.69 / 0.53 / 0.38 / 0.36, and "
+            "scipy's ``dual_annealing`` 0.71 / 0.52 / 0.41 / 0.35, in a third of one chain's time; 4 was "
+            "the default. Over instances 4 to 15 (``sa-i04-09-more.csv``, ``sa-i10-15-chains.csv``) 8 "
+            "chains reached 0.732 / 0.542 / 0.404 / 0.358 against 4 chains' 0.729 / 0.547 / 0.399 / 0.355 "
+            "(over the 1,152 problems +0.002, 95% bootstrap interval [-0.008, +0.011]) in 40% less time; "
+            "on the families' ``-train-5`` to ``-train-8`` instances (20 instances, 3 seeds, 20,000 "
+            "evaluations, repair; ``experiments/ga_trajectories_train.py``, "
+            "``results/tuning/ga-trajectories-train-i05-08-b.csv``) 8 chains ended lower in 30 runs and "
+            "higher in 12 (Wilcoxon p = 0.022), the instances' medians 0.018 nats lower at the median: "
+            "so 8 is the default."
         ),
     )
     visit: float = option(2.62, low=1, high=3, open_low=True, doc="the visiting parameter q_v: scipy's default.")

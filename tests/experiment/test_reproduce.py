@@ -128,12 +128,17 @@ BEFORE = {"ga", "de"}
 
 
 #: records made again under a new default, the methods and where their former records are set aside: ga's when its
-#: population became 150, cmaes's and cmaes+slsqp's (which runs it) when CMA-ES moved from the unit cube to the box
-REMAKES = ((frozenset({"ga"}), "pop150-"), (frozenset({"cmaes", "cmaes+slsqp"}), "box-"))
+#: population became 150, cmaes's and cmaes+slsqp's (which runs it) when CMA-ES moved from the unit cube to the box,
+#: sa's when its chains became 8
+REMAKES = (
+    (frozenset({"ga"}), "pop150-"),
+    (frozenset({"cmaes", "cmaes+slsqp"}), "box-"),
+    (frozenset({"sa"}), "chains8-"),
+)
 
 
-def _remade(name: str, records: list[dict], fingerprint: str) -> list[dict]:
-    """``records`` with the remade ones (:data:`REMAKES`) as they were before, the history the checks read.
+def _remade(name: str, records: list[dict], fingerprint: str, kinds: set[str] | None = None) -> list[dict]:
+    """``records`` with the remade ones (:data:`REMAKES`, or those of ``kinds``) as they were before.
 
     A remake's records carry ``fingerprint`` (the experiment's newest when it was made), and its former ones,
     set aside in ``runs.jsonl.<kind>*``, are of the same cells. ga's first remake, set aside in
@@ -142,6 +147,8 @@ def _remade(name: str, records: list[dict], fingerprint: str) -> list[dict]:
     key = lambda r: (r["method"], r["scenario"], r["guess"], r["constraints"], r["seed"])  # noqa: E731
     folder = ROOT / "results" / name
     for methods, kind in REMAKES:
+        if kinds is not None and kind not in kinds:
+            continue
         now = [r for r in records if r["method"] in methods]
         assert now and {r["fingerprint"] for r in now} == {fingerprint}
         (former,) = folder.glob(f"runs.jsonl.{kind}*")
@@ -167,10 +174,11 @@ def test_the_paper_experiment_is_the_committed_one():
     assert exp.fingerprint == manifest["fingerprint"]
     records = _records("paper")
     assert len(records) == len(exp.grid())
+    records = _remade("paper", records, exp.fingerprint, {"chains8-"})  # made again in this experiment
     assert {r["method"] for r in records if r["fingerprint"] == exp.fingerprint} == GROWN_PAPER
     records = [r for r in records if r["method"] not in GROWN_PAPER]  # the history below is of the others
     (newest,) = {r["fingerprint"] for r in records if r["method"] in NEWEST_PAPER}
-    records = _remade("paper", records, newest)
+    records = _remade("paper", records, newest, {"pop150-", "box-"})
     base = {r["fingerprint"] for r in records if r["method"] not in ADDED["paper"]}
     added = {r["fingerprint"] for r in records if r["method"] in ADDED["paper"]}
     assert len(base) == 1 and not base & added  # grown seven times
@@ -192,8 +200,8 @@ def test_the_heldout_experiment_is_the_committed_one():
     new ga and de, run after their first records were renamed ga-g3pcx and de-lshade, the newest. The
     6-robot ``line-test-0`` was run again, every method, when fleets of 6 to 10 robots got the blocked ranging
     update (new rounding): its 95 records carry the newest fingerprint, the former ones are set aside; so do
-    ga's 50, made again when its population became 150, and cmaes's and cmaes+slsqp's 100, made again when
-    CMA-ES moved to the box (:func:`_remade`)."""
+    ga's 50, made again when its population became 150, cmaes's and cmaes+slsqp's 100, made again when
+    CMA-ES moved to the box, and sa's 50, made again when its chains became 8 (:func:`_remade`)."""
     exp = load_experiment(ROOT / "experiments" / "heldout.toml")
     manifest = json.loads((ROOT / "results" / "heldout" / "experiment.json").read_text())
     assert exp.fingerprint == manifest["fingerprint"]
