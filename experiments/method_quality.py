@@ -156,6 +156,13 @@ def auto_table() -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def _mean_interval(x: np.ndarray):
+    """The 95% BCa bootstrap interval of ``x``'s mean (9,999 resamples, a fixed generator): ``.low``, ``.high``."""
+    from scipy import stats
+
+    return stats.bootstrap((x,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33)).confidence_interval
+
+
 def paired_table() -> pd.DataFrame:
     """Issue 33's counterpart targets, paired by problem: per dimension, the mean difference of the runs' shares.
 
@@ -182,8 +189,7 @@ def paired_table() -> pd.DataFrame:
             if len(shared) < 2:
                 continue
             diff = (a.loc[shared] - b.loc[shared]).to_numpy()
-            boot = stats.bootstrap((diff,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33))
-            ci = boot.confidence_interval
+            ci = _mean_interval(diff)
             p = float(stats.wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
             out.append(
                 {
@@ -212,7 +218,6 @@ def share_intervals() -> pd.DataFrame:
     target inside the interval is one this study's size cannot tell from
     the share it measured, either way.
     """
-    from scipy import stats
 
     from globalcoop.report.suite import run_shares
 
@@ -224,8 +229,8 @@ def share_intervals() -> pd.DataFrame:
             x = shares[(shares.method == method) & (shares.dimension == d)].solved.to_numpy(dtype=float)
             if len(x) < 2:
                 continue
-            ci = stats.bootstrap((x,), np.mean, n_resamples=9999, random_state=np.random.default_rng(33))
-            low, high = float(ci.confidence_interval.low), float(ci.confidence_interval.high)
+            ci = _mean_interval(x)
+            low, high = float(ci.low), float(ci.high)
             out.append(
                 {
                     "method": method,
