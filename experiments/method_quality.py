@@ -218,7 +218,6 @@ def share_intervals() -> pd.DataFrame:
     target inside the interval is one this study's size cannot tell from
     the share it measured, either way.
     """
-
     from globalcoop.report.suite import run_shares
 
     runs = load_runs(ROOT / "results" / "bbob")
