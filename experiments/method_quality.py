@@ -275,6 +275,15 @@ def fixed_method_cells() -> pd.DataFrame:
     )
 
 
+def _section(title: str | None, intro: str, header: str, align: str, rows: list[str]) -> list[str]:
+    """A markdown section's lines: a ``###`` title (if any), a paragraph, and a table of ``rows``.
+
+    ``header`` is the table's first line; ``align`` has one letter a column, ``l`` or ``r`` (right-aligned).
+    """
+    rule = "|" + "|".join("---:" if a == "r" else "---" for a in align) + "|"
+    return (["", f"### {title}"] if title else []) + ["", intro, "", header, rule, *rows]
+
+
 def _verdict(method: str, row: pd.Series, table: pd.DataFrame) -> str:
     target = TARGETS[method]
     marks = []
@@ -314,42 +323,36 @@ def main() -> int:
         lines.append(f"| `{r.method}` | {shares} | {constrained} | {times} | {verdict} |")
     pt = paired_table()
     if not pt.empty:
-        lines += [
-            "",
-            "### The counterpart targets, paired by problem",
-            "",
+        lines += _section(
+            "The counterpart targets, paired by problem",
             "Each method and its counterpart ran once on the same 72 problems of a dimension; the difference "
             "of their shares, problem by problem (method - counterpart): its mean, a 95% bootstrap interval "
             "and the Wilcoxon signed-rank p-value. An interval that holds 0 is a difference this study "
             "cannot tell from seed noise.",
-            "",
             "| method | counterpart | dim | mean difference | 95% interval | Wilcoxon p | problems better / worse |",
-            "|---|---|---:|---:|---:|---:|---:|",
-        ]
-        for r in pt.itertuples():
-            lines.append(
+            "llrrrrr",
+            [
                 f"| `{r.method}` | `{r.counterpart}` | {r.dimension} | {r.mean_difference:+.3f} | "
                 f"[{r.ci_low:+.3f}, {r.ci_high:+.3f}] | {r.wilcoxon_p:.2f} | {r.wins} / {r.losses} |"
-            )
+                for r in pt.itertuples()
+            ],
+        )
         pt.to_csv(ROOT / "results" / "methods_paired.csv", index=False)
     si = share_intervals()
     if not si.empty:
-        lines += [
-            "",
-            "### The share targets, with the share's uncertainty",
-            "",
+        lines += _section(
+            "The share targets, with the share's uncertainty",
             "The share each method reached (one run on each of a dimension's 72 problems) and its 95% "
             "bootstrap interval over the problems. A target inside the interval is one this study's size "
             "cannot tell from the measured share, either way: met or missed, it is within seed noise.",
-            "",
             "| method | dim | share | 95% interval | target | met | target inside the interval |",
-            "|---|---:|---:|---:|---:|---|---|",
-        ]
-        for r in si.itertuples():
-            lines.append(
+            "lrrrrll",
+            [
                 f"| `{r.method}` | {r.dimension} | {r.share:.3f} | [{r.ci_low:.3f}, {r.ci_high:.3f}] | "
                 f"{r.target:.2f} | {'yes' if r.met else '**no**'} | {'yes' if r.target_inside else 'no'} |"
-            )
+                for r in si.itertuples()
+            ],
+        )
         si.to_csv(ROOT / "results" / "methods_intervals.csv", index=False)
     lines += [
         "",
@@ -423,17 +426,17 @@ def main() -> int:
             f"Within 0.05 nats in {within} of {len(au)} cells; every run strictly feasible: "
             f"{'yes' if au.auto_feasible.all() else '**no**'}.",
         ]
-        fixed = fixed_method_cells()
-        lines += [
-            "",
+        lines += _section(
+            None,
             "The same criterion for every single project method (the best single in a cell is the lowest of "
             "their medians there, its own included): the most cells any one fixed method reaches.",
-            "",
             "| method | cells | within 0.05 of the best single | median excess over the best single |",
-            "|---|---:|---:|---:|",
-        ]
-        for r in fixed.itertuples():
-            lines.append(f"| `{r.method}` | {r.cells} | {r.within} | {r.median_excess:+.3f} |")
+            "lrrr",
+            [
+                f"| `{r.method}` | {r.cells} | {r.within} | {r.median_excess:+.3f} |"
+                for r in fixed_method_cells().itertuples()
+            ],
+        )
         au.to_csv(ROOT / "results" / "methods_auto.csv", index=False)
     text = "\n".join(lines) + "\n"
     (ROOT / "results" / "methods.md").write_text(text)

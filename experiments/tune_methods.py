@@ -157,19 +157,18 @@ CANDIDATES: dict[str, dict[str, tuple[str, dict]]] = {
     },
 }
 
-#: the groups run while CMA-ES searched the unit cube (before its ``space`` default became the box): pinned to it,
-#: so that each reproduces its committed table (``auto-space`` and the box candidate compare the two)
-for _label, (_method, _options) in CANDIDATES["cmaes"].items():
-    if _method == "cmaes":
-        CANDIDATES["cmaes"][_label] = (_method, {"space": "cube"} | _options)
-# sa's candidates ran with 4 chains, its default then, which those that set no chains now name
-for _label, (_method, _options) in CANDIDATES["sa"].items():
-    if _method == "sa":
-        CANDIDATES["sa"][_label] = (_method, {"chains": 4} | _options)
-for _group in ("auto", "auto-separable", "auto-basins", "auto-plateau", "auto-rugged", "auto-rough"):
-    for _label, (_method, _options) in CANDIDATES[_group].items():
-        if _method == "auto":
-            CANDIDATES[_group][_label] = (_method, {"large": "cmaes-cube"} | _options)
+#: (group, method, options): defaults that moved after a group's committed table was made, as they were then, under
+#: every candidate of that method in the group (its own options win), so that each table reproduces: CMA-ES on the
+#: unit cube (before its ``space`` default became the box; ``auto-space`` and the box candidate compare the two) and
+#: sa's 4 chains
+AS_RUN = [("cmaes", "cmaes", {"space": "cube"}), ("sa", "sa", {"chains": 4})] + [
+    (group, "auto", {"large": "cmaes-cube"})
+    for group in ("auto", "auto-separable", "auto-basins", "auto-plateau", "auto-rugged", "auto-rough")
+]
+for _group, _method, _then in AS_RUN:
+    for _label, (_m, _options) in CANDIDATES[_group].items():
+        if _m == _method:
+            CANDIDATES[_group][_label] = (_m, _then | _options)
 
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
 

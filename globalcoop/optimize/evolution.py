@@ -136,9 +136,10 @@ def run_cmaes(obj: Objective, x0: np.ndarray, rng: np.random.Generator, opts: CM
     zlower, zupper = np.append(cube.zlower, 0.0)[:dim], np.append(cube.zupper, 1.0)[:dim]
     # what every run of this search shares: its bounds, steps scaled to each range where the ranges differ (the
     # box, or the lattice coordinates of integers: pycma's integer handling), its integer coordinates
-    space = {"bounds": [0.0, 1.0]}
     if opts.space == "box" or integers:
         space = {"bounds": [zlower.tolist(), zupper.tolist()], "CMA_stds": (zupper - zlower).tolist()}
+    else:
+        space = {"bounds": [0.0, 1.0]}
     if integers:
         space["integer_variables"] = integers
     nit, runs, n_large = 0, 0, 0
